@@ -1,0 +1,569 @@
+//! Scenario configuration: the data that says who is where, what moves how, and how the
+//! episode is scored. The physics never branches on "which scenario": it reads this.
+//!
+//! Every struct is `serde`-(de)serialisable; the Python package builds these from typed
+//! dataclasses and passes them as JSON. [`ScenarioConfig::validate`] is the single place
+//! where configurations are checked; its errors name the offending field with a dotted path.
+//!
+//! Frames: x forward (direction of flight), y left, z up; SI units throughout.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ConfigError;
+
+/// The swarm: G subgroups × M drones, their formation and their actuator limits (eq. 12).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SwarmConfig {
+    /// G, number of subgroups (front first).
+    pub n_groups: usize,
+    /// M, drones per subgroup. M = 4 is the paper's diamond; other M use a regular polygon.
+    pub drones_per_group: usize,
+    /// a, slot distance from the subgroup centre, m.
+    pub slot_spacing_m: f64,
+    /// Distance between consecutive subgroup centres along −x, m.
+    pub group_spacing_m: f64,
+    /// Initial centre of the front subgroup, m (world frame).
+    pub front_center_m: [f64; 3],
+    /// v_c, cruise velocity of every nominal centre, m/s.
+    pub cruise_velocity_mps: [f64; 3],
+    /// max_acc, limit of the horizontal acceleration norm ‖u_xy‖₂, m/s² (eq. 12).
+    pub max_acc: f64,
+    /// u_z,max, limit of |u_z|, m/s² (eq. 12).
+    pub max_acc_z: f64,
+}
+
+impl Default for SwarmConfig {
+    fn default() -> Self {
+        Self {
+            n_groups: 3,
+            drones_per_group: 4,
+            slot_spacing_m: 3.0,
+            group_spacing_m: 10.0,
+            front_center_m: [20.0, 0.0, 10.0],
+            cruise_velocity_mps: [15.0, 0.0, 0.0],
+            max_acc: 6.0,
+            max_acc_z: 3.0,
+        }
+    }
+}
+
+impl SwarmConfig {
+    /// N = G · M.
+    pub fn n_drones(&self) -> usize {
+        self.n_groups * self.drones_per_group
+    }
+}
+
+/// How an obstacle moves between steps.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(tag = "model", rename_all = "snake_case", deny_unknown_fields)]
+pub enum MotionModel {
+    /// Straight line at constant velocity (the paper).
+    ConstantVelocity,
+    /// Horizontal constant turn rate ω (rad/s, positive = counter-clockwise seen from above),
+    /// constant speed and altitude rate; integrated exactly.
+    ConstantTurn { turn_rate_rad_s: f64 },
+    /// Piecewise-constant random horizontal acceleration, N(0, σ²) per axis per step, m/s².
+    RandomAccel { accel_sigma_mps2: f64 },
+}
+
+/// One explicitly placed obstacle.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Position at step 0, m.
+    pub position_m: [f64; 3],
+    /// Velocity at step 0, m/s.
+    pub velocity_mps: [f64; 3],
+    /// Motion model.
+    #[serde(default = "default_motion")]
+    pub motion: MotionModel,
+}
+
+fn default_motion() -> MotionModel {
+    MotionModel::ConstantVelocity
+}
+
+/// The `random` scenario generator (SPEC §6): every episode draws `count` obstacles that
+/// cross the swarm's nominal path. Each range is `[low, high]`, drawn uniformly.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RandomObstaclesConfig {
+    /// Inclusive range of the number of obstacles.
+    pub count: [usize; 2],
+    /// Time at which the obstacle crosses the nominal path, s.
+    pub crossing_time_s: [f64; 2],
+    /// Crossing point along the formation, measured backwards (−x) from the front subgroup's
+    /// nominal centre, m. 0 = the front centre; `(G−1)·group_spacing` = the rear centre.
+    pub crossing_offset_m: [f64; 2],
+    /// Lateral (y) offset of the crossing point from the nominal path, m.
+    pub lateral_offset_m: [f64; 2],
+    /// Angle between the obstacle's horizontal velocity and +x, degrees (side drawn at random).
+    pub crossing_angle_deg: [f64; 2],
+    /// Speed, m/s.
+    pub speed_mps: [f64; 2],
+    /// Altitude of the crossing relative to the swarm's altitude, m.
+    pub altitude_offset_m: [f64; 2],
+    /// Relative weights of [constant velocity, constant turn, random acceleration].
+    pub motion_weights: [f64; 3],
+    /// Magnitude range of ω for constant-turn obstacles (sign drawn at random), rad/s.
+    pub turn_rate_rad_s: [f64; 2],
+    /// σ of random-acceleration obstacles, m/s².
+    pub accel_sigma_mps2: f64,
+}
+
+impl Default for RandomObstaclesConfig {
+    fn default() -> Self {
+        Self {
+            count: [1, 3],
+            crossing_time_s: [3.0, 12.0],
+            crossing_offset_m: [-4.0, 24.0],
+            lateral_offset_m: [-1.5, 1.5],
+            crossing_angle_deg: [45.0, 135.0],
+            speed_mps: [3.0, 10.0],
+            altitude_offset_m: [-1.0, 1.0],
+            motion_weights: [0.6, 0.2, 0.2],
+            turn_rate_rad_s: [0.05, 0.2],
+            accel_sigma_mps2: 0.5,
+        }
+    }
+}
+
+/// Where obstacles come from.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ObstaclesConfig {
+    /// A fixed list (the paper scenario is one).
+    Explicit { obstacles: Vec<ObstacleSpec> },
+    /// Drawn per episode from the scenario RNG stream.
+    Random(RandomObstaclesConfig),
+}
+
+/// Obstacle sensing (SPEC §1, §3).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    /// σ of the additive Gaussian noise on each measured obstacle coordinate, m (0 allowed).
+    pub noise_sigma_m: f64,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        Self { noise_sigma_m: 0.1 }
+    }
+}
+
+/// The constant-velocity Kalman filter run per obstacle (SPEC §3).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FilterConfig {
+    /// Spectral density q of the white-noise acceleration process model, m²/s³.
+    pub process_noise: f64,
+    /// Standard deviation of the initial velocity estimate (velocity unknown), m/s.
+    pub initial_velocity_std_mps: f64,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        Self { process_noise: 0.5, initial_velocity_std_mps: 10.0 }
+    }
+}
+
+/// Per-agent reward weights (SPEC §6). Each step, for drone i:
+/// r = −formation·‖p − slot‖ − proximity·Σ_obs max(0, r_safe + margin − d)²
+///     − separation·Σ_j max(0, d_sep − d_ij)² − effort·‖a‖² − collision·[crashed].
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RewardConfig {
+    /// Weight per metre of distance from the nominal slot.
+    pub formation: f64,
+    /// Weight of the squared intrusion into the obstacle safety margin (true distance).
+    pub proximity: f64,
+    /// Extra margin beyond the safety radius where the proximity penalty starts, m.
+    pub obstacle_margin_m: f64,
+    /// Weight of the squared intrusion below `separation_distance_m` to another drone.
+    pub separation: f64,
+    /// Inter-drone distance below which the separation penalty starts, m.
+    pub separation_distance_m: f64,
+    /// Weight of ‖a‖² of the normalised action a ∈ [−1, 1]³.
+    pub effort: f64,
+    /// Penalty on the step a drone crashes (collision or leaving bounds).
+    pub collision: f64,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            formation: 0.05,
+            proximity: 1.0,
+            obstacle_margin_m: 2.0,
+            separation: 1.0,
+            separation_distance_m: 1.5,
+            effort: 0.01,
+            collision: 100.0,
+        }
+    }
+}
+
+/// What each agent observes (SPEC §6; the layout is documented in `observation.rs`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObservationConfig {
+    /// K, nearest live neighbours observed (padded with a mask).
+    pub k_neighbors: usize,
+    /// Obstacle slots in the observation (padded with a mask); must cover every obstacle.
+    pub max_obstacles: usize,
+    /// Horizontal range within which an obstacle's estimate is visible to a drone, m.
+    pub obstacle_range_m: f64,
+}
+
+impl Default for ObservationConfig {
+    fn default() -> Self {
+        Self { k_neighbors: 4, max_obstacles: 3, obstacle_range_m: 60.0 }
+    }
+}
+
+/// A complete scenario.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScenarioConfig {
+    pub swarm: SwarmConfig,
+    pub obstacles: ObstaclesConfig,
+    pub sensor: SensorConfig,
+    pub filter: FilterConfig,
+    pub reward: RewardConfig,
+    pub observation: ObservationConfig,
+    /// Ts, sampling period, s.
+    pub ts: f64,
+    /// N_h, prediction horizon in steps (filter predictions, observation, metrics, MPC).
+    pub horizon: usize,
+    /// Episode length in steps; every live agent is truncated when it is reached.
+    pub episode_steps: usize,
+    /// r, obstacle safety radius: closer than this (continuous closest approach) is a collision, m.
+    pub safety_radius_m: f64,
+    /// Two drones closer than this (continuous closest approach) have collided, m.
+    pub drone_collision_distance_m: f64,
+    /// A drone farther than this from its nominal slot has left bounds (terminated), m.
+    pub max_slot_deviation_m: f64,
+    /// A drone below this altitude has hit the ground (terminated), m.
+    pub min_altitude_m: f64,
+}
+
+impl Default for ScenarioConfig {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+impl ScenarioConfig {
+    /// The paper scenario of SPEC §1: 12 drones, two constant-velocity obstacles.
+    pub fn paper() -> Self {
+        Self {
+            swarm: SwarmConfig::default(),
+            obstacles: ObstaclesConfig::Explicit {
+                obstacles: vec![
+                    ObstacleSpec {
+                        position_m: [75.0, -19.0, 10.0],
+                        velocity_mps: [0.0, 6.0, 0.0],
+                        motion: MotionModel::ConstantVelocity,
+                    },
+                    ObstacleSpec {
+                        position_m: [150.0, 40.0, 10.5],
+                        velocity_mps: [0.0, -5.0, 0.0],
+                        motion: MotionModel::ConstantVelocity,
+                    },
+                ],
+            },
+            sensor: SensorConfig::default(),
+            filter: FilterConfig::default(),
+            reward: RewardConfig::default(),
+            observation: ObservationConfig::default(),
+            ts: 0.1,
+            horizon: 10,
+            episode_steps: 160,
+            safety_radius_m: 1.0,
+            drone_collision_distance_m: 0.5,
+            max_slot_deviation_m: 30.0,
+            min_altitude_m: 0.0,
+        }
+    }
+
+    /// The `random` scenario of SPEC §6: the paper's swarm, 1–3 crossing obstacles per episode.
+    pub fn random() -> Self {
+        Self { obstacles: ObstaclesConfig::Random(RandomObstaclesConfig::default()), ..Self::paper() }
+    }
+
+    /// N, number of drones.
+    pub fn n_drones(&self) -> usize {
+        self.swarm.n_drones()
+    }
+
+    /// Upper bound on the number of obstacles any episode of this scenario can have.
+    pub fn max_obstacle_count(&self) -> usize {
+        match &self.obstacles {
+            ObstaclesConfig::Explicit { obstacles } => obstacles.len(),
+            ObstaclesConfig::Random(r) => r.count[1],
+        }
+    }
+
+    /// Parses JSON (unknown fields are rejected) and validates.
+    pub fn from_json(json: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = serde_json::from_str(json)
+            .map_err(|e| ConfigError::new("config", format!("cannot parse: {e}")))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Serialises to JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("ScenarioConfig serialises")
+    }
+
+    /// Checks every field; the error names the first offending one (dotted path).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let s = &self.swarm;
+        pos_int("swarm.n_groups", s.n_groups)?;
+        pos_int("swarm.drones_per_group", s.drones_per_group)?;
+        if s.n_drones() > MAX_DRONES {
+            return Err(ConfigError::new(
+                "swarm.n_groups",
+                format!("G·M = {} drones exceeds the supported maximum {MAX_DRONES}", s.n_drones()),
+            ));
+        }
+        positive("swarm.slot_spacing_m", s.slot_spacing_m)?;
+        positive("swarm.group_spacing_m", s.group_spacing_m)?;
+        finite3("swarm.front_center_m", &s.front_center_m)?;
+        finite3("swarm.cruise_velocity_mps", &s.cruise_velocity_mps)?;
+        non_negative("swarm.max_acc", s.max_acc)?;
+        non_negative("swarm.max_acc_z", s.max_acc_z)?;
+
+        positive("ts", self.ts)?;
+        pos_int("horizon", self.horizon)?;
+        pos_int("episode_steps", self.episode_steps)?;
+        positive("safety_radius_m", self.safety_radius_m)?;
+        positive("drone_collision_distance_m", self.drone_collision_distance_m)?;
+        positive("max_slot_deviation_m", self.max_slot_deviation_m)?;
+        finite("min_altitude_m", self.min_altitude_m)?;
+        if s.front_center_m[2] <= self.min_altitude_m {
+            return Err(ConfigError::new(
+                "swarm.front_center_m",
+                "the swarm must start above min_altitude_m".to_string(),
+            ));
+        }
+
+        non_negative("sensor.noise_sigma_m", self.sensor.noise_sigma_m)?;
+        non_negative("filter.process_noise", self.filter.process_noise)?;
+        positive("filter.initial_velocity_std_mps", self.filter.initial_velocity_std_mps)?;
+
+        let r = &self.reward;
+        for (name, v) in [
+            ("reward.formation", r.formation),
+            ("reward.proximity", r.proximity),
+            ("reward.obstacle_margin_m", r.obstacle_margin_m),
+            ("reward.separation", r.separation),
+            ("reward.separation_distance_m", r.separation_distance_m),
+            ("reward.effort", r.effort),
+            ("reward.collision", r.collision),
+        ] {
+            non_negative(name, v)?;
+        }
+
+        let o = &self.observation;
+        if o.k_neighbors > MAX_DRONES {
+            return Err(ConfigError::new("observation.k_neighbors", format!("must be ≤ {MAX_DRONES}")));
+        }
+        pos_int("observation.max_obstacles", o.max_obstacles)?;
+        if o.max_obstacles > MAX_OBSTACLES {
+            return Err(ConfigError::new(
+                "observation.max_obstacles",
+                format!("must be ≤ {MAX_OBSTACLES}"),
+            ));
+        }
+        positive("observation.obstacle_range_m", o.obstacle_range_m)?;
+
+        match &self.obstacles {
+            ObstaclesConfig::Explicit { obstacles } => {
+                for (j, ob) in obstacles.iter().enumerate() {
+                    finite3(&format!("obstacles.obstacles[{j}].position_m"), &ob.position_m)?;
+                    finite3(&format!("obstacles.obstacles[{j}].velocity_mps"), &ob.velocity_mps)?;
+                    validate_motion(&format!("obstacles.obstacles[{j}].motion"), &ob.motion)?;
+                }
+            }
+            ObstaclesConfig::Random(g) => {
+                if g.count[0] > g.count[1] {
+                    return Err(ConfigError::new("obstacles.count", "low > high".into()));
+                }
+                for (name, rg) in [
+                    ("obstacles.crossing_time_s", g.crossing_time_s),
+                    ("obstacles.crossing_offset_m", g.crossing_offset_m),
+                    ("obstacles.lateral_offset_m", g.lateral_offset_m),
+                    ("obstacles.crossing_angle_deg", g.crossing_angle_deg),
+                    ("obstacles.speed_mps", g.speed_mps),
+                    ("obstacles.altitude_offset_m", g.altitude_offset_m),
+                    ("obstacles.turn_rate_rad_s", g.turn_rate_rad_s),
+                ] {
+                    range(name, rg)?;
+                }
+                non_negative("obstacles.crossing_time_s", g.crossing_time_s[0])?;
+                positive("obstacles.speed_mps", g.speed_mps[0])?;
+                non_negative("obstacles.turn_rate_rad_s", g.turn_rate_rad_s[0])?;
+                if g.crossing_angle_deg[0] <= 0.0 || g.crossing_angle_deg[1] >= 180.0 {
+                    return Err(ConfigError::new(
+                        "obstacles.crossing_angle_deg",
+                        "must lie strictly inside (0, 180) so the obstacle crosses the path".into(),
+                    ));
+                }
+                for (i, w) in g.motion_weights.iter().enumerate() {
+                    non_negative(&format!("obstacles.motion_weights[{i}]"), *w)?;
+                }
+                if g.motion_weights.iter().sum::<f64>() <= 0.0 {
+                    return Err(ConfigError::new("obstacles.motion_weights", "must not all be zero".into()));
+                }
+                non_negative("obstacles.accel_sigma_mps2", g.accel_sigma_mps2)?;
+            }
+        }
+        if self.max_obstacle_count() > o.max_obstacles {
+            return Err(ConfigError::new(
+                "observation.max_obstacles",
+                format!(
+                    "{} obstacle slots cannot hold the scenario's {} obstacles",
+                    o.max_obstacles,
+                    self.max_obstacle_count()
+                ),
+            ));
+        }
+
+        // Impossible formations: slots closer than the collision distance.
+        let f = crate::formation::Formation::new(s);
+        let min_d = f.min_slot_distance();
+        if min_d <= self.drone_collision_distance_m {
+            return Err(ConfigError::new(
+                "swarm.slot_spacing_m",
+                format!(
+                    "the formation puts two slots {min_d:.3} m apart, not more than \
+                     drone_collision_distance_m = {}: it would start in collision \
+                     (increase slot_spacing_m or group_spacing_m)",
+                    self.drone_collision_distance_m
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Largest supported swarm.
+pub const MAX_DRONES: usize = 4096;
+/// Largest supported number of obstacle slots.
+pub const MAX_OBSTACLES: usize = 64;
+
+fn validate_motion(field: &str, m: &MotionModel) -> Result<(), ConfigError> {
+    match *m {
+        MotionModel::ConstantVelocity => Ok(()),
+        MotionModel::ConstantTurn { turn_rate_rad_s } => {
+            finite(&format!("{field}.turn_rate_rad_s"), turn_rate_rad_s)
+        }
+        MotionModel::RandomAccel { accel_sigma_mps2 } => {
+            non_negative(&format!("{field}.accel_sigma_mps2"), accel_sigma_mps2)
+        }
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, format!("must be finite, got {v}")))
+    }
+}
+
+fn finite3(field: &str, v: &[f64; 3]) -> Result<(), ConfigError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, format!("must be finite, got {v:?}")))
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
+    finite(field, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, format!("must be > 0, got {v}")))
+    }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
+    finite(field, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, format!("must be ≥ 0, got {v}")))
+    }
+}
+
+fn pos_int(field: &str, v: usize) -> Result<(), ConfigError> {
+    if v > 0 {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, "must be ≥ 1".into()))
+    }
+}
+
+fn range(field: &str, r: [f64; 2]) -> Result<(), ConfigError> {
+    finite(field, r[0])?;
+    finite(field, r[1])?;
+    if r[0] <= r[1] {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, format!("low {} > high {}", r[0], r[1])))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_validate_and_roundtrip() {
+        for cfg in [ScenarioConfig::paper(), ScenarioConfig::random()] {
+            cfg.validate().unwrap();
+            let back = ScenarioConfig::from_json(&cfg.to_json()).unwrap();
+            assert_eq!(back, cfg);
+        }
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let mut c = ScenarioConfig::paper();
+        c.ts = 0.0;
+        assert_eq!(c.validate().unwrap_err().field, "ts");
+        let mut c = ScenarioConfig::paper();
+        c.swarm.max_acc = -1.0;
+        assert_eq!(c.validate().unwrap_err().field, "swarm.max_acc");
+        let mut c = ScenarioConfig::paper();
+        c.sensor.noise_sigma_m = f64::NAN;
+        assert_eq!(c.validate().unwrap_err().field, "sensor.noise_sigma_m");
+        let mut c = ScenarioConfig::paper();
+        c.swarm.slot_spacing_m = 0.2;
+        assert_eq!(c.validate().unwrap_err().field, "swarm.slot_spacing_m");
+        let mut c = ScenarioConfig::paper();
+        c.horizon = 0;
+        assert_eq!(c.validate().unwrap_err().field, "horizon");
+        let mut c = ScenarioConfig::paper();
+        c.observation.max_obstacles = 1;
+        assert_eq!(c.validate().unwrap_err().field, "observation.max_obstacles");
+        let mut c = ScenarioConfig::paper();
+        if let ObstaclesConfig::Explicit { obstacles } = &mut c.obstacles {
+            obstacles[1].velocity_mps[0] = f64::INFINITY;
+        }
+        assert_eq!(c.validate().unwrap_err().field, "obstacles.obstacles[1].velocity_mps");
+    }
+
+    #[test]
+    fn unknown_fields_are_rejected() {
+        let err = ScenarioConfig::from_json(r#"{"tss": 0.1}"#).unwrap_err();
+        assert!(err.reason.contains("tss"), "{err}");
+    }
+}

@@ -1,0 +1,395 @@
+//! The multi-agent environment: a [`World`] plus observations, rewards, terminations and
+//! metrics (SPEC §6). All per-step work writes into buffers allocated at construction.
+//!
+//! Step order: validate actions → map to accelerations (eq. 12 saturation) → advance the world
+//! (drones, obstacles, measurement, Kalman update) → continuous collision checks → rewards →
+//! terminations (crashed drones leave the episode) → truncation at the time limit →
+//! observations.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::collision::segment_min_distance;
+use crate::config::ScenarioConfig;
+use crate::dynamics::action_to_accel;
+use crate::error::{ConfigError, EnvError};
+use crate::metrics::{EpisodeMetrics, MetricsAccumulator};
+use crate::observation::{obs_dim, state_dim, write_agent_obs, write_state};
+use crate::rng::EpisodeSeeder;
+use crate::world::World;
+
+/// Why a drone left the episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum Cause {
+    None = 0,
+    ObstacleCollision = 1,
+    DroneCollision = 2,
+    OutOfBounds = 3,
+    Ground = 4,
+}
+
+impl Cause {
+    pub fn name(self) -> &'static str {
+        match self {
+            Cause::None => "none",
+            Cause::ObstacleCollision => "obstacle_collision",
+            Cause::DroneCollision => "drone_collision",
+            Cause::OutOfBounds => "out_of_bounds",
+            Cause::Ground => "ground",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Status {
+    /// Constructed but never reset.
+    NeedsReset,
+    Running,
+    /// Every drone is terminated or truncated.
+    Done,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct SwarmEnv {
+    pub world: World,
+    seeder: EpisodeSeeder,
+    episode_seed: u64,
+    status: Status,
+    obs_dim: usize,
+    state_dim: usize,
+    obs: Vec<f32>,
+    rewards: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    causes: Vec<Cause>,
+    /// Drones alive at the start of the last step (they appear in that step's outputs).
+    acting: Vec<bool>,
+    accel: Vec<Vector3<f64>>,
+    effort: Vec<f64>,
+    scratch: Vec<(f64, usize)>,
+    /// Ring of horizon-end predictions: slot (k mod (N_h+1))·O + o holds p̂(k+N_h) made at k.
+    pred_ring: Vec<Vector3<f64>>,
+    metrics: MetricsAccumulator,
+}
+
+impl SwarmEnv {
+    /// Validates `cfg` and builds an environment whose episode seeds derive from `seed`.
+    /// Call [`reset`](Self::reset) before stepping.
+    pub fn new(cfg: ScenarioConfig, seed: u64) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        let n = cfg.n_drones();
+        let od = obs_dim(cfg.swarm.n_groups, cfg.observation.k_neighbors, cfg.observation.max_obstacles);
+        let sd = state_dim(n, cfg.observation.max_obstacles);
+        let ring = (cfg.horizon + 1) * cfg.max_obstacle_count();
+        let mut seeder = EpisodeSeeder::new(seed);
+        let episode_seed = seeder.next_seed();
+        Ok(Self {
+            world: World::new(cfg, episode_seed),
+            seeder,
+            episode_seed,
+            status: Status::NeedsReset,
+            obs_dim: od,
+            state_dim: sd,
+            obs: vec![0.0; n * od],
+            rewards: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            causes: vec![Cause::None; n],
+            acting: vec![true; n],
+            accel: vec![Vector3::zeros(); n],
+            effort: vec![0.0; n],
+            scratch: vec![(0.0, 0); n],
+            pred_ring: vec![Vector3::zeros(); ring],
+            metrics: MetricsAccumulator::new(),
+        })
+    }
+
+    pub fn config(&self) -> &ScenarioConfig {
+        &self.world.cfg
+    }
+    pub fn n_drones(&self) -> usize {
+        self.world.n_drones()
+    }
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    pub fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+    pub fn status(&self) -> Status {
+        self.status
+    }
+    /// The seed of the current episode (derived from the reset seed).
+    pub fn episode_seed(&self) -> u64 {
+        self.episode_seed
+    }
+
+    /// Starts a new episode. `Some(seed)` reseeds the episode sequence (Gymnasium's
+    /// `reset(seed=...)`); `None` continues it.
+    pub fn reset(&mut self, seed: Option<u64>) {
+        if let Some(s) = seed {
+            self.seeder.reseed(s);
+        }
+        // The constructor drew the first episode seed already; a reset without a seed right
+        // after construction uses it, so `new(s)` + `reset(None)` ≡ `reset(Some(s))`.
+        if seed.is_some() || self.status != Status::NeedsReset {
+            self.episode_seed = self.seeder.next_seed();
+        }
+        self.world.reset(self.episode_seed);
+        self.status = Status::Running;
+        self.rewards.fill(0.0);
+        self.terminated.fill(false);
+        self.truncated.fill(false);
+        self.causes.fill(Cause::None);
+        self.acting.fill(true);
+        self.metrics = MetricsAccumulator::new();
+        self.record_step_metrics();
+        self.write_observations();
+    }
+
+    /// Steps with normalised actions `actions` (3 per drone, drone-major, in [−1, 1]; finite
+    /// values outside are clipped; entries of crashed drones are ignored).
+    pub fn step(&mut self, actions: &[f32]) -> Result<(), EnvError> {
+        self.check_running()?;
+        let n = self.n_drones();
+        if actions.len() != 3 * n {
+            return Err(EnvError::ActionShape { expected: 3 * n, got: actions.len() });
+        }
+        for i in 0..n {
+            if !self.world.alive[i] {
+                continue;
+            }
+            for c in 0..3 {
+                let v = actions[3 * i + c];
+                if !v.is_finite() {
+                    return Err(EnvError::NonFiniteAction { drone: i, value: v });
+                }
+            }
+        }
+        let (ma, mz) = (self.world.cfg.swarm.max_acc, self.world.cfg.swarm.max_acc_z);
+        for i in 0..n {
+            let a = [actions[3 * i], actions[3 * i + 1], actions[3 * i + 2]];
+            let ac = a.map(|x| (x as f64).clamp(-1.0, 1.0));
+            self.effort[i] = ac.iter().map(|x| x * x).sum();
+            self.accel[i] = if self.world.alive[i] { action_to_accel(a, ma, mz) } else { Vector3::zeros() };
+        }
+        self.advance();
+        Ok(())
+    }
+
+    /// Steps with accelerations (m/s², one per drone; saturated by the world) — the
+    /// closed-loop form used by controllers in Rust. `effort` is then ‖u/limits‖².
+    pub fn step_accel(&mut self, accel: &[Vector3<f64>]) -> Result<(), EnvError> {
+        self.check_running()?;
+        let n = self.n_drones();
+        if accel.len() != n {
+            return Err(EnvError::ActionShape { expected: 3 * n, got: 3 * accel.len() });
+        }
+        let (ma, mz) = (self.world.cfg.swarm.max_acc, self.world.cfg.swarm.max_acc_z);
+        for i in 0..n {
+            let u = crate::dynamics::saturate(accel[i], ma, mz);
+            let sx = |v: f64, m: f64| if m > 0.0 { v / m } else { 0.0 };
+            self.effort[i] = sx(u.x, ma).powi(2) + sx(u.y, ma).powi(2) + sx(u.z, mz).powi(2);
+            self.accel[i] = if self.world.alive[i] { u } else { Vector3::zeros() };
+        }
+        self.advance();
+        Ok(())
+    }
+
+    fn check_running(&self) -> Result<(), EnvError> {
+        match self.status {
+            Status::Running => Ok(()),
+            Status::NeedsReset => Err(EnvError::NeedsReset("step() called before reset()")),
+            Status::Done => Err(EnvError::NeedsReset(
+                "step() called after the episode ended (every agent is terminated or truncated); call reset()",
+            )),
+        }
+    }
+
+    fn advance(&mut self) {
+        let n = self.n_drones();
+        self.acting.copy_from_slice(&self.world.alive);
+        self.world.step(&self.accel);
+        let cfg = &self.world.cfg;
+        let rw = &cfg.reward;
+        let r_safe = cfg.safety_radius_m;
+        let w = &self.world;
+        self.terminated.fill(false);
+        self.truncated.fill(false);
+        self.causes.fill(Cause::None);
+        self.rewards.fill(0.0);
+
+        // Continuous collision checks and proximity penalties.
+        for i in 0..n {
+            if !self.acting[i] {
+                continue;
+            }
+            let (a0, a1) = (w.prev_pos[i], w.pos[i]);
+            let mut pen = 0.0;
+            for (j, ob) in w.obstacles.iter().enumerate() {
+                let d = (a1 - ob.pos).norm();
+                let dc = segment_min_distance(a0, a1, w.prev_obstacle_pos[j], ob.pos);
+                self.metrics.obstacle_distance(d, dc);
+                if dc < r_safe && self.causes[i] == Cause::None {
+                    self.causes[i] = Cause::ObstacleCollision;
+                }
+                pen += (r_safe + rw.obstacle_margin_m - d).max(0.0).powi(2);
+            }
+            self.rewards[i] -= rw.proximity * pen;
+            let mut sep = 0.0;
+            for j in 0..n {
+                if j == i || !self.acting[j] {
+                    continue;
+                }
+                let d = (a1 - w.pos[j]).norm();
+                if j > i {
+                    self.metrics.interdrone_distance(d);
+                }
+                sep += (rw.separation_distance_m - d).max(0.0).powi(2);
+                if j > i {
+                    let dc = segment_min_distance(a0, a1, w.prev_pos[j], w.pos[j]);
+                    if dc < cfg.drone_collision_distance_m {
+                        for q in [i, j] {
+                            if self.causes[q] == Cause::None {
+                                self.causes[q] = Cause::DroneCollision;
+                            }
+                        }
+                    }
+                }
+            }
+            self.rewards[i] -= rw.separation * sep;
+            let err = (a1 - w.slot(i)).norm();
+            self.rewards[i] -= rw.formation * err + rw.effort * self.effort[i];
+            if self.causes[i] == Cause::None {
+                if a1.z < cfg.min_altitude_m {
+                    self.causes[i] = Cause::Ground;
+                } else if err > cfg.max_slot_deviation_m {
+                    self.causes[i] = Cause::OutOfBounds;
+                }
+            }
+        }
+
+        // Terminations.
+        for i in 0..n {
+            if !self.acting[i] || self.causes[i] == Cause::None {
+                continue;
+            }
+            self.terminated[i] = true;
+            self.rewards[i] -= rw.collision;
+            self.world.alive[i] = false;
+            match self.causes[i] {
+                Cause::ObstacleCollision => self.metrics.m.obstacle_collisions += 1,
+                Cause::DroneCollision => self.metrics.m.drone_collisions += 1,
+                _ => self.metrics.m.out_of_bounds += 1,
+            }
+        }
+        let any_alive = self.world.alive.iter().any(|&a| a);
+        if self.world.k >= self.world.cfg.episode_steps {
+            for i in 0..n {
+                if self.world.alive[i] {
+                    self.truncated[i] = true;
+                }
+            }
+            self.status = Status::Done;
+        } else if !any_alive {
+            self.status = Status::Done;
+        }
+        self.record_step_metrics();
+        self.write_observations();
+    }
+
+    /// Formation and prediction figures at the current step (also at reset, k = 0).
+    fn record_step_metrics(&mut self) {
+        let w = &self.world;
+        let mut sq = 0.0;
+        let mut live = 0;
+        for i in 0..w.n_drones() {
+            if w.alive[i] || self.terminated[i] {
+                let e = w.pos[i] - w.slot(i);
+                self.metrics.formation_error(e.norm(), e.z);
+                sq += e.norm_squared();
+                live += 1;
+            }
+        }
+        self.metrics.m.final_formation_rms_m = if live > 0 { (sq / live as f64).sqrt() } else { 0.0 };
+        self.metrics.m.survivors = w.alive.iter().filter(|&&a| a).count();
+        self.metrics.m.steps = w.k;
+        // Horizon-end prediction vs truth.
+        let h = w.cfg.horizon;
+        let n_o = w.obstacles.len();
+        let ring_len = h + 1;
+        if n_o > 0 {
+            if w.k >= h {
+                let slot = (w.k - h) % ring_len;
+                for o in 0..n_o {
+                    let e = (self.pred_ring[slot * n_o + o] - w.obstacles[o].pos).norm();
+                    self.metrics.prediction_error(e);
+                }
+            }
+            let slot = w.k % ring_len;
+            for o in 0..n_o {
+                self.pred_ring[slot * n_o + o] = w.filters[o].predict_position(h);
+            }
+        }
+    }
+
+    fn write_observations(&mut self) {
+        let od = self.obs_dim;
+        let progress = self.world.k as f64 / self.world.cfg.episode_steps as f64;
+        for i in 0..self.n_drones() {
+            let out = &mut self.obs[i * od..(i + 1) * od];
+            if self.world.alive[i] || self.terminated[i] {
+                write_agent_obs(&self.world, i, progress, &mut self.scratch, out);
+            } else {
+                out.fill(0.0);
+            }
+        }
+    }
+
+    /// Observations of every drone (N × obs_dim, row-major). Rows of drones that crashed
+    /// before the last step are zero.
+    pub fn observations(&self) -> &[f32] {
+        &self.obs
+    }
+    /// Rewards of the last step (0 for drones that were not acting).
+    pub fn rewards(&self) -> &[f64] {
+        &self.rewards
+    }
+    pub fn terminated(&self) -> &[bool] {
+        &self.terminated
+    }
+    pub fn truncated(&self) -> &[bool] {
+        &self.truncated
+    }
+    pub fn causes(&self) -> &[Cause] {
+        &self.causes
+    }
+    /// Drones that acted in the last step (alive at its start); after reset: all.
+    pub fn acting(&self) -> &[bool] {
+        &self.acting
+    }
+    pub fn alive(&self) -> &[bool] {
+        &self.world.alive
+    }
+    /// Writes the global state (length `state_dim`).
+    pub fn write_state(&self, out: &mut [f32]) {
+        let progress = self.world.k as f64 / self.world.cfg.episode_steps as f64;
+        write_state(&self.world, progress, out);
+    }
+    /// The episode's metrics so far.
+    pub fn metrics(&self) -> EpisodeMetrics {
+        self.metrics.snapshot()
+    }
+
+    /// Serialises the complete state (JSON; restoring it continues bit-identically).
+    pub fn to_state_bytes(&self) -> Vec<u8> {
+        serde_json::to_vec(self).expect("env state serialises")
+    }
+    /// Restores a state produced by [`to_state_bytes`](Self::to_state_bytes).
+    pub fn from_state_bytes(b: &[u8]) -> Result<Self, ConfigError> {
+        let env: Self = serde_json::from_slice(b).map_err(|e| ConfigError::new("state", format!("cannot restore: {e}")))?;
+        env.world.cfg.validate()?;
+        Ok(env)
+    }
+}

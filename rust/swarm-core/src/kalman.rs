@@ -1,0 +1,229 @@
+//! Constant-velocity Kalman filter for one obstacle (SPEC §3).
+//!
+//! State (p, v) ∈ R⁶ in the world frame (m, m/s); transition A of eq. 4 with period Ts;
+//! white-noise-acceleration process noise of spectral density q (m²/s³):
+//! Q = q·[[Ts³/3·I, Ts²/2·I], [Ts²/2·I, Ts·I]]; measurement z = p + noise, R = σ²·I.
+//! Initialised from the first measurement with position variance R and velocity variance
+//! `initial_velocity_std²` (velocity unknown). The covariance update uses the Joseph form,
+//! which stays symmetric positive semi-definite in floating point.
+//! All matrices are fixed-size (stack): no heap allocation per step.
+
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use serde::{Deserialize, Serialize};
+
+type M6 = SMatrix<f64, 6, 6>;
+type V6 = SVector<f64, 6>;
+type M36 = SMatrix<f64, 3, 6>;
+
+/// Smallest measurement variance the filter uses (σ = 0 is allowed for the sensor; the filter
+/// keeps R ≥ 1e-8 m² so its innovation covariance stays invertible).
+pub const MIN_MEASUREMENT_VAR: f64 = 1e-8;
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct CvKalman {
+    x: V6,
+    p: M6,
+    ts: f64,
+    q: f64,
+    r: f64,
+}
+
+impl CvKalman {
+    /// A filter initialised from the first measurement `z` (m).
+    pub fn new(z: Vector3<f64>, ts: f64, process_noise: f64, meas_sigma: f64, init_vel_std: f64) -> Self {
+        let r = (meas_sigma * meas_sigma).max(MIN_MEASUREMENT_VAR);
+        let mut x = V6::zeros();
+        x.fixed_rows_mut::<3>(0).copy_from(&z);
+        let mut p = M6::zeros();
+        for i in 0..3 {
+            p[(i, i)] = r;
+            p[(i + 3, i + 3)] = init_vel_std * init_vel_std;
+        }
+        Self { x, p, ts, q: process_noise, r }
+    }
+
+    fn transition(dt: f64) -> M6 {
+        let mut a = M6::identity();
+        for i in 0..3 {
+            a[(i, i + 3)] = dt;
+        }
+        a
+    }
+
+    fn process_cov(&self, dt: f64) -> M6 {
+        let mut qm = M6::zeros();
+        let (a, b, c) = (dt * dt * dt / 3.0, dt * dt / 2.0, dt);
+        for i in 0..3 {
+            qm[(i, i)] = self.q * a;
+            qm[(i, i + 3)] = self.q * b;
+            qm[(i + 3, i)] = self.q * b;
+            qm[(i + 3, i + 3)] = self.q * c;
+        }
+        qm
+    }
+
+    /// Time update over one period Ts.
+    pub fn predict(&mut self) {
+        let a = Self::transition(self.ts);
+        self.x = a * self.x;
+        self.p = a * self.p * a.transpose() + self.process_cov(self.ts);
+    }
+
+    /// Measurement update with a position measurement `z` (m).
+    pub fn update(&mut self, z: Vector3<f64>) {
+        let mut h = M36::zeros();
+        for i in 0..3 {
+            h[(i, i)] = 1.0;
+        }
+        let rm = Matrix3::identity() * self.r;
+        let s = h * self.p * h.transpose() + rm;
+        let Some(s_inv) = s.try_inverse() else { return };
+        let k = self.p * h.transpose() * s_inv;
+        let innov = z - self.x.fixed_rows::<3>(0);
+        self.x += k * innov;
+        let ikh = M6::identity() - k * h;
+        self.p = ikh * self.p * ikh.transpose() + k * rm * k.transpose();
+        self.p = (self.p + self.p.transpose()) * 0.5;
+    }
+
+    /// predict() then update(z): one filter step.
+    pub fn step(&mut self, z: Vector3<f64>) {
+        self.predict();
+        self.update(z);
+    }
+
+    /// Estimated position p̂, m.
+    #[inline]
+    pub fn position(&self) -> Vector3<f64> {
+        self.x.fixed_rows::<3>(0).into_owned()
+    }
+
+    /// Estimated velocity v̂, m/s.
+    #[inline]
+    pub fn velocity(&self) -> Vector3<f64> {
+        self.x.fixed_rows::<3>(3).into_owned()
+    }
+
+    /// Full covariance of (p, v).
+    pub fn covariance(&self) -> &M6 {
+        &self.p
+    }
+
+    /// Prediction l steps ahead: p̂(l) = p̂ + l·Ts·v̂, m.
+    #[inline]
+    pub fn predict_position(&self, l: usize) -> Vector3<f64> {
+        self.position() + self.velocity() * (l as f64 * self.ts)
+    }
+
+    /// Covariance of the l-step position prediction (propagated estimate plus process noise), m².
+    pub fn predict_position_cov(&self, l: usize) -> Matrix3<f64> {
+        let dt = l as f64 * self.ts;
+        let a = Self::transition(dt);
+        let pl = a * self.p * a.transpose() + self.process_cov(dt);
+        pl.fixed_view::<3, 3>(0, 0).into_owned()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{normal, stream_rng, Stream};
+
+    fn run_cv(sigma: f64, q: f64, seed: u64, steps: usize) -> (CvKalman, Vector3<f64>, Vector3<f64>) {
+        let mut r = stream_rng(seed, Stream::Sensor);
+        let ts = 0.1;
+        let v = Vector3::new(0.0, 6.0, -0.5);
+        let mut p = Vector3::new(75.0, -19.0, 10.0);
+        let noise = |r: &mut _| Vector3::new(normal(r), normal(r), normal(r)) * sigma;
+        let mut kf = CvKalman::new(p + noise(&mut r), ts, q, sigma, 10.0);
+        for _ in 0..steps {
+            p += v * ts;
+            kf.step(p + noise(&mut r));
+        }
+        (kf, p, v)
+    }
+
+    fn rms_errors(sigma: f64, q: f64, steps: usize) -> (f64, f64) {
+        let n = 100;
+        let (mut ve, mut pe) = (0.0, 0.0);
+        for seed in 0..n {
+            let (kf, p, v) = run_cv(sigma, q, seed, steps);
+            ve += (kf.velocity() - v).norm_squared();
+            pe += (kf.position() - p).norm_squared();
+        }
+        ((pe / n as f64).sqrt(), (ve / n as f64).sqrt())
+    }
+
+    #[test]
+    fn converges_on_noisy_constant_velocity_tracks() {
+        // σ = 0.1 m per axis (raw 3-D measurement error ≈ 0.17 m RMS); the velocity is never
+        // measured and starts at 0 with a 6 m/s true speed.
+        let (p5, v5) = rms_errors(0.1, 0.5, 50);
+        assert!(v5 < 0.4, "velocity RMS after 5 s: {v5}");
+        assert!(p5 < 0.14, "position RMS {p5} must beat the raw measurement (0.17)");
+        // With a small process noise (a filter tuned for straight tracks) it converges tightly.
+        let (p, v) = rms_errors(0.1, 0.01, 100);
+        assert!(v < 0.08, "velocity RMS {v}");
+        assert!(p < 0.08, "position RMS {p}");
+        let (_, v_one) = rms_errors(0.1, 0.5, 1);
+        assert!(v_one > 0.5, "one step cannot know the velocity: {v_one}");
+    }
+
+    #[test]
+    fn covariance_is_consistent_with_the_errors() {
+        // With no process noise on a true constant-velocity track the filter is the exact
+        // Bayesian estimator: its reported variance must match the empirical error.
+        let n = 400;
+        let mut err2 = 0.0;
+        let mut var = 0.0;
+        for seed in 0..n {
+            let (kf, _, v) = run_cv(0.3, 0.0, 1000 + seed, 40);
+            err2 += (kf.velocity().y - v.y).powi(2);
+            var += kf.covariance()[(4, 4)];
+        }
+        let ratio = err2 / var;
+        assert!((0.8..1.25).contains(&ratio), "empirical/filter variance = {ratio}");
+    }
+
+    #[test]
+    fn zero_noise_is_exact_and_prediction_extrapolates() {
+        let (kf, p, v) = run_cv(0.0, 0.5, 0, 30);
+        assert!((kf.position() - p).norm() < 1e-3);
+        assert!((kf.velocity() - v).norm() < 1e-2);
+        let pred = kf.predict_position(10);
+        assert!((pred - (p + v * 1.0)).norm() < 0.02);
+        let c1 = kf.predict_position_cov(1);
+        let c10 = kf.predict_position_cov(10);
+        assert!(c10[(0, 0)] > c1[(0, 0)], "uncertainty grows with the horizon");
+    }
+
+    #[test]
+    fn sane_on_a_manoeuvring_track() {
+        // A constant-turn target (ω = 0.2 rad/s, 8 m/s): the CV filter lags but stays bounded.
+        use crate::config::MotionModel;
+        use crate::obstacles::Obstacle;
+        let mut o = Obstacle {
+            pos: Vector3::new(0.0, 0.0, 10.0),
+            vel: Vector3::new(8.0, 0.0, 0.0),
+            motion: MotionModel::ConstantTurn { turn_rate_rad_s: 0.2 },
+        };
+        let mut m = stream_rng(0, Stream::Motion);
+        let mut r = stream_rng(0, Stream::Sensor);
+        let noise = |r: &mut _| Vector3::new(normal(r), normal(r), normal(r)) * 0.1;
+        let mut kf = CvKalman::new(o.pos + noise(&mut r), 0.1, 0.5, 0.1, 10.0);
+        let mut worst_pos: f64 = 0.0;
+        let mut worst_vel: f64 = 0.0;
+        for k in 0..300 {
+            o.step(0.1, &mut m);
+            kf.step(o.pos + noise(&mut r));
+            if k > 30 {
+                worst_pos = worst_pos.max((kf.position() - o.pos).norm());
+                worst_vel = worst_vel.max((kf.velocity() - o.vel).norm());
+            }
+            assert!(kf.position().iter().all(|x| x.is_finite()));
+        }
+        assert!(worst_pos < 0.5, "position error {worst_pos}");
+        // Centripetal acceleration 1.6 m/s²: a CV filter lags by a bounded amount.
+        assert!(worst_vel < 1.5, "velocity error {worst_vel}");
+    }
+}

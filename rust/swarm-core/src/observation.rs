@@ -1,0 +1,143 @@
+//! Per-agent observations and the global state (SPEC §6), written into caller buffers.
+//!
+//! Every feature is `clip(value / scale, −1, 1)` as `f32`, so the spaces are `Box(−1, 1)`.
+//! Relative quantities are in the world frame (x forward, y left, z up).
+//!
+//! Agent observation (D = 7 + G + 7·K + 10·O; K = `k_neighbors`, O = `max_obstacles`):
+//!
+//! | index            | meaning                                              | units | scale |
+//! |------------------|------------------------------------------------------|-------|-------|
+//! | 0..3             | own position − own nominal slot                      | m     | 10    |
+//! | 3..6             | own velocity − cruise velocity v_c                   | m/s   | 10    |
+//! | 6                | episode progress k / episode_steps                   | –     | 1     |
+//! | 7..7+G           | subgroup one-hot (front first)                       | –     | 1     |
+//! | per neighbour n  | rel. position (3), rel. velocity (3), present (1)    | m, m/s| 20, 10|
+//! | per obstacle o   | est. rel. position (3), est. velocity (3),           | m, m/s| R, 20 |
+//! |                  | predicted rel. position at the horizon end (3),      | m     | R     |
+//! |                  | visible (1)                                          | –     | 1     |
+//!
+//! Neighbours are the K nearest live drones (ties by index), absent slots are zero with
+//! present = 0. Obstacle slots follow the scenario's obstacle order; an obstacle is visible
+//! when its estimated horizontal distance is below R = `obstacle_range_m`; invisible and
+//! absent slots are all zero. Estimates are the Kalman filter's, never the true state.
+//!
+//! Global state (S = 7·N + 13·O + 1), origin at the swarm's nominal centre:
+//! per drone: position (3, scale 100 m), velocity − v_c (3, 20 m/s), alive (1);
+//! per obstacle slot: true position (3, 100 m), true velocity (3, 20 m/s), estimated position
+//! (3, 100 m), estimated velocity (3, 20 m/s), present (1); then episode progress (1).
+
+use nalgebra::Vector3;
+
+use crate::world::World;
+
+pub const OWN_POS_SCALE: f64 = 10.0;
+pub const OWN_VEL_SCALE: f64 = 10.0;
+pub const NEIGHBOR_POS_SCALE: f64 = 20.0;
+pub const NEIGHBOR_VEL_SCALE: f64 = 10.0;
+pub const OBSTACLE_VEL_SCALE: f64 = 20.0;
+pub const STATE_POS_SCALE: f64 = 100.0;
+pub const STATE_VEL_SCALE: f64 = 20.0;
+
+/// Length of one agent's observation.
+pub fn obs_dim(n_groups: usize, k: usize, max_obstacles: usize) -> usize {
+    7 + n_groups + 7 * k + 10 * max_obstacles
+}
+
+/// Length of the global state.
+pub fn state_dim(n_drones: usize, max_obstacles: usize) -> usize {
+    7 * n_drones + 13 * max_obstacles + 1
+}
+
+#[inline]
+fn put(out: &mut [f32], at: &mut usize, v: f64, scale: f64) {
+    out[*at] = (v / scale).clamp(-1.0, 1.0) as f32;
+    *at += 1;
+}
+
+#[inline]
+fn put3(out: &mut [f32], at: &mut usize, v: Vector3<f64>, scale: f64) {
+    for c in 0..3 {
+        put(out, at, v[c], scale);
+    }
+}
+
+/// Writes drone `i`'s observation into `out` (length `obs_dim`). `scratch` holds at least
+/// N entries (reused for the neighbour search: no allocation).
+pub fn write_agent_obs(w: &World, i: usize, progress: f64, scratch: &mut [(f64, usize)], out: &mut [f32]) {
+    let cfg = &w.cfg;
+    let oc = &cfg.observation;
+    out.fill(0.0);
+    let mut at = 0;
+    let p = w.pos[i];
+    let v = w.vel[i];
+    put3(out, &mut at, p - w.slot(i), OWN_POS_SCALE);
+    put3(out, &mut at, v - w.formation.cruise, OWN_VEL_SCALE);
+    put(out, &mut at, progress, 1.0);
+    out[at + w.formation.group_of(i)] = 1.0;
+    at += w.formation.n_groups;
+
+    // K nearest live neighbours (partial selection sort over a reused buffer).
+    let mut m = 0;
+    for j in 0..w.n_drones() {
+        if j != i && w.alive[j] {
+            scratch[m] = ((w.pos[j] - p).norm_squared(), j);
+            m += 1;
+        }
+    }
+    let k = oc.k_neighbors.min(m);
+    for a in 0..k {
+        let mut best = a;
+        for b in (a + 1)..m {
+            if scratch[b] < scratch[best] {
+                best = b;
+            }
+        }
+        scratch.swap(a, best);
+        let j = scratch[a].1;
+        let base = at + 7 * a;
+        let mut q = base;
+        put3(out, &mut q, w.pos[j] - p, NEIGHBOR_POS_SCALE);
+        put3(out, &mut q, w.vel[j] - v, NEIGHBOR_VEL_SCALE);
+        out[q] = 1.0;
+    }
+    at += 7 * oc.k_neighbors;
+
+    let range = oc.obstacle_range_m;
+    for (o, f) in w.filters.iter().enumerate().take(oc.max_obstacles) {
+        let est = f.position();
+        let rel = est - p;
+        if rel.xy().norm() >= range {
+            continue;
+        }
+        let mut q = at + 10 * o;
+        put3(out, &mut q, rel, range);
+        put3(out, &mut q, f.velocity(), OBSTACLE_VEL_SCALE);
+        put3(out, &mut q, f.predict_position(cfg.horizon) - p, range);
+        out[q] = 1.0;
+    }
+}
+
+/// Writes the global state into `out` (length `state_dim`).
+pub fn write_state(w: &World, progress: f64, out: &mut [f32]) {
+    out.fill(0.0);
+    let c = w.formation.swarm_center(w.time());
+    let vc = w.formation.cruise;
+    let mut at = 0;
+    for i in 0..w.n_drones() {
+        put3(out, &mut at, w.pos[i] - c, STATE_POS_SCALE);
+        put3(out, &mut at, w.vel[i] - vc, STATE_VEL_SCALE);
+        put(out, &mut at, if w.alive[i] { 1.0 } else { 0.0 }, 1.0);
+    }
+    for o in 0..w.cfg.observation.max_obstacles {
+        if let (Some(ob), Some(f)) = (w.obstacles.get(o), w.filters.get(o)) {
+            put3(out, &mut at, ob.pos - c, STATE_POS_SCALE);
+            put3(out, &mut at, ob.vel, STATE_VEL_SCALE);
+            put3(out, &mut at, f.position() - c, STATE_POS_SCALE);
+            put3(out, &mut at, f.velocity(), STATE_VEL_SCALE);
+            put(out, &mut at, 1.0, 1.0);
+        } else {
+            at += 13;
+        }
+    }
+    put(out, &mut at, progress, 1.0);
+}
