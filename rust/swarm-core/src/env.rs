@@ -393,3 +393,41 @@ impl SwarmEnv {
         Ok(env)
     }
 }
+
+impl SwarmEnv {
+    /// Renders the current world into `out` (H×W×3 RGB, row-major): top view (x–y) and side
+    /// view (x–z) following the swarm's nominal centre, with drones by subgroup, true
+    /// obstacles, filter estimates and their predicted tracks over the horizon.
+    pub fn render(&self, width: usize, height: usize, out: &mut [u8]) -> Result<(), crate::render::RenderError> {
+        let w = &self.world;
+        let h = w.cfg.horizon;
+        let c = w.formation.swarm_center(w.time());
+        let a = |v: &Vector3<f64>| -> [f64; 3] { [v.x, v.y, v.z] };
+        let drones: Vec<[f64; 3]> = w.pos.iter().map(a).collect();
+        let slots: Vec<[f64; 3]> = (0..w.n_drones()).map(|i| a(&w.slot(i))).collect();
+        let groups: Vec<usize> = (0..w.n_drones()).map(|i| w.formation.group_of(i)).collect();
+        let obstacles: Vec<[f64; 3]> = w.obstacles.iter().map(|o| a(&o.pos)).collect();
+        let estimates: Vec<[f64; 3]> = w.filters.iter().map(|f| a(&f.position())).collect();
+        let predicted: Vec<[f64; 3]> =
+            w.filters.iter().flat_map(|f| (1..=h).map(move |l| a(&f.predict_position(l)))).collect();
+        let half_width = 25.0 + 0.5 * (w.formation.n_groups as f64 - 1.0) * w.cfg.swarm.group_spacing_m;
+        let scene = crate::render::RenderScene {
+            center: [c.x, c.y, c.z],
+            half_width_m: half_width,
+            z_range: [c.z - 10.0, c.z + 10.0],
+            drones: &drones,
+            groups: &groups,
+            alive: &w.alive,
+            slots: &slots,
+            obstacles: &obstacles,
+            estimates: &estimates,
+            predicted: &predicted,
+            horizon: h,
+            safety_radius: w.cfg.safety_radius_m,
+            safety_margin: w.cfg.reward.obstacle_margin_m,
+            trigger_radius: None,
+            progress: w.k as f64 / w.cfg.episode_steps as f64,
+        };
+        crate::render::render(&scene, width, height, out)
+    }
+}

@@ -17,6 +17,7 @@ pub mod formation;
 pub mod kalman;
 pub mod metrics;
 pub mod observation;
+pub mod render;
 pub mod obstacles;
 pub mod rng;
 pub mod world;

@@ -1,1 +1,266 @@
+//! `swarm_env._core`: thin PyO3 bindings of `swarm-core`.
+//!
+//! Rules kept here: every input is validated in Rust and mapped to `ValueError` /
+//! `RuntimeError` (never a panic across the FFI boundary); heavy work runs with the GIL
+//! released (`Python::detach`); arrays handed to Python are fresh copies.
 
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+
+use swarm_core::env::{Status, SwarmEnv};
+use swarm_core::error::{ConfigError, EnvError};
+use swarm_core::ScenarioConfig;
+
+fn config_err(e: ConfigError) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+fn env_err(e: EnvError) -> PyErr {
+    match e {
+        EnvError::NeedsReset(_) => PyRuntimeError::new_err(e.to_string()),
+        _ => PyValueError::new_err(e.to_string()),
+    }
+}
+
+/// Converts a serde-serialisable struct of numbers into a dict; JSON `null` (an infinite
+/// minimum distance: nothing to measure) becomes `float('inf')`.
+fn to_dict<'py, T: serde::Serialize>(py: Python<'py>, v: &T) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let val = serde_json::to_value(v).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    if let serde_json::Value::Object(map) = val {
+        for (k, v) in map {
+            match v {
+                serde_json::Value::Number(n) => {
+                    if let Some(u) = n.as_u64() {
+                        d.set_item(k, u)?;
+                    } else {
+                        d.set_item(k, n.as_f64().unwrap_or(f64::NAN))?;
+                    }
+                }
+                serde_json::Value::Null => d.set_item(k, f64::INFINITY)?,
+                serde_json::Value::Bool(b) => d.set_item(k, b)?,
+                other => d.set_item(k, other.to_string())?,
+            }
+        }
+    }
+    Ok(d)
+}
+
+/// Validates a scenario configuration given as JSON; raises `ValueError` naming the field.
+#[pyfunction]
+fn validate_config(config_json: &str) -> PyResult<()> {
+    ScenarioConfig::from_json(config_json).map(|_| ()).map_err(config_err)
+}
+
+/// The built-in presets (`"paper"`, `"random"`) as JSON: the single source of the defaults.
+#[pyfunction]
+fn preset_config_json(name: &str) -> PyResult<String> {
+    match name {
+        "paper" => Ok(ScenarioConfig::paper().to_json()),
+        "random" => Ok(ScenarioConfig::random().to_json()),
+        other => Err(PyValueError::new_err(format!(
+            "unknown scenario {other:?}: expected \"paper\" or \"random\""
+        ))),
+    }
+}
+
+/// The multi-agent environment core: one world, N drones. The Python classes in
+/// `swarm_env` wrap it into PettingZoo / Gymnasium APIs.
+#[pyclass(module = "swarm_env._core", name = "CoreEnv")]
+struct CoreEnv {
+    inner: SwarmEnv,
+    actions: Vec<f32>,
+}
+
+impl CoreEnv {
+    fn obs_array<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.inner.n_drones();
+        let d = self.inner.obs_dim();
+        Ok(PyArray1::from_slice(py, self.inner.observations()).reshape([n, d])?.into_any())
+    }
+}
+
+#[pymethods]
+impl CoreEnv {
+    #[new]
+    #[pyo3(signature = (config_json, seed = 0))]
+    fn new(config_json: &str, seed: u64) -> PyResult<Self> {
+        let cfg = ScenarioConfig::from_json(config_json).map_err(config_err)?;
+        let inner = SwarmEnv::new(cfg, seed).map_err(config_err)?;
+        let n = inner.n_drones();
+        Ok(Self { inner, actions: vec![0.0; 3 * n] })
+    }
+
+    /// Number of drones N.
+    #[getter]
+    fn n_drones(&self) -> usize {
+        self.inner.n_drones()
+    }
+    /// Length of one agent's observation.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.inner.obs_dim()
+    }
+    /// Length of the global state.
+    #[getter]
+    fn state_dim(&self) -> usize {
+        self.inner.state_dim()
+    }
+    /// Control step index k.
+    #[getter]
+    fn step_index(&self) -> usize {
+        self.inner.world.k
+    }
+    /// True once every drone is terminated or truncated.
+    #[getter]
+    fn done(&self) -> bool {
+        self.inner.status() == Status::Done
+    }
+    /// True after the first reset.
+    #[getter]
+    fn started(&self) -> bool {
+        self.inner.status() != Status::NeedsReset
+    }
+    #[getter]
+    fn episode_seed(&self) -> u64 {
+        self.inner.episode_seed()
+    }
+    /// The validated configuration as JSON.
+    fn config_json(&self) -> String {
+        self.inner.config().to_json()
+    }
+
+    /// Starts an episode; `seed=None` continues the seed sequence. Returns observations (N, D).
+    #[pyo3(signature = (seed = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyAny>> {
+        self.inner.reset(seed);
+        self.obs_array(py)
+    }
+
+    /// Steps with normalised actions, shape (N, 3) float32 (rows of crashed drones ignored).
+    /// Returns (obs (N, D) float32, rewards list[float], terminated list[bool],
+    /// truncated list[bool], acting list[bool], causes list[int]).
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<(Bound<'py, PyAny>, Vec<f64>, Vec<bool>, Vec<bool>, Vec<bool>, Vec<u8>)> {
+        let n = self.inner.n_drones();
+        let shape = actions.shape();
+        if shape != [n, 3] {
+            return Err(PyValueError::new_err(format!("actions must have shape ({n}, 3), got {shape:?}")));
+        }
+        match actions.as_slice() {
+            Ok(s) => self.actions.copy_from_slice(s),
+            Err(_) => {
+                for (k, v) in actions.as_array().iter().enumerate() {
+                    self.actions[k] = *v;
+                }
+            }
+        }
+        let (inner, acts) = (&mut self.inner, &self.actions);
+        py.detach(|| inner.step(acts)).map_err(env_err)?;
+        let e = &self.inner;
+        Ok((
+            self.obs_array(py)?,
+            e.rewards().to_vec(),
+            e.terminated().to_vec(),
+            e.truncated().to_vec(),
+            e.acting().to_vec(),
+            e.causes().iter().map(|c| *c as u8).collect(),
+        ))
+    }
+
+    /// Current observations (N, D) float32 (a fresh array).
+    fn observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.obs_array(py)
+    }
+
+    /// Which drones are alive.
+    fn alive(&self) -> Vec<bool> {
+        self.inner.alive().to_vec()
+    }
+
+    /// The global state (S,) float32.
+    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        let mut buf = vec![0.0f32; self.inner.state_dim()];
+        self.inner.write_state(&mut buf);
+        PyArray1::from_vec(py, buf)
+    }
+
+    /// The episode's metrics so far (SPEC §5) as a dict.
+    fn metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        to_dict(py, &self.inner.metrics())
+    }
+
+    /// Drone positions (N, 3), velocities (N, 3) and nominal slots (N, 3), m and m/s.
+    fn drone_states<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let w = &self.inner.world;
+        let n = w.n_drones();
+        let flat = |f: &dyn Fn(usize) -> [f64; 3]| -> Vec<f64> { (0..n).flat_map(f).collect() };
+        let p = flat(&|i| w.pos[i].into());
+        let v = flat(&|i| w.vel[i].into());
+        let s = flat(&|i| w.slot(i).into());
+        Ok((
+            PyArray1::from_vec(py, p).reshape([n, 3])?.into_any(),
+            PyArray1::from_vec(py, v).reshape([n, 3])?.into_any(),
+            PyArray1::from_vec(py, s).reshape([n, 3])?.into_any(),
+        ))
+    }
+
+    /// True obstacle positions (M, 3), filter estimates (M, 3), estimated velocities (M, 3)
+    /// and horizon-end predictions (M, 3).
+    #[allow(clippy::type_complexity)]
+    fn obstacle_states<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let w = &self.inner.world;
+        let m = w.obstacles.len();
+        let h = w.cfg.horizon;
+        let mk = |v: Vec<f64>| -> PyResult<Bound<'py, PyAny>> { Ok(PyArray1::from_vec(py, v).reshape([m, 3])?.into_any()) };
+        Ok((
+            mk(w.obstacles.iter().flat_map(|o| <[f64; 3]>::from(o.pos)).collect())?,
+            mk(w.filters.iter().flat_map(|f| <[f64; 3]>::from(f.position())).collect())?,
+            mk(w.filters.iter().flat_map(|f| <[f64; 3]>::from(f.velocity())).collect())?,
+            mk(w.filters.iter().flat_map(|f| <[f64; 3]>::from(f.predict_position(h))).collect())?,
+        ))
+    }
+
+    /// An RGB frame (height, width, 3) uint8: top view and side view.
+    #[pyo3(signature = (width = 800, height = 400))]
+    fn render<'py>(&self, py: Python<'py>, width: usize, height: usize) -> PyResult<Bound<'py, PyAny>> {
+        if width == 0 || height == 0 || width > 8192 || height > 8192 {
+            return Err(PyValueError::new_err(format!("render size must be within 1..=8192, got {width}x{height}")));
+        }
+        let mut buf = vec![0u8; width * height * 3];
+        let inner = &self.inner;
+        py.detach(|| inner.render(width, height, &mut buf)).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        Ok(PyArray1::from_vec(py, buf).reshape([height, width, 3])?.into_any())
+    }
+
+    /// Pickle support: `CoreEnv(config_json)` then `__setstate__(bytes)`.
+    fn __getnewargs__(&self) -> (String, u64) {
+        (self.inner.config().to_json(), 0)
+    }
+    fn __getstate__<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        PyBytes::new(py, &self.inner.to_state_bytes())
+    }
+    fn __setstate__(&mut self, state: &[u8]) -> PyResult<()> {
+        self.inner = SwarmEnv::from_state_bytes(state).map_err(config_err)?;
+        self.actions = vec![0.0; 3 * self.inner.n_drones()];
+        Ok(())
+    }
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_function(wrap_pyfunction!(validate_config, m)?)?;
+    m.add_function(wrap_pyfunction!(preset_config_json, m)?)?;
+    m.add_class::<CoreEnv>()?;
+    Ok(())
+}

@@ -1,0 +1,357 @@
+"""Typed scenario configuration.
+
+A scenario is data: these frozen dataclasses mirror the Rust core's ``ScenarioConfig`` field
+for field (the Rust presets are the source of the defaults; ``tests/test_config.py`` checks
+that the two agree). Values are type-checked on construction (``TypeError``/``ValueError``
+naming the field); a :class:`ScenarioConfig` is validated as a whole by the Rust core, whose
+errors name the offending field with a dotted path such as ``swarm.max_acc``.
+
+Units are SI; frames: x forward (direction of flight), y left, z up.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Union
+
+from swarm_env import _core
+
+Vec3 = tuple[float, float, float]
+Range = tuple[float, float]
+IntRange = tuple[int, int]
+
+MOTION_MODELS = ("constant_velocity", "constant_turn", "random_accel")
+
+
+def _num(name: str, value: Any, kind: type) -> Any:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(value, "__float__"):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__}: {value!r}")
+    if kind is int:
+        if isinstance(value, float) and not value.is_integer():
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+        try:
+            return int(value)
+        except (OverflowError, ValueError) as e:
+            raise ValueError(f"{name} must be an integer, got {value!r}") from e
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def _seq(name: str, value: Any, n: int, kind: type) -> tuple:
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise TypeError(f"{name} must be a sequence of {n} numbers, got {value!r}")
+    if len(value) != n:
+        raise ValueError(f"{name} must have {n} entries, got {len(value)}: {value!r}")
+    return tuple(_num(f"{name}[{i}]", v, kind) for i, v in enumerate(value))
+
+
+_KINDS = {
+    "int": lambda n, v: _num(n, v, int),
+    "float": lambda n, v: _num(n, v, float),
+    "Vec3": lambda n, v: _seq(n, v, 3, float),
+    "Range": lambda n, v: _seq(n, v, 2, float),
+    "IntRange": lambda n, v: _seq(n, v, 2, int),
+    "tuple[float, float, float]": lambda n, v: _seq(n, v, 3, float),
+}
+
+
+def _coerce(obj: Any, prefix: str) -> None:
+    """Type-checks and normalises the numeric fields of a frozen dataclass in place."""
+    for f in dataclasses.fields(obj):
+        conv = _KINDS.get(str(f.type))
+        if conv is not None:
+            object.__setattr__(obj, f.name, conv(f"{prefix}{f.name}", getattr(obj, f.name)))
+
+
+@dataclass(frozen=True)
+class SwarmConfig:
+    """G subgroups × M drones, their formation and actuator limits (eq. 12)."""
+
+    n_groups: int = 3
+    """G, number of subgroups (front first)."""
+    drones_per_group: int = 4
+    """M, drones per subgroup; 4 is the paper's diamond, others a regular polygon."""
+    slot_spacing_m: float = 3.0
+    """a, slot distance from the subgroup centre, m."""
+    group_spacing_m: float = 10.0
+    """Distance between consecutive subgroup centres along −x, m."""
+    front_center_m: Vec3 = (20.0, 0.0, 10.0)
+    """Initial centre of the front subgroup, m."""
+    cruise_velocity_mps: Vec3 = (15.0, 0.0, 0.0)
+    """v_c, cruise velocity of the nominal centres, m/s."""
+    max_acc: float = 6.0
+    """Limit of ‖u_xy‖₂, m/s²."""
+    max_acc_z: float = 3.0
+    """Limit of |u_z|, m/s²."""
+
+    def __post_init__(self) -> None:
+        _coerce(self, "swarm.")
+
+    @property
+    def n_drones(self) -> int:
+        return self.n_groups * self.drones_per_group
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """One explicitly placed obstacle.
+
+    ``motion`` is ``"constant_velocity"`` (the paper), ``"constant_turn"`` (horizontal turn at
+    ``turn_rate_rad_s``, positive counter-clockwise) or ``"random_accel"`` (piecewise-constant
+    horizontal acceleration with σ = ``accel_sigma_mps2`` per axis per step).
+    """
+
+    position_m: Vec3
+    velocity_mps: Vec3
+    motion: str = "constant_velocity"
+    turn_rate_rad_s: float = 0.0
+    accel_sigma_mps2: float = 0.0
+
+    def __post_init__(self) -> None:
+        _coerce(self, "obstacle.")
+        if self.motion not in MOTION_MODELS:
+            raise ValueError(f"obstacle.motion must be one of {MOTION_MODELS}, got {self.motion!r}")
+
+    def to_core(self) -> dict:
+        motion: dict[str, Any] = {"model": self.motion}
+        if self.motion == "constant_turn":
+            motion["turn_rate_rad_s"] = self.turn_rate_rad_s
+        elif self.motion == "random_accel":
+            motion["accel_sigma_mps2"] = self.accel_sigma_mps2
+        return {"position_m": list(self.position_m), "velocity_mps": list(self.velocity_mps), "motion": motion}
+
+    @classmethod
+    def from_core(cls, d: dict) -> ObstacleSpec:
+        m = dict(d.get("motion", {"model": "constant_velocity"}))
+        return cls(tuple(d["position_m"]), tuple(d["velocity_mps"]), m.pop("model"), **m)
+
+
+@dataclass(frozen=True)
+class RandomObstacles:
+    """The ``random`` generator: each episode draws ``count`` obstacles crossing the swarm's
+    nominal path (SPEC §6). Ranges are ``(low, high)``, drawn uniformly from the seeded
+    scenario stream."""
+
+    count: IntRange = (1, 3)
+    """Inclusive range of the number of obstacles."""
+    crossing_time_s: Range = (3.0, 12.0)
+    """When the obstacle crosses the nominal path, s."""
+    crossing_offset_m: Range = (-4.0, 24.0)
+    """Crossing point, metres behind (−x) the front subgroup's nominal centre."""
+    lateral_offset_m: Range = (-1.5, 1.5)
+    """Lateral (y) offset of the crossing point, m."""
+    crossing_angle_deg: Range = (45.0, 135.0)
+    """Angle between the obstacle's velocity and +x (side drawn at random), degrees."""
+    speed_mps: Range = (3.0, 10.0)
+    altitude_offset_m: Range = (-1.0, 1.0)
+    motion_weights: tuple[float, float, float] = (0.6, 0.2, 0.2)
+    """Relative weights of constant velocity, constant turn, random acceleration."""
+    turn_rate_rad_s: Range = (0.05, 0.2)
+    """Magnitude range of the turn rate (sign drawn at random), rad/s."""
+    accel_sigma_mps2: float = 0.5
+
+    def __post_init__(self) -> None:
+        _coerce(self, "obstacles.")
+
+    def to_core(self) -> dict:
+        d = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        d["kind"] = "random"
+        return d
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Obstacle sensing: additive Gaussian noise on each measured coordinate."""
+
+    noise_sigma_m: float = 0.1
+    """σ per axis, m (0 allowed)."""
+
+    def __post_init__(self) -> None:
+        _coerce(self, "sensor.")
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """The constant-velocity Kalman filter run per obstacle."""
+
+    process_noise: float = 0.5
+    """Spectral density q of the white-noise-acceleration model, m²/s³."""
+    initial_velocity_std_mps: float = 10.0
+    """σ of the initial velocity estimate (velocity unknown at the first measurement), m/s."""
+
+    def __post_init__(self) -> None:
+        _coerce(self, "filter.")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Per-agent reward weights. Each step, for drone i::
+
+        r = −formation·‖p − slot‖
+            − proximity·Σ_obs max(0, r_safe + obstacle_margin − d)²
+            − separation·Σ_j max(0, separation_distance − d_ij)²
+            − effort·‖a‖²  −  collision·[crashed this step]
+    """
+
+    formation: float = 0.05
+    proximity: float = 1.0
+    obstacle_margin_m: float = 2.0
+    separation: float = 1.0
+    separation_distance_m: float = 1.5
+    effort: float = 0.01
+    collision: float = 100.0
+
+    def __post_init__(self) -> None:
+        _coerce(self, "reward.")
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """What each agent observes (layout in :class:`swarm_env.SwarmParallelEnv`)."""
+
+    k_neighbors: int = 4
+    """K nearest live neighbours (padded with a mask)."""
+    max_obstacles: int = 3
+    """Obstacle slots (padded with a mask); must cover every obstacle of the scenario."""
+    obstacle_range_m: float = 60.0
+    """Horizontal range within which an obstacle estimate is visible, m."""
+
+    def __post_init__(self) -> None:
+        _coerce(self, "observation.")
+
+
+Obstacles = Union[tuple[ObstacleSpec, ...], RandomObstacles]
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """A complete scenario; validated by the Rust core on construction.
+
+    Build one with :meth:`paper`, :meth:`random` or :func:`make_config`, and change fields
+    with :func:`dataclasses.replace` (which re-validates).
+    """
+
+    swarm: SwarmConfig = field(default_factory=SwarmConfig)
+    obstacles: Obstacles = field(
+        default_factory=lambda: (
+            ObstacleSpec((75.0, -19.0, 10.0), (0.0, 6.0, 0.0)),
+            ObstacleSpec((150.0, 40.0, 10.5), (0.0, -5.0, 0.0)),
+        )
+    )
+    """Explicit obstacles (a sequence of :class:`ObstacleSpec`) or a :class:`RandomObstacles`."""
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+    ts: float = 0.1
+    """Ts, sampling period, s."""
+    horizon: int = 10
+    """N_h, prediction horizon, steps."""
+    episode_steps: int = 160
+    """Episode length, steps (every live agent is truncated then)."""
+    safety_radius_m: float = 1.0
+    """r: a drone closer than this to an obstacle's centre (continuous check) has collided, m."""
+    drone_collision_distance_m: float = 0.5
+    """Two drones closer than this have collided, m."""
+    max_slot_deviation_m: float = 30.0
+    """A drone farther than this from its nominal slot has left bounds, m."""
+    min_altitude_m: float = 0.0
+    """A drone below this altitude has hit the ground, m."""
+
+    def __post_init__(self) -> None:
+        for name, kind in [("swarm", SwarmConfig), ("sensor", SensorConfig), ("filter", FilterConfig),
+                           ("reward", RewardConfig), ("observation", ObservationConfig)]:
+            if not isinstance(getattr(self, name), kind):
+                raise TypeError(f"{name} must be a {kind.__name__}, got {getattr(self, name)!r}")
+        obs = self.obstacles
+        if not isinstance(obs, RandomObstacles):
+            if isinstance(obs, (str, bytes)) or not hasattr(obs, "__iter__"):
+                raise TypeError(f"obstacles must be a sequence of ObstacleSpec or a RandomObstacles, got {obs!r}")
+            obs = tuple(obs)
+            for i, o in enumerate(obs):
+                if not isinstance(o, ObstacleSpec):
+                    raise TypeError(f"obstacles[{i}] must be an ObstacleSpec, got {o!r}")
+            object.__setattr__(self, "obstacles", obs)
+        _coerce(self, "")
+        _core.validate_config(self.to_json())
+
+    @classmethod
+    def paper(cls) -> ScenarioConfig:
+        """The paper scenario (SPEC §1): 12 drones, two constant-velocity crossing obstacles."""
+        return cls()
+
+    @classmethod
+    def random(cls) -> ScenarioConfig:
+        """The paper's swarm with 1–3 random crossing obstacles per episode."""
+        return cls(obstacles=RandomObstacles())
+
+    @property
+    def n_drones(self) -> int:
+        return self.swarm.n_drones
+
+    def to_core(self) -> dict:
+        d: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name == "obstacles":
+                d[f.name] = v.to_core() if isinstance(v, RandomObstacles) else {
+                    "kind": "explicit", "obstacles": [o.to_core() for o in v]}
+            elif dataclasses.is_dataclass(v):
+                d[f.name] = {g.name: _plain(getattr(v, g.name)) for g in dataclasses.fields(v)}
+            else:
+                d[f.name] = _plain(v)
+        return d
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_core())
+
+    @classmethod
+    def from_core(cls, d: dict) -> ScenarioConfig:
+        """Builds a config from the Rust core's JSON layout (e.g. ``_core.preset_config_json``)."""
+        subs = {"swarm": SwarmConfig, "sensor": SensorConfig, "filter": FilterConfig,
+                "reward": RewardConfig, "observation": ObservationConfig}
+        kw: dict[str, Any] = {}
+        for k, v in d.items():
+            if k in subs:
+                kw[k] = subs[k](**v)
+            elif k == "obstacles":
+                v = dict(v)
+                kind = v.pop("kind")
+                kw[k] = RandomObstacles(**v) if kind == "random" else tuple(ObstacleSpec.from_core(o) for o in v["obstacles"])
+            else:
+                kw[k] = v
+        return cls(**kw)
+
+
+def _plain(v: Any) -> Any:
+    return list(v) if isinstance(v, tuple) else v
+
+
+PRESETS = ("paper", "random")
+
+
+def make_config(scenario: str | ScenarioConfig = "paper", **overrides: Any) -> ScenarioConfig:
+    """A validated :class:`ScenarioConfig` from a preset name or a config, with top-level
+    fields replaced by ``overrides`` (e.g. ``episode_steps=100``,
+    ``sensor=SensorConfig(noise_sigma_m=0.0)``). ``max_cycles`` is accepted as an alias of
+    ``episode_steps`` (PettingZoo convention)."""
+    if isinstance(scenario, ScenarioConfig):
+        base = scenario
+    elif scenario == "paper":
+        base = ScenarioConfig.paper()
+    elif scenario == "random":
+        base = ScenarioConfig.random()
+    else:
+        raise ValueError(f"scenario must be one of {PRESETS} or a ScenarioConfig, got {scenario!r}")
+    if "max_cycles" in overrides:
+        overrides["episode_steps"] = overrides.pop("max_cycles")
+    names = {f.name for f in dataclasses.fields(ScenarioConfig)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise TypeError(f"unknown configuration field(s) {unknown}; valid fields: {sorted(names)}")
+    return dataclasses.replace(base, **overrides) if overrides else base

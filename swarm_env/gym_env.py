@@ -1,0 +1,138 @@
+"""The Gymnasium centralised single-agent face: one policy commands every drone."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from swarm_env import _core
+from swarm_env._render import HumanViewer
+from swarm_env.config import ScenarioConfig, make_config
+from swarm_env.parallel import CAUSES, _check_seed
+
+
+class SwarmGymEnv(gym.Env):
+    """The swarm as one centralised agent (Gymnasium API).
+
+    ## Description
+    The same world as :class:`swarm_env.SwarmParallelEnv` (see its docstring for the physics,
+    sensing and per-drone features), with one agent that commands all N drones.
+
+    ## Action Space
+    ``Box(-1, 1, (3N,), float32)``: drone i's normalised acceleration in ``action[3i:3i+3]``
+    (u_xy = a_xy·6 m/s² projected on the disc, u_z = a_z·3 m/s²; finite values outside
+    [-1, 1] are clipped, NaN/inf raise ``ValueError``).
+
+    ## Observation Space
+    ``Box(-1, 1, (N·D,), float32)``: the N per-drone observations of the ParallelEnv,
+    concatenated in drone order (paper: 12 × 68 = 816). Rows of drones that crashed earlier
+    are zero.
+
+    ## Rewards
+    The mean over the drones acting in the step of their per-drone rewards (formation,
+    obstacle proximity, separation, effort; −100 for a crashing drone).
+
+    ## Starting State
+    As the ParallelEnv: drones in their slots at cruise velocity, filters from a first
+    measurement.
+
+    ## Episode End
+    **Terminated** when any drone crashes (a centralised policy has no partial episodes; the
+    cause is in ``info["causes"]``). **Truncated** at ``episode_steps`` (160); registered ids
+    also carry a ``TimeLimit`` of 160 steps — pass ``max_episode_steps`` to ``gym.make`` when
+    you change ``episode_steps``. The final step's ``info["metrics"]`` holds the episode
+    metrics. Stepping a finished episode raises ``RuntimeError``.
+
+    ## Arguments
+    ``gym.make("swarm_env/Swarm-v0", render_mode=None, seed=None, render_size=(800, 400), **overrides)``
+    with the same ``scenario`` / ``overrides`` as the ParallelEnv
+    (``swarm_env/SwarmRandom-v0`` uses ``scenario="random"``).
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+
+    def __init__(
+        self,
+        scenario: str | ScenarioConfig = "paper",
+        render_mode: str | None = None,
+        *,
+        seed: int | None = None,
+        render_size: tuple[int, int] = (800, 400),
+        **overrides: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.config: ScenarioConfig = make_config(scenario, **overrides)
+        self.render_mode = render_mode
+        self._render_size = (int(render_size[0]), int(render_size[1]))
+        import secrets
+
+        self._core = _core.CoreEnv(self.config.to_json(), secrets.randbits(63) if seed is None else _check_seed(seed))
+        self.n_drones = self._core.n_drones
+        d = self._core.obs_dim
+        self.action_space = spaces.Box(-1.0, 1.0, (3 * self.n_drones,), np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, (self.n_drones * d,), np.float32)
+        self._ended = True
+        self._viewer: HumanViewer | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs = self._core.reset(None if seed is None else _check_seed(seed))
+        self._ended = False
+        if self.render_mode == "human":
+            self.render()
+        return obs.reshape(-1), {}
+
+    def step(self, action: Any):
+        if self._ended:
+            raise RuntimeError("step() called before reset() or after the episode ended; call reset()")
+        try:
+            a = np.asarray(action, dtype=np.float32)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"action is not a numeric array: {action!r}") from e
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        obs, rew, term, trunc, acting, causes = self._core.step(a.reshape(self.n_drones, 3))
+        n_act = sum(acting)
+        reward = float(sum(r for r, on in zip(rew, acting) if on) / max(n_act, 1))
+        terminated = bool(any(term))
+        truncated = bool(not terminated and any(trunc))
+        info: dict[str, Any] = {}
+        crashed = {f"drone_{i}": CAUSES[c] for i, c in enumerate(causes) if c}
+        if crashed:
+            info["causes"] = crashed
+        if terminated or truncated or self._core.done:
+            self._ended = True
+            info["metrics"] = self._core.metrics()
+            truncated = truncated or not terminated
+        if self.render_mode == "human":
+            self.render()
+        return obs.reshape(-1), reward, terminated, truncated, info
+
+    def state(self) -> np.ndarray:
+        """The global state (see the ParallelEnv docstring)."""
+        return self._core.state()
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        frame = self._core.render(*self._render_size)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._viewer is None:
+            self._viewer = HumanViewer(self.metadata["render_fps"])
+        self._viewer.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    @property
+    def core(self) -> _core.CoreEnv:
+        return self._core

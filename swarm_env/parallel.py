@@ -1,0 +1,239 @@
+"""The PettingZoo ``ParallelEnv`` face of the Rust core."""
+
+from __future__ import annotations
+
+import secrets
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from swarm_env import _core
+from swarm_env._render import HumanViewer
+from swarm_env.config import ScenarioConfig, make_config
+
+CAUSES = ("none", "obstacle_collision", "drone_collision", "out_of_bounds", "ground")
+
+
+class SwarmParallelEnv(ParallelEnv):
+    """A swarm of UAVs keeping formation while moving obstacles cross its path.
+
+    ## Description
+    N = G·M drones (paper: 3 subgroups × 4 in diamonds, 12 drones) cruise along +x at
+    v_c = 15 m/s, each assigned a slot in its subgroup's formation. Obstacles cross the
+    swarm's path (paper: two, constant velocity; ``scenario="random"``: 1–3 drawn per episode,
+    some manoeuvring). Every step each obstacle's position is measured with Gaussian noise and
+    tracked by a constant-velocity Kalman filter; agents observe the filters' estimates and
+    predictions, never the true obstacle states. Dynamics are the double integrator of
+    Sineglazov & Taranov (eq. 2–6): p ← p + Ts·v, v ← v + Ts·u, with Ts = 0.1 s. Simulation,
+    sensing, observations and rewards run in Rust (``swarm_env._core``).
+
+    Agents: ``drone_0 … drone_{N-1}``; drone i belongs to subgroup i // M (0 = front).
+
+    ## Action Space
+    ``Box(-1, 1, (3,), float32)`` per agent: a normalised acceleration. u_xy = a_xy·max_acc
+    projected onto the disc ‖u_xy‖ ≤ max_acc (6 m/s²), u_z = a_z·max_acc_z (3 m/s²).
+    Finite values outside [-1, 1] are clipped; NaN/inf raise ``ValueError``.
+
+    ## Observation Space
+    ``Box(-1, 1, (D,), float32)`` per agent, D = 7 + G + 7·K + 10·O (paper: 68 with K = 4
+    neighbours and O = 3 obstacle slots). Each feature is ``clip(value / scale, -1, 1)``;
+    world frame (x forward, y left, z up):
+
+    | index            | meaning                                                  | units | scale |
+    |------------------|----------------------------------------------------------|-------|-------|
+    | 0–2              | own position − own nominal slot                          | m     | 10    |
+    | 3–5              | own velocity − cruise velocity                           | m/s   | 10    |
+    | 6                | episode progress k / episode_steps                       | –     | 1     |
+    | 7 … 7+G−1        | subgroup one-hot (front first)                           | –     | 1     |
+    | per neighbour (7)| relative position (3), relative velocity (3), present (1)| m, m/s| 20, 10|
+    | per obstacle (10)| estimated relative position (3), estimated velocity (3), | m, m/s| R, 20 |
+    |                  | predicted relative position at the horizon end (3),      | m     | R     |
+    |                  | visible (1)                                              | –     | 1     |
+
+    Neighbours are the K nearest live drones (absent ones zero, present = 0). Obstacle slots
+    follow the scenario's order; an obstacle is visible within R = ``obstacle_range_m`` (60 m)
+    horizontal distance of the drone's position; invisible/absent slots are zero.
+
+    ``state()`` (``state_space``: ``Box(-1, 1, (7N + 13·O + 1,))``) holds, relative to the
+    swarm's nominal centre: every drone's position (/100 m), velocity − v_c (/20 m/s), alive
+    flag; every obstacle slot's true position and velocity, estimated position and velocity,
+    present flag; and the episode progress.
+
+    ## Rewards
+    Per agent and step (weights in :class:`~swarm_env.config.RewardConfig`):
+    −0.05·‖p − slot‖ − 1·Σ_obs max(0, 3 m − d)² − 1·Σ_j max(0, 1.5 m − d_ij)² − 0.01·‖a‖²,
+    and −100 on the step the drone crashes. d is the true 3-D distance.
+
+    ## Starting State
+    Every drone in its nominal slot with velocity v_c; obstacles at their start (paper) or as
+    drawn (random); the filters initialised from a first noisy measurement (velocity unknown).
+
+    ## Episode End
+    A drone is **terminated** (and leaves ``agents`` in that step) when it touches an obstacle
+    (continuous closest approach within the step below r = 1 m), another drone (< 0.5 m; both
+    terminate), goes below ``min_altitude_m`` or farther than ``max_slot_deviation_m`` (30 m)
+    from its slot; ``infos[agent]["cause"]`` says which. At ``episode_steps`` (160 = 16 s)
+    **every** remaining agent is truncated. The final step's infos carry the episode metrics
+    under ``"metrics"``. Stepping after the end (or before ``reset``) raises ``RuntimeError``.
+
+    ## Arguments
+    ``SwarmParallelEnv(scenario="paper", render_mode=None, *, seed=None, render_size=(800, 400), **overrides)``
+
+    * ``scenario``: ``"paper"``, ``"random"`` or a :class:`~swarm_env.config.ScenarioConfig`.
+    * ``render_mode``: ``None``, ``"rgb_array"`` (H×W×3 uint8: top view left, side view right)
+      or ``"human"`` (the same frames in a matplotlib window).
+    * ``seed``: seed used if the first ``reset()`` has none (default: random).
+    * ``overrides``: top-level :class:`ScenarioConfig` fields, e.g. ``episode_steps=100``,
+      ``sensor=SensorConfig(0.0)``; ``max_cycles`` is an alias of ``episode_steps``.
+      Invalid values raise ``ValueError`` naming the field.
+
+    Actions for agents that already left the episode are ignored; a missing action for a live
+    agent or an unknown agent name raises ``ValueError``.
+    """
+
+    metadata = {
+        "name": "swarm_v0",
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        scenario: str | ScenarioConfig = "paper",
+        render_mode: str | None = None,
+        *,
+        seed: int | None = None,
+        render_size: tuple[int, int] = (800, 400),
+        **overrides: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.config: ScenarioConfig = make_config(scenario, **overrides)
+        self.render_mode = render_mode
+        w, h = (int(v) for v in render_size)
+        if not (16 <= w <= 8192 and 16 <= h <= 8192):
+            raise ValueError(f"render_size must be within 16..8192 pixels, got {render_size!r}")
+        self._render_size = (w, h)
+        init_seed = secrets.randbits(63) if seed is None else _check_seed(seed)
+        self._core = _core.CoreEnv(self.config.to_json(), init_seed)
+        n = self._core.n_drones
+        self.possible_agents = [f"drone_{i}" for i in range(n)]
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self.agents: list[str] = []
+        d = self._core.obs_dim
+        self.observation_spaces = {a: spaces.Box(-1.0, 1.0, (d,), np.float32) for a in self.possible_agents}
+        self.action_spaces = {a: spaces.Box(-1.0, 1.0, (3,), np.float32) for a in self.possible_agents}
+        self.state_space = spaces.Box(-1.0, 1.0, (self._core.state_dim,), np.float32)
+        self._actions = np.zeros((n, 3), np.float32)
+        self._viewer: HumanViewer | None = None
+
+    # -- spaces -----------------------------------------------------------------------------
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[agent]
+
+    # -- episode ----------------------------------------------------------------------------
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            seed = _check_seed(seed)
+            for i, a in enumerate(self.possible_agents):
+                self.action_spaces[a].seed(seed + i)
+                self.observation_spaces[a].seed(seed + i)
+        obs = self._core.reset(seed)
+        self.agents = self.possible_agents[:]
+        if self.render_mode == "human":
+            self.render()
+        return {a: obs[i] for i, a in enumerate(self.agents)}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]):
+        if not self._core.started:
+            raise RuntimeError("step() called before reset()")
+        if not self.agents:
+            raise RuntimeError("step() called after the episode ended; call reset()")
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
+        buf = self._actions
+        buf.fill(0.0)
+        index = self._index
+        live = self.agents
+        for agent, a in actions.items():
+            i = index.get(agent)
+            if i is None:
+                raise ValueError(f"unknown agent {agent!r}; agents are drone_0 … drone_{len(index) - 1}")
+            try:
+                row = np.asarray(a, dtype=np.float32)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"action of {agent} is not a numeric array: {a!r}") from e
+            if row.shape != (3,):
+                raise ValueError(f"action of {agent} must have shape (3,), got {row.shape}")
+            buf[i] = row
+        if len(actions) < len(live) or any(a not in actions for a in live):
+            missing = [a for a in live if a not in actions]
+            if missing:
+                raise ValueError(f"missing actions for live agents {missing}")
+        obs, rew, term, trunc, acting, causes = self._core.step(buf)
+        names = self.possible_agents
+        agents = [names[i] for i in range(len(names)) if acting[i]]
+        observations = {a: obs[index[a]] for a in agents}
+        rewards = {a: rew[index[a]] for a in agents}
+        terminations = {a: term[index[a]] for a in agents}
+        truncations = {a: trunc[index[a]] for a in agents}
+        infos: dict[str, dict] = {a: {} for a in agents}
+        for a in agents:
+            c = causes[index[a]]
+            if c:
+                infos[a]["cause"] = CAUSES[c]
+        self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
+        if not self.agents:
+            m = self._core.metrics()
+            for a in agents:
+                infos[a]["metrics"] = dict(m)
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        return self._core.state()
+
+    def metrics(self) -> dict[str, float]:
+        """The episode's metrics so far (SPEC §5; final once the episode ended)."""
+        return self._core.metrics()
+
+    # -- rendering --------------------------------------------------------------------------
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            import gymnasium
+
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        frame = self._core.render(*self._render_size)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._viewer is None:
+            self._viewer = HumanViewer(self.metadata["render_fps"])
+        self._viewer.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    @property
+    def core(self) -> _core.CoreEnv:
+        """The Rust core (advanced use: the expert, batch tools)."""
+        return self._core
+
+
+def _check_seed(seed: Any) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an int, got {type(seed).__name__}")
+    seed = int(seed)
+    if not 0 <= seed < 2**64:
+        raise ValueError(f"seed must be in [0, 2**64), got {seed}")
+    return seed
