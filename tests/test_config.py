@@ -1,0 +1,52 @@
+"""Typed configuration: Python defaults mirror the Rust presets; configs round-trip."""
+
+import dataclasses
+import json
+
+import pytest
+
+import swarm_env
+from swarm_env import _core
+from swarm_env.config import ObstacleSpec, RandomObstacles, ScenarioConfig, make_config
+
+
+@pytest.mark.parametrize("name, make", [("paper", ScenarioConfig.paper), ("random", ScenarioConfig.random)])
+def test_python_defaults_match_the_rust_presets(name, make):
+    assert json.loads(make().to_json()) == json.loads(_core.preset_config_json(name))
+    assert ScenarioConfig.from_core(json.loads(_core.preset_config_json(name))) == make()
+
+
+def test_overrides_and_aliases():
+    cfg = make_config("random", episode_steps=50, ts=0.05)
+    assert cfg.episode_steps == 50 and cfg.ts == 0.05 and isinstance(cfg.obstacles, RandomObstacles)
+    assert make_config("paper", max_cycles=7).episode_steps == 7
+    env = swarm_env.parallel_env("paper", max_cycles=7)
+    assert env.config.episode_steps == 7
+
+
+def test_explicit_obstacles_and_motion_models():
+    obstacles = (
+        ObstacleSpec((60, -20, 10), (0, 6, 0)),
+        ObstacleSpec((90, 20, 10), (0, -5, 0), motion="constant_turn", turn_rate_rad_s=0.1),
+        ObstacleSpec((120, 20, 10), (0, -5, 0), motion="random_accel", accel_sigma_mps2=0.5),
+    )
+    cfg = ScenarioConfig(obstacles=obstacles)
+    env = swarm_env.parallel_env(cfg)
+    env.reset(seed=0)
+    true, est, vel, pred = env.core.obstacle_states()
+    assert true.shape == (3, 3)
+    assert abs(true[0] - (60, -20, 10)).max() < 1e-12
+    assert ScenarioConfig.from_core(json.loads(cfg.to_json())) == cfg
+
+
+def test_other_swarm_sizes():
+    cfg = ScenarioConfig(swarm=swarm_env.SwarmConfig(n_groups=2, drones_per_group=6))
+    env = swarm_env.parallel_env(cfg)
+    obs, _ = env.reset(seed=0)
+    assert len(obs) == 12
+    assert env.observation_space("drone_0").shape == (7 + 2 + 7 * 4 + 10 * 3,)
+
+
+def test_replace_revalidates():
+    with pytest.raises(ValueError, match="horizon"):
+        dataclasses.replace(ScenarioConfig.paper(), horizon=0)

@@ -1,0 +1,78 @@
+"""Gymnasium's and SB3's checkers on the centralised env."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import swarm_env  # noqa: F401  (registers the ids)
+from conftest import require
+
+IDS = ["swarm_env/Swarm-v0", "swarm_env/SwarmRandom-v0"]
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_gymnasium_check_env_without_warnings(env_id):
+    env = gym.make(env_id)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    # check_env itself warns when render_mode is None (it then skips its render checks);
+    # that one is about the checker's coverage, not about the env. Nothing else may warn.
+    messages = [str(w.message) for w in caught if "render" not in str(w.message).lower() or "render_mode" not in str(w.message)]
+    assert messages == [], messages
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_gymnasium_check_env_with_rendering(env_id):
+    env = gym.make(env_id, render_mode="rgb_array")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    assert [str(w.message) for w in caught] == []
+    env.close()
+
+
+def test_make_sets_time_limit_and_episode_runs_to_it():
+    env = gym.make("swarm_env/Swarm-v0", scenario=swarm_env.ScenarioConfig(obstacles=()))
+    assert env.spec.max_episode_steps == 160
+    obs, info = env.reset(seed=1)
+    assert obs.shape == env.observation_space.shape and obs.dtype == np.float32
+    steps = 0
+    while True:
+        obs, r, term, trunc, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        steps += 1
+        assert type(r) is float and type(term) is bool and type(trunc) is bool
+        if term or trunc:
+            break
+    assert steps == 160 and trunc and not term
+    assert info["metrics"]["survivors"] == 12
+
+
+def test_a_crash_terminates_the_centralised_episode():
+    env = gym.make("swarm_env/Swarm-v0")
+    env.reset(seed=0)
+    while True:
+        _, r, term, trunc, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        if term or trunc:
+            break
+    assert term and not trunc
+    assert "obstacle_collision" in info["causes"].values()
+    with pytest.raises(RuntimeError):
+        env.unwrapped.step(np.zeros(env.action_space.shape, np.float32))
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_sb3_check_env(env_id):
+    require("stable_baselines3")
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(env_id)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_check_env(env, warn=True)
+    # SB3 advises symmetric/normalised Box spaces: ours already are; nothing may warn.
+    assert [str(w.message) for w in caught] == []

@@ -1,0 +1,93 @@
+"""PettingZoo's own test battery on our envs (paper and random scenarios, with deaths)."""
+
+import sys
+
+import numpy as np
+import pytest
+from pettingzoo.test import (
+    api_test,
+    max_cycles_test,
+    parallel_api_test,
+    parallel_seed_test,
+    render_test,
+    seed_test,
+    state_test,
+)
+
+import swarm_env
+
+SCENARIOS = ["paper", "random"]
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_parallel_api(scenario):
+    parallel_api_test(swarm_env.parallel_env(scenario), num_cycles=1000)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_parallel_seed(scenario):
+    parallel_seed_test(lambda: swarm_env.parallel_env(scenario), num_cycles=500)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_aec_api(scenario):
+    api_test(swarm_env.env(scenario), num_cycles=1000)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_aec_seed(scenario):
+    seed_test(lambda: swarm_env.env(scenario), num_cycles=500)
+
+
+def test_max_cycles():
+    max_cycles_test(sys.modules["swarm_env"])
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_state(scenario):
+    state_test(swarm_env.env(scenario), swarm_env.parallel_env(scenario))
+
+
+def test_render():
+    render_test(lambda render_mode=None: swarm_env.env(render_mode=render_mode))
+
+
+def test_random_actions_kill_drones_and_they_leave_agents():
+    """The checkers above must have seen agent deaths: random actions crash drones."""
+    env = swarm_env.parallel_env("random")
+    deaths = 0
+    for seed in range(5):
+        env.reset(seed=seed)
+        while env.agents:
+            before = list(env.agents)
+            actions = {a: env.action_space(a).sample() for a in env.agents}
+            obs, rew, term, trunc, infos = env.step(actions)
+            assert set(obs) == set(rew) == set(term) == set(trunc) == set(infos) == set(before)
+            for a in before:
+                if term[a]:
+                    deaths += 1
+                    assert a not in env.agents
+                    assert infos[a]["cause"] in ("obstacle_collision", "drone_collision", "out_of_bounds", "ground")
+                    assert rew[a] <= -100.0 + 1e-9 or rew[a] < 0
+            if not env.agents and any(trunc.values()):
+                # At the time limit every remaining agent is truncated.
+                assert all(trunc[a] or term[a] for a in before)
+                assert "metrics" in infos[before[0]]
+    assert deaths > 0
+
+
+def test_paper_zero_action_front_drones_collide():
+    env = swarm_env.parallel_env("paper")
+    env.reset(seed=0)
+    crashed = []
+    while env.agents:
+        _, rew, term, _, infos = env.step({a: np.zeros(3, np.float32) for a in env.agents})
+        for a, t in term.items():
+            if t:
+                crashed.append(a)
+                assert infos[a]["cause"] == "obstacle_collision"
+                assert rew[a] < -100.0
+    assert crashed and all(int(a.split("_")[1]) < 4 for a in crashed)
+    m = env.metrics()
+    assert m["obstacle_collisions"] == len(crashed)
+    assert m["min_obstacle_distance_continuous_m"] < 1.0

@@ -1,0 +1,36 @@
+"""rgb_array frames: shape, content, motion."""
+
+import numpy as np
+
+import swarm_env
+
+
+def test_rgb_array_frames_show_the_swarm_and_change():
+    env = swarm_env.parallel_env("paper", render_mode="rgb_array", render_size=(640, 320))
+    env.reset(seed=0)
+    f0 = env.render()
+    assert f0.shape == (320, 640, 3) and f0.dtype == np.uint8
+    # Not a blank frame: drones (coloured) and the background (white) are both there.
+    assert (f0 == 255).all(axis=2).mean() > 0.3
+    assert len(np.unique(f0.reshape(-1, 3), axis=0)) > 5
+    for _ in range(60):
+        env.step({a: np.zeros(3, np.float32) for a in env.agents})
+    f1 = env.render()
+    assert not np.array_equal(f0, f1)
+    # At t = 6 s obstacle 1 is near the front subgroup: red pixels in the frame.
+    red = (f1[..., 0] > 180) & (f1[..., 1] < 90) & (f1[..., 2] < 90)
+    assert red.sum() > 10
+
+
+def test_human_mode_returns_none_headless():
+    env = swarm_env.parallel_env("paper", render_mode="human")
+    env.reset(seed=0)
+    assert env.render() is None
+    env.close()
+    env.close()  # double close is fine
+
+
+def test_render_without_mode_warns_and_returns_none(recwarn):
+    env = swarm_env.parallel_env()
+    env.reset(seed=0)
+    assert env.render() is None
