@@ -1,0 +1,132 @@
+"""Throughput benchmarks (``swarm-env bench``)."""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+import swarm_env
+
+
+def _timeit(fn: Callable[[], int], min_seconds: float) -> tuple[float, int]:
+    """Runs ``fn`` (which returns the steps it did) until ``min_seconds`` pass; (seconds, steps)."""
+    fn()  # warm-up
+    t0 = time.perf_counter()
+    steps = 0
+    while True:
+        steps += fn()
+        dt = time.perf_counter() - t0
+        if dt >= min_seconds:
+            return dt, steps
+
+
+def bench_parallel_env(scenario: str, seconds: float) -> dict[str, Any]:
+    """ParallelEnv with uniformly random actions (pre-drawn with numpy, as for the reference)."""
+    env = swarm_env.parallel_env(scenario)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    n = len(env.possible_agents)
+    agent_steps = [0]
+
+    def chunk() -> int:
+        for _ in range(200):
+            if not env.agents:
+                env.reset()
+            acts = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+            agent_steps[0] += len(env.agents)
+            env.step({a: acts[i] for i, a in enumerate(env.agents)})
+        return 200
+
+    agent_steps[0] = 0
+    dt, steps = _timeit(chunk, seconds)
+    return {"env": f"swarm_env parallel_env({scenario!r})", "agents": n, "env_steps_per_s": steps / dt,
+            "agent_steps_per_s": agent_steps[0] / dt}
+
+
+def bench_core(seconds: float) -> dict[str, Any]:
+    """The Rust core alone (one (N, 3) array in, arrays/lists out): the floor of the Python API."""
+    from swarm_env import _core
+    from swarm_env.config import ScenarioConfig
+
+    core = _core.CoreEnv(ScenarioConfig.paper().to_json(), 0)
+    core.reset(0)
+    n = core.n_drones
+    acts = np.random.default_rng(0).uniform(-1, 1, (200, n, 3)).astype(np.float32)
+
+    def chunk() -> int:
+        for k in range(200):
+            if core.done:
+                core.reset(None)
+            core.step(acts[k])
+        return 200
+
+    dt, steps = _timeit(chunk, seconds)
+    return {"env": "swarm_env._core.CoreEnv (paper)", "agents": n, "env_steps_per_s": steps / dt,
+            "agent_steps_per_s": steps * n / dt}
+
+
+def bench_render(seconds: float, size: tuple[int, int] = (800, 400)) -> dict[str, Any]:
+    env = swarm_env.parallel_env("paper", render_mode="rgb_array", render_size=size)
+    env.reset(seed=0)
+    for _ in range(60):
+        env.step({a: np.zeros(3, np.float32) for a in env.agents})
+
+    def chunk() -> int:
+        for _ in range(50):
+            env.render()
+        return 50
+
+    dt, frames = _timeit(chunk, seconds)
+    return {"what": f"render rgb_array {size[0]}x{size[1]}", "frames_per_s": frames / dt}
+
+
+def bench_mpe2(seconds: float, n_agents: int = 12) -> dict[str, Any] | None:
+    """mpe2's simple_spread_v4 with N agents, random discrete actions: the reference figure."""
+    try:
+        from mpe2 import simple_spread_v4
+    except ImportError:
+        return None
+    env = simple_spread_v4.parallel_env(N=n_agents, max_cycles=25)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    agent_steps = [0]
+
+    def chunk() -> int:
+        for _ in range(50):
+            if not env.agents:
+                env.reset()
+            a = rng.integers(0, 5, n_agents)
+            agent_steps[0] += len(env.agents)
+            env.step({ag: int(a[i]) for i, ag in enumerate(env.agents)})
+        return 50
+
+    agent_steps[0] = 0
+    dt, steps = _timeit(chunk, seconds)
+    return {"env": f"mpe2 simple_spread_v4 (N={n_agents})", "agents": n_agents, "env_steps_per_s": steps / dt,
+            "agent_steps_per_s": agent_steps[0] / dt}
+
+
+def run(seconds: float = 3.0) -> dict[str, Any]:
+    rows = [bench_parallel_env("paper", seconds), bench_parallel_env("random", seconds), bench_core(seconds)]
+    ref = bench_mpe2(seconds)
+    if ref is not None:
+        rows.append(ref)
+    render = bench_render(seconds)
+    out: dict[str, Any] = {"env": rows, "render": render}
+    if ref is not None:
+        out["ratio_vs_mpe2_agent_steps"] = rows[0]["agent_steps_per_s"] / ref["agent_steps_per_s"]
+    return out
+
+
+def print_report(res: dict[str, Any]) -> None:
+    print(f"{'environment':<42} {'agents':>6} {'env-steps/s':>12} {'agent-steps/s':>14}")
+    for r in res["env"]:
+        print(f"{r['env']:<42} {r['agents']:>6} {r['env_steps_per_s']:>12,.0f} {r['agent_steps_per_s']:>14,.0f}")
+    if "ratio_vs_mpe2_agent_steps" in res:
+        print(f"\nParallelEnv (paper) vs mpe2 simple_spread_v4 N=12: {res['ratio_vs_mpe2_agent_steps']:.1f}x agent-steps/s")
+    else:
+        print("\n(mpe2 not installed: `pip install swarm-env[bench]` adds the simple_spread_v4 reference)")
+    r = res["render"]
+    print(f"{r['what']}: {r['frames_per_s']:,.0f} frames/s")
