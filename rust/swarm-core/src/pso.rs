@@ -1,0 +1,927 @@
+//! Global-best particle swarm optimiser (SPEC §4.1) used by the hybrid PSO-MPC expert to choose
+//! the subgroup shifts Δc (paper eq. 7).
+//!
+//! # Algorithm
+//! Standard synchronous global-best PSO over a box `[lower, upper] ⊂ R^D`:
+//!
+//! ```text
+//! v_i ← w·v_i + c1·r1 ⊙ (pbest_i − x_i) + c2·r2 ⊙ (gbest − x_i)     r1, r2 ~ U[0,1)^D
+//! v_i ← clamp(v_i, −v_clamp, +v_clamp)                              (per coordinate)
+//! x_i ← clip(x_i + v_i, lower, upper)                               (per coordinate)
+//! ```
+//!
+//! with defaults 30 particles, 40 iterations, `w = 0.7`, `c1 = c2 = 1.5`, `v_clamp = 2` (units of
+//! the decision variable per iteration, i.e. metres for Δc). All particles move with the global
+//! best of the previous iteration; personal bests are updated after each particle's move, and
+//! the global best after the whole swarm has moved (in particle order).
+//!
+//! # Seeding and exactness
+//! * The caller can give initial positions for particles `0..seeds.len()` (the expert puts the
+//!   held plan in particle 0 and Δc = 0 in particle 1). Seeds outside the box are clipped into it.
+//!   Remaining particles start uniformly in the box.
+//! * Every particle's initial position is evaluated before any particle moves.
+//! * A personal or global best is only replaced on **strict** improvement, ties keep the
+//!   earlier one (lower particle index, earlier iteration). So if a seed is a minimiser, it is
+//!   returned bit-exactly (in a conflict-free situation the zero shift comes back as exactly 0,
+//!   not PSO noise).
+//! * Initial velocities are uniform in `[−v_clamp, v_clamp)` per coordinate, for seeded particles
+//!   too (a seeded particle still explores; its start is remembered as its personal best).
+//!
+//! # Robustness
+//! A fitness value that is NaN is treated as `+∞`: it can never become a personal or global
+//! best. If no finite value is ever seen, the result is particle 0's start with value `+∞`.
+//! [`Pso::minimize`] validates its inputs and returns errors instead of panicking.
+//!
+//! # Determinism
+//! Given the same `ChaCha8Rng` state, inputs and (deterministic) fitness, the result and the
+//! sequence of evaluated points are bit-identical. Random numbers are drawn in a fixed order:
+//! initial positions of unseeded particles (particle-major), initial velocities (particle-major),
+//! then per iteration, per particle, per coordinate `r1` then `r2`.
+//!
+//! # Allocation
+//! All buffers are allocated in [`Pso::new`]; [`Pso::minimize`] allocates nothing.
+
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Largest accepted `particles × dim` (buffer size guard, ≈ 4 × 8 bytes each).
+pub const MAX_PARTICLES_TIMES_DIM: usize = 50_000_000;
+
+/// Errors of the PSO module.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum PsoError {
+    /// A [`PsoParams`] field (or the dimension) is out of range; `field` names it.
+    #[error("invalid PSO parameter `{field}`: {reason}")]
+    InvalidParam {
+        /// Name of the offending field (`"particles"`, `"inertia"`, …, or `"dim"`).
+        field: &'static str,
+        /// Explanation including the rejected value.
+        reason: String,
+    },
+    /// A slice passed to [`Pso::minimize`] has the wrong length.
+    #[error("`{what}` has length {got}, expected {expected}")]
+    DimensionMismatch {
+        /// Which argument (`"lower"`, `"upper"`, `"seed"`).
+        what: &'static str,
+        /// Expected length (the optimiser's dimension).
+        expected: usize,
+        /// Actual length.
+        got: usize,
+    },
+    /// Bound `index` is not finite or `lower > upper`.
+    #[error("invalid bounds at coordinate {index}: lower = {lower}, upper = {upper}")]
+    InvalidBounds {
+        /// Coordinate index.
+        index: usize,
+        /// Lower bound given.
+        lower: f64,
+        /// Upper bound given.
+        upper: f64,
+    },
+    /// More seeds than particles.
+    #[error("{seeds} seed positions given but the swarm has only {particles} particles")]
+    TooManySeeds {
+        /// Number of seeds given.
+        seeds: usize,
+        /// Number of particles.
+        particles: usize,
+    },
+    /// A seed contains NaN (infinite values are clipped to the bounds).
+    #[error("seed {seed} contains NaN at coordinate {index}")]
+    InvalidSeed {
+        /// Seed (= particle) index.
+        seed: usize,
+        /// Coordinate index.
+        index: usize,
+    },
+}
+
+/// PSO settings (SPEC §4.1).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct PsoParams {
+    /// Swarm size (≥ 1). Default 30.
+    pub particles: usize,
+    /// Number of move-and-evaluate iterations after the initial evaluation (0 allowed: only the
+    /// initial positions are evaluated). Default 40.
+    pub iterations: usize,
+    /// Inertia weight `w`, in `[0, 1]`. Default 0.7.
+    pub inertia: f64,
+    /// Cognitive coefficient `c1` (pull towards the personal best), finite, ≥ 0. Default 1.5.
+    pub c1: f64,
+    /// Social coefficient `c2` (pull towards the global best), finite, ≥ 0. Default 1.5.
+    pub c2: f64,
+    /// Per-coordinate velocity limit (decision-variable units per iteration, metres for Δc),
+    /// finite, > 0. Default 2.0.
+    pub v_clamp: f64,
+}
+
+impl Default for PsoParams {
+    fn default() -> Self {
+        Self {
+            particles: 30,
+            iterations: 40,
+            inertia: 0.7,
+            c1: 1.5,
+            c2: 1.5,
+            v_clamp: 2.0,
+        }
+    }
+}
+
+impl PsoParams {
+    /// Checks every field; the error names the first offending one.
+    pub fn validate(&self) -> Result<(), PsoError> {
+        let bad =
+            |field: &'static str, reason: String| Err(PsoError::InvalidParam { field, reason });
+        if self.particles == 0 {
+            return bad("particles", "must be ≥ 1, got 0".into());
+        }
+        if !(self.inertia.is_finite() && (0.0..=1.0).contains(&self.inertia)) {
+            return bad(
+                "inertia",
+                format!("must be in [0, 1], got {}", self.inertia),
+            );
+        }
+        if !(self.c1.is_finite() && self.c1 >= 0.0) {
+            return bad("c1", format!("must be finite and ≥ 0, got {}", self.c1));
+        }
+        if !(self.c2.is_finite() && self.c2 >= 0.0) {
+            return bad("c2", format!("must be finite and ≥ 0, got {}", self.c2));
+        }
+        if !(self.v_clamp.is_finite() && self.v_clamp > 0.0) {
+            return bad(
+                "v_clamp",
+                format!("must be finite and > 0, got {}", self.v_clamp),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Result of [`Pso::minimize`]; the position borrows the optimiser's buffer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PsoResult<'a> {
+    /// Best position found (length `dim`), inside the bounds.
+    pub best_position: &'a [f64],
+    /// Fitness at `best_position` (`+∞` if every evaluation was NaN or `+∞`).
+    pub best_value: f64,
+    /// Number of fitness evaluations: `particles × (iterations + 1)`.
+    pub evaluations: usize,
+}
+
+/// Global-best PSO with preallocated buffers for a fixed dimension and swarm size.
+#[derive(Clone, Debug)]
+pub struct Pso {
+    params: PsoParams,
+    dim: usize,
+    /// Positions, particle-major (`particles × dim`).
+    pos: Vec<f64>,
+    /// Velocities, particle-major.
+    vel: Vec<f64>,
+    /// Personal best positions, particle-major.
+    pbest_pos: Vec<f64>,
+    /// Personal best values.
+    pbest_val: Vec<f64>,
+    /// Global best position.
+    gbest_pos: Vec<f64>,
+}
+
+/// NaN never compares as an improvement: map it to +∞.
+#[inline]
+fn sanitize(v: f64) -> f64 {
+    if v.is_nan() {
+        f64::INFINITY
+    } else {
+        v
+    }
+}
+
+impl Pso {
+    /// Allocates an optimiser for `dim`-dimensional problems (`dim ≥ 1`) with `params`.
+    pub fn new(dim: usize, params: &PsoParams) -> Result<Self, PsoError> {
+        params.validate()?;
+        if dim == 0 {
+            return Err(PsoError::InvalidParam {
+                field: "dim",
+                reason: "must be ≥ 1, got 0".into(),
+            });
+        }
+        let n = params
+            .particles
+            .checked_mul(dim)
+            .filter(|&n| n <= MAX_PARTICLES_TIMES_DIM)
+            .ok_or_else(|| PsoError::InvalidParam {
+                field: "particles",
+                reason: format!(
+                    "particles × dim = {} × {dim} exceeds {MAX_PARTICLES_TIMES_DIM}",
+                    params.particles
+                ),
+            })?;
+        Ok(Self {
+            params: params.clone(),
+            dim,
+            pos: vec![0.0; n],
+            vel: vec![0.0; n],
+            pbest_pos: vec![0.0; n],
+            pbest_val: vec![f64::INFINITY; params.particles],
+            gbest_pos: vec![0.0; dim],
+        })
+    }
+
+    /// Problem dimension.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Settings in use.
+    pub fn params(&self) -> &PsoParams {
+        &self.params
+    }
+
+    /// Minimises `f` over the box `[lower, upper]` (inclusive, per coordinate, finite,
+    /// `lower ≤ upper`).
+    ///
+    /// `seeds` are initial positions for particles `0..seeds.len()` (each of length `dim`, no
+    /// NaN; clipped into the box). `f` is called exactly `particles × (iterations + 1)` times,
+    /// always with a point inside the box. Allocates nothing.
+    pub fn minimize<F: FnMut(&[f64]) -> f64>(
+        &mut self,
+        mut f: F,
+        lower: &[f64],
+        upper: &[f64],
+        seeds: &[&[f64]],
+        rng: &mut ChaCha8Rng,
+    ) -> Result<PsoResult<'_>, PsoError> {
+        let d = self.dim;
+        let np = self.params.particles;
+        self.check_inputs(lower, upper, seeds)?;
+        let (w, c1, c2, vmax) = (
+            self.params.inertia,
+            self.params.c1,
+            self.params.c2,
+            self.params.v_clamp,
+        );
+
+        // Initial positions: seeds (clipped), then uniform in the box.
+        for (i, seed) in seeds.iter().enumerate() {
+            for k in 0..d {
+                self.pos[i * d + k] = seed[k].clamp(lower[k], upper[k]);
+            }
+        }
+        for i in seeds.len()..np {
+            for k in 0..d {
+                let u: f64 = rng.random();
+                let x = lower[k] + (upper[k] - lower[k]) * u;
+                self.pos[i * d + k] = x.clamp(lower[k], upper[k]);
+            }
+        }
+        for v in self.vel.iter_mut() {
+            let u: f64 = rng.random();
+            *v = vmax * (2.0 * u - 1.0);
+        }
+
+        // Evaluate every initial position before anything moves.
+        let mut gbest_val = f64::INFINITY;
+        let mut gbest_idx = 0usize;
+        for i in 0..np {
+            let x = &self.pos[i * d..(i + 1) * d];
+            let val = sanitize(f(x));
+            self.pbest_val[i] = val;
+            self.pbest_pos[i * d..(i + 1) * d].copy_from_slice(x);
+            if val < gbest_val {
+                gbest_val = val;
+                gbest_idx = i;
+            }
+        }
+        self.gbest_pos
+            .copy_from_slice(&self.pbest_pos[gbest_idx * d..(gbest_idx + 1) * d]);
+
+        for _ in 0..self.params.iterations {
+            for i in 0..np {
+                let row = i * d..(i + 1) * d;
+                let x = &mut self.pos[row.clone()];
+                let v = &mut self.vel[row.clone()];
+                let pb = &self.pbest_pos[row.clone()];
+                for k in 0..d {
+                    let r1: f64 = rng.random();
+                    let r2: f64 = rng.random();
+                    let vk =
+                        w * v[k] + c1 * r1 * (pb[k] - x[k]) + c2 * r2 * (self.gbest_pos[k] - x[k]);
+                    v[k] = vk.clamp(-vmax, vmax);
+                    x[k] = (x[k] + v[k]).clamp(lower[k], upper[k]);
+                }
+                let val = sanitize(f(x));
+                if val < self.pbest_val[i] {
+                    self.pbest_val[i] = val;
+                    self.pbest_pos[row].copy_from_slice(x);
+                }
+            }
+            // Synchronous global-best update: strict improvement, lowest index wins ties.
+            let mut improved = None;
+            for i in 0..np {
+                if self.pbest_val[i] < gbest_val {
+                    gbest_val = self.pbest_val[i];
+                    improved = Some(i);
+                }
+            }
+            if let Some(i) = improved {
+                self.gbest_pos
+                    .copy_from_slice(&self.pbest_pos[i * d..(i + 1) * d]);
+            }
+        }
+
+        Ok(PsoResult {
+            best_position: &self.gbest_pos,
+            best_value: gbest_val,
+            evaluations: np * (self.params.iterations + 1),
+        })
+    }
+
+    fn check_inputs(&self, lower: &[f64], upper: &[f64], seeds: &[&[f64]]) -> Result<(), PsoError> {
+        let d = self.dim;
+        if lower.len() != d {
+            return Err(PsoError::DimensionMismatch {
+                what: "lower",
+                expected: d,
+                got: lower.len(),
+            });
+        }
+        if upper.len() != d {
+            return Err(PsoError::DimensionMismatch {
+                what: "upper",
+                expected: d,
+                got: upper.len(),
+            });
+        }
+        for (index, (&lo, &hi)) in lower.iter().zip(upper).enumerate() {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(PsoError::InvalidBounds {
+                    index,
+                    lower: lo,
+                    upper: hi,
+                });
+            }
+        }
+        if seeds.len() > self.params.particles {
+            return Err(PsoError::TooManySeeds {
+                seeds: seeds.len(),
+                particles: self.params.particles,
+            });
+        }
+        for (seed, s) in seeds.iter().enumerate() {
+            if s.len() != d {
+                return Err(PsoError::DimensionMismatch {
+                    what: "seed",
+                    expected: d,
+                    got: s.len(),
+                });
+            }
+            if let Some(index) = s.iter().position(|v| v.is_nan()) {
+                return Err(PsoError::InvalidSeed { seed, index });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn rng(seed: u64) -> ChaCha8Rng {
+        ChaCha8Rng::seed_from_u64(seed)
+    }
+
+    fn dist(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    fn sphere(c: &[f64]) -> impl Fn(&[f64]) -> f64 + '_ {
+        move |x: &[f64]| x.iter().zip(c).map(|(a, b)| (a - b).powi(2)).sum()
+    }
+
+    fn rastrigin(x: &[f64]) -> f64 {
+        10.0 * x.len() as f64
+            + x.iter()
+                .map(|v| v * v - 10.0 * (2.0 * std::f64::consts::PI * v).cos())
+                .sum::<f64>()
+    }
+
+    #[test]
+    fn sphere_dim6() {
+        let c = [0.0; 6];
+        let (lo, hi) = ([-8.0; 6], [8.0; 6]);
+        // The expert's budget (30 × 40) gets within a few cm in 6-D ...
+        let mut pso = Pso::new(6, &PsoParams::default()).unwrap();
+        let r = pso
+            .minimize(sphere(&c), &lo, &hi, &[], &mut rng(1))
+            .unwrap();
+        assert!(dist(r.best_position, &c) < 0.1, "{:?}", r.best_position);
+        assert_eq!(r.evaluations, 30 * 41);
+        // ... and converges to < 1e-3 with a longer run.
+        let params = PsoParams {
+            iterations: 120,
+            ..PsoParams::default()
+        };
+        let mut pso = Pso::new(6, &params).unwrap();
+        let r = pso
+            .minimize(sphere(&c), &lo, &hi, &[], &mut rng(1))
+            .unwrap();
+        assert!(dist(r.best_position, &c) < 1e-3, "{:?}", r.best_position);
+    }
+
+    #[test]
+    fn shifted_sphere() {
+        let params = PsoParams {
+            iterations: 100,
+            ..PsoParams::default()
+        };
+        let mut pso = Pso::new(4, &params).unwrap();
+        let c = [3.3, -2.1, 0.7, -7.5];
+        let (lo, hi) = ([-8.0; 4], [8.0; 4]);
+        let r = pso
+            .minimize(sphere(&c), &lo, &hi, &[], &mut rng(2))
+            .unwrap();
+        assert!(dist(r.best_position, &c) < 1e-3, "{:?}", r.best_position);
+        assert!(r.best_value < 1e-6);
+    }
+
+    #[test]
+    fn rosenbrock_2d() {
+        let params = PsoParams {
+            particles: 40,
+            iterations: 400,
+            ..PsoParams::default()
+        };
+        let mut pso = Pso::new(2, &params).unwrap();
+        let rosen = |x: &[f64]| (1.0 - x[0]).powi(2) + 100.0 * (x[1] - x[0] * x[0]).powi(2);
+        let r = pso
+            .minimize(rosen, &[-5.0, -5.0], &[5.0, 5.0], &[], &mut rng(3))
+            .unwrap();
+        assert!(
+            dist(r.best_position, &[1.0, 1.0]) < 1e-2,
+            "{:?}",
+            r.best_position
+        );
+    }
+
+    #[test]
+    fn rastrigin_2d_global_minimum() {
+        let params = PsoParams {
+            particles: 60,
+            iterations: 200,
+            ..PsoParams::default()
+        };
+        let mut pso = Pso::new(2, &params).unwrap();
+        for seed in 0..5 {
+            let r = pso
+                .minimize(
+                    rastrigin,
+                    &[-5.12, -5.12],
+                    &[5.12, 5.12],
+                    &[],
+                    &mut rng(100 + seed),
+                )
+                .unwrap();
+            assert!(
+                dist(r.best_position, &[0.0, 0.0]) < 1e-3,
+                "seed {seed}: {:?}",
+                r.best_position
+            );
+            assert!(r.best_value < 1e-4, "seed {seed}: {}", r.best_value);
+        }
+    }
+
+    #[test]
+    fn seeded_minimum_returned_bit_exactly() {
+        let mut pso = Pso::new(3, &PsoParams::default()).unwrap();
+        let c = [0.123_456_789_1, -1.987_654_321, 2.0 / 3.0];
+        let held = [1.0, 1.0, 1.0];
+        let r = pso
+            .minimize(sphere(&c), &[-8.0; 3], &[8.0; 3], &[&held, &c], &mut rng(4))
+            .unwrap();
+        assert_eq!(r.best_position, &c);
+        assert_eq!(r.best_value, 0.0);
+    }
+
+    #[test]
+    fn conflict_free_returns_exact_zero_shift() {
+        // Fitness of eq. 7 without any penalty: Σ‖Δc‖² (+ a zero penalty). Held plan ≠ 0.
+        let mut pso = Pso::new(6, &PsoParams::default()).unwrap();
+        let held = [1.5, -0.5, 0.0, 0.0, 2.0, 0.25];
+        let zero = [0.0; 6];
+        let f = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>() + 0.0;
+        let r = pso
+            .minimize(f, &[-8.0; 6], &[8.0; 6], &[&held, &zero], &mut rng(5))
+            .unwrap();
+        assert!(r
+            .best_position
+            .iter()
+            .all(|&v| v == 0.0 && v.is_sign_positive()));
+        assert_eq!(r.best_value, 0.0);
+        // On a plateau of equal minima (many particles reach exactly 0 during the run), the
+        // earliest best (the held plan, particle 0) keeps winning the tie.
+        let plateau = |x: &[f64]| (x.iter().fold(0.0_f64, |m, v| m.max(v.abs())) - 2.5).max(0.0);
+        let r = pso
+            .minimize(plateau, &[-8.0; 6], &[8.0; 6], &[&held, &zero], &mut rng(5))
+            .unwrap();
+        assert_eq!(r.best_value, 0.0);
+        assert_eq!(r.best_position, &held);
+    }
+
+    #[test]
+    fn seeds_are_improved_upon_when_not_optimal() {
+        let mut pso = Pso::new(2, &PsoParams::default()).unwrap();
+        let c = [2.0, -3.0];
+        let seed = [0.0, 0.0];
+        let f0 = sphere(&c)(&seed);
+        let r = pso
+            .minimize(sphere(&c), &[-8.0; 2], &[8.0; 2], &[&seed], &mut rng(6))
+            .unwrap();
+        assert!(r.best_value < f0 * 1e-4);
+    }
+
+    fn trajectory(seed: u64) -> (Vec<f64>, Vec<f64>, f64) {
+        let mut pso = Pso::new(3, &PsoParams::default()).unwrap();
+        let mut seen = Vec::new();
+        let f = |x: &[f64]| {
+            seen.extend_from_slice(x);
+            rastrigin(x)
+        };
+        let r = pso
+            .minimize(
+                f,
+                &[-5.0; 3],
+                &[5.0; 3],
+                &[&[1.0, 2.0, 3.0]],
+                &mut rng(seed),
+            )
+            .unwrap();
+        let (best, val) = (r.best_position.to_vec(), r.best_value);
+        (seen, best, val)
+    }
+
+    #[test]
+    fn same_seed_is_bit_identical_different_seed_differs() {
+        let (a_seen, a_best, a_val) = trajectory(42);
+        let (b_seen, b_best, b_val) = trajectory(42);
+        assert_eq!(a_seen.len(), 3 * 30 * 41);
+        assert!(a_seen
+            .iter()
+            .zip(&b_seen)
+            .all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert_eq!(a_best, b_best);
+        assert_eq!(a_val.to_bits(), b_val.to_bits());
+        let (c_seen, _, _) = trajectory(43);
+        // The seeded particle's first point is shared; everything random must differ.
+        assert_eq!(&a_seen[..3], &c_seen[..3]);
+        let differing = a_seen.iter().zip(&c_seen).filter(|(x, y)| x != y).count();
+        assert!(
+            differing > a_seen.len() * 9 / 10,
+            "only {differing} coordinates differ"
+        );
+    }
+
+    #[test]
+    fn reuse_does_not_leak_state() {
+        let mut pso = Pso::new(2, &PsoParams::default()).unwrap();
+        let c = [1.0, 1.0];
+        let first = pso
+            .minimize(sphere(&c), &[-2.0; 2], &[2.0; 2], &[], &mut rng(8))
+            .unwrap();
+        let (p1, v1) = (first.best_position.to_vec(), first.best_value);
+        let _ = pso
+            .minimize(
+                rastrigin,
+                &[-5.0; 2],
+                &[5.0; 2],
+                &[&[0.5, 0.5]],
+                &mut rng(9),
+            )
+            .unwrap();
+        let again = pso
+            .minimize(sphere(&c), &[-2.0; 2], &[2.0; 2], &[], &mut rng(8))
+            .unwrap();
+        assert_eq!(again.best_position, &p1[..]);
+        assert_eq!(again.best_value, v1);
+    }
+
+    #[test]
+    fn minimum_outside_box_lands_on_boundary() {
+        let mut pso = Pso::new(3, &PsoParams::default()).unwrap();
+        let lo = [-5.0, -1.0, 0.0];
+        let hi = [5.0, 1.0, 6.0];
+        let mut inside = true;
+        let f = |x: &[f64]| {
+            inside &= x
+                .iter()
+                .zip(&lo)
+                .zip(&hi)
+                .all(|((v, l), h)| l <= v && v <= h);
+            (x[0] - 20.0).powi(2) + (x[1] + 7.0).powi(2) + (x[2] - 3.0).powi(2)
+        };
+        // A seed far outside the box is clipped into it as well.
+        let r = pso
+            .minimize(
+                f,
+                &lo,
+                &hi,
+                &[&[100.0, -100.0, f64::INFINITY]],
+                &mut rng(10),
+            )
+            .unwrap();
+        let b = r.best_position.to_vec();
+        assert!(inside, "f was called outside the bounds");
+        assert_eq!(b[0], 5.0);
+        assert_eq!(b[1], -1.0);
+        assert!((b[2] - 3.0).abs() < 1e-3, "{b:?}");
+    }
+
+    #[test]
+    fn velocity_clamp_limits_each_move() {
+        let params = PsoParams::default();
+        let (np, d) = (params.particles, 3);
+        let mut pso = Pso::new(d, &params).unwrap();
+        let mut seen: Vec<f64> = Vec::new();
+        let f = |x: &[f64]| {
+            seen.extend_from_slice(x);
+            rastrigin(x) + (x[0] - 90.0).powi(2)
+        };
+        pso.minimize(f, &[-100.0; 3], &[100.0; 3], &[], &mut rng(16))
+            .unwrap();
+        // Evaluation order: the initial swarm, then particle 0..np per iteration.
+        let mut max_step: f64 = 0.0;
+        for t in 0..params.iterations {
+            for i in 0..np {
+                for k in 0..d {
+                    let before = seen[(t * np + i) * d + k];
+                    let after = seen[((t + 1) * np + i) * d + k];
+                    max_step = max_step.max((after - before).abs());
+                }
+            }
+        }
+        assert!(
+            max_step <= params.v_clamp * (1.0 + 1e-12),
+            "step {max_step}"
+        );
+        assert!(
+            max_step > 0.99 * params.v_clamp,
+            "the clamp was never active: {max_step}"
+        );
+    }
+
+    #[test]
+    fn clipped_seed_is_first_evaluation() {
+        let mut pso = Pso::new(
+            2,
+            &PsoParams {
+                particles: 2,
+                iterations: 0,
+                ..PsoParams::default()
+            },
+        )
+        .unwrap();
+        let mut first = None;
+        let f = |x: &[f64]| {
+            first.get_or_insert([x[0], x[1]]);
+            0.0
+        };
+        let r = pso
+            .minimize(f, &[-1.0; 2], &[1.0; 2], &[&[100.0, -0.25]], &mut rng(0))
+            .unwrap();
+        assert_eq!(r.evaluations, 2);
+        assert_eq!(first, Some([1.0, -0.25]));
+    }
+
+    #[test]
+    fn nan_regions_never_become_best() {
+        let mut pso = Pso::new(
+            2,
+            &PsoParams {
+                iterations: 80,
+                ..PsoParams::default()
+            },
+        )
+        .unwrap();
+        // NaN on the half plane x0 > −0.5, right next to the minimum at (−1, 2).
+        let c = [-1.0, 2.0];
+        let f = |x: &[f64]| if x[0] > -0.5 { f64::NAN } else { sphere(&c)(x) };
+        let r = pso
+            .minimize(f, &[-4.0; 2], &[4.0; 2], &[&[3.0, 3.0]], &mut rng(11))
+            .unwrap();
+        assert!(r.best_value.is_finite());
+        assert!(r.best_position[0] <= -0.5);
+        assert!(dist(r.best_position, &c) < 1e-3, "{:?}", r.best_position);
+        // Particle 0 started in the NaN region; no personal best may be NaN (a NaN best would
+        // never be improved upon again, since every comparison with NaN is false).
+        assert!(pso.pbest_val.iter().all(|v| !v.is_nan()));
+        assert!(
+            pso.pbest_val[0].is_finite(),
+            "particle 0 never left the NaN region?"
+        );
+
+        // Everything NaN: no panic, +∞, a position inside the bounds (particle 0's start).
+        let r = pso
+            .minimize(
+                |_| f64::NAN,
+                &[-4.0; 2],
+                &[4.0; 2],
+                &[&[1.0, -1.0]],
+                &mut rng(12),
+            )
+            .unwrap();
+        assert_eq!(r.best_value, f64::INFINITY);
+        assert_eq!(r.best_position, &[1.0, -1.0]);
+    }
+
+    #[test]
+    fn degenerate_box_is_fine() {
+        let mut pso = Pso::new(2, &PsoParams::default()).unwrap();
+        let r = pso
+            .minimize(rastrigin, &[0.5, -1.0], &[0.5, 1.0], &[], &mut rng(13))
+            .unwrap();
+        assert_eq!(r.best_position[0], 0.5);
+        assert!(r.best_position[1].abs() < 1e-3);
+    }
+
+    #[test]
+    fn invalid_params_name_the_field() {
+        let d = PsoParams::default();
+        let cases = [
+            (
+                "particles",
+                PsoParams {
+                    particles: 0,
+                    ..d.clone()
+                },
+            ),
+            (
+                "inertia",
+                PsoParams {
+                    inertia: -0.1,
+                    ..d.clone()
+                },
+            ),
+            (
+                "inertia",
+                PsoParams {
+                    inertia: f64::NAN,
+                    ..d.clone()
+                },
+            ),
+            (
+                "inertia",
+                PsoParams {
+                    inertia: 1.5,
+                    ..d.clone()
+                },
+            ),
+            (
+                "c1",
+                PsoParams {
+                    c1: -1.0,
+                    ..d.clone()
+                },
+            ),
+            (
+                "c2",
+                PsoParams {
+                    c2: f64::INFINITY,
+                    ..d.clone()
+                },
+            ),
+            (
+                "v_clamp",
+                PsoParams {
+                    v_clamp: 0.0,
+                    ..d.clone()
+                },
+            ),
+            (
+                "v_clamp",
+                PsoParams {
+                    v_clamp: f64::NAN,
+                    ..d.clone()
+                },
+            ),
+        ];
+        for (field, p) in cases {
+            match Pso::new(2, &p) {
+                Err(PsoError::InvalidParam { field: f, reason }) => {
+                    assert_eq!(f, field, "{reason}");
+                }
+                other => panic!("{field}: expected InvalidParam, got {other:?}"),
+            }
+        }
+        assert!(matches!(
+            Pso::new(0, &d),
+            Err(PsoError::InvalidParam { field: "dim", .. })
+        ));
+        assert!(matches!(
+            Pso::new(usize::MAX, &d),
+            Err(PsoError::InvalidParam {
+                field: "particles",
+                ..
+            })
+        ));
+        assert!(d.validate().is_ok());
+        let e = PsoError::InvalidParam {
+            field: "c1",
+            reason: "x".into(),
+        };
+        assert!(e.to_string().contains("c1"));
+    }
+
+    #[test]
+    fn invalid_inputs_are_errors_not_panics() {
+        let mut pso = Pso::new(
+            2,
+            &PsoParams {
+                particles: 3,
+                ..PsoParams::default()
+            },
+        )
+        .unwrap();
+        let f = |x: &[f64]| x[0] + x[1];
+        let r = &mut rng(14);
+        let ok = [0.0, 0.0];
+        let lo = [-1.0, -1.0];
+        let hi = [1.0, 1.0];
+        assert!(matches!(
+            pso.minimize(f, &[-1.0], &hi, &[], r),
+            Err(PsoError::DimensionMismatch {
+                what: "lower",
+                expected: 2,
+                got: 1
+            })
+        ));
+        assert!(matches!(
+            pso.minimize(f, &lo, &[1.0, 1.0, 1.0], &[], r),
+            Err(PsoError::DimensionMismatch { what: "upper", .. })
+        ));
+        assert!(matches!(
+            pso.minimize(f, &[-1.0, 2.0], &hi, &[], r),
+            Err(PsoError::InvalidBounds { index: 1, .. })
+        ));
+        assert!(matches!(
+            pso.minimize(f, &[f64::NAN, -1.0], &hi, &[], r),
+            Err(PsoError::InvalidBounds { index: 0, .. })
+        ));
+        assert!(matches!(
+            pso.minimize(f, &[f64::NEG_INFINITY, -1.0], &hi, &[], r),
+            Err(PsoError::InvalidBounds { index: 0, .. })
+        ));
+        assert!(matches!(
+            pso.minimize(f, &lo, &hi, &[&ok, &ok, &ok, &ok], r),
+            Err(PsoError::TooManySeeds {
+                seeds: 4,
+                particles: 3
+            })
+        ));
+        assert!(matches!(
+            pso.minimize(f, &lo, &hi, &[&ok, &[0.0]], r),
+            Err(PsoError::DimensionMismatch { what: "seed", .. })
+        ));
+        assert!(matches!(
+            pso.minimize(f, &lo, &hi, &[&[0.0, f64::NAN]], r),
+            Err(PsoError::InvalidSeed { seed: 0, index: 1 })
+        ));
+        // still usable afterwards; exactly as many seeds as particles is fine
+        let r2 = pso
+            .minimize(f, &lo, &hi, &[&ok, &ok, &[-1.0, -1.0]], r)
+            .unwrap();
+        assert_eq!(r2.best_position, &[-1.0, -1.0]);
+        assert_eq!(r2.best_value, -2.0);
+    }
+
+    #[test]
+    fn iterations_zero_evaluates_only_initial_swarm() {
+        let p = PsoParams {
+            iterations: 0,
+            ..PsoParams::default()
+        };
+        let mut pso = Pso::new(2, &p).unwrap();
+        let mut calls = 0;
+        let r = pso
+            .minimize(
+                |x: &[f64]| {
+                    calls += 1;
+                    x[0] * x[0] + x[1] * x[1]
+                },
+                &[-1.0; 2],
+                &[1.0; 2],
+                &[],
+                &mut rng(15),
+            )
+            .unwrap();
+        assert_eq!(r.evaluations, 30);
+        assert_eq!(calls, 30);
+    }
+}
