@@ -13,7 +13,7 @@ use crate::collision::segment_min_distance;
 use crate::config::ScenarioConfig;
 use crate::dynamics::action_to_accel;
 use crate::error::{ConfigError, EnvError};
-use crate::metrics::{EpisodeMetrics, MetricsAccumulator};
+use crate::metrics::{ControllerReport, EpisodeMetrics, MetricsAccumulator};
 use crate::observation::{obs_dim, state_dim, write_agent_obs, write_state};
 use crate::rng::EpisodeSeeder;
 use crate::world::World;
@@ -71,6 +71,8 @@ pub struct SwarmEnv {
     /// Ring of horizon-end predictions: slot (k mod (N_h+1))·O + o holds p̂(k+N_h) made at k.
     pred_ring: Vec<Vector3<f64>>,
     metrics: MetricsAccumulator,
+    /// Figures written by a controller driving this episode (the expert); cleared at reset.
+    pub report: ControllerReport,
 }
 
 impl SwarmEnv {
@@ -102,6 +104,7 @@ impl SwarmEnv {
             scratch: vec![(0.0, 0); n],
             pred_ring: vec![Vector3::zeros(); ring],
             metrics: MetricsAccumulator::new(),
+            report: ControllerReport::default(),
         })
     }
 
@@ -144,6 +147,7 @@ impl SwarmEnv {
         self.causes.fill(Cause::None);
         self.acting.fill(true);
         self.metrics = MetricsAccumulator::new();
+        self.report.clear();
         self.record_step_metrics();
         self.write_observations();
     }
@@ -379,7 +383,11 @@ impl SwarmEnv {
     }
     /// The episode's metrics so far.
     pub fn metrics(&self) -> EpisodeMetrics {
-        self.metrics.snapshot()
+        let mut m = self.metrics.snapshot();
+        if self.report.active {
+            m.controller = Some(self.report.snapshot(self.world.k, self.world.cfg.ts));
+        }
+        m
     }
 
     /// Serialises the complete state (JSON; restoring it continues bit-identically).

@@ -32,6 +32,9 @@ pub enum EnvError {
     /// An action buffer of the wrong length.
     #[error("expected {expected} action values (3 per drone), got {got}")]
     ActionShape { expected: usize, got: usize },
+    /// A controller built for another scenario.
+    #[error("{0}")]
+    Incompatible(&'static str),
     /// A non-finite action value for drone `drone`.
     #[error("action of drone_{drone} is not finite: {value}")]
     NonFiniteAction { drone: usize, value: f32 },

@@ -33,6 +33,110 @@ pub struct EpisodeMetrics {
     pub kf_prediction_rmse_m: f64,
     /// Drones alive at the end.
     pub survivors: usize,
+    /// The controller's figures, when a controller (the expert) drove the episode.
+    #[serde(flatten, default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<ControllerMetrics>,
+}
+
+/// What a controller reports about an episode (SPEC §5; filled by the expert).
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct ControllerMetrics {
+    /// PSO runs (SPEC §4.1 schedule). Paper: 11.
+    pub pso_runs: usize,
+    /// MPC solves that did not report "solved" (u = 0 applied instead).
+    pub mpc_fallbacks: usize,
+    /// Avoidance periods, from a trigger onset to the end of the return to formation, s.
+    pub avoidance_periods_s: Vec<f64>,
+    /// True when the last period was still open at the end of the episode (it is included,
+    /// measured to the end).
+    pub avoidance_unfinished: bool,
+    /// Mean of the periods, s (`None`: no trigger). Paper: 2.70 s.
+    pub avoidance_time_s: Option<f64>,
+    /// From the first trigger to the first step where a front drone's commanded vertical
+    /// acceleration exceeds the threshold (0.5 m/s²), s (`None`: never). Paper: ≈ 0.
+    pub response_delay_s: Option<f64>,
+    /// Wall-clock time of one control step of the controller, µs (median, 95th percentile).
+    pub control_step_us_median: f64,
+    pub control_step_us_p95: f64,
+    /// Per PSO run, µs.
+    pub pso_us_median: f64,
+    pub pso_us_p95: f64,
+    /// Per MPC solve, µs.
+    pub mpc_solve_us_median: f64,
+    pub mpc_solve_us_p95: f64,
+}
+
+/// Raw per-episode data a controller writes into the env (reset with the episode).
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct ControllerReport {
+    pub active: bool,
+    pub pso_runs: usize,
+    pub mpc_fallbacks: usize,
+    pub periods_s: Vec<f64>,
+    pub period_start_k: Option<usize>,
+    pub first_trigger_k: Option<usize>,
+    pub response_k: Option<usize>,
+    pub step_us: Vec<f64>,
+    pub pso_us: Vec<f64>,
+    pub mpc_us: Vec<f64>,
+}
+
+impl ControllerReport {
+    /// Empties the report for a new episode, keeping the allocations.
+    pub fn clear(&mut self) {
+        self.active = false;
+        self.pso_runs = 0;
+        self.mpc_fallbacks = 0;
+        self.periods_s.clear();
+        self.period_start_k = None;
+        self.first_trigger_k = None;
+        self.response_k = None;
+        self.step_us.clear();
+        self.pso_us.clear();
+        self.mpc_us.clear();
+    }
+
+    /// The figures at step `k` (an open period is measured up to `k`).
+    pub fn snapshot(&self, k: usize, ts: f64) -> ControllerMetrics {
+        let mut periods = self.periods_s.clone();
+        let unfinished = self.period_start_k.is_some();
+        if let Some(s) = self.period_start_k {
+            periods.push((k - s) as f64 * ts);
+        }
+        let mean = if periods.is_empty() { None } else { Some(periods.iter().sum::<f64>() / periods.len() as f64) };
+        let delay = match (self.first_trigger_k, self.response_k) {
+            (Some(a), Some(b)) => Some((b - a) as f64 * ts),
+            _ => None,
+        };
+        let (sm, sp) = percentiles(&self.step_us);
+        let (pm, pp) = percentiles(&self.pso_us);
+        let (mm, mp) = percentiles(&self.mpc_us);
+        ControllerMetrics {
+            pso_runs: self.pso_runs,
+            mpc_fallbacks: self.mpc_fallbacks,
+            avoidance_periods_s: periods,
+            avoidance_unfinished: unfinished,
+            avoidance_time_s: mean,
+            response_delay_s: delay,
+            control_step_us_median: sm,
+            control_step_us_p95: sp,
+            pso_us_median: pm,
+            pso_us_p95: pp,
+            mpc_solve_us_median: mm,
+            mpc_solve_us_p95: mp,
+        }
+    }
+}
+
+/// (median, 95th percentile) by nearest rank; (0, 0) when empty.
+pub fn percentiles(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (0.0, 0.0);
+    }
+    let mut s = v.to_vec();
+    s.sort_by(|a, b| a.total_cmp(b));
+    let at = |q: f64| s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
+    (at(0.5), at(0.95))
 }
 
 /// Running sums behind [`EpisodeMetrics`].
@@ -82,7 +186,7 @@ impl MetricsAccumulator {
         self.kf_n += 1;
     }
 
-    /// The figures so far.
+    /// The figures so far (without controller figures; see [`ControllerReport`]).
     pub fn snapshot(&self) -> EpisodeMetrics {
         let mut m = self.m.clone();
         m.collisions = m.obstacle_collisions + m.drone_collisions;

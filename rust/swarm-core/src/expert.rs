@@ -1,0 +1,820 @@
+//! The hybrid PSO-MPC expert (SPEC §4): one implementation, used both as the closed-loop
+//! controller of [`run_episode`] and as a policy ([`Expert::act`]) over a [`SwarmEnv`].
+//!
+//! Each control step, in this order: (1) the filters have been updated with this step's
+//! measurement (by the world); (2) trigger check; (3) PSO if scheduled; (4) references;
+//! (5) MPC per drone; (6) repulsion and return terms added, saturation; (7) the env applies
+//! the input. The controller reads its own drones' states and the filters' estimates, never
+//! the true obstacle states.
+//!
+//! Two variants (`variant`) and ablations (`ablation`) are selected by configuration:
+//! * `paper` (§4.2): Δc_g ∈ R² per subgroup, PSO per obstacle (the one nearest the front
+//!   subgroup has priority), eq. 7 fitness over the front subgroup only, the front climbs by
+//!   H_clear while it is within d_trig, references ramp from the unshifted slot (eq. 8).
+//! * `adaptive` (§4.3): Δc_g ∈ R³ for every subgroup (xy ±8 m, z ∈ [0, 6] m), penalty over
+//!   every drone and every obstacle over N_p steps, references ramp from the currently
+//!   commanded shift to the new one in N_h steps (so a held shift is fully realised).
+//! * `no_prediction`: the filters' current estimates are used as if static in the fitness.
+//! * `no_pso`: the MPC tracks the nominal slots; the climb rule and repulsion act.
+//! * `repulsion_only`: a formation PD law plus repulsion; no MPC, no PSO.
+
+use std::time::Instant;
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::dynamics::saturate;
+use crate::env::{Status, SwarmEnv};
+use crate::error::{ConfigError, EnvError};
+use crate::mpc::{DroneMpc, MpcError, MpcParams, MpcStatus};
+use crate::pso::{Pso, PsoError, PsoParams};
+use crate::repulsion;
+use crate::world::World;
+
+/// Which reading of the controller.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Variant {
+    Paper,
+    Adaptive,
+}
+
+/// Parts switched off (SPEC §4.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ablation {
+    None,
+    NoPrediction,
+    NoPso,
+    RepulsionOnly,
+}
+
+/// Parameters of the expert. Units: m, s, m/s².
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExpertConfig {
+    pub variant: Variant,
+    pub ablation: Ablation,
+    /// d_trig: horizontal distance of any drone to an obstacle estimate that triggers, m.
+    pub trigger_distance_m: f64,
+    pub pso: PsoParams,
+    /// Bound of each horizontal shift component |Δc_x|, |Δc_y|, m.
+    pub shift_bound_xy_m: f64,
+    /// Bounds of the vertical shift Δc_z (adaptive), m.
+    pub shift_bounds_z_m: [f64; 2],
+    /// Weight of Δc_z² relative to the horizontal terms in the adaptive fitness.
+    pub vertical_cost_weight: f64,
+    /// d_min of eq. 7, m.
+    pub d_min_m: f64,
+    /// W, penalty weight of eq. 7.
+    pub penalty_weight: f64,
+    /// H_clear, the paper variant's climb of the front subgroup, m.
+    pub climb_height_m: f64,
+    /// N_p, the adaptive variant's prediction horizon of the fitness, steps.
+    pub prediction_steps: usize,
+    /// Steps without any obstacle in the trigger zone before the return (eq. 13) starts.
+    pub return_threshold_steps: usize,
+    /// β of eq. 13.
+    pub return_gain: f64,
+    /// The return ends when every drone is within this distance of its nominal slot, m.
+    pub return_tolerance_m: f64,
+    /// Drone–drone repulsion: k_rep, and the distance below which it acts, m.
+    pub k_rep: f64,
+    pub repulsion_distance_m: f64,
+    /// Drone–obstacle repulsion: k_obs, and the margin beyond the safety radius, m.
+    pub k_obs: f64,
+    pub obstacle_margin_m: f64,
+    /// MPC weights: Q = diag(q_pos·I, q_vel·I), R = r·I.
+    pub q_pos: f64,
+    pub q_vel: f64,
+    pub r: f64,
+    /// Formation PD gains of `repulsion_only`: u = kp·(slot − p) + kd·(v_c − v).
+    pub pd_kp: f64,
+    pub pd_kd: f64,
+    /// Commanded u_z above which the front subgroup counts as responding, m/s².
+    pub response_threshold_mps2: f64,
+}
+
+impl Default for ExpertConfig {
+    /// The adaptive variant (ours, SPEC §4.3).
+    fn default() -> Self {
+        Self {
+            variant: Variant::Adaptive,
+            ablation: Ablation::None,
+            trigger_distance_m: 22.0,
+            pso: PsoParams::default(),
+            shift_bound_xy_m: 8.0,
+            shift_bounds_z_m: [0.0, 6.0],
+            vertical_cost_weight: 1.0,
+            // d_min of the adaptive fitness: 0.5 m above the paper's 2 m, a margin for the MPC's
+            // tracking lag and the filter's prediction error (with 2 m, 2 of 100 perturbed
+            // crossings still touched the 1 m safety radius; with 2.5 m none did).
+            d_min_m: 2.5,
+            penalty_weight: 1000.0,
+            climb_height_m: 4.0,
+            prediction_steps: 25,
+            return_threshold_steps: 15,
+            return_gain: 0.5,
+            return_tolerance_m: 0.5,
+            k_rep: 8.0,
+            repulsion_distance_m: 1.5,
+            k_obs: 15.0,
+            obstacle_margin_m: 2.0,
+            q_pos: 10.0,
+            q_vel: 1.0,
+            r: 0.1,
+            pd_kp: 1.0,
+            pd_kd: 2.0,
+            response_threshold_mps2: 0.5,
+        }
+    }
+}
+
+impl ExpertConfig {
+    /// The paper variant (SPEC §4.2): eq. 7 with d_min = 2 m.
+    pub fn paper() -> Self {
+        Self { variant: Variant::Paper, d_min_m: 2.0, ..Self::default() }
+    }
+
+    /// The adaptive variant (SPEC §4.3), the default.
+    pub fn adaptive() -> Self {
+        Self::default()
+    }
+
+    pub fn from_json(json: &str) -> Result<Self, ConfigError> {
+        let c: Self = serde_json::from_str(json)
+            .map_err(|e| ConfigError::new("expert", format!("cannot parse: {e}")))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("ExpertConfig serialises")
+    }
+
+    /// Checks every field; errors name it as `expert.<field>`.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |f: &str, why: String| Err(ConfigError::new(format!("expert.{f}"), why));
+        for (f, v) in [
+            ("trigger_distance_m", self.trigger_distance_m),
+            ("shift_bound_xy_m", self.shift_bound_xy_m),
+            ("d_min_m", self.d_min_m),
+            ("penalty_weight", self.penalty_weight),
+            ("return_tolerance_m", self.return_tolerance_m),
+            ("repulsion_distance_m", self.repulsion_distance_m),
+            ("q_pos", self.q_pos),
+            ("r", self.r),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(f, format!("must be finite and > 0, got {v}"));
+            }
+        }
+        for (f, v) in [
+            ("vertical_cost_weight", self.vertical_cost_weight),
+            ("climb_height_m", self.climb_height_m),
+            ("return_gain", self.return_gain),
+            ("k_rep", self.k_rep),
+            ("k_obs", self.k_obs),
+            ("obstacle_margin_m", self.obstacle_margin_m),
+            ("q_vel", self.q_vel),
+            ("pd_kp", self.pd_kp),
+            ("pd_kd", self.pd_kd),
+            ("response_threshold_mps2", self.response_threshold_mps2),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(f, format!("must be finite and ≥ 0, got {v}"));
+            }
+        }
+        let [lo, hi] = self.shift_bounds_z_m;
+        if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+            return bad("shift_bounds_z_m", format!("must be finite with low ≤ high, got {:?}", self.shift_bounds_z_m));
+        }
+        if self.prediction_steps == 0 || self.prediction_steps > 1000 {
+            return bad("prediction_steps", format!("must be in 1..=1000, got {}", self.prediction_steps));
+        }
+        if self.return_threshold_steps == 0 {
+            return bad("return_threshold_steps", "must be ≥ 1".into());
+        }
+        self.pso.validate().map_err(|e| pso_err(&e))?;
+        Ok(())
+    }
+}
+
+fn pso_err(e: &PsoError) -> ConfigError {
+    match e {
+        PsoError::InvalidParam { field, reason } => ConfigError::new(format!("expert.pso.{field}"), reason.clone()),
+        other => ConfigError::new("expert.pso", other.to_string()),
+    }
+}
+
+fn mpc_err(e: &MpcError) -> ConfigError {
+    match e {
+        MpcError::InvalidParam { field, reason } => {
+            let f = match *field {
+                "ts" => "ts".to_string(),
+                "horizon" => "horizon".to_string(),
+                "max_acc" => "swarm.max_acc".to_string(),
+                "max_acc_z" => "swarm.max_acc_z".to_string(),
+                other => format!("expert.{other}"),
+            };
+            ConfigError::new(f, reason.clone())
+        }
+        other => ConfigError::new("expert", other.to_string()),
+    }
+}
+
+/// Where the avoidance state machine is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum Phase {
+    /// No threat: tracking the nominal formation.
+    Cruise = 0,
+    /// An obstacle is (or was recently) in the trigger zone.
+    Avoiding = 1,
+    /// Returning to formation (eq. 13).
+    Returning = 2,
+}
+
+/// What the expert did in its last control step (for traces and figures).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StepInfo {
+    pub pso_ran: bool,
+    pub phase: u8,
+    /// Per subgroup, the reference shift at the end of the MPC horizon, m (G × 3).
+    pub shift: Vec<[f64; 3]>,
+}
+
+/// One penalty term of the fitness: max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)².
+#[derive(Clone, Copy, Debug)]
+struct Term {
+    d0: Vector3<f64>,
+    r: f64,
+    g: usize,
+}
+
+/// The controller. Build once per env configuration; it follows episodes by itself (it
+/// resets its state when it sees step 0).
+pub struct Expert {
+    cfg: ExpertConfig,
+    n: usize,
+    n_groups: usize,
+    per_group: usize,
+    horizon: usize,
+    ts: f64,
+    max_acc: f64,
+    max_acc_z: f64,
+    /// PSO dimensions per subgroup (2 for paper, 3 for adaptive).
+    dpg: usize,
+    mpcs: Vec<DroneMpc>,
+    pso: Pso,
+    // -- avoidance state (reset per episode) --
+    phase: Phase,
+    in_zone: Vec<bool>,
+    quiet_steps: usize,
+    /// Paper: the held Δc. Adaptive: the target of the current ramp.
+    target: Vec<f64>,
+    /// Adaptive: shift at the start of the current ramp, and its step.
+    ramp_from: Vec<f64>,
+    ramp_k0: usize,
+    last_k: Option<usize>,
+    last_seed: u64,
+    // -- scratch (no per-step allocation) --
+    actions: Vec<f32>,
+    accel: Vec<Vector3<f64>>,
+    xref: Vec<[f64; 6]>,
+    terms: Vec<Term>,
+    base: Vec<f64>,
+    zero: Vec<f64>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    pub info: StepInfo,
+}
+
+impl Expert {
+    /// An expert for environments with the scenario of `env` (same N, G, Ts, N_h, limits).
+    pub fn new(cfg: ExpertConfig, env: &SwarmEnv) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        let sc = env.config();
+        let n = sc.n_drones();
+        let g = sc.swarm.n_groups;
+        let params = MpcParams {
+            ts: sc.ts,
+            horizon: sc.horizon,
+            q_pos: cfg.q_pos,
+            q_vel: cfg.q_vel,
+            r: cfg.r,
+            max_acc: sc.swarm.max_acc,
+            max_acc_z: sc.swarm.max_acc_z,
+        };
+        let mpcs = if cfg.ablation == Ablation::RepulsionOnly {
+            Vec::new()
+        } else {
+            (0..n).map(|_| DroneMpc::new(&params)).collect::<Result<Vec<_>, _>>().map_err(|e| mpc_err(&e))?
+        };
+        let dpg = if cfg.variant == Variant::Paper { 2 } else { 3 };
+        let dim = dpg * g;
+        let pso = Pso::new(dim, &cfg.pso).map_err(|e| pso_err(&e))?;
+        let mut lower = vec![-cfg.shift_bound_xy_m; dim];
+        let mut upper = vec![cfg.shift_bound_xy_m; dim];
+        if dpg == 3 {
+            for gi in 0..g {
+                lower[3 * gi + 2] = cfg.shift_bounds_z_m[0];
+                upper[3 * gi + 2] = cfg.shift_bounds_z_m[1];
+            }
+        }
+        let n_obs = sc.max_obstacle_count();
+        let np = if dpg == 3 { cfg.prediction_steps } else { sc.horizon };
+        Ok(Self {
+            n,
+            n_groups: g,
+            per_group: sc.swarm.drones_per_group,
+            horizon: sc.horizon,
+            ts: sc.ts,
+            max_acc: sc.swarm.max_acc,
+            max_acc_z: sc.swarm.max_acc_z,
+            dpg,
+            mpcs,
+            pso,
+            phase: Phase::Cruise,
+            in_zone: vec![false; n_obs],
+            quiet_steps: 0,
+            target: vec![0.0; dim],
+            ramp_from: vec![0.0; dim],
+            ramp_k0: 0,
+            last_k: None,
+            last_seed: 0,
+            actions: vec![0.0; 3 * n],
+            accel: vec![Vector3::zeros(); n],
+            xref: vec![[0.0; 6]; sc.horizon],
+            terms: Vec::with_capacity(n * np * n_obs.max(1)),
+            base: vec![0.0; dim],
+            zero: vec![0.0; dim],
+            lower,
+            upper,
+            info: StepInfo { pso_ran: false, phase: 0, shift: vec![[0.0; 3]; g] },
+            cfg,
+        })
+    }
+
+    pub fn config(&self) -> &ExpertConfig {
+        &self.cfg
+    }
+
+    fn compatible(&self, env: &SwarmEnv) -> bool {
+        let sc = env.config();
+        sc.n_drones() == self.n
+            && sc.swarm.n_groups == self.n_groups
+            && sc.horizon == self.horizon
+            && sc.ts == self.ts
+            && sc.swarm.max_acc == self.max_acc
+            && sc.swarm.max_acc_z == self.max_acc_z
+            && sc.max_obstacle_count() <= self.in_zone.len()
+    }
+
+    fn reset_state(&mut self) {
+        self.phase = Phase::Cruise;
+        self.in_zone.fill(false);
+        self.quiet_steps = 0;
+        self.target.fill(0.0);
+        self.ramp_from.fill(0.0);
+        self.ramp_k0 = 0;
+    }
+
+    /// Forces every MPC solve to fail (for testing the u = 0 fallback for real).
+    #[doc(hidden)]
+    pub fn force_mpc_failure_for_test(&mut self, on: bool) {
+        for m in &mut self.mpcs {
+            let _ = m.force_failure_for_test(on);
+        }
+    }
+
+    /// The normalised actions (N × 3, drone-major, in the env's action space) for the env's
+    /// current state; rows of crashed drones are 0. Calling it twice at the same step returns
+    /// the same actions without advancing the controller.
+    pub fn act(&mut self, env: &mut SwarmEnv) -> Result<&[f32], EnvError> {
+        if env.status() != Status::Running {
+            return Err(EnvError::NeedsReset("the expert needs a running episode: call reset() first"));
+        }
+        if !self.compatible(env) {
+            return Err(EnvError::Incompatible("the expert was built for a different scenario (N, G, Ts, horizon, limits)"));
+        }
+        let k = env.world.k;
+        let seed = env.episode_seed();
+        if self.last_k == Some(k) && self.last_seed == seed {
+            return Ok(&self.actions);
+        }
+        if k == 0 || self.last_k.map_or(true, |lk| lk + 1 != k) || self.last_seed != seed {
+            self.reset_state();
+        }
+        self.last_k = Some(k);
+        self.last_seed = seed;
+        let t0 = Instant::now();
+        env.report.active = true;
+        self.control(env);
+        // Normalised actions (the env maps them back to exactly these accelerations up to
+        // f32 rounding; the closed loop goes through the same path).
+        for i in 0..self.n {
+            let u = self.accel[i];
+            let sx = |v: f64, m: f64| if m > 0.0 { (v / m) as f32 } else { 0.0 };
+            self.actions[3 * i] = sx(u.x, self.max_acc);
+            self.actions[3 * i + 1] = sx(u.y, self.max_acc);
+            self.actions[3 * i + 2] = sx(u.z, self.max_acc_z);
+        }
+        env.report.step_us.push(t0.elapsed().as_secs_f64() * 1e6);
+        Ok(&self.actions)
+    }
+
+    /// The shift of subgroup `g` commanded at step `k` (adaptive ramp), component `c`.
+    #[inline]
+    fn ramp(&self, g: usize, c: usize, k: usize) -> f64 {
+        let i = 3 * g + c;
+        let frac = ((k - self.ramp_k0) as f64 / self.horizon as f64).min(1.0);
+        self.ramp_from[i] + frac * (self.target[i] - self.ramp_from[i])
+    }
+
+    fn control(&mut self, env: &mut SwarmEnv) {
+        let w = &env.world;
+        let k = w.k;
+        let mode = self.cfg.ablation;
+        let n_obs = w.filters.len();
+        let dtrig = self.cfg.trigger_distance_m;
+
+        // (2) Trigger check: horizontal distance of any live drone to each estimate.
+        let mut onset = false;
+        let mut any_zone = false;
+        let mut front_threat = false;
+        for j in 0..n_obs {
+            let est = w.filters[j].position();
+            let mut inside = false;
+            for i in 0..self.n {
+                if w.alive[i] && (w.pos[i] - est).xy().norm() < dtrig {
+                    inside = true;
+                    if i < self.per_group {
+                        front_threat = true;
+                    }
+                }
+            }
+            if inside && !self.in_zone[j] {
+                onset = true;
+            }
+            self.in_zone[j] = inside;
+            any_zone |= inside;
+        }
+        self.quiet_steps = if any_zone { 0 } else { self.quiet_steps + 1 };
+        let rep = &mut env.report;
+        if onset {
+            if rep.first_trigger_k.is_none() {
+                rep.first_trigger_k = Some(k);
+            }
+            if rep.period_start_k.is_none() {
+                rep.period_start_k = Some(k);
+            }
+            self.phase = Phase::Avoiding;
+        }
+        if self.phase == Phase::Avoiding && self.quiet_steps >= self.cfg.return_threshold_steps {
+            self.phase = Phase::Returning;
+            // Δc back to 0 (adaptive: ramped from where it is).
+            if self.dpg == 3 {
+                for g in 0..self.n_groups {
+                    for c in 0..3 {
+                        self.ramp_from[3 * g + c] = self.ramp(g, c, k);
+                    }
+                }
+                self.ramp_k0 = k;
+            }
+            self.target.fill(0.0);
+        }
+        if self.phase == Phase::Returning {
+            let t = w.time();
+            let home = (0..self.n).all(|i| !w.alive[i] || (w.pos[i] - w.formation.slot(i, t)).norm() <= self.cfg.return_tolerance_m);
+            if home {
+                self.phase = Phase::Cruise;
+                if let Some(s) = rep.period_start_k.take() {
+                    rep.periods_s.push((k - s) as f64 * self.ts);
+                }
+            }
+        }
+
+        // The paper's climb rule (also kept by `no_pso`): the front subgroup's reference
+        // altitude is z0 + H_clear while a front drone is within d_trig of an obstacle.
+        let climb = if front_threat && (self.cfg.variant == Variant::Paper || mode == Ablation::NoPso) {
+            self.cfg.climb_height_m
+        } else {
+            0.0
+        };
+
+        // (3) PSO, at most once per step, on onset or when the held plan is in conflict.
+        let pso_enabled = !matches!(mode, Ablation::NoPso | Ablation::RepulsionOnly);
+        self.info.pso_ran = false;
+        if pso_enabled && any_zone && self.phase == Phase::Avoiding {
+            let has_terms = self.build_terms(w, k, climb);
+            if onset || (has_terms && self.penalty(&self.target) > 0.0) {
+                let t0 = Instant::now();
+                self.run_pso(&mut env.world.rngs.expert, k);
+                let rep = &mut env.report;
+                rep.pso_us.push(t0.elapsed().as_secs_f64() * 1e6);
+                rep.pso_runs += 1;
+                self.info.pso_ran = true;
+            }
+        }
+        let w = &env.world;
+
+        // (4)–(6) References, MPC, repulsion, return, saturation.
+        let returning = self.phase == Phase::Returning;
+        let t = w.time();
+        let vc = w.formation.cruise;
+        let h = self.horizon;
+        for g in 0..self.n_groups {
+            self.info.shift[g] = self.ref_shift(g, k, h, climb);
+        }
+        self.info.phase = self.phase as u8;
+        let r_obs = w.cfg.safety_radius_m + self.cfg.obstacle_margin_m;
+        let mut fallbacks = 0;
+        for i in 0..self.n {
+            if !w.alive[i] {
+                self.accel[i] = Vector3::zeros();
+                continue;
+            }
+            let g = w.formation.group_of(i);
+            let p = w.pos[i];
+            let v = w.vel[i];
+            let slot_now = w.formation.slot(i, t);
+            let mut u = if mode == Ablation::RepulsionOnly {
+                (slot_now - p) * self.cfg.pd_kp + (vc - v) * self.cfg.pd_kd
+            } else {
+                for l in 1..=h {
+                    let s = self.ref_shift(g, k, l, climb);
+                    let pr = w.formation.slot(i, t + l as f64 * self.ts) + Vector3::from(s);
+                    self.xref[l - 1] = [pr.x, pr.y, pr.z, vc.x, vc.y, vc.z];
+                }
+                let x0 = [p.x, p.y, p.z, v.x, v.y, v.z];
+                let t1 = Instant::now();
+                let sol = self.mpcs[i].solve(&x0, &self.xref);
+                env.report.mpc_us.push(t1.elapsed().as_secs_f64() * 1e6);
+                if sol.status == MpcStatus::Solved {
+                    Vector3::from(sol.u0)
+                } else {
+                    fallbacks += 1;
+                    Vector3::zeros()
+                }
+            };
+            u += repulsion::from_drones(i, &w.pos, &w.alive, self.cfg.repulsion_distance_m, self.cfg.k_rep);
+            for f in &w.filters {
+                u += repulsion::push(p, f.position(), r_obs, self.cfg.k_obs);
+            }
+            if returning {
+                u += (slot_now - p) * self.cfg.return_gain;
+            }
+            self.accel[i] = saturate(u, self.max_acc, self.max_acc_z);
+        }
+        let rep = &mut env.report;
+        rep.mpc_fallbacks += fallbacks;
+        if rep.first_trigger_k.is_some() && rep.response_k.is_none() {
+            let thr = self.cfg.response_threshold_mps2;
+            if (0..self.per_group).any(|i| env.world.alive[i] && self.accel[i].z > thr) {
+                rep.response_k = Some(k);
+            }
+        }
+    }
+
+    /// Reference offset of subgroup g from its nominal slot at l steps ahead of step k, m.
+    fn ref_shift(&self, g: usize, k: usize, l: usize, climb: f64) -> [f64; 3] {
+        let dz = if g == 0 { climb } else { 0.0 };
+        match (self.cfg.ablation, self.dpg) {
+            (Ablation::NoPso | Ablation::RepulsionOnly, _) => [0.0, 0.0, dz],
+            (_, 2) => {
+                // Paper (eq. 8): linear interpolation from the unshifted slot, l/N_h of Δc.
+                let f = l as f64 / self.horizon as f64;
+                [f * self.target[2 * g], f * self.target[2 * g + 1], dz]
+            }
+            _ => [self.ramp(g, 0, k + l), self.ramp(g, 1, k + l), self.ramp(g, 2, k + l)],
+        }
+    }
+
+    /// Predicted position of obstacle estimate `f` l steps ahead (static for `no_prediction`).
+    #[inline]
+    fn predict(&self, f: &crate::kalman::CvKalman, l: usize) -> Vector3<f64> {
+        if self.cfg.ablation == Ablation::NoPrediction {
+            f.position()
+        } else {
+            f.predict_position(l)
+        }
+    }
+
+    /// Precomputes the fitness's penalty terms for the current state (pruning pairs that no
+    /// admissible shift can bring within d_min). Returns false when there is nothing to
+    /// penalise at all.
+    fn build_terms(&mut self, w: &World, k: usize, climb: f64) -> bool {
+        self.terms.clear();
+        let dmin = self.cfg.d_min_m;
+        let b = self.cfg.shift_bound_xy_m;
+        let zmax = self.cfg.shift_bounds_z_m[0].abs().max(self.cfg.shift_bounds_z_m[1].abs());
+        if self.dpg == 2 {
+            // Paper, eq. 7: front subgroup only, against the priority obstacle: of those in the
+            // zone, the one nearest the front subgroup.
+            self.base.fill(0.0);
+            let m = self.per_group;
+            let mut fc = Vector3::zeros();
+            let mut cnt = 0.0;
+            for i in 0..m {
+                if w.alive[i] {
+                    fc += w.pos[i];
+                    cnt += 1.0;
+                }
+            }
+            if cnt == 0.0 {
+                return false;
+            }
+            fc /= cnt;
+            let mut best: Option<(f64, usize)> = None;
+            for (j, f) in w.filters.iter().enumerate() {
+                if self.in_zone[j] {
+                    let d = (f.position() - fc).xy().norm();
+                    if best.is_none_or(|(bd, _)| d < bd) {
+                        best = Some((d, j));
+                    }
+                }
+            }
+            let Some((_, j)) = best else { return false };
+            let f = &w.filters[j];
+            let z_ref = w.formation.slot(0, w.time()).z + climb;
+            let smax = b * std::f64::consts::SQRT_2;
+            let nh = self.horizon;
+            for i in 0..m {
+                if !w.alive[i] {
+                    continue;
+                }
+                let (p, v) = (w.pos[i], w.vel[i]);
+                for l in 1..=nh {
+                    let r = l as f64 / nh as f64;
+                    let lt = l as f64 * self.ts;
+                    let pt = Vector3::new(p.x + lt * v.x, p.y + lt * v.y, p.z + r * (z_ref - p.z));
+                    let d0 = pt - self.predict(f, l);
+                    if d0.norm() < dmin + r * smax {
+                        self.terms.push(Term { d0, r, g: 0 });
+                    }
+                }
+            }
+        } else {
+            // Adaptive: every live drone against every obstacle over N_p steps, the reference
+            // ramping from the commanded shift s(k) to the candidate within N_h steps.
+            for g in 0..self.n_groups {
+                for c in 0..3 {
+                    self.base[3 * g + c] = self.ramp(g, c, k);
+                }
+            }
+            let t = w.time();
+            let np = self.cfg.prediction_steps;
+            let nh = self.horizon as f64;
+            for i in 0..self.n {
+                if !w.alive[i] {
+                    continue;
+                }
+                let g = w.formation.group_of(i);
+                let s = Vector3::new(self.base[3 * g], self.base[3 * g + 1], self.base[3 * g + 2]);
+                let smax = {
+                    let dx = b + s.x.abs();
+                    let dy = b + s.y.abs();
+                    let dz = zmax + s.z.abs();
+                    (dx * dx + dy * dy + dz * dz).sqrt()
+                };
+                let err = w.pos[i] - w.formation.slot(i, t) - s;
+                for l in 1..=np {
+                    let r = (l as f64 / nh).min(1.0);
+                    let decay = (1.0 - l as f64 / nh).max(0.0);
+                    let pt = w.formation.slot(i, t + l as f64 * self.ts) + s + err * decay;
+                    for f in &w.filters {
+                        let d0 = pt - self.predict(f, l);
+                        if d0.norm() < dmin + r * smax {
+                            self.terms.push(Term { d0, r, g });
+                        }
+                    }
+                }
+            }
+        }
+        !self.terms.is_empty()
+    }
+
+    /// W·Σ max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)² over the precomputed terms.
+    fn penalty(&self, x: &[f64]) -> f64 {
+        penalty_of(&self.terms, x, &self.base, self.dpg, self.cfg.d_min_m, self.cfg.penalty_weight)
+    }
+
+    fn run_pso(&mut self, rng: &mut rand_chacha::ChaCha8Rng, k: usize) {
+        let (dpg, dmin, wpen, wz) = (self.dpg, self.cfg.d_min_m, self.cfg.penalty_weight, self.cfg.vertical_cost_weight);
+        let terms = &self.terms;
+        let base = &self.base;
+        let fitness = |x: &[f64]| -> f64 {
+            let mut c = 0.0;
+            for g in 0..x.len() / dpg {
+                c += x[dpg * g] * x[dpg * g] + x[dpg * g + 1] * x[dpg * g + 1];
+                if dpg == 3 {
+                    c += wz * x[3 * g + 2] * x[3 * g + 2];
+                }
+            }
+            c + penalty_of(terms, x, base, dpg, dmin, wpen)
+        };
+        let held = self.target.clone();
+        let seeds: [&[f64]; 2] = [&held, &self.zero];
+        let best = match self.pso.minimize(fitness, &self.lower, &self.upper, &seeds, rng) {
+            Ok(r) => r.best_position.to_vec(),
+            Err(_) => return, // dimensions are fixed at construction: cannot happen
+        };
+        if dpg == 3 {
+            for g in 0..self.n_groups {
+                for c in 0..3 {
+                    self.ramp_from[3 * g + c] = self.ramp(g, c, k);
+                }
+            }
+            self.ramp_k0 = k;
+        }
+        self.target.copy_from_slice(&best);
+    }
+}
+
+fn penalty_of(terms: &[Term], x: &[f64], base: &[f64], dpg: usize, dmin: f64, w: f64) -> f64 {
+    let mut pen = 0.0;
+    for t in terms {
+        let o = dpg * t.g;
+        let sx = x[o] - base[o];
+        let sy = x[o + 1] - base[o + 1];
+        let sz = if dpg == 3 { x[o + 2] - base[o + 2] } else { 0.0 };
+        let d = Vector3::new(t.d0.x + t.r * sx, t.d0.y + t.r * sy, t.d0.z + t.r * sz).norm();
+        let e = dmin - d;
+        if e > 0.0 {
+            pen += e * e;
+        }
+    }
+    w * pen
+}
+
+/// Per-step record of a closed-loop episode (for figures). Arrays are flat, step-major.
+#[derive(Clone, Debug, Default)]
+pub struct Trace {
+    pub steps: usize,
+    pub n_drones: usize,
+    pub n_obstacles: usize,
+    pub n_groups: usize,
+    /// Time of each record, s.
+    pub t: Vec<f64>,
+    /// Drone positions, steps × N × 3.
+    pub drones: Vec<f64>,
+    pub alive: Vec<bool>,
+    /// True obstacle positions and filter estimates, steps × M × 3.
+    pub obstacles: Vec<f64>,
+    pub estimates: Vec<f64>,
+    /// Commanded shift per subgroup at the end of the horizon, steps × G × 3.
+    pub shift: Vec<f64>,
+    /// Applied accelerations, steps × N × 3.
+    pub accel: Vec<f64>,
+    pub phase: Vec<u8>,
+    pub pso_ran: Vec<bool>,
+    /// Min over live drones and obstacles of the true 3-D distance at this step, m.
+    pub min_obstacle_distance: Vec<f64>,
+}
+
+impl Trace {
+    fn record(&mut self, env: &SwarmEnv, ex: &Expert) {
+        let w = &env.world;
+        self.steps += 1;
+        self.n_drones = w.n_drones();
+        self.n_obstacles = w.obstacles.len();
+        self.n_groups = ex.n_groups;
+        self.t.push(w.time());
+        for i in 0..w.n_drones() {
+            self.drones.extend_from_slice(w.pos[i].as_slice());
+            self.alive.push(w.alive[i]);
+            self.accel.extend_from_slice(ex.accel[i].as_slice());
+        }
+        let mut dmin = f64::INFINITY;
+        for (o, f) in w.obstacles.iter().zip(&w.filters) {
+            self.obstacles.extend_from_slice(o.pos.as_slice());
+            self.estimates.extend_from_slice(f.position().as_slice());
+            for i in 0..w.n_drones() {
+                if w.alive[i] {
+                    dmin = dmin.min((w.pos[i] - o.pos).norm());
+                }
+            }
+        }
+        self.min_obstacle_distance.push(dmin);
+        for s in &ex.info.shift {
+            self.shift.extend_from_slice(s);
+        }
+        self.phase.push(ex.info.phase);
+        self.pso_ran.push(ex.info.pso_ran);
+    }
+}
+
+/// Runs the episode under way in `env` (reset it first) to its end with the expert in the
+/// loop; the metrics are then `env.metrics()`. With `trace`, records every step.
+pub fn run_episode(env: &mut SwarmEnv, expert: &mut Expert, mut trace: Option<&mut Trace>) -> Result<(), EnvError> {
+    let mut actions = vec![0.0f32; 3 * env.n_drones()];
+    while env.status() == Status::Running {
+        actions.copy_from_slice(expert.act(env)?);
+        if let Some(tr) = trace.as_deref_mut() {
+            tr.record(env, expert);
+        }
+        env.step(&actions)?;
+    }
+    Ok(())
+}
