@@ -818,3 +818,27 @@ pub fn run_episode(env: &mut SwarmEnv, expert: &mut Expert, mut trace: Option<&m
     }
     Ok(())
 }
+
+/// Runs one expert episode per seed (in parallel over episodes with rayon) and returns each
+/// episode's metrics, in seed order. Each episode: `SwarmEnv::new(scenario, seed)`,
+/// `reset(Some(seed))`, expert in the loop to the end. Timing figures are wall-clock and
+/// include contention between the parallel episodes.
+pub fn evaluate_seeds(
+    scenario: &crate::ScenarioConfig,
+    expert: &ExpertConfig,
+    seeds: &[u64],
+) -> Result<Vec<crate::metrics::EpisodeMetrics>, ConfigError> {
+    use rayon::prelude::*;
+    scenario.validate()?;
+    expert.validate()?;
+    seeds
+        .par_iter()
+        .map(|&seed| {
+            let mut env = SwarmEnv::new(scenario.clone(), seed)?;
+            env.reset(Some(seed));
+            let mut ex = Expert::new(expert.clone(), &env)?;
+            run_episode(&mut env, &mut ex, None).map_err(|e| ConfigError::new("expert", e.to_string()))?;
+            Ok(env.metrics())
+        })
+        .collect()
+}

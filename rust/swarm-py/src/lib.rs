@@ -10,6 +10,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 use swarm_core::env::{Status, SwarmEnv};
+use swarm_core::expert::{self, Expert, ExpertConfig, Trace};
 use swarm_core::error::{ConfigError, EnvError};
 use swarm_core::ScenarioConfig;
 
@@ -24,28 +25,42 @@ fn env_err(e: EnvError) -> PyErr {
     }
 }
 
-/// Converts a serde-serialisable struct of numbers into a dict; JSON `null` (an infinite
-/// minimum distance: nothing to measure) becomes `float('inf')`.
-fn to_dict<'py, T: serde::Serialize>(py: Python<'py>, v: &T) -> PyResult<Bound<'py, PyDict>> {
+/// Converts metrics into a dict. Minimum distances with nothing to measure (serialised as
+/// JSON `null`) become `float('inf')`; other absent figures (`avoidance_time_s`,
+/// `response_delay_s` when there was no trigger / no response) become `None`.
+fn metrics_dict<'py>(py: Python<'py>, m: &swarm_core::metrics::EpisodeMetrics) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    let val = serde_json::to_value(v).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    let val = serde_json::to_value(m).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     if let serde_json::Value::Object(map) = val {
         for (k, v) in map {
-            match v {
-                serde_json::Value::Number(n) => {
-                    if let Some(u) = n.as_u64() {
-                        d.set_item(k, u)?;
-                    } else {
-                        d.set_item(k, n.as_f64().unwrap_or(f64::NAN))?;
-                    }
-                }
-                serde_json::Value::Null => d.set_item(k, f64::INFINITY)?,
-                serde_json::Value::Bool(b) => d.set_item(k, b)?,
-                other => d.set_item(k, other.to_string())?,
-            }
+            let inf_if_null = k.starts_with("min_");
+            set_json(&d, &k, v, inf_if_null)?;
         }
     }
     Ok(d)
+}
+
+fn json_to_py<'py>(py: Python<'py>, v: serde_json::Value, inf_if_null: bool) -> PyResult<Bound<'py, PyAny>> {
+    use pyo3::IntoPyObjectExt;
+    Ok(match v {
+        serde_json::Value::Number(n) => match n.as_u64() {
+            Some(u) => u.into_bound_py_any(py)?,
+            None => n.as_f64().unwrap_or(f64::NAN).into_bound_py_any(py)?,
+        },
+        serde_json::Value::Null if inf_if_null => f64::INFINITY.into_bound_py_any(py)?,
+        serde_json::Value::Null => py.None().into_bound(py),
+        serde_json::Value::Bool(b) => b.into_bound_py_any(py)?,
+        serde_json::Value::String(s) => s.into_bound_py_any(py)?,
+        serde_json::Value::Array(a) => {
+            let items: PyResult<Vec<_>> = a.into_iter().map(|x| json_to_py(py, x, false)).collect();
+            pyo3::types::PyList::new(py, items?)?.into_any()
+        }
+        serde_json::Value::Object(_) => v.to_string().into_bound_py_any(py)?,
+    })
+}
+
+fn set_json(d: &Bound<'_, PyDict>, k: &str, v: serde_json::Value, inf_if_null: bool) -> PyResult<()> {
+    d.set_item(k, json_to_py(d.py(), v, inf_if_null)?)
 }
 
 /// Validates a scenario configuration given as JSON; raises `ValueError` naming the field.
@@ -193,7 +208,7 @@ impl CoreEnv {
 
     /// The episode's metrics so far (SPEC §5) as a dict.
     fn metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        to_dict(py, &self.inner.metrics())
+        metrics_dict(py, &self.inner.metrics())
     }
 
     /// Drone positions (N, 3), velocities (N, 3) and nominal slots (N, 3), m and m/s.
@@ -256,11 +271,108 @@ impl CoreEnv {
     }
 }
 
+/// Validates an expert configuration given as JSON; raises `ValueError` naming the field.
+#[pyfunction]
+fn validate_expert_config(config_json: &str) -> PyResult<()> {
+    ExpertConfig::from_json(config_json).map(|_| ()).map_err(config_err)
+}
+
+/// The expert presets (`"paper"`, `"adaptive"`) as JSON.
+#[pyfunction]
+fn expert_preset_json(name: &str) -> PyResult<String> {
+    match name {
+        "paper" => Ok(ExpertConfig::paper().to_json()),
+        "adaptive" => Ok(ExpertConfig::adaptive().to_json()),
+        other => Err(PyValueError::new_err(format!("unknown expert preset {other:?}: expected \"paper\" or \"adaptive\""))),
+    }
+}
+
+/// Runs one expert episode per seed in Rust (GIL released, episodes in parallel) and returns
+/// the list of metrics dicts in seed order.
+#[pyfunction]
+fn evaluate_expert<'py>(
+    py: Python<'py>,
+    scenario_json: &str,
+    expert_json: &str,
+    seeds: Vec<u64>,
+) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    let sc = ScenarioConfig::from_json(scenario_json).map_err(config_err)?;
+    let ex = ExpertConfig::from_json(expert_json).map_err(config_err)?;
+    let res = py.detach(|| expert::evaluate_seeds(&sc, &ex, &seeds)).map_err(config_err)?;
+    res.iter().map(|m| metrics_dict(py, m)).collect()
+}
+
+/// The hybrid PSO-MPC expert (and its ablations) for the scenario of a `CoreEnv`.
+#[pyclass(module = "swarm_env._core", name = "Expert")]
+struct PyExpert {
+    inner: Expert,
+}
+
+#[pymethods]
+impl PyExpert {
+    #[new]
+    fn new(config_json: &str, env: PyRef<'_, CoreEnv>) -> PyResult<Self> {
+        let cfg = ExpertConfig::from_json(config_json).map_err(config_err)?;
+        Ok(Self { inner: Expert::new(cfg, &env.inner).map_err(config_err)? })
+    }
+
+    fn config_json(&self) -> String {
+        self.inner.config().to_json()
+    }
+
+    /// The normalised actions (N, 3) float32 for the env's current state (rows of crashed
+    /// drones are zero). Advances the controller once per env step.
+    fn act<'py>(&mut self, py: Python<'py>, env: &Bound<'py, CoreEnv>) -> PyResult<Bound<'py, PyAny>> {
+        let mut env = env.borrow_mut();
+        let n = env.inner.n_drones();
+        let inner = &mut self.inner;
+        let core = &mut env.inner;
+        let out: Vec<f32> = py.detach(|| inner.act(core).map(|a| a.to_vec())).map_err(env_err)?;
+        Ok(PyArray1::from_vec(py, out).reshape([n, 3])?.into_any())
+    }
+
+    /// Runs the env's current episode to its end with the expert in the loop (GIL released).
+    /// With `record=True` returns the per-step trace as a dict of arrays, else None.
+    #[pyo3(signature = (env, record = false))]
+    fn run_episode<'py>(&mut self, py: Python<'py>, env: &Bound<'py, CoreEnv>, record: bool) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let mut env = env.borrow_mut();
+        let inner = &mut self.inner;
+        let core = &mut env.inner;
+        let mut trace = Trace::default();
+        py.detach(|| expert::run_episode(core, inner, if record { Some(&mut trace) } else { None })).map_err(env_err)?;
+        if !record {
+            return Ok(None);
+        }
+        let d = PyDict::new(py);
+        let (t, n, m, g) = (trace.steps, trace.n_drones, trace.n_obstacles, trace.n_groups);
+        d.set_item("t", PyArray1::from_vec(py, trace.t))?;
+        d.set_item("drones", PyArray1::from_vec(py, trace.drones).reshape([t, n, 3])?)?;
+        d.set_item("alive", PyArray1::from_vec(py, trace.alive).reshape([t, n])?)?;
+        d.set_item("obstacles", PyArray1::from_vec(py, trace.obstacles).reshape([t, m, 3])?)?;
+        d.set_item("estimates", PyArray1::from_vec(py, trace.estimates).reshape([t, m, 3])?)?;
+        d.set_item("shift", PyArray1::from_vec(py, trace.shift).reshape([t, g, 3])?)?;
+        d.set_item("accel", PyArray1::from_vec(py, trace.accel).reshape([t, n, 3])?)?;
+        d.set_item("phase", PyArray1::from_vec(py, trace.phase))?;
+        d.set_item("pso_ran", PyArray1::from_vec(py, trace.pso_ran))?;
+        d.set_item("min_obstacle_distance", PyArray1::from_vec(py, trace.min_obstacle_distance))?;
+        Ok(Some(d))
+    }
+
+    /// Makes every MPC solve fail (tests the u = 0 fallback).
+    fn _force_mpc_failure(&mut self, on: bool) {
+        self.inner.force_mpc_failure_for_test(on);
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(validate_config, m)?)?;
     m.add_function(wrap_pyfunction!(preset_config_json, m)?)?;
     m.add_class::<CoreEnv>()?;
+    m.add_class::<PyExpert>()?;
+    m.add_function(wrap_pyfunction!(validate_expert_config, m)?)?;
+    m.add_function(wrap_pyfunction!(expert_preset_json, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_expert, m)?)?;
     Ok(())
 }

@@ -1,0 +1,218 @@
+"""The hybrid PSO-MPC expert of Sineglazov & Taranov as a policy over swarm-env.
+
+The controller is implemented once, in Rust (``rust/swarm-core/src/expert.rs``); this module
+is its typed configuration and its Python face:
+
+* :class:`PsoMpcExpert` — a policy: ``expert.act()`` returns every live drone's action in the
+  env's action space for the env's current state, so ``env.step(expert.act())`` flies the
+  expert (for recording demonstrations, mixing with learned policies, ...).
+* :func:`run_expert_episode` — the whole closed-loop episode in one Rust call (GIL released),
+  optionally with a per-step trace for figures.
+* :func:`evaluate_expert` — many seeded episodes in Rust, in parallel.
+
+Policies by name (:data:`EXPERT_POLICIES`): ``pso-mpc`` (adaptive variant, ours),
+``pso-mpc-paper`` (the paper as literally as it reads), and the ablations ``no-prediction``,
+``no-pso`` and ``repulsion`` (SPEC §4.4).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from swarm_env import _core
+from swarm_env.config import ScenarioConfig, _coerce, make_config
+
+VARIANTS = ("paper", "adaptive")
+ABLATIONS = ("none", "no_prediction", "no_pso", "repulsion_only")
+
+
+@dataclass(frozen=True)
+class PsoConfig:
+    """PSO settings (SPEC §4.1)."""
+
+    particles: int = 30
+    iterations: int = 40
+    inertia: float = 0.7
+    c1: float = 1.5
+    c2: float = 1.5
+    v_clamp: float = 2.0
+    """Velocity clamp per coordinate per iteration, m."""
+
+    def __post_init__(self) -> None:
+        _coerce(self, "expert.pso.")
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    """Parameters of the expert (SPEC §4). Validated by the Rust core on construction;
+    errors name the field (``expert.<field>``). Units: m, s, m/s²."""
+
+    variant: str = "adaptive"
+    """``"paper"`` (§4.2) or ``"adaptive"`` (§4.3, ours)."""
+    ablation: str = "none"
+    """``"none"``, ``"no_prediction"``, ``"no_pso"`` or ``"repulsion_only"`` (§4.4)."""
+    trigger_distance_m: float = 22.0
+    pso: PsoConfig = field(default_factory=PsoConfig)
+    shift_bound_xy_m: float = 8.0
+    shift_bounds_z_m: tuple[float, float] = (0.0, 6.0)
+    """Bounds of the adaptive variant's vertical shift, m."""
+    vertical_cost_weight: float = 1.0
+    d_min_m: float = 2.5
+    """d_min of the fitness: 2 m in the paper variant, 2.5 m in the adaptive one."""
+    penalty_weight: float = 1000.0
+    climb_height_m: float = 4.0
+    """H_clear of the paper's climb rule."""
+    prediction_steps: int = 25
+    """N_p of the adaptive fitness, steps."""
+    return_threshold_steps: int = 15
+    return_gain: float = 0.5
+    """β of eq. 13."""
+    return_tolerance_m: float = 0.5
+    k_rep: float = 8.0
+    repulsion_distance_m: float = 1.5
+    k_obs: float = 15.0
+    obstacle_margin_m: float = 2.0
+    q_pos: float = 10.0
+    q_vel: float = 1.0
+    r: float = 0.1
+    pd_kp: float = 1.0
+    pd_kd: float = 2.0
+    response_threshold_mps2: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ValueError(f"expert.variant must be one of {VARIANTS}, got {self.variant!r}")
+        if self.ablation not in ABLATIONS:
+            raise ValueError(f"expert.ablation must be one of {ABLATIONS}, got {self.ablation!r}")
+        if not isinstance(self.pso, PsoConfig):
+            raise TypeError(f"expert.pso must be a PsoConfig, got {self.pso!r}")
+        _coerce(self, "expert.")
+        object.__setattr__(self, "shift_bounds_z_m", _pair("expert.shift_bounds_z_m", self.shift_bounds_z_m))
+        _core.validate_expert_config(self.to_json())
+
+    @classmethod
+    def paper(cls, **overrides: Any) -> ExpertConfig:
+        """The paper variant: eq. 7 with d_min = 2 m."""
+        return cls(variant="paper", d_min_m=2.0, **overrides)
+
+    @classmethod
+    def adaptive(cls, **overrides: Any) -> ExpertConfig:
+        return cls(**overrides)
+
+    def to_json(self) -> str:
+        d = dataclasses.asdict(self)
+        d["shift_bounds_z_m"] = list(d["shift_bounds_z_m"])
+        return json.dumps(d)
+
+
+def _pair(name: str, v: Any) -> tuple[float, float]:
+    from swarm_env.config import _seq
+
+    return _seq(name, v, 2, float)
+
+
+EXPERT_POLICIES: dict[str, dict[str, Any]] = {
+    "pso-mpc": {"variant": "adaptive"},
+    "pso-mpc-paper": {"variant": "paper", "d_min_m": 2.0},
+    "no-prediction": {"variant": "adaptive", "ablation": "no_prediction"},
+    "no-pso": {"variant": "adaptive", "ablation": "no_pso"},
+    "repulsion": {"variant": "adaptive", "ablation": "repulsion_only"},
+}
+"""Named expert policies → :class:`ExpertConfig` fields."""
+
+
+def expert_config(policy: str | ExpertConfig = "pso-mpc", **overrides: Any) -> ExpertConfig:
+    """An :class:`ExpertConfig` from a policy name (:data:`EXPERT_POLICIES`) or a config."""
+    if isinstance(policy, ExpertConfig):
+        return dataclasses.replace(policy, **overrides) if overrides else policy
+    if policy not in EXPERT_POLICIES:
+        raise ValueError(f"unknown expert policy {policy!r}; expected one of {sorted(EXPERT_POLICIES)}")
+    return ExpertConfig(**{**EXPERT_POLICIES[policy], **overrides})
+
+
+def _core_env(env: Any) -> _core.CoreEnv:
+    base = getattr(env, "unwrapped", env)
+    core = getattr(base, "core", None)
+    if isinstance(core, _core.CoreEnv):
+        return core
+    # parallel_to_aec wrappers keep the ParallelEnv as .env
+    inner = getattr(base, "env", None)
+    if inner is not None and inner is not env:
+        return _core_env(inner)
+    raise TypeError(f"expected a swarm_env environment (ParallelEnv, AEC or Gymnasium), got {type(env).__name__}")
+
+
+class PsoMpcExpert:
+    """The hybrid PSO-MPC expert as a policy over a swarm_env environment.
+
+    ``act()`` reads the env's current state (its own drones and the Kalman filters'
+    estimates — never the true obstacle states) and returns, for every live agent, its action
+    in the env's action space (``float32``, shape ``(3,)``, in [-1, 1]). Call it once per env
+    step: ``env.step(expert.act())`` reproduces :func:`run_expert_episode` exactly. The expert
+    notices a new episode by itself. After the episode, ``env.metrics()`` (and the final
+    step's ``infos[...]["metrics"]``) include the controller figures (PSO runs, MPC
+    fallbacks, avoidance periods, response delay, timing).
+
+    Works with the ParallelEnv, the AEC env and the Gymnasium env (use :meth:`act_array` for
+    the latter: the flat ``(3N,)`` action).
+    """
+
+    def __init__(self, env: Any, policy: str | ExpertConfig = "pso-mpc", **overrides: Any) -> None:
+        self.config = expert_config(policy, **overrides)
+        self._env = env
+        self._core = _core_env(env)
+        self._expert = _core.Expert(self.config.to_json(), self._core)
+        self._names = [f"drone_{i}" for i in range(self._core.n_drones)]
+
+    def act_array(self) -> np.ndarray:
+        """All drones' actions, shape (N, 3) float32 (crashed drones: zeros)."""
+        return self._expert.act(self._core)
+
+    def act(self, observations: Any = None) -> dict[str, np.ndarray]:
+        """Actions of the live agents (the argument is accepted and ignored: the expert uses
+        the env's state, like a controller with its own sensors)."""
+        a = self.act_array()
+        alive = self._core.alive()
+        return {name: a[i] for i, name in enumerate(self._names) if alive[i]}
+
+    __call__ = act
+
+    def metrics(self) -> dict[str, Any]:
+        """The env's episode metrics, with the controller's figures."""
+        return self._core.metrics()
+
+
+def run_expert_episode(
+    scenario: str | ScenarioConfig = "paper",
+    policy: str | ExpertConfig = "pso-mpc",
+    seed: int = 0,
+    record: bool = False,
+    **overrides: Any,
+) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]:
+    """One closed-loop episode in Rust. Returns ``(metrics, trace)``; ``trace`` (with
+    ``record=True``) holds per-step arrays: ``t`` (T,), ``drones`` (T, N, 3), ``alive``
+    (T, N), ``obstacles`` and ``estimates`` (T, M, 3), ``shift`` (T, G, 3: each subgroup's
+    commanded offset at the horizon end), ``accel`` (T, N, 3), ``phase`` (T,: 0 cruise,
+    1 avoiding, 2 returning), ``pso_ran`` (T,), ``min_obstacle_distance`` (T,)."""
+    cfg = make_config(scenario, **overrides)
+    core = _core.CoreEnv(cfg.to_json(), seed)
+    core.reset(seed)
+    ex = _core.Expert(expert_config(policy).to_json(), core)
+    trace = ex.run_episode(core, record)
+    return core.metrics(), trace
+
+
+def evaluate_expert(
+    scenario: str | ScenarioConfig,
+    policy: str | ExpertConfig,
+    seeds: list[int],
+    **overrides: Any,
+) -> list[dict[str, Any]]:
+    """Metrics of one closed-loop episode per seed (Rust, parallel over episodes)."""
+    cfg = make_config(scenario, **overrides)
+    return _core.evaluate_expert(cfg.to_json(), expert_config(policy).to_json(), [int(s) for s in seeds])
