@@ -1,15 +1,13 @@
-"""The ``swarm-env`` command line: ``demo``, ``bench``."""
+"""The ``swarm-env`` command line: ``demo``, ``evaluate``, ``bench``."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
-
-import numpy as np
-
-import swarm_env
+from typing import Any
 
 # The paper's reported outcome (Sineglazov & Taranov, §IV): targets to compare against.
 PAPER_FIGURES = {
@@ -19,63 +17,93 @@ PAPER_FIGURES = {
     "pso_runs": 11,
 }
 
+DEMO_KEYS = (
+    "collisions",
+    "min_obstacle_distance_m",
+    "min_obstacle_distance_continuous_m",
+    "min_interdrone_distance_m",
+    "pso_runs",
+    "avoidance_time_s",
+    "avoidance_periods_s",
+    "response_delay_s",
+    "formation_rms_m",
+    "final_formation_rms_m",
+    "max_altitude_excursion_m",
+    "kf_prediction_rmse_m",
+    "mpc_fallbacks",
+    "control_step_us_median",
+    "control_step_us_p95",
+    "pso_us_median",
+    "mpc_solve_us_median",
+)
 
-def _json_default(o):
-    if isinstance(o, float) and not np.isfinite(o):
+
+def _clean(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
         return None
-    raise TypeError(type(o).__name__)
+    if isinstance(v, list):
+        return [_clean(x) for x in v]
+    return v
 
 
-def _finite(m: dict) -> dict:
-    return {k: (v if not (isinstance(v, float) and not np.isfinite(v)) else None) for k, v in m.items()}
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.3f}" if math.isfinite(v) else "∞"
+    if isinstance(v, list):
+        return "[" + ", ".join(f"{x:.1f}" for x in v) + "]"
+    return str(v)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """One episode of the paper scenario: metrics printed and saved, frames rendered."""
+    """The paper scenario with both expert variants: metrics vs the paper, figures."""
+    import swarm_env
+    from swarm_env import plots
+    from swarm_env.expert import run_expert_episode
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    env = swarm_env.parallel_env("paper", render_mode="rgb_array", render_size=(800, 400))
-    env.reset(seed=args.seed)
-    rng = np.random.default_rng(args.seed)
-    frames = []
-    snap_steps = {0, 40, 60, 100}
-    k = 0
-    while env.agents:
-        if k in snap_steps:
-            frames.append((k, env.render()))
-        if args.policy == "zero":
-            actions = {a: np.zeros(3, np.float32) for a in env.agents}
-        else:
-            actions = {a: rng.uniform(-1, 1, 3).astype(np.float32) for a in env.agents}
-        env.step(actions)
-        k += 1
-    frames.append((k, env.render()))
-    metrics = env.metrics()
+    runs = {"paper variant": "pso-mpc-paper", "adaptive variant": "pso-mpc"}
+    metrics: dict[str, dict] = {}
+    traces: dict[str, dict] = {}
+    for label, policy in runs.items():
+        m, tr = run_expert_episode("paper", policy, seed=args.seed, record=True)
+        metrics[label], traces[label] = m, tr
 
-    import matplotlib
+    print(f"paper scenario (SPEC §1), seed {args.seed}: the hybrid PSO-MPC expert\n")
+    print(f"{'metric':<36} {'paper (reported)':>17} {'paper variant':>15} {'adaptive variant':>17}")
+    for k in DEMO_KEYS:
+        ref = PAPER_FIGURES.get(k)
+        print(f"{k:<36} {_fmt(ref):>17} {_fmt(metrics['paper variant'].get(k)):>15} {_fmt(metrics['adaptive variant'].get(k)):>17}")
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    cfg = swarm_env.ScenarioConfig.paper()
+    files = [
+        plots.plot_trajectories_3d(traces, out / "trajectories_3d.png"),
+        plots.plot_altitude(traces, out / "altitude.png"),
+        plots.plot_min_distance(traces, out / "min_distance.png", cfg.safety_radius_m, 2.0),
+        plots.plot_shifts(traces, out / "shifts.png"),
+    ]
+    doc = {
+        "scenario": "paper",
+        "seed": args.seed,
+        "paper_reported": PAPER_FIGURES,
+        "runs": {label: {k: _clean(v) for k, v in m.items()} for label, m in metrics.items()},
+    }
+    (out / "metrics.json").write_text(json.dumps(doc, indent=2))
+    print("\nwrote " + ", ".join(str(p) for p in [out / "metrics.json", *files]))
+    return 0
 
-    fig, axes = plt.subplots(len(frames), 1, figsize=(8, 4 * len(frames)))
-    for ax, (step, frame) in zip(np.atleast_1d(axes), frames):
-        ax.imshow(frame)
-        ax.set_title(f"paper scenario, policy={args.policy}, t = {step * env.config.ts:.1f} s "
-                     "(left: top view x–y, right: side view x–z)", fontsize=9)
-        ax.set_axis_off()
-    fig.tight_layout()
-    png = out / "paper_rollout.png"
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
-    (out / "metrics.json").write_text(json.dumps({"policy": args.policy, "seed": args.seed, **_finite(metrics)}, indent=2))
 
-    print(f"paper scenario, policy={args.policy}, seed={args.seed}")
-    print(f"{'metric':<38} {'this run':>12} {'paper':>8}")
-    for key, val in metrics.items():
-        ref = PAPER_FIGURES.get(key)
-        v = f"{val:.3f}" if isinstance(val, float) else str(val)
-        print(f"{key:<38} {v:>12} {'' if ref is None else ref:>8}")
-    print(f"\nwrote {png} and {out / 'metrics.json'}")
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from swarm_env import evaluate as ev
+
+    rows = ev.evaluate(args.policy, args.scenario, episodes=args.episodes, seed=args.seed, progress=not args.quiet)
+    s = ev.summarize(rows)
+    print(ev.format_summary(args.policy, s))
+    name = f"eval_{args.policy.replace(':', '_').replace('/', '_')}_{args.scenario}_{args.episodes}ep_seed{args.seed}"
+    csv_path, json_path = ev.write_results(rows, s, args.out, name)
+    print(f"\nwrote {csv_path} and {json_path}")
     return 0
 
 
@@ -85,19 +113,27 @@ def cmd_bench(args: argparse.Namespace) -> int:
     res = bench.run(seconds=args.seconds)
     bench.print_report(res)
     if args.json:
-        Path(args.json).write_text(json.dumps(res, indent=2, default=_json_default))
+        Path(args.json).write_text(json.dumps(res, indent=2, default=lambda o: None))
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="swarm-env", description=__doc__)
+    from swarm_env.evaluate import POLICIES
+
+    p = argparse.ArgumentParser(prog="swarm-env", description="swarm-env: UAV swarm environment and PSO-MPC expert")
     sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("demo", help="run the paper scenario, print its metrics, write figures")
-    d.add_argument("--policy", choices=["zero", "random"], default="zero",
-                   help="zero: coast in formation (no avoidance); random: uniform actions")
+    d = sub.add_parser("demo", help="the paper scenario with both expert variants: metrics and figures")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--out", default="out", help="output directory (default: ./out)")
     d.set_defaults(func=cmd_demo)
+    e = sub.add_parser("evaluate", help="a policy over many seeded episodes: table of metrics")
+    e.add_argument("--policy", choices=POLICIES, default="pso-mpc")
+    e.add_argument("--scenario", choices=["paper", "random"], default="random")
+    e.add_argument("--episodes", type=int, default=100)
+    e.add_argument("--seed", type=int, default=0, help="first seed (episodes use seed, seed+1, …)")
+    e.add_argument("--out", default="out", help="directory for the CSV (per episode) and JSON (summary)")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.set_defaults(func=cmd_evaluate)
     b = sub.add_parser("bench", help="print throughput figures")
     b.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     b.add_argument("--json", default=None, help="also write the figures to this JSON file")

@@ -72,6 +72,8 @@ class ExpertConfig:
     return_threshold_steps: int = 15
     return_gain: float = 0.5
     """β of eq. 13."""
+    return_shift_rate_mps: float = 3.0
+    """Adaptive: top speed of the return ramp of the commanded shift back to 0, m/s."""
     return_tolerance_m: float = 0.5
     k_rep: float = 8.0
     repulsion_distance_m: float = 1.5

@@ -288,6 +288,7 @@ impl SwarmEnv {
                 _ => self.metrics.m.out_of_bounds += 1,
             }
         }
+        self.metrics.m.mean_agent_return += self.rewards.iter().sum::<f64>() / n as f64;
         let any_alive = self.world.alive.iter().any(|&a| a);
         if self.world.k >= self.world.cfg.episode_steps {
             for i in 0..n {

@@ -76,6 +76,10 @@ pub struct ExpertConfig {
     pub return_threshold_steps: usize,
     /// β of eq. 13.
     pub return_gain: f64,
+    /// Adaptive: largest speed at which the return ramps the commanded shift back to 0, m/s
+    /// (the ramp then lasts max(N_h, ‖Δc‖/rate) steps, so the MPC's short horizon does not
+    /// overshoot a large climb on the way down).
+    pub return_shift_rate_mps: f64,
     /// The return ends when every drone is within this distance of its nominal slot, m.
     pub return_tolerance_m: f64,
     /// Drone–drone repulsion: k_rep, and the distance below which it acts, m.
@@ -115,6 +119,7 @@ impl Default for ExpertConfig {
             prediction_steps: 25,
             return_threshold_steps: 15,
             return_gain: 0.5,
+            return_shift_rate_mps: 3.0,
             return_tolerance_m: 0.5,
             k_rep: 8.0,
             repulsion_distance_m: 1.5,
@@ -161,6 +166,7 @@ impl ExpertConfig {
             ("d_min_m", self.d_min_m),
             ("penalty_weight", self.penalty_weight),
             ("return_tolerance_m", self.return_tolerance_m),
+            ("return_shift_rate_mps", self.return_shift_rate_mps),
             ("repulsion_distance_m", self.repulsion_distance_m),
             ("q_pos", self.q_pos),
             ("r", self.r),
@@ -239,6 +245,14 @@ pub enum Phase {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StepInfo {
     pub pso_ran: bool,
+    /// An obstacle newly entered the trigger zone this step.
+    pub onset: bool,
+    /// Any obstacle in the trigger zone this step.
+    pub in_zone: bool,
+    /// Penalty term of the held plan with the latest prediction (before PSO; NaN when not
+    /// evaluated), and of the plan after this step's PSO run (NaN when PSO did not run).
+    pub penalty_before: f64,
+    pub penalty_after: f64,
     pub phase: u8,
     /// Per subgroup, the reference shift at the end of the MPC horizon, m (G × 3).
     pub shift: Vec<[f64; 3]>,
@@ -276,6 +290,8 @@ pub struct Expert {
     /// Adaptive: shift at the start of the current ramp, and its step.
     ramp_from: Vec<f64>,
     ramp_k0: usize,
+    /// Adaptive: length of the current ramp, steps (N_h, or longer for the return).
+    ramp_len: usize,
     last_k: Option<usize>,
     last_seed: u64,
     // -- scratch (no per-step allocation) --
@@ -341,6 +357,7 @@ impl Expert {
             target: vec![0.0; dim],
             ramp_from: vec![0.0; dim],
             ramp_k0: 0,
+            ramp_len: sc.horizon,
             last_k: None,
             last_seed: 0,
             actions: vec![0.0; 3 * n],
@@ -351,7 +368,15 @@ impl Expert {
             zero: vec![0.0; dim],
             lower,
             upper,
-            info: StepInfo { pso_ran: false, phase: 0, shift: vec![[0.0; 3]; g] },
+            info: StepInfo {
+                pso_ran: false,
+                onset: false,
+                in_zone: false,
+                penalty_before: f64::NAN,
+                penalty_after: f64::NAN,
+                phase: 0,
+                shift: vec![[0.0; 3]; g],
+            },
             cfg,
         })
     }
@@ -378,6 +403,7 @@ impl Expert {
         self.target.fill(0.0);
         self.ramp_from.fill(0.0);
         self.ramp_k0 = 0;
+        self.ramp_len = self.horizon;
     }
 
     /// Forces every MPC solve to fail (for testing the u = 0 fallback for real).
@@ -424,11 +450,32 @@ impl Expert {
         Ok(&self.actions)
     }
 
+    /// Adaptive: starts a ramp at step `k` from the shift commanded now to `new_target`,
+    /// lasting N_h steps, or with `rate` (m/s) at least ‖Δ‖/rate (the longest subgroup's).
+    fn start_ramp(&mut self, k: usize, new_target: Option<&[f64]>, rate: Option<f64>) {
+        for i in 0..self.target.len() {
+            // ramp() of index i reads only index i of ramp_from/target.
+            let now = self.ramp(i / 3, i % 3, k);
+            self.ramp_from[i] = now;
+            self.target[i] = new_target.map_or(0.0, |t| t[i]);
+        }
+        let mut longest: f64 = 0.0;
+        for g in 0..self.n_groups {
+            let d2: f64 = (0..3).map(|c| (self.target[3 * g + c] - self.ramp_from[3 * g + c]).powi(2)).sum();
+            longest = longest.max(d2.sqrt());
+        }
+        self.ramp_k0 = k;
+        self.ramp_len = match rate {
+            Some(r) => self.horizon.max((longest / (r * self.ts)).ceil() as usize),
+            None => self.horizon,
+        };
+    }
+
     /// The shift of subgroup `g` commanded at step `k` (adaptive ramp), component `c`.
     #[inline]
     fn ramp(&self, g: usize, c: usize, k: usize) -> f64 {
         let i = 3 * g + c;
-        let frac = ((k - self.ramp_k0) as f64 / self.horizon as f64).min(1.0);
+        let frac = ((k - self.ramp_k0) as f64 / self.ramp_len as f64).min(1.0);
         self.ramp_from[i] + frac * (self.target[i] - self.ramp_from[i])
     }
 
@@ -473,16 +520,12 @@ impl Expert {
         }
         if self.phase == Phase::Avoiding && self.quiet_steps >= self.cfg.return_threshold_steps {
             self.phase = Phase::Returning;
-            // Δc back to 0 (adaptive: ramped from where it is).
+            // Δc back to 0 (adaptive: ramped from where it is, rate-limited).
             if self.dpg == 3 {
-                for g in 0..self.n_groups {
-                    for c in 0..3 {
-                        self.ramp_from[3 * g + c] = self.ramp(g, c, k);
-                    }
-                }
-                self.ramp_k0 = k;
+                self.start_ramp(k, None, Some(self.cfg.return_shift_rate_mps));
+            } else {
+                self.target.fill(0.0);
             }
-            self.target.fill(0.0);
         }
         if self.phase == Phase::Returning {
             let t = w.time();
@@ -506,15 +549,22 @@ impl Expert {
         // (3) PSO, at most once per step, on onset or when the held plan is in conflict.
         let pso_enabled = !matches!(mode, Ablation::NoPso | Ablation::RepulsionOnly);
         self.info.pso_ran = false;
+        self.info.onset = onset;
+        self.info.in_zone = any_zone;
+        self.info.penalty_before = f64::NAN;
+        self.info.penalty_after = f64::NAN;
         if pso_enabled && any_zone && self.phase == Phase::Avoiding {
             let has_terms = self.build_terms(w, k, climb);
-            if onset || (has_terms && self.penalty(&self.target) > 0.0) {
+            let held = if has_terms { self.penalty(&self.target) } else { 0.0 };
+            self.info.penalty_before = held;
+            if onset || held > 0.0 {
                 let t0 = Instant::now();
                 self.run_pso(&mut env.world.rngs.expert, k);
                 let rep = &mut env.report;
                 rep.pso_us.push(t0.elapsed().as_secs_f64() * 1e6);
                 rep.pso_runs += 1;
                 self.info.pso_ran = true;
+                self.info.penalty_after = self.penalty(&self.target);
             }
         }
         let w = &env.world;
@@ -563,7 +613,14 @@ impl Expert {
                 u += repulsion::push(p, f.position(), r_obs, self.cfg.k_obs);
             }
             if returning {
-                u += (slot_now - p) * self.cfg.return_gain;
+                // eq. 13: u_rigid = β·(slot − p). The adaptive variant pulls towards the
+                // ramped reference (slot + s(k)) so it does not fight the ramp.
+                let target = if self.dpg == 3 && mode != Ablation::NoPso && mode != Ablation::RepulsionOnly {
+                    slot_now + Vector3::from(self.ref_shift(g, k, 0, climb))
+                } else {
+                    slot_now
+                };
+                u += (target - p) * self.cfg.return_gain;
             }
             self.accel[i] = saturate(u, self.max_acc, self.max_acc_z);
         }
@@ -721,14 +778,10 @@ impl Expert {
             Err(_) => return, // dimensions are fixed at construction: cannot happen
         };
         if dpg == 3 {
-            for g in 0..self.n_groups {
-                for c in 0..3 {
-                    self.ramp_from[3 * g + c] = self.ramp(g, c, k);
-                }
-            }
-            self.ramp_k0 = k;
+            self.start_ramp(k, Some(&best), None);
+        } else {
+            self.target.copy_from_slice(&best);
         }
-        self.target.copy_from_slice(&best);
     }
 }
 

@@ -33,6 +33,8 @@ pub struct EpisodeMetrics {
     pub kf_prediction_rmse_m: f64,
     /// Drones alive at the end.
     pub survivors: usize,
+    /// Sum over the episode of every drone's reward, divided by N (the mean agent return).
+    pub mean_agent_return: f64,
     /// The controller's figures, when a controller (the expert) drove the episode.
     #[serde(flatten, default, skip_serializing_if = "Option::is_none")]
     pub controller: Option<ControllerMetrics>,

@@ -1,0 +1,222 @@
+//! The hybrid PSO-MPC expert in closed loop: schedule, return, safety, fallback, config.
+
+use swarm_core::config::{ObstacleSpec, ObstaclesConfig, MotionModel};
+use swarm_core::env::Status;
+use swarm_core::expert::{run_episode, Ablation, Expert, ExpertConfig, Phase, Trace};
+use swarm_core::{ScenarioConfig, SwarmEnv};
+
+fn episode(cfg: ScenarioConfig, ex: ExpertConfig, seed: u64) -> (SwarmEnv, Trace) {
+    let mut env = SwarmEnv::new(cfg, seed).unwrap();
+    env.reset(Some(seed));
+    let mut expert = Expert::new(ex, &env).unwrap();
+    let mut tr = Trace::default();
+    run_episode(&mut env, &mut expert, Some(&mut tr)).unwrap();
+    (env, tr)
+}
+
+fn with_obstacles(obs: Vec<ObstacleSpec>) -> ScenarioConfig {
+    ScenarioConfig { obstacles: ObstaclesConfig::Explicit { obstacles: obs }, ..ScenarioConfig::paper() }
+}
+
+fn cv(p: [f64; 3], v: [f64; 3]) -> ObstacleSpec {
+    ObstacleSpec { position_m: p, velocity_mps: v, motion: MotionModel::ConstantVelocity }
+}
+
+#[test]
+fn paper_scenario_both_variants_avoid_and_return_to_formation() {
+    for ex in [ExpertConfig::paper(), ExpertConfig::adaptive()] {
+        let (env, tr) = episode(ScenarioConfig::paper(), ex.clone(), 0);
+        let m = env.metrics();
+        let c = m.controller.clone().unwrap();
+        assert_eq!(m.collisions, 0, "{:?}: {m:?}", ex.variant);
+        assert_eq!(m.survivors, 12);
+        assert!(m.min_obstacle_distance_continuous_m > 1.0);
+        assert!(m.final_formation_rms_m < 0.5, "{:?}: final RMS {}", ex.variant, m.final_formation_rms_m);
+        assert!(c.pso_runs > 0 && c.pso_runs < 80, "{}", c.pso_runs);
+        assert_eq!(c.mpc_fallbacks, 0);
+        assert!(!c.avoidance_periods_s.is_empty() && !c.avoidance_unfinished, "{:?}: {c:?}", ex.variant);
+        // Δc is back to exactly 0 at the end, and the return happened.
+        let last = tr.shift.len() - 3 * tr.n_groups;
+        assert!(tr.shift[last..].iter().all(|&x| x == 0.0), "{:?}", &tr.shift[last..]);
+        assert!(tr.phase.contains(&(Phase::Returning as u8)));
+        assert_eq!(*tr.phase.last().unwrap(), Phase::Cruise as u8);
+        // Timing figures are there.
+        assert!(c.control_step_us_median > 0.0 && c.mpc_solve_us_median > 0.0 && c.pso_us_median > 0.0);
+    }
+}
+
+#[test]
+fn paper_variant_climbs_at_once_on_the_trigger() {
+    let (env, _) = episode(ScenarioConfig::paper(), ExpertConfig::paper(), 0);
+    let c = env.metrics().controller.unwrap();
+    assert_eq!(c.response_delay_s, Some(0.0));
+}
+
+#[test]
+fn pso_runs_exactly_when_the_schedule_says() {
+    // SPEC §4.1: on an obstacle's onset in the trigger zone, and on later in-zone steps where
+    // the held plan's penalty is positive; never outside the zone; at most once per step.
+    for ex in [ExpertConfig::paper(), ExpertConfig::adaptive()] {
+        let mut env = SwarmEnv::new(ScenarioConfig::paper(), 3).unwrap();
+        env.reset(Some(3));
+        let mut expert = Expert::new(ex.clone(), &env).unwrap();
+        let mut was_in = vec![false; 2];
+        let mut runs = 0;
+        let mut actions = vec![0.0f32; 36];
+        while env.status() == Status::Running {
+            // The test's own trigger check, from the env state.
+            let w = &env.world;
+            let mut onset = false;
+            let mut any = false;
+            for (j, f) in w.filters.iter().enumerate() {
+                let inside = (0..12).any(|i| w.alive[i] && (w.pos[i] - f.position()).xy().norm() < 22.0);
+                onset |= inside && !was_in[j];
+                any |= inside;
+                was_in[j] = inside;
+            }
+            actions.copy_from_slice(expert.act(&mut env).unwrap());
+            let info = &expert.info;
+            assert_eq!(info.onset, onset);
+            if onset {
+                assert!(info.pso_ran, "PSO must run on an onset");
+            }
+            if !any {
+                assert!(!info.pso_ran, "PSO outside the trigger zone");
+            }
+            if info.pso_ran && !onset {
+                assert!(info.penalty_before > 0.0, "PSO without a conflict of the held plan");
+            }
+            if any && !info.pso_ran && info.phase == Phase::Avoiding as u8 {
+                assert_eq!(info.penalty_before, 0.0, "conflict of the held plan left unresolved");
+            }
+            runs += info.pso_ran as usize;
+            env.step(&actions).unwrap();
+        }
+        assert_eq!(env.metrics().controller.unwrap().pso_runs, runs);
+    }
+}
+
+#[test]
+fn conflict_free_zone_entry_returns_exactly_zero_shift() {
+    // An obstacle that enters the trigger zone but passes 15 m beside the swarm: PSO runs on
+    // the onset and must return exactly Δc = 0 (particle 1), so the swarm keeps its slots.
+    let cfg = with_obstacles(vec![cv([120.0, 15.0, 10.0], [-2.0, 0.0, 0.0])]);
+    for ex in [ExpertConfig::paper(), ExpertConfig::adaptive()] {
+        let (env, tr) = episode(cfg.clone(), ex.clone(), 0);
+        let c = env.metrics().controller.unwrap();
+        assert!(c.pso_runs >= 1);
+        if ex.variant == swarm_core::expert::Variant::Paper {
+            // Δc is horizontal; the paper's climb rule still lifts the front subgroup.
+            assert!(tr.shift.chunks(3).all(|s| s[0] == 0.0 && s[1] == 0.0));
+        } else {
+            assert!(tr.shift.iter().all(|&x| x == 0.0));
+            assert!(env.metrics().formation_rms_m < 1e-6, "{}", env.metrics().formation_rms_m);
+        }
+    }
+}
+
+#[test]
+fn head_on_pso_finds_a_clearing_shift() {
+    // An obstacle flying straight at the front subgroup along −x at cruise altitude.
+    let cfg = with_obstacles(vec![cv([150.0, 0.0, 10.0], [-8.0, 0.0, 0.0])]);
+    for ex in [ExpertConfig::paper(), ExpertConfig::adaptive()] {
+        let mut env = SwarmEnv::new(cfg.clone(), 0).unwrap();
+        env.reset(Some(0));
+        let mut expert = Expert::new(ex.clone(), &env).unwrap();
+        let mut checked = false;
+        let mut actions = vec![0.0f32; 36];
+        while env.status() == Status::Running {
+            actions.copy_from_slice(expert.act(&mut env).unwrap());
+            if expert.info.onset {
+                assert!(expert.info.pso_ran);
+                // The plan returned by PSO clears d_min over the horizon.
+                assert_eq!(expert.info.penalty_after, 0.0, "{:?}", ex.variant);
+                checked = true;
+            }
+            env.step(&actions).unwrap();
+        }
+        assert!(checked);
+        // The paper variant clears the front subgroup only (eq. 7), so a head-on obstacle
+        // that keeps flying hits the middle/rear subgroups; the adaptive variant avoids it.
+        let m = env.metrics();
+        match ex.variant {
+            swarm_core::expert::Variant::Adaptive => assert_eq!(m.collisions, 0, "{m:?}"),
+            swarm_core::expert::Variant::Paper => {
+                let dead_front = (0..4).filter(|&i| !env.alive()[i]).count();
+                assert_eq!(dead_front, 0, "the front subgroup is protected by eq. 7");
+            }
+        }
+    }
+}
+
+#[test]
+fn same_seed_same_episode() {
+    let strip = |env: &SwarmEnv| {
+        let mut m = env.metrics();
+        m.controller.as_mut().map(|c| {
+            c.control_step_us_median = 0.0;
+            c.control_step_us_p95 = 0.0;
+            c.pso_us_median = 0.0;
+            c.pso_us_p95 = 0.0;
+            c.mpc_solve_us_median = 0.0;
+            c.mpc_solve_us_p95 = 0.0;
+        });
+        m
+    };
+    let (a, ta) = episode(ScenarioConfig::random(), ExpertConfig::adaptive(), 4);
+    let (b, tb) = episode(ScenarioConfig::random(), ExpertConfig::adaptive(), 4);
+    assert_eq!(strip(&a), strip(&b));
+    assert_eq!(ta.drones, tb.drones);
+    assert_eq!(ta.shift, tb.shift);
+}
+
+#[test]
+fn forced_solver_failure_applies_zero_and_is_counted() {
+    let cfg = with_obstacles(vec![]);
+    let mut env = SwarmEnv::new(cfg, 0).unwrap();
+    env.reset(Some(0));
+    let mut expert = Expert::new(ExpertConfig::adaptive(), &env).unwrap();
+    expert.force_mpc_failure_for_test(true);
+    let a = expert.act(&mut env).unwrap().to_vec();
+    // In formation with no obstacle and no repulsion, u = 0 exactly.
+    assert!(a.iter().all(|&x| x == 0.0), "{a:?}");
+    env.step(&a).unwrap();
+    assert_eq!(env.metrics().controller.unwrap().mpc_fallbacks, 12);
+}
+
+#[test]
+fn ablations_run_and_repulsion_only_needs_no_mpc() {
+    for ab in [Ablation::NoPrediction, Ablation::NoPso, Ablation::RepulsionOnly] {
+        let ex = ExpertConfig { ablation: ab, ..ExpertConfig::adaptive() };
+        let (env, _) = episode(ScenarioConfig::paper(), ex, 0);
+        let c = env.metrics().controller.unwrap();
+        match ab {
+            Ablation::NoPso | Ablation::RepulsionOnly => assert_eq!(c.pso_runs, 0),
+            _ => assert!(c.pso_runs > 0),
+        }
+        if ab == Ablation::RepulsionOnly {
+            assert_eq!(c.mpc_solve_us_median, 0.0);
+        }
+    }
+}
+
+#[test]
+fn bad_expert_configs_name_the_field() {
+    let env = SwarmEnv::new(ScenarioConfig::paper(), 0).unwrap();
+    let cases: Vec<(ExpertConfig, &str)> = vec![
+        (ExpertConfig { d_min_m: 0.0, ..Default::default() }, "expert.d_min_m"),
+        (ExpertConfig { q_pos: f64::NAN, ..Default::default() }, "expert.q_pos"),
+        (ExpertConfig { r: -1.0, ..Default::default() }, "expert.r"),
+        (ExpertConfig { prediction_steps: 0, ..Default::default() }, "expert.prediction_steps"),
+        (ExpertConfig { pso: swarm_core::pso::PsoParams { particles: 0, ..Default::default() }, ..Default::default() }, "expert.pso.particles"),
+        (ExpertConfig { shift_bounds_z_m: [3.0, 1.0], ..Default::default() }, "expert.shift_bounds_z_m"),
+    ];
+    for (c, field) in cases {
+        let e = Expert::new(c, &env).err().expect("must be rejected");
+        assert_eq!(e.field, field);
+    }
+    let mut zero_acc = ScenarioConfig::paper();
+    zero_acc.swarm.max_acc = 0.0;
+    let env0 = SwarmEnv::new(zero_acc, 0).unwrap();
+    assert_eq!(Expert::new(ExpertConfig::adaptive(), &env0).err().unwrap().field, "swarm.max_acc");
+}

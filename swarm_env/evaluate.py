@@ -1,0 +1,160 @@
+"""Evaluating policies over many seeded episodes (``swarm-env evaluate``)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+import swarm_env
+from swarm_env.config import ScenarioConfig, make_config
+from swarm_env.expert import EXPERT_POLICIES, evaluate_expert
+
+POLICIES = (*EXPERT_POLICIES, "random")
+
+#: Figures summarised as mean ± std (when present), in this order.
+SUMMARY_KEYS = (
+    "min_obstacle_distance_m",
+    "min_obstacle_distance_continuous_m",
+    "min_interdrone_distance_m",
+    "collisions",
+    "formation_rms_m",
+    "final_formation_rms_m",
+    "max_altitude_excursion_m",
+    "kf_prediction_rmse_m",
+    "mean_agent_return",
+    "survivors",
+    "pso_runs",
+    "avoidance_time_s",
+    "response_delay_s",
+    "mpc_fallbacks",
+    "control_step_us_median",
+    "control_step_us_p95",
+    "pso_us_median",
+    "mpc_solve_us_median",
+)
+
+
+def _progress(total: int, desc: str, enabled: bool):
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        tqdm = None
+    if tqdm is None or not enabled:
+        class _Null:
+            def update(self, n=1): ...
+            def close(self): ...
+        return _Null()
+    return tqdm(total=total, desc=desc, unit="ep")
+
+
+def run_random_policy(cfg: ScenarioConfig, seed: int) -> dict[str, Any]:
+    """One episode with uniformly random actions (seeded) through the ParallelEnv."""
+    env = swarm_env.parallel_env(cfg)
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    while env.agents:
+        a = rng.uniform(-1.0, 1.0, (len(env.agents), 3)).astype(np.float32)
+        env.step({ag: a[i] for i, ag in enumerate(env.agents)})
+    return env.metrics()
+
+
+def evaluate(
+    policy: str,
+    scenario: str | ScenarioConfig = "random",
+    episodes: int = 100,
+    seed: int = 0,
+    progress: bool = True,
+    episode_fn: Callable[[ScenarioConfig, int], dict[str, Any]] | None = None,
+    **overrides: Any,
+) -> list[dict[str, Any]]:
+    """Per-episode metrics of ``policy`` over seeds ``seed … seed+episodes−1``.
+
+    ``policy`` is an expert name (:data:`swarm_env.expert.EXPERT_POLICIES`), ``"random"``, or
+    anything else together with ``episode_fn(cfg, seed) -> metrics``."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be ≥ 1, got {episodes}")
+    cfg = make_config(scenario, **overrides)
+    seeds = list(range(seed, seed + episodes))
+    bar = _progress(episodes, policy, progress)
+    out: list[dict[str, Any]] = []
+    try:
+        if episode_fn is None and policy in EXPERT_POLICIES:
+            chunk = 8
+            for i in range(0, episodes, chunk):
+                part = seeds[i:i + chunk]
+                out.extend(evaluate_expert(cfg, policy, part))
+                bar.update(len(part))
+        else:
+            fn = episode_fn or (run_random_policy if policy == "random" else None)
+            if fn is None:
+                raise ValueError(f"unknown policy {policy!r}; expected one of {POLICIES}")
+            for s in seeds:
+                out.append(fn(cfg, s))
+                bar.update(1)
+    finally:
+        bar.close()
+    for s, m in zip(seeds, out):
+        m["seed"] = s
+    return out
+
+
+def _finite_values(rows: Iterable[dict], key: str) -> list[float]:
+    vals = []
+    for r in rows:
+        v = r.get(key)
+        if isinstance(v, bool) or v is None:
+            continue
+        if isinstance(v, (int, float)) and math.isfinite(v):
+            vals.append(float(v))
+    return vals
+
+
+def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Collision rate (episodes with any collision) and mean ± std of every figure."""
+    n = len(rows)
+    summary: dict[str, Any] = {
+        "episodes": n,
+        "collision_rate": sum(1 for r in rows if r.get("collisions", 0) > 0) / n if n else math.nan,
+        "crash_rate": sum(1 for r in rows if r.get("survivors", 0) < _n_drones(r)) / n if n else math.nan,
+    }
+    for k in SUMMARY_KEYS:
+        vals = _finite_values(rows, k)
+        if vals:
+            summary[k] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "n": len(vals)}
+    return summary
+
+
+def _n_drones(r: dict) -> int:
+    return r.get("survivors", 0) + r.get("obstacle_collisions", 0) + r.get("drone_collisions", 0) + r.get("out_of_bounds", 0)
+
+
+def format_summary(name: str, s: dict[str, Any]) -> str:
+    lines = [f"policy {name}: {s['episodes']} episodes",
+             f"  {'collision rate':<38} {s['collision_rate']:.3f}",
+             f"  {'crash rate (any drone lost)':<38} {s['crash_rate']:.3f}"]
+    for k in SUMMARY_KEYS:
+        if k in s:
+            v = s[k]
+            lines.append(f"  {k:<38} {v['mean']:>10.3f} ± {v['std']:<8.3f}" + ("" if v["n"] == s["episodes"] else f" (n={v['n']})"))
+    return "\n".join(lines)
+
+
+def write_results(rows: list[dict[str, Any]], summary: dict[str, Any], out_dir: str | Path, name: str) -> tuple[Path, Path]:
+    """Per-episode CSV and summary JSON."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / f"{name}.csv"
+    keys = sorted({k for r in rows for k, v in r.items() if not isinstance(v, (list, dict))})
+    with csv_path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k) for k in keys})
+    json_path = out / f"{name}.json"
+    json_path.write_text(json.dumps(summary, indent=2, default=lambda o: None))
+    return csv_path, json_path

@@ -1,0 +1,154 @@
+"""Figures of expert episodes, in the spirit of the paper's Figs. 2–6.
+
+Every function takes ``runs``: a mapping label → trace (from
+:func:`swarm_env.expert.run_expert_episode` with ``record=True``), draws one figure with a
+panel (or a curve) per run, and saves it as PNG.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+GROUP_NAMES = ("front", "middle", "rear")
+GROUP_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:olive")
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _group_name(g: int) -> str:
+    return GROUP_NAMES[g] if g < len(GROUP_NAMES) else f"group {g}"
+
+
+def _groups(trace) -> tuple[int, int]:
+    g = trace["shift"].shape[1]
+    return g, trace["drones"].shape[1] // g
+
+
+def _events(ax, trace) -> None:
+    """Trigger onsets, PSO runs, return start/end as vertical marks."""
+    t, phase, pso = trace["t"], trace["phase"], trace["pso_ran"]
+    prev = np.concatenate([[0], phase[:-1]])
+    labels = set()
+
+    def mark(x, **kw):
+        lab = kw.pop("label")
+        ax.axvline(x, label=None if lab in labels else lab, **kw)
+        labels.add(lab)
+
+    for k in np.nonzero((phase == 1) & (prev == 0))[0]:
+        mark(t[k], color="red", ls="--", lw=1.2, label="trigger onset")
+    for k in np.nonzero((phase == 2) & (prev != 2))[0]:
+        mark(t[k], color="purple", ls=":", lw=1.2, label="return starts (eq. 13)")
+    for k in np.nonzero((phase == 0) & (prev == 2))[0]:
+        mark(t[k], color="black", ls="-.", lw=1.0, label="back in formation")
+    for k in np.nonzero(pso)[0]:
+        mark(t[k], color="grey", ls="-", lw=0.5, alpha=0.5, label="PSO run")
+
+
+def plot_trajectories_3d(runs: Mapping[str, dict], path: str | Path) -> Path:
+    """3-D trajectories of all drones (by subgroup) and obstacles (true paths)."""
+    plt = _plt()
+    fig = plt.figure(figsize=(7 * len(runs), 6))
+    for p, (label, tr) in enumerate(runs.items(), start=1):
+        ax = fig.add_subplot(1, len(runs), p, projection="3d")
+        g_n, m = _groups(tr)
+        d = tr["drones"]
+        for i in range(d.shape[1]):
+            g = i // m
+            ax.plot(d[:, i, 0], d[:, i, 1], d[:, i, 2], color=GROUP_COLORS[g % 6], lw=0.9,
+                    label=f"{_group_name(g)} subgroup" if i % m == 0 else None)
+        for j in range(tr["obstacles"].shape[1]):
+            o = tr["obstacles"][:, j]
+            ax.plot(o[:, 0], o[:, 1], o[:, 2], color="red", lw=2.0, ls="--", label="obstacles" if j == 0 else None)
+            ax.scatter(*o[0], color="red", marker="o", s=20)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_zlabel("z (m)")
+        ax.set_title(f"{label}: 3-D trajectories")
+        ax.legend(loc="upper left", fontsize=8)
+        ax.view_init(elev=25, azim=-60)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_altitude(runs: Mapping[str, dict], path: str | Path) -> Path:
+    """Mean altitude of each subgroup over time, with trigger, PSO and return events."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(runs), figsize=(7 * len(runs), 4.2), sharey=True, squeeze=False)
+    for ax, (label, tr) in zip(axes[0], runs.items()):
+        g_n, m = _groups(tr)
+        for g in range(g_n):
+            z = tr["drones"][:, g * m:(g + 1) * m, 2].mean(axis=1)
+            ax.plot(tr["t"], z, color=GROUP_COLORS[g % 6], lw=2, label=f"{_group_name(g)} subgroup")
+        _events(ax, tr)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("altitude z (m)")
+        ax.set_title(f"{label}: altitude per subgroup")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_min_distance(runs: Mapping[str, dict], path: str | Path, safety_radius: float = 1.0,
+                      d_min: float = 2.0) -> Path:
+    """Minimum drone–obstacle distance (true, 3-D) over time for every run."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    for (label, tr), c in zip(runs.items(), ("tab:blue", "tab:orange", "tab:green", "tab:red")):
+        d = np.where(np.isfinite(tr["min_obstacle_distance"]), tr["min_obstacle_distance"], np.nan)
+        ax.plot(tr["t"], d, color=c, lw=1.8, label=label)
+        k = int(np.nanargmin(d))
+        ax.annotate(f"{d[k]:.2f} m", (tr["t"][k], d[k]), textcoords="offset points", xytext=(5, -12), color=c, fontsize=8)
+    ax.axhline(safety_radius, color="red", ls="--", label=f"safety radius r = {safety_radius:g} m")
+    ax.axhline(d_min, color="grey", ls=":", label=f"d_min = {d_min:g} m")
+    ax.set_ylim(0, 30)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("min distance to an obstacle (m)")
+    ax.set_title("Minimum drone–obstacle distance (sampled at the control steps)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_shifts(runs: Mapping[str, dict], path: str | Path) -> Path:
+    """Each subgroup's commanded shift Δc (y and z components) over time."""
+    plt = _plt()
+    fig, axes = plt.subplots(2, len(runs), figsize=(7 * len(runs), 6), sharex=True, squeeze=False)
+    for col, (label, tr) in enumerate(runs.items()):
+        g_n, _ = _groups(tr)
+        for row, (c, name) in enumerate(((1, "Δc_y (m)"), (2, "Δc_z (m)"))):
+            ax = axes[row][col]
+            for g in range(g_n):
+                ax.plot(tr["t"], tr["shift"][:, g, c], color=GROUP_COLORS[g % 6], lw=1.8, label=f"{_group_name(g)} subgroup")
+            _events(ax, tr)
+            ax.set_ylabel(name)
+            ax.grid(alpha=0.3)
+            if row == 0:
+                ax.set_title(f"{label}: commanded subgroup shifts (reference offset at the horizon end)")
+                ax.legend(fontsize=8, loc="upper right")
+            else:
+                ax.set_xlabel("time (s)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return path
