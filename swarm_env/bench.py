@@ -108,13 +108,37 @@ def bench_mpe2(seconds: float, n_agents: int = 12) -> dict[str, Any] | None:
             "agent_steps_per_s": agent_steps[0] / dt}
 
 
+def bench_expert(policy: str, episodes: int = 5) -> dict[str, Any]:
+    """The expert's time per control step on the 12-drone paper scenario (closed loop, one
+    thread), split into PSO, MPC and the rest: medians over episodes of each episode's
+    median and p95."""
+    from swarm_env.expert import run_expert_episode
+
+    run_expert_episode("paper", policy, seed=0)  # warm-up
+    ms = [run_expert_episode("paper", policy, seed=s)[0] for s in range(episodes)]
+    med = lambda key: float(np.median([m[key] for m in ms]))  # noqa: E731
+    split_med = np.median([m["step_split_us_median"] for m in ms], axis=0)
+    split_p95 = np.median([m["step_split_us_p95"] for m in ms], axis=0)
+    return {
+        "policy": policy,
+        "episodes": episodes,
+        "step_us_median": med("control_step_us_median"),
+        "step_us_p95": med("control_step_us_p95"),
+        "pso_us_per_run_median": med("pso_us_median"),
+        "mpc_us_per_solve_median": med("mpc_solve_us_median"),
+        "split_us_median": dict(zip(("pso", "mpc", "rest"), map(float, split_med))),
+        "split_us_p95": dict(zip(("pso", "mpc", "rest"), map(float, split_p95))),
+    }
+
+
 def run(seconds: float = 3.0) -> dict[str, Any]:
     rows = [bench_parallel_env("paper", seconds), bench_parallel_env("random", seconds), bench_core(seconds)]
     ref = bench_mpe2(seconds)
     if ref is not None:
         rows.append(ref)
     render = bench_render(seconds)
-    out: dict[str, Any] = {"env": rows, "render": render}
+    experts = [bench_expert(p) for p in ("pso-mpc-paper", "pso-mpc")]
+    out: dict[str, Any] = {"env": rows, "render": render, "expert": experts}
     if ref is not None:
         out["ratio_vs_mpe2_agent_steps"] = rows[0]["agent_steps_per_s"] / ref["agent_steps_per_s"]
     return out
@@ -130,3 +154,10 @@ def print_report(res: dict[str, Any]) -> None:
         print("\n(mpe2 not installed: `pip install swarm-env[bench]` adds the simple_spread_v4 reference)")
     r = res["render"]
     print(f"{r['what']}: {r['frames_per_s']:,.0f} frames/s")
+    print("\nPSO-MPC expert, paper scenario (12 drones), µs per control step (median / p95):")
+    print(f"  {'policy':<15} {'step':>15} {'PSO':>13} {'MPC (12 solves)':>17} {'rest':>11}   per PSO run  per MPC solve")
+    for e in res.get("expert", []):
+        m, p = e["split_us_median"], e["split_us_p95"]
+        print(f"  {e['policy']:<15} {e['step_us_median']:>7.0f} / {e['step_us_p95']:<5.0f} "
+              f"{m['pso']:>5.0f} / {p['pso']:<5.0f} {m['mpc']:>7.0f} / {p['mpc']:<7.0f} {m['rest']:>4.0f} / {p['rest']:<4.0f}"
+              f"   {e['pso_us_per_run_median']:>9.0f}  {e['mpc_us_per_solve_median']:>11.0f}")

@@ -33,9 +33,13 @@ def _num(name: str, value: Any, kind: type) -> Any:
         if isinstance(value, float) and not value.is_integer():
             raise ValueError(f"{name} must be an integer, got {value!r}")
         try:
-            return int(value)
+            iv = int(value)
         except (OverflowError, ValueError) as e:
             raise ValueError(f"{name} must be an integer, got {value!r}") from e
+        if not 0 <= iv < 2**63:
+            # Every integer field is a count or a size.
+            raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+        return iv
     v = float(value)
     if not math.isfinite(v):
         raise ValueError(f"{name} must be finite, got {value!r}")

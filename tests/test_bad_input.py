@@ -119,6 +119,7 @@ def test_invalid_configuration_names_the_field(kwargs, field):
     [
         (lambda: SwarmConfig(max_acc=math.nan), "swarm.max_acc"),
         (lambda: SwarmConfig(n_groups=2.5), "swarm.n_groups"),
+        (lambda: SwarmConfig(n_groups=-1), "swarm.n_groups"),
         (lambda: SwarmConfig(front_center_m=(0, 0)), "swarm.front_center_m"),
         (lambda: ObstacleSpec((0, 0, math.inf), (0, 0, 0)), "obstacle.position_m"),
         (lambda: ObstacleSpec((0, 0, 0), (0, 0, 0), motion="teleport"), "obstacle.motion"),

@@ -436,7 +436,7 @@ impl Expert {
         self.last_seed = seed;
         let t0 = Instant::now();
         env.report.active = true;
-        self.control(env);
+        let (pso_us, mpc_us) = self.control(env);
         // Normalised actions (the env maps them back to exactly these accelerations up to
         // f32 rounding; the closed loop goes through the same path).
         for i in 0..self.n {
@@ -446,7 +446,9 @@ impl Expert {
             self.actions[3 * i + 1] = sx(u.y, self.max_acc);
             self.actions[3 * i + 2] = sx(u.z, self.max_acc_z);
         }
-        env.report.step_us.push(t0.elapsed().as_secs_f64() * 1e6);
+        let total = t0.elapsed().as_secs_f64() * 1e6;
+        env.report.step_us.push(total);
+        env.report.step_split_us.push([pso_us, mpc_us, (total - pso_us - mpc_us).max(0.0)]);
         Ok(&self.actions)
     }
 
@@ -479,7 +481,8 @@ impl Expert {
         self.ramp_from[i] + frac * (self.target[i] - self.ramp_from[i])
     }
 
-    fn control(&mut self, env: &mut SwarmEnv) {
+    /// One control step; returns the time spent in PSO and in the MPC solves, µs.
+    fn control(&mut self, env: &mut SwarmEnv) -> (f64, f64) {
         let w = &env.world;
         let k = w.k;
         let mode = self.cfg.ablation;
@@ -553,6 +556,8 @@ impl Expert {
         self.info.in_zone = any_zone;
         self.info.penalty_before = f64::NAN;
         self.info.penalty_after = f64::NAN;
+        let mut pso_us = 0.0;
+        let mut mpc_us = 0.0;
         if pso_enabled && any_zone && self.phase == Phase::Avoiding {
             let has_terms = self.build_terms(w, k, climb);
             let held = if has_terms { self.penalty(&self.target) } else { 0.0 };
@@ -561,7 +566,8 @@ impl Expert {
                 let t0 = Instant::now();
                 self.run_pso(&mut env.world.rngs.expert, k);
                 let rep = &mut env.report;
-                rep.pso_us.push(t0.elapsed().as_secs_f64() * 1e6);
+                pso_us = t0.elapsed().as_secs_f64() * 1e6;
+                rep.pso_us.push(pso_us);
                 rep.pso_runs += 1;
                 self.info.pso_ran = true;
                 self.info.penalty_after = self.penalty(&self.target);
@@ -600,7 +606,9 @@ impl Expert {
                 let x0 = [p.x, p.y, p.z, v.x, v.y, v.z];
                 let t1 = Instant::now();
                 let sol = self.mpcs[i].solve(&x0, &self.xref);
-                env.report.mpc_us.push(t1.elapsed().as_secs_f64() * 1e6);
+                let dt = t1.elapsed().as_secs_f64() * 1e6;
+                mpc_us += dt;
+                env.report.mpc_us.push(dt);
                 if sol.status == MpcStatus::Solved {
                     Vector3::from(sol.u0)
                 } else {
@@ -632,6 +640,7 @@ impl Expert {
                 rep.response_k = Some(k);
             }
         }
+        (pso_us, mpc_us)
     }
 
     /// Reference offset of subgroup g from its nominal slot at l steps ahead of step k, m.

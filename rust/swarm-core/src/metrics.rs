@@ -66,6 +66,10 @@ pub struct ControllerMetrics {
     /// Per MPC solve, µs.
     pub mpc_solve_us_median: f64,
     pub mpc_solve_us_p95: f64,
+    /// A control step split into [PSO, all MPC solves, the rest], µs (median and p95 of
+    /// each part over the steps; PSO is 0 on the steps without a run).
+    pub step_split_us_median: [f64; 3],
+    pub step_split_us_p95: [f64; 3],
 }
 
 /// Raw per-episode data a controller writes into the env (reset with the episode).
@@ -81,6 +85,8 @@ pub struct ControllerReport {
     pub step_us: Vec<f64>,
     pub pso_us: Vec<f64>,
     pub mpc_us: Vec<f64>,
+    /// Per control step: [PSO, MPC total, rest], µs.
+    pub step_split_us: Vec<[f64; 3]>,
 }
 
 impl ControllerReport {
@@ -96,6 +102,7 @@ impl ControllerReport {
         self.step_us.clear();
         self.pso_us.clear();
         self.mpc_us.clear();
+        self.step_split_us.clear();
     }
 
     /// The figures at step `k` (an open period is measured up to `k`).
@@ -113,6 +120,12 @@ impl ControllerReport {
         let (sm, sp) = percentiles(&self.step_us);
         let (pm, pp) = percentiles(&self.pso_us);
         let (mm, mp) = percentiles(&self.mpc_us);
+        let mut split_med = [0.0; 3];
+        let mut split_p95 = [0.0; 3];
+        for c in 0..3 {
+            let col: Vec<f64> = self.step_split_us.iter().map(|s| s[c]).collect();
+            (split_med[c], split_p95[c]) = percentiles(&col);
+        }
         ControllerMetrics {
             pso_runs: self.pso_runs,
             mpc_fallbacks: self.mpc_fallbacks,
@@ -126,6 +139,8 @@ impl ControllerReport {
             pso_us_p95: pp,
             mpc_solve_us_median: mm,
             mpc_solve_us_p95: mp,
+            step_split_us_median: split_med,
+            step_split_us_p95: split_p95,
         }
     }
 }

@@ -1,0 +1,152 @@
+"""The PSO-MPC expert from Python: policy ≡ closed loop, safety, ablations, bad configs."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import swarm_env
+from swarm_env import ObstacleSpec, ScenarioConfig
+from swarm_env.expert import (
+    EXPERT_POLICIES,
+    ExpertConfig,
+    PsoConfig,
+    PsoMpcExpert,
+    evaluate_expert,
+    run_expert_episode,
+)
+
+TIMING = {k for k in ("control_step_us_median", "control_step_us_p95", "pso_us_median", "pso_us_p95",
+                      "mpc_solve_us_median", "mpc_solve_us_p95")}
+
+
+def strip(m):
+    return {k: v for k, v in m.items() if k not in TIMING}
+
+
+@pytest.mark.parametrize("policy", ["pso-mpc", "pso-mpc-paper", "no-prediction"])
+@pytest.mark.parametrize("scenario", ["paper", "random"])
+def test_policy_form_reproduces_the_closed_loop(policy, scenario):
+    closed, trace = run_expert_episode(scenario, policy, seed=5, record=True)
+    env = swarm_env.parallel_env(scenario)
+    env.reset(seed=5)
+    expert = PsoMpcExpert(env, policy)
+    k = 0
+    while env.agents:
+        pos, _, _ = env.core.drone_states()
+        np.testing.assert_array_equal(pos, trace["drones"][k])
+        actions = expert.act()
+        assert set(actions) == set(env.agents)
+        for a in actions.values():
+            assert a.dtype == np.float32 and a.shape == (3,) and env.action_space("drone_0").contains(a)
+        _, _, _, _, infos = env.step(actions)
+        k += 1
+    assert strip(env.metrics()) == strip(closed)
+    final = next(iter(infos.values()))["metrics"]
+    assert final["pso_runs"] == closed["pso_runs"]
+
+
+def test_paper_scenario_no_collision_and_back_in_formation():
+    for policy in ("pso-mpc-paper", "pso-mpc"):
+        m, _ = run_expert_episode("paper", policy, seed=0)
+        assert m["collisions"] == 0, (policy, m)
+        assert m["final_formation_rms_m"] < 0.5, (policy, m)
+        assert m["min_obstacle_distance_continuous_m"] > 1.0
+        assert m["pso_runs"] > 0 and m["mpc_fallbacks"] == 0
+
+
+def perturbed_crossings(n, seed=2026):
+    """The paper crossing with obstacle start offsets ±5 m (x, y) and speeds ±20 %."""
+    rng = np.random.default_rng(seed)
+    base = ScenarioConfig.paper()
+    out = []
+    for _ in range(n):
+        obs = []
+        for o in base.obstacles:
+            p = np.array(o.position_m) + np.r_[rng.uniform(-5, 5, 2), 0.0]
+            v = np.array(o.velocity_mps) * rng.uniform(0.8, 1.2)
+            obs.append(ObstacleSpec(tuple(p), tuple(v)))
+        out.append(dataclasses.replace(base, obstacles=tuple(obs)))
+    return out
+
+
+def test_adaptive_variant_survives_perturbed_crossings_where_the_paper_collides():
+    configs = perturbed_crossings(20)
+    rates = {}
+    for policy in ("pso-mpc-paper", "pso-mpc"):
+        hits = 0
+        for i, cfg in enumerate(configs):
+            (m,) = evaluate_expert(cfg, policy, [i])
+            hits += m["collisions"] > 0
+        rates[policy] = hits / len(configs)
+    print(f"\ncollision rate over 20 perturbed crossings: paper {rates['pso-mpc-paper']:.2f}, adaptive {rates['pso-mpc']:.2f}")
+    assert rates["pso-mpc"] == 0.0
+    assert rates["pso-mpc-paper"] > 0.2
+
+
+def test_expert_drives_the_gym_and_aec_envs():
+    import gymnasium as gym
+
+    genv = gym.make("swarm_env/Swarm-v0")
+    genv.reset(seed=0)
+    expert = PsoMpcExpert(genv, "pso-mpc")
+    while True:
+        _, _, term, trunc, info = genv.step(expert.act_array().reshape(-1))
+        if term or trunc:
+            break
+    assert not term and info["metrics"]["collisions"] == 0
+
+    aec = swarm_env.env("paper")
+    aec.reset(seed=0)
+    expert = PsoMpcExpert(aec, "pso-mpc-paper")
+    actions = expert.act()
+    assert len(actions) == 12
+
+
+def test_forced_solver_failure_applies_zero_and_counts():
+    env = swarm_env.parallel_env("paper", obstacles=())
+    env.reset(seed=0)
+    expert = PsoMpcExpert(env, "pso-mpc")
+    expert._expert._force_mpc_failure(True)
+    acts = expert.act()
+    assert all(np.array_equal(a, np.zeros(3, np.float32)) for a in acts.values())
+    env.step(acts)
+    assert env.metrics()["mpc_fallbacks"] == 12
+
+
+@pytest.mark.parametrize(
+    "make, field",
+    [
+        (lambda: ExpertConfig(d_min_m=0.0), "expert.d_min_m"),
+        (lambda: ExpertConfig(penalty_weight=float("nan")), "expert.penalty_weight"),
+        (lambda: ExpertConfig(prediction_steps=0), "expert.prediction_steps"),
+        (lambda: ExpertConfig(pso=PsoConfig(particles=0)), "expert.pso.particles"),
+        (lambda: ExpertConfig(pso=PsoConfig(iterations=-1)), "expert.pso.iterations"),
+        (lambda: ExpertConfig(q_pos=-1.0), "expert.q_pos"),
+        (lambda: ExpertConfig(variant="clever"), "expert.variant"),
+        (lambda: ExpertConfig(ablation="no_brain"), "expert.ablation"),
+        (lambda: swarm_env.expert.expert_config("telepathy"), "policy"),
+    ],
+)
+def test_bad_expert_configs(make, field):
+    with pytest.raises((ValueError, TypeError), match=field.replace(".", r"\.")):
+        make()
+
+
+def test_expert_rejects_a_non_swarm_env():
+    with pytest.raises(TypeError, match="swarm_env"):
+        PsoMpcExpert(object())
+
+
+def test_expert_defaults_match_rust():
+    from swarm_env import _core
+
+    for name, cfg in (("paper", ExpertConfig.paper()), ("adaptive", ExpertConfig.adaptive())):
+        assert json.loads(cfg.to_json()) == json.loads(_core.expert_preset_json(name))
+
+
+def test_every_named_policy_runs():
+    for policy in EXPERT_POLICIES:
+        m, _ = run_expert_episode("paper", policy, seed=1)
+        assert m["steps"] > 0
