@@ -1,8 +1,56 @@
-"""Showing ``rgb_array`` frames in a window (``render_mode="human"``)."""
+"""Rendering shared by the ParallelEnv and the Gymnasium env: ``rgb_array`` frames from the
+Rust renderer, and a window for ``render_mode="human"``."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+
+RENDER_MODES = ["rgb_array", "human"]
+
+
+class RenderMixin:
+    """``render()``/``close()`` over ``self._core`` (a ``CoreEnv``)."""
+
+    render_mode: str | None
+    _core: Any
+    _render_size: tuple[int, int]
+    _viewer: "HumanViewer | None" = None
+
+    def _init_render(self, render_mode: str | None, render_size: tuple[int, int]) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
+        try:
+            w, h = (int(v) for v in render_size)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"render_size must be (width, height), got {render_size!r}") from e
+        if not (16 <= w <= 8192 and 16 <= h <= 8192):
+            raise ValueError(f"render_size must be within 16..8192 pixels, got {render_size!r}")
+        self.render_mode = render_mode
+        self._render_size = (w, h)
+        self._viewer = None
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: an (H, W, 3) uint8 frame (top view left, side view right);
+        ``human``: shows it in a window and returns None."""
+        if self.render_mode is None:
+            import gymnasium
+
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        frame = self._core.render(*self._render_size)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._viewer is None:
+            self._viewer = HumanViewer(10)
+        self._viewer.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
 
 
 class HumanViewer:

@@ -9,12 +9,12 @@ import numpy as np
 from gymnasium import spaces
 
 from swarm_env import _core
-from swarm_env._render import HumanViewer
+from swarm_env._render import RENDER_MODES, RenderMixin
 from swarm_env.config import ScenarioConfig, make_config
 from swarm_env.parallel import CAUSES, _check_seed
 
 
-class SwarmGymEnv(gym.Env):
+class SwarmGymEnv(RenderMixin, gym.Env):
     """The swarm as one centralised agent (Gymnasium API).
 
     ## Description
@@ -52,7 +52,7 @@ class SwarmGymEnv(gym.Env):
     (``swarm_env/SwarmRandom-v0`` uses ``scenario="random"``).
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 10}
 
     def __init__(
         self,
@@ -63,11 +63,8 @@ class SwarmGymEnv(gym.Env):
         render_size: tuple[int, int] = (800, 400),
         **overrides: Any,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self._init_render(render_mode, render_size)
         self.config: ScenarioConfig = make_config(scenario, **overrides)
-        self.render_mode = render_mode
-        self._render_size = (int(render_size[0]), int(render_size[1]))
         import secrets
 
         self._core = _core.CoreEnv(self.config.to_json(), secrets.randbits(63) if seed is None else _check_seed(seed))
@@ -76,7 +73,6 @@ class SwarmGymEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (3 * self.n_drones,), np.float32)
         self.observation_space = spaces.Box(-1.0, 1.0, (self.n_drones * d,), np.float32)
         self._ended = True
-        self._viewer: HumanViewer | None = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -115,23 +111,6 @@ class SwarmGymEnv(gym.Env):
     def state(self) -> np.ndarray:
         """The global state (see the ParallelEnv docstring)."""
         return self._core.state()
-
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        frame = self._core.render(*self._render_size)
-        if self.render_mode == "rgb_array":
-            return frame
-        if self._viewer is None:
-            self._viewer = HumanViewer(self.metadata["render_fps"])
-        self._viewer.show(frame)
-        return None
-
-    def close(self) -> None:
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
 
     @property
     def core(self) -> _core.CoreEnv:

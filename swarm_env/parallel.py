@@ -10,13 +10,13 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from swarm_env import _core
-from swarm_env._render import HumanViewer
+from swarm_env._render import RENDER_MODES, RenderMixin
 from swarm_env.config import ScenarioConfig, make_config
 
 CAUSES = ("none", "obstacle_collision", "drone_collision", "out_of_bounds", "ground")
 
 
-class SwarmParallelEnv(ParallelEnv):
+class SwarmParallelEnv(RenderMixin, ParallelEnv):
     """A swarm of UAVs keeping formation while moving obstacles cross its path.
 
     ## Description
@@ -95,7 +95,7 @@ class SwarmParallelEnv(ParallelEnv):
 
     metadata = {
         "name": "swarm_v0",
-        "render_modes": ["rgb_array", "human"],
+        "render_modes": RENDER_MODES,
         "render_fps": 10,
         "is_parallelizable": True,
     }
@@ -109,14 +109,8 @@ class SwarmParallelEnv(ParallelEnv):
         render_size: tuple[int, int] = (800, 400),
         **overrides: Any,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self._init_render(render_mode, render_size)
         self.config: ScenarioConfig = make_config(scenario, **overrides)
-        self.render_mode = render_mode
-        w, h = (int(v) for v in render_size)
-        if not (16 <= w <= 8192 and 16 <= h <= 8192):
-            raise ValueError(f"render_size must be within 16..8192 pixels, got {render_size!r}")
-        self._render_size = (w, h)
         init_seed = secrets.randbits(63) if seed is None else _check_seed(seed)
         self._core = _core.CoreEnv(self.config.to_json(), init_seed)
         n = self._core.n_drones
@@ -128,7 +122,6 @@ class SwarmParallelEnv(ParallelEnv):
         self.action_spaces = {a: spaces.Box(-1.0, 1.0, (3,), np.float32) for a in self.possible_agents}
         self.state_space = spaces.Box(-1.0, 1.0, (self._core.state_dim,), np.float32)
         self._actions = np.zeros((n, 3), np.float32)
-        self._viewer: HumanViewer | None = None
 
     # -- spaces -----------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
@@ -172,10 +165,9 @@ class SwarmParallelEnv(ParallelEnv):
             if row.shape != (3,):
                 raise ValueError(f"action of {agent} must have shape (3,), got {row.shape}")
             buf[i] = row
-        if len(actions) < len(live) or any(a not in actions for a in live):
-            missing = [a for a in live if a not in actions]
-            if missing:
-                raise ValueError(f"missing actions for live agents {missing}")
+        missing = [a for a in live if a not in actions]
+        if missing:
+            raise ValueError(f"missing actions for live agents {missing}")
         obs, rew, term, trunc, acting, causes = self._core.step(buf)
         names = self.possible_agents
         agents = [names[i] for i in range(len(names)) if acting[i]]
@@ -203,26 +195,6 @@ class SwarmParallelEnv(ParallelEnv):
     def metrics(self) -> dict[str, float]:
         """The episode's metrics so far (SPEC §5; final once the episode ended)."""
         return self._core.metrics()
-
-    # -- rendering --------------------------------------------------------------------------
-    def render(self) -> np.ndarray | None:
-        if self.render_mode is None:
-            import gymnasium
-
-            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        frame = self._core.render(*self._render_size)
-        if self.render_mode == "rgb_array":
-            return frame
-        if self._viewer is None:
-            self._viewer = HumanViewer(self.metadata["render_fps"])
-        self._viewer.show(frame)
-        return None
-
-    def close(self) -> None:
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
 
     @property
     def core(self) -> _core.CoreEnv:

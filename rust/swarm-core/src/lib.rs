@@ -8,6 +8,7 @@
 //! [`config`] is the scenario as data, and [`env`] turns a world into observations, rewards
 //! and terminations. Frames: x forward, y left, z up; SI units.
 
+pub mod batch;
 pub mod collision;
 pub mod config;
 pub mod dynamics;

@@ -72,6 +72,20 @@ pub struct ControllerMetrics {
     pub step_split_us_p95: [f64; 3],
 }
 
+impl ControllerMetrics {
+    /// Zeroes the wall-clock figures (for comparing episodes, which must agree in all else).
+    pub fn clear_timing(&mut self) {
+        self.control_step_us_median = 0.0;
+        self.control_step_us_p95 = 0.0;
+        self.pso_us_median = 0.0;
+        self.pso_us_p95 = 0.0;
+        self.mpc_solve_us_median = 0.0;
+        self.mpc_solve_us_p95 = 0.0;
+        self.step_split_us_median = [0.0; 3];
+        self.step_split_us_p95 = [0.0; 3];
+    }
+}
+
 /// Raw per-episode data a controller writes into the env (reset with the episode).
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct ControllerReport {

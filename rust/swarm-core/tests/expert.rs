@@ -153,14 +153,9 @@ fn head_on_pso_finds_a_clearing_shift() {
 fn same_seed_same_episode() {
     let strip = |env: &SwarmEnv| {
         let mut m = env.metrics();
-        m.controller.as_mut().map(|c| {
-            c.control_step_us_median = 0.0;
-            c.control_step_us_p95 = 0.0;
-            c.pso_us_median = 0.0;
-            c.pso_us_p95 = 0.0;
-            c.mpc_solve_us_median = 0.0;
-            c.mpc_solve_us_p95 = 0.0;
-        });
+        if let Some(c) = m.controller.as_mut() {
+            c.clear_timing();
+        }
         m
     };
     let (a, ta) = episode(ScenarioConfig::random(), ExpertConfig::adaptive(), 4);

@@ -9,6 +9,9 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
+use numpy::PyReadwriteArray1;
+use numpy::PyReadwriteArray2;
+use swarm_core::batch::{BatchEnv, BatchExpert};
 use swarm_core::env::{Status, SwarmEnv};
 use swarm_core::expert::{self, Expert, ExpertConfig, Trace};
 use swarm_core::error::{ConfigError, EnvError};
@@ -364,6 +367,197 @@ impl PyExpert {
     }
 }
 
+/// E worlds stepped in one call (GIL released), auto-reset inside Rust. Rows are drones:
+/// row e·N + i is drone i of world e. See `swarm_core::batch` for the episode-end rule.
+#[pyclass(module = "swarm_env._core", name = "BatchEnv")]
+struct PyBatchEnv {
+    inner: BatchEnv,
+    actions: Vec<f32>,
+}
+
+impl PyBatchEnv {
+    fn read_actions(&mut self, actions: &PyReadonlyArray2<'_, f32>) -> PyResult<()> {
+        let rows = self.inner.rows();
+        if actions.shape() != [rows, 3] {
+            return Err(PyValueError::new_err(format!("actions must have shape ({rows}, 3), got {:?}", actions.shape())));
+        }
+        match actions.as_slice() {
+            Ok(s) => self.actions.copy_from_slice(s),
+            Err(_) => self.actions.iter_mut().zip(actions.as_array().iter()).for_each(|(d, s)| *d = *s),
+        }
+        Ok(())
+    }
+}
+
+#[pymethods]
+impl PyBatchEnv {
+    #[new]
+    fn new(config_json: &str, seeds: Vec<u64>) -> PyResult<Self> {
+        let cfg = ScenarioConfig::from_json(config_json).map_err(config_err)?;
+        let inner = BatchEnv::new(&cfg, &seeds).map_err(config_err)?;
+        Ok(Self { actions: vec![0.0; 3 * inner.rows()], inner })
+    }
+    #[getter]
+    fn num_worlds(&self) -> usize {
+        self.inner.num_worlds()
+    }
+    #[getter]
+    fn n_drones(&self) -> usize {
+        self.inner.n_drones()
+    }
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.inner.obs_dim()
+    }
+    #[getter]
+    fn rows(&self) -> usize {
+        self.inner.rows()
+    }
+    /// Runs worlds on rayon's thread pool (default for ≥ 8 worlds).
+    fn set_parallel(&mut self, on: bool) {
+        self.inner.set_parallel(on);
+    }
+
+    /// Resets every world (`seeds`: one per world, or None to continue each sequence);
+    /// returns the observations (rows, D).
+    #[pyo3(signature = (seeds = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seeds: Option<Vec<u64>>) -> PyResult<Bound<'py, PyAny>> {
+        self.inner.reset(seeds.as_deref()).map_err(config_err)?;
+        self.observations(py)
+    }
+
+    /// Fresh (rows, D) float32 observations.
+    fn observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let mut buf = vec![0.0f32; self.inner.rows() * self.inner.obs_dim()];
+        self.inner.write_observations(&mut buf);
+        Ok(PyArray1::from_vec(py, buf).reshape([self.inner.rows(), self.inner.obs_dim()])?.into_any())
+    }
+
+    /// Steps every world (GIL released). Returns fresh arrays: (obs (rows, D) f32,
+    /// rewards (rows,) f32, terminated (rows,) bool, truncated (rows,) bool) and the list of
+    /// worlds whose episode ended (and were reset) in this step.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>, Vec<usize>)> {
+        self.read_actions(&actions)?;
+        let (inner, acts) = (&mut self.inner, &self.actions);
+        py.detach(|| inner.step(acts)).map_err(env_err)?;
+        let rows = self.inner.rows();
+        let (mut r, mut te, mut tr) = (vec![0.0f32; rows], vec![false; rows], vec![false; rows]);
+        self.inner.write_step(&mut r, &mut te, &mut tr);
+        let ended = (0..self.inner.num_worlds()).filter(|&e| self.inner.ended(e)).collect();
+        Ok((self.observations(py)?, PyArray1::from_vec(py, r), PyArray1::from_vec(py, te), PyArray1::from_vec(py, tr), ended))
+    }
+
+    /// Steps and writes into caller-owned buffers (no allocation): obs (rows, D) f32,
+    /// rewards (rows,) f32, terminated and truncated (rows,) bool. Returns the ended worlds.
+    fn step_into(
+        &mut self,
+        py: Python<'_>,
+        actions: PyReadonlyArray2<'_, f32>,
+        mut obs: PyReadwriteArray2<'_, f32>,
+        mut rewards: PyReadwriteArray1<'_, f32>,
+        mut terminated: PyReadwriteArray1<'_, bool>,
+        mut truncated: PyReadwriteArray1<'_, bool>,
+    ) -> PyResult<Vec<usize>> {
+        let (rows, d) = (self.inner.rows(), self.inner.obs_dim());
+        if obs.shape() != [rows, d] || rewards.len() != rows || terminated.len() != rows || truncated.len() != rows {
+            return Err(PyValueError::new_err(format!("buffers must be obs ({rows}, {d}) and (rows,) = ({rows},) for rewards and flags")));
+        }
+        self.read_actions(&actions)?;
+        let contiguous = |e: numpy::AsSliceError| PyValueError::new_err(format!("buffers must be C-contiguous: {e}"));
+        let (o, r, te, tr) = (
+            obs.as_slice_mut().map_err(contiguous)?,
+            rewards.as_slice_mut().map_err(contiguous)?,
+            terminated.as_slice_mut().map_err(contiguous)?,
+            truncated.as_slice_mut().map_err(contiguous)?,
+        );
+        let (inner, acts) = (&mut self.inner, &self.actions);
+        py.detach(|| -> Result<(), swarm_core::EnvError> {
+            inner.step(acts)?;
+            inner.write_observations(o);
+            inner.write_step(r, te, tr);
+            Ok(())
+        })
+        .map_err(env_err)?;
+        Ok((0..self.inner.num_worlds()).filter(|&e| self.inner.ended(e)).collect())
+    }
+
+    /// World e's final observations (N, D) of the episode that ended in the last step.
+    fn final_observations<'py>(&self, py: Python<'py>, e: usize) -> PyResult<Bound<'py, PyAny>> {
+        self.check_world(e)?;
+        let (n, d) = (self.inner.n_drones(), self.inner.obs_dim());
+        Ok(PyArray1::from_slice(py, self.inner.final_observations(e)).reshape([n, d])?.into_any())
+    }
+
+    /// Figures of world e's episode that ended in the last step.
+    fn episode_end<'py>(&self, py: Python<'py>, e: usize) -> PyResult<Bound<'py, PyDict>> {
+        self.check_world(e)?;
+        let end = self.inner.episode_end(e);
+        let d = PyDict::new(py);
+        d.set_item("mean_return", end.mean_return)?;
+        d.set_item("length", end.length)?;
+        d.set_item("crashed", end.crashed)?;
+        d.set_item("collisions", end.collisions)?;
+        Ok(d)
+    }
+
+    /// World e's metrics of its current episode.
+    fn world_metrics<'py>(&self, py: Python<'py>, e: usize) -> PyResult<Bound<'py, PyDict>> {
+        self.check_world(e)?;
+        metrics_dict(py, &self.inner.world(e).metrics())
+    }
+
+    /// An RGB frame (height, width, 3) of world e.
+    #[pyo3(signature = (e = 0, width = 800, height = 400))]
+    fn render<'py>(&self, py: Python<'py>, e: usize, width: usize, height: usize) -> PyResult<Bound<'py, PyAny>> {
+        self.check_world(e)?;
+        if width == 0 || height == 0 || width > 8192 || height > 8192 {
+            return Err(PyValueError::new_err(format!("render size must be within 1..=8192, got {width}x{height}")));
+        }
+        let mut buf = vec![0u8; width * height * 3];
+        self.inner.world(e).render(width, height, &mut buf).map_err(|er| PyRuntimeError::new_err(er.to_string()))?;
+        Ok(PyArray1::from_vec(py, buf).reshape([height, width, 3])?.into_any())
+    }
+}
+
+impl PyBatchEnv {
+    fn check_world(&self, e: usize) -> PyResult<()> {
+        if e < self.inner.num_worlds() {
+            Ok(())
+        } else {
+            Err(PyValueError::new_err(format!("world index {e} out of range (0..{})", self.inner.num_worlds())))
+        }
+    }
+}
+
+/// One expert per world of a `BatchEnv`, acting in parallel over worlds (GIL released).
+#[pyclass(module = "swarm_env._core", name = "BatchExpert")]
+struct PyBatchExpert {
+    inner: BatchExpert,
+}
+
+#[pymethods]
+impl PyBatchExpert {
+    #[new]
+    fn new(config_json: &str, batch: PyRef<'_, PyBatchEnv>) -> PyResult<Self> {
+        let cfg = ExpertConfig::from_json(config_json).map_err(config_err)?;
+        Ok(Self { inner: BatchExpert::new(&cfg, &batch.inner).map_err(config_err)? })
+    }
+
+    /// The expert's normalised actions (rows, 3) float32 for the batch's current state.
+    fn act<'py>(&mut self, py: Python<'py>, batch: &Bound<'py, PyBatchEnv>) -> PyResult<Bound<'py, PyAny>> {
+        let mut b = batch.borrow_mut();
+        let rows = b.inner.rows();
+        let (inner, core) = (&mut self.inner, &mut b.inner);
+        let out: Vec<f32> = py.detach(|| inner.act(core).map(|a| a.to_vec())).map_err(env_err)?;
+        Ok(PyArray1::from_vec(py, out).reshape([rows, 3])?.into_any())
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
@@ -371,6 +565,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(preset_config_json, m)?)?;
     m.add_class::<CoreEnv>()?;
     m.add_class::<PyExpert>()?;
+    m.add_class::<PyBatchEnv>()?;
+    m.add_class::<PyBatchExpert>()?;
     m.add_function(wrap_pyfunction!(validate_expert_config, m)?)?;
     m.add_function(wrap_pyfunction!(expert_preset_json, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_expert, m)?)?;

@@ -1,0 +1,314 @@
+//! A batch of E independent worlds stepped in one call, with auto-reset inside Rust — the
+//! engine behind the trainer-facing vector envs (SPEC §6).
+//!
+//! Rows are drones: row r = e·N + i is drone i of world e. Each world keeps its outputs in
+//! buffers allocated once (observations N × D f32, rewards f32, terminated / truncated
+//! flags, and, when its episode ended in the step, the final observations and figures
+//! before the auto-reset); `write_*` gathers them into caller buffers.
+//!
+//! Episode end (the only mode, so no row ever feeds a learner a fake transition): when any
+//! drone of a world crashes, the episode ends for **every** row of that world — the crashed
+//! rows are `terminated`, the others `truncated` (their own state is not terminal: a learner
+//! should bootstrap them) — and the world resets. At the time limit every row is
+//! `truncated`. A world that ended is reset with the next seed of its own sequence
+//! (Gymnasium's `reset()` without a seed), so world e of a batch seeded with s_e produces
+//! exactly the episodes of a single env seeded with s_e that is reset whenever any of its
+//! drones crashes or the time limit is reached.
+
+use rayon::prelude::*;
+
+use crate::config::ScenarioConfig;
+use crate::env::{Status, SwarmEnv};
+use crate::error::{ConfigError, EnvError};
+use crate::expert::{Expert, ExpertConfig};
+
+/// Figures of a finished episode of one world.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EpisodeEnd {
+    /// Sum over the episode of the mean reward over the world's drones.
+    pub mean_return: f64,
+    pub length: usize,
+    /// Drones lost (obstacle or drone contact, out of bounds).
+    pub crashed: usize,
+    /// Drones in obstacle or drone–drone contacts.
+    pub collisions: usize,
+}
+
+/// One world and its output buffers.
+struct Slot {
+    env: SwarmEnv,
+    obs: Vec<f32>,
+    final_obs: Vec<f32>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    ended: bool,
+    end: EpisodeEnd,
+    ret: f64,
+}
+
+impl Slot {
+    fn new(env: SwarmEnv) -> Self {
+        let (n, d) = (env.n_drones(), env.obs_dim());
+        let mut s = Self {
+            obs: vec![0.0; n * d],
+            final_obs: vec![0.0; n * d],
+            rewards: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            ended: false,
+            end: EpisodeEnd::default(),
+            ret: 0.0,
+            env,
+        };
+        s.obs.copy_from_slice(s.env.observations());
+        s
+    }
+
+    fn reset(&mut self, seed: Option<u64>) {
+        self.env.reset(seed);
+        self.obs.copy_from_slice(self.env.observations());
+        self.rewards.fill(0.0);
+        self.terminated.fill(false);
+        self.truncated.fill(false);
+        self.ended = false;
+        self.ret = 0.0;
+    }
+
+    /// Steps the world (actions validated by the caller) and auto-resets it on episode end.
+    fn step(&mut self, actions: &[f32]) {
+        let env = &mut self.env;
+        let _ = env.step(actions); // running (auto-reset) and validated: cannot fail
+        let n = self.rewards.len();
+        let mut crashed = false;
+        for i in 0..n {
+            self.rewards[i] = env.rewards()[i] as f32;
+            self.terminated[i] = env.terminated()[i];
+            self.truncated[i] = env.truncated()[i];
+            crashed |= self.terminated[i];
+        }
+        self.ret += env.rewards().iter().sum::<f64>() / n as f64;
+        self.ended = crashed || env.status() == Status::Done;
+        if self.ended {
+            if crashed {
+                for i in 0..n {
+                    self.truncated[i] = !self.terminated[i];
+                }
+            }
+            self.final_obs.copy_from_slice(env.observations());
+            let m = env.metrics();
+            self.end = EpisodeEnd {
+                mean_return: self.ret,
+                length: m.steps,
+                crashed: m.obstacle_collisions + m.drone_collisions + m.out_of_bounds,
+                collisions: m.collisions,
+            };
+            self.ret = 0.0;
+            env.reset(None);
+        }
+        self.obs.copy_from_slice(env.observations());
+    }
+}
+
+pub struct BatchEnv {
+    slots: Vec<Slot>,
+    n: usize,
+    obs_dim: usize,
+    parallel: bool,
+}
+
+impl BatchEnv {
+    /// `seeds.len()` worlds of `cfg`; world e is seeded with `seeds[e]` and reset.
+    pub fn new(cfg: &ScenarioConfig, seeds: &[u64]) -> Result<Self, ConfigError> {
+        if seeds.is_empty() {
+            return Err(ConfigError::new("num_worlds", "must be ≥ 1".into()));
+        }
+        cfg.validate()?;
+        let slots = seeds
+            .iter()
+            .map(|&s| {
+                let mut e = SwarmEnv::new(cfg.clone(), s)?;
+                e.reset(Some(s));
+                Ok(Slot::new(e))
+            })
+            .collect::<Result<Vec<_>, ConfigError>>()?;
+        let (n, obs_dim) = (slots[0].env.n_drones(), slots[0].env.obs_dim());
+        Ok(Self { parallel: seeds.len() >= 8, slots, n, obs_dim })
+    }
+
+    pub fn num_worlds(&self) -> usize {
+        self.slots.len()
+    }
+    pub fn n_drones(&self) -> usize {
+        self.n
+    }
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    /// Rows = worlds × drones.
+    pub fn rows(&self) -> usize {
+        self.slots.len() * self.n
+    }
+    /// Runs the worlds on rayon's pool when true (the default for ≥ 8 worlds).
+    pub fn set_parallel(&mut self, on: bool) {
+        self.parallel = on;
+    }
+    pub fn world(&self, e: usize) -> &SwarmEnv {
+        &self.slots[e].env
+    }
+
+    /// Resets every world: `Some(seeds)` reseeds world e with `seeds[e]`, `None` continues
+    /// each world's seed sequence.
+    pub fn reset(&mut self, seeds: Option<&[u64]>) -> Result<(), ConfigError> {
+        if let Some(s) = seeds {
+            if s.len() != self.slots.len() {
+                return Err(ConfigError::new("seeds", format!("expected {} seeds, got {}", self.slots.len(), s.len())));
+            }
+        }
+        for (e, slot) in self.slots.iter_mut().enumerate() {
+            slot.reset(seeds.map(|s| s[e]));
+        }
+        Ok(())
+    }
+
+    /// Steps every world with `actions` (rows × 3 normalised, row-major; see
+    /// [`SwarmEnv::step`]), auto-resetting the worlds whose episode ended. Everything is
+    /// validated before any world moves, so a bad action changes nothing.
+    pub fn step(&mut self, actions: &[f32]) -> Result<(), EnvError> {
+        let n3 = 3 * self.n;
+        if actions.len() != n3 * self.slots.len() {
+            return Err(EnvError::ActionShape { expected: n3 * self.slots.len(), got: actions.len() });
+        }
+        if let Some(k) = actions.iter().position(|v| !v.is_finite()) {
+            return Err(EnvError::NonFiniteAction { drone: k / 3, value: actions[k] });
+        }
+        if self.parallel {
+            self.slots.par_iter_mut().zip(actions.par_chunks(n3)).for_each(|(s, a)| s.step(a));
+        } else {
+            self.slots.iter_mut().zip(actions.chunks(n3)).for_each(|(s, a)| s.step(a));
+        }
+        Ok(())
+    }
+
+    /// Gathers every row's observation into `out` (rows × D).
+    pub fn write_observations(&self, out: &mut [f32]) {
+        let w = self.n * self.obs_dim;
+        for (s, o) in self.slots.iter().zip(out.chunks_mut(w)) {
+            o.copy_from_slice(&s.obs);
+        }
+    }
+    /// Gathers rewards, terminated and truncated flags of every row.
+    pub fn write_step(&self, rewards: &mut [f32], terminated: &mut [bool], truncated: &mut [bool]) {
+        let n = self.n;
+        for (e, s) in self.slots.iter().enumerate() {
+            rewards[e * n..(e + 1) * n].copy_from_slice(&s.rewards);
+            terminated[e * n..(e + 1) * n].copy_from_slice(&s.terminated);
+            truncated[e * n..(e + 1) * n].copy_from_slice(&s.truncated);
+        }
+    }
+    /// Did world e's episode end in the last step (it has been reset since)?
+    pub fn ended(&self, e: usize) -> bool {
+        self.slots[e].ended
+    }
+    /// World e's final observations (N × D) and figures of the episode that ended.
+    pub fn final_observations(&self, e: usize) -> &[f32] {
+        &self.slots[e].final_obs
+    }
+    pub fn episode_end(&self, e: usize) -> EpisodeEnd {
+        self.slots[e].end
+    }
+}
+
+/// One expert per world, acting on a [`BatchEnv`] (in parallel over worlds).
+pub struct BatchExpert {
+    experts: Vec<Expert>,
+    actions: Vec<f32>,
+}
+
+impl BatchExpert {
+    pub fn new(cfg: &ExpertConfig, batch: &BatchEnv) -> Result<Self, ConfigError> {
+        let experts = batch.slots.iter().map(|s| Expert::new(cfg.clone(), &s.env)).collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { actions: vec![0.0; 3 * batch.rows()], experts })
+    }
+
+    /// The expert's actions for every row (rows × 3) for the batch's current state.
+    pub fn act(&mut self, batch: &mut BatchEnv) -> Result<&[f32], EnvError> {
+        let n3 = 3 * batch.n;
+        let run = |((ex, slot), out): ((&mut Expert, &mut Slot), &mut [f32])| -> Result<(), EnvError> {
+            out.copy_from_slice(ex.act(&mut slot.env)?);
+            Ok(())
+        };
+        if batch.parallel {
+            self.experts.par_iter_mut().zip(batch.slots.par_iter_mut()).zip(self.actions.par_chunks_mut(n3)).try_for_each(run)?;
+        } else {
+            self.experts.iter_mut().zip(batch.slots.iter_mut()).zip(self.actions.chunks_mut(n3)).try_for_each(run)?;
+        }
+        Ok(&self.actions)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn batch_equals_singles_with_end_on_crash() {
+        let cfg = ScenarioConfig::random();
+        let seeds = [3u64, 11, 12];
+        let mut b = BatchEnv::new(&cfg, &seeds).unwrap();
+        let mut singles: Vec<SwarmEnv> = seeds
+            .iter()
+            .map(|&s| {
+                let mut e = SwarmEnv::new(cfg.clone(), s).unwrap();
+                e.reset(Some(s));
+                e
+            })
+            .collect();
+        let rows = b.rows();
+        let d = b.obs_dim();
+        let mut obs = vec![0.0; rows * d];
+        let (mut rew, mut term, mut trunc) = (vec![0.0; rows], vec![false; rows], vec![false; rows]);
+        let mut ends = 0;
+        for k in 0..400 {
+            let a: Vec<f32> = (0..3 * rows).map(|j| (((k * 31 + j * 7) % 23) as f32 / 11.0) - 1.0).collect();
+            b.step(&a).unwrap();
+            b.write_observations(&mut obs);
+            b.write_step(&mut rew, &mut term, &mut trunc);
+            for (e, s) in singles.iter_mut().enumerate() {
+                s.step(&a[e * 36..(e + 1) * 36]).unwrap();
+                let crashed = s.terminated().iter().any(|&t| t);
+                let done = crashed || s.status() == Status::Done;
+                assert_eq!(done, b.ended(e));
+                for i in 0..12 {
+                    assert_eq!(rew[e * 12 + i], s.rewards()[i] as f32);
+                    assert_eq!(term[e * 12 + i], s.terminated()[i]);
+                    if done {
+                        assert!(term[e * 12 + i] ^ trunc[e * 12 + i], "every row of an ended world is done");
+                    }
+                }
+                if done {
+                    assert_eq!(b.final_observations(e), s.observations());
+                    ends += 1;
+                    s.reset(None);
+                }
+                assert_eq!(&obs[e * 12 * d..(e + 1) * 12 * d], s.observations());
+            }
+        }
+        assert!(ends >= 3, "episodes must end (and auto-reset) in the test: {ends}");
+    }
+
+    #[test]
+    fn bad_actions_change_nothing() {
+        let mut b = BatchEnv::new(&ScenarioConfig::paper(), &[1, 2]).unwrap();
+        let mut before = vec![0.0; b.rows() * b.obs_dim()];
+        b.write_observations(&mut before);
+        let mut a = vec![0.0f32; 3 * b.rows()];
+        a[40] = f32::NAN;
+        assert!(b.step(&a).is_err());
+        assert!(b.step(&a[..10]).is_err());
+        let mut after = vec![0.0; before.len()];
+        b.write_observations(&mut after);
+        assert_eq!(before, after);
+        assert_eq!(b.world(0).world.k, 0);
+    }
+}
