@@ -30,12 +30,15 @@ from swarm_env.config import (
     SwarmConfig,
     make_config,
 )
+from swarm_env.expert import ExpertConfig, PsoMpcExpert
 from swarm_env.gym_env import SwarmGymEnv
 from swarm_env.parallel import SwarmParallelEnv
 
 __version__ = _core.__version__
 
 __all__ = [
+    "ExpertConfig",
+    "PsoMpcExpert",
     "FilterConfig",
     "ObservationConfig",
     "ObstacleSpec",
@@ -74,6 +77,7 @@ def _register() -> None:
                 entry_point="swarm_env.gym_env:SwarmGymEnv",
                 max_episode_steps=160,
                 kwargs={"scenario": scenario},
+                vector_entry_point="swarm_env.gym_vector:SwarmVectorEnv",
             )
 
 

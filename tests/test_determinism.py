@@ -89,3 +89,13 @@ def test_observations_are_fresh_arrays():
     o2["drone_0"][:] = 5.0  # the caller may scribble on what it got
     o3, *_ = env.step({a: np.zeros(3, np.float32) for a in env.agents})
     assert np.all(np.abs(o3["drone_0"]) <= 1.0)
+
+
+def test_pickle_before_reset_and_without_obstacles():
+    import cloudpickle
+
+    for env in (swarm_env.parallel_env("paper", obstacles=()), swarm_env.parallel_env("random")):
+        clone = cloudpickle.loads(cloudpickle.dumps(env))
+        a, _ = env.reset(seed=1)
+        b, _ = clone.reset(seed=1)
+        assert all(np.array_equal(a[k], b[k]) for k in a)

@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import swarm_env  # noqa: F401  (registers the ids)
-from conftest import require
+from _support import require
 
 IDS = ["swarm_env/Swarm-v0", "swarm_env/SwarmRandom-v0"]
 

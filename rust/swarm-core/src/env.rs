@@ -391,13 +391,16 @@ impl SwarmEnv {
         m
     }
 
-    /// Serialises the complete state (JSON; restoring it continues bit-identically).
+    /// Serialises the complete state (CBOR: binary, every f64 bit-exact, infinities
+    /// included); restoring it continues bit-identically.
     pub fn to_state_bytes(&self) -> Vec<u8> {
-        serde_json::to_vec(self).expect("env state serialises")
+        let mut out = Vec::new();
+        ciborium::into_writer(self, &mut out).expect("env state serialises");
+        out
     }
     /// Restores a state produced by [`to_state_bytes`](Self::to_state_bytes).
     pub fn from_state_bytes(b: &[u8]) -> Result<Self, ConfigError> {
-        let env: Self = serde_json::from_slice(b).map_err(|e| ConfigError::new("state", format!("cannot restore: {e}")))?;
+        let env: Self = ciborium::from_reader(b).map_err(|e| ConfigError::new("state", format!("cannot restore: {e}")))?;
         env.world.cfg.validate()?;
         Ok(env)
     }

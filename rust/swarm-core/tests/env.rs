@@ -80,6 +80,21 @@ fn same_seed_same_episode_and_state_roundtrip_continues_identically() {
 }
 
 #[test]
+fn state_roundtrips_before_reset_and_without_obstacles() {
+    // Infinite minimum distances (nothing measured yet) must survive the round trip.
+    let mut cfg = ScenarioConfig::paper();
+    cfg.obstacles = ObstaclesConfig::Explicit { obstacles: vec![] };
+    for mut env in [SwarmEnv::new(cfg.clone(), 1).unwrap(), SwarmEnv::new(ScenarioConfig::random(), 2).unwrap()] {
+        let back = SwarmEnv::from_state_bytes(&env.to_state_bytes()).unwrap();
+        assert_eq!(back.to_state_bytes(), env.to_state_bytes());
+        env.reset(None);
+        env.step(&[0.0; 36]).unwrap();
+        let back = SwarmEnv::from_state_bytes(&env.to_state_bytes()).unwrap();
+        assert_eq!(back.metrics(), env.metrics());
+    }
+}
+
+#[test]
 fn reset_without_seed_continues_the_sequence() {
     let cfg = ScenarioConfig::random();
     let mut e1 = SwarmEnv::new(cfg.clone(), 3).unwrap();

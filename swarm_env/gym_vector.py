@@ -1,0 +1,104 @@
+"""A Gymnasium 1.x ``VectorEnv`` of the centralised env, backed by the Rust batch.
+
+``gymnasium.make_vec("swarm_env/Swarm-v0", num_envs=E)`` builds it (the ids register it as
+their ``vector_entry_point``). Each sub-env is :class:`swarm_env.SwarmGymEnv`: observation
+``(N·D,)``, action ``(3N,)``, reward the mean over the drones, terminated on the first
+crash, truncated at the time limit. Autoreset mode is **same-step**: the step that ends an
+episode returns the first observation of the next one, with the last observation and info
+in ``infos["final_obs"]`` / ``infos["final_info"]`` (masks ``infos["_final_obs"]``,
+``infos["_final_info"]``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from swarm_env import _core
+from swarm_env._render import RENDER_MODES
+from swarm_env.config import ScenarioConfig, make_config
+
+try:
+    from gymnasium.vector import AutoresetMode
+
+    _SAME_STEP: Any = AutoresetMode.SAME_STEP
+except ImportError:  # pragma: no cover - gymnasium < 1.1
+    _SAME_STEP = "SameStep"
+
+
+class SwarmVectorEnv(VectorEnv):
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 10, "autoreset_mode": _SAME_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 8,
+        scenario: str | ScenarioConfig = "paper",
+        render_mode: str | None = None,
+        seed: int = 0,
+        max_episode_steps: int | None = None,
+        render_size: tuple[int, int] = (800, 400),
+        **overrides: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
+        if max_episode_steps is not None:
+            overrides.setdefault("episode_steps", int(max_episode_steps))
+        self.config = make_config(scenario, **overrides)
+        self.num_envs = int(num_envs)
+        self.render_mode = render_mode
+        self._render_size = (int(render_size[0]), int(render_size[1]))
+        self._batch = _core.BatchEnv(self.config.to_json(), [int(seed) + e for e in range(self.num_envs)])
+        n, d = self._batch.n_drones, self._batch.obs_dim
+        self.n_drones = n
+        self.single_observation_space = spaces.Box(-1.0, 1.0, (n * d,), np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (3 * n,), np.float32)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        super().reset(seed=seed if isinstance(seed, int) or seed is None else None)
+        if seed is None:
+            seeds = None
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + e for e in range(self.num_envs)]
+        else:
+            seeds = [int(s) for s in seed]
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"expected {self.num_envs} seeds, got {len(seeds)}")
+        obs = self._batch.reset(seeds)
+        return obs.reshape(self.num_envs, -1), {}
+
+    def step(self, actions: Any):
+        a = np.asarray(actions, dtype=np.float32)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.isfinite(a).all():
+            e = int(np.argmax(~np.isfinite(a).all(axis=1)))
+            raise ValueError(f"actions of env {e} are not finite")
+        obs, rew, term, trunc, ended = self._batch.step(a.reshape(-1, 3))
+        n = self.n_drones
+        rewards = rew.reshape(self.num_envs, n).mean(axis=1).astype(np.float64)
+        terminated = term.reshape(self.num_envs, n).any(axis=1)
+        truncated = trunc.reshape(self.num_envs, n).all(axis=1) & ~terminated
+        infos: dict[str, Any] = {}
+        if ended:
+            final_obs = np.empty(self.num_envs, dtype=object)
+            final_info = np.empty(self.num_envs, dtype=object)
+            mask = np.zeros(self.num_envs, dtype=bool)
+            for e in ended:
+                final_obs[e] = self._batch.final_observations(e).reshape(-1)
+                final_info[e] = {"episode_end": self._batch.episode_end(e)}
+                mask[e] = True
+            infos = {"final_obs": final_obs, "_final_obs": mask, "final_info": final_info, "_final_info": mask.copy()}
+        return obs.reshape(self.num_envs, -1), rewards, terminated, truncated, infos
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        return self._batch.render(0, *self._render_size)
