@@ -108,6 +108,66 @@ def bench_mpe2(seconds: float, n_agents: int = 12) -> dict[str, Any] | None:
             "agent_steps_per_s": agent_steps[0] / dt}
 
 
+def bench_batch(num_worlds: int, seconds: float, scenario: str = "random") -> dict[str, Any]:
+    """The Rust batch with random actions: ``step_into`` preallocated buffers (the engine) and
+    the SB3 ``SwarmVecEnv`` on top of it (fresh arrays, infos) when SB3 is installed."""
+    from swarm_env import _core
+    from swarm_env.config import make_config
+
+    cfg = make_config(scenario)
+    batch = _core.BatchEnv(cfg.to_json(), list(range(num_worlds)))
+    rows, d = batch.rows, batch.obs_dim
+    acts = np.random.default_rng(0).uniform(-1, 1, (8, rows, 3)).astype(np.float32)
+    obs = np.zeros((rows, d), np.float32)
+    rew = np.zeros(rows, np.float32)
+    term = np.zeros(rows, bool)
+    trunc = np.zeros(rows, bool)
+    k = [0]
+
+    def chunk() -> int:
+        for _ in range(8):
+            batch.step_into(acts[k[0] % 8], obs, rew, term, trunc)
+            k[0] += 1
+        return 8
+
+    dt, steps = _timeit(chunk, seconds)
+    out = {"worlds": num_worlds, "rows": rows, "engine_agent_steps_per_s": steps * rows / dt}
+    try:
+        from swarm_env.vector import SwarmVecEnv
+    except ImportError:
+        return out
+    venv = SwarmVecEnv(num_worlds, scenario=scenario)
+    venv.reset()
+
+    def chunk_vec() -> int:
+        for i in range(8):
+            venv.step(acts[i])
+        return 8
+
+    dt, steps = _timeit(chunk_vec, seconds)
+    out["vecenv_agent_steps_per_s"] = steps * rows / dt
+    return out
+
+
+def bench_demonstrations(num_worlds: int, seconds: float, policy: str = "pso-mpc") -> dict[str, Any]:
+    """Demonstrations/s: (observation, expert action) pairs per second from the batched expert."""
+    from swarm_env import _core
+    from swarm_env.config import make_config
+    from swarm_env.expert import expert_config
+
+    batch = _core.BatchEnv(make_config("random").to_json(), list(range(num_worlds)))
+    ex = _core.BatchExpert(expert_config(policy).to_json(), batch)
+
+    def chunk() -> int:
+        for _ in range(4):
+            _ = batch.observations()
+            batch.step(ex.act(batch))
+        return 4
+
+    dt, steps = _timeit(chunk, seconds)
+    return {"policy": policy, "worlds": num_worlds, "demos_per_s": steps * batch.rows / dt}
+
+
 def bench_expert(policy: str, episodes: int = 5) -> dict[str, Any]:
     """The expert's time per control step on the 12-drone paper scenario (closed loop, one
     thread), split into PSO, MPC and the rest: medians over episodes of each episode's
@@ -138,7 +198,9 @@ def run(seconds: float = 3.0) -> dict[str, Any]:
         rows.append(ref)
     render = bench_render(seconds)
     experts = [bench_expert(p) for p in ("pso-mpc-paper", "pso-mpc")]
-    out: dict[str, Any] = {"env": rows, "render": render, "expert": experts}
+    batches = [bench_batch(e, seconds) for e in (1, 16, 256)]
+    demos = bench_demonstrations(16, seconds)
+    out: dict[str, Any] = {"env": rows, "render": render, "expert": experts, "batch": batches, "demonstrations": demos}
     if ref is not None:
         out["ratio_vs_mpe2_agent_steps"] = rows[0]["agent_steps_per_s"] / ref["agent_steps_per_s"]
     return out
@@ -161,3 +223,11 @@ def print_report(res: dict[str, Any]) -> None:
         print(f"  {e['policy']:<15} {e['step_us_median']:>7.0f} / {e['step_us_p95']:<5.0f} "
               f"{m['pso']:>5.0f} / {p['pso']:<5.0f} {m['mpc']:>7.0f} / {p['mpc']:<7.0f} {m['rest']:>4.0f} / {p['rest']:<4.0f}"
               f"   {e['pso_us_per_run_median']:>9.0f}  {e['mpc_us_per_solve_median']:>11.0f}")
+    print("\nBatched worlds (random scenario, random actions), agent-steps/s:")
+    print(f"  {'worlds':>6} {'rows':>6} {'engine (step_into)':>20} {'SB3 SwarmVecEnv':>17}")
+    for b in res.get("batch", []):
+        v = b.get("vecenv_agent_steps_per_s")
+        print(f"  {b['worlds']:>6} {b['rows']:>6} {b['engine_agent_steps_per_s']:>20,.0f} {'–' if v is None else f'{v:,.0f}':>17}")
+    if "demonstrations" in res:
+        d = res["demonstrations"]
+        print(f"\nBatched expert ({d['policy']}, {d['worlds']} worlds): {d['demos_per_s']:,.0f} demonstrations/s (observation, action pairs)")

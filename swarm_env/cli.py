@@ -98,10 +98,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from swarm_env import evaluate as ev
 
+    if args.policy not in ev.POLICIES and not args.policy.startswith("sb3:"):
+        print(f"swarm-env evaluate: unknown policy {args.policy!r}; expected one of {', '.join(ev.POLICIES)} "
+              "or sb3:PATH.zip", file=sys.stderr)
+        return 2
     rows = ev.evaluate(args.policy, args.scenario, episodes=args.episodes, seed=args.seed, progress=not args.quiet)
     s = ev.summarize(rows)
     print(ev.format_summary(args.policy, s))
-    name = f"eval_{args.policy.replace(':', '_').replace('/', '_')}_{args.scenario}_{args.episodes}ep_seed{args.seed}"
+    tag = Path(args.policy[4:]).stem if args.policy.startswith("sb3:") else args.policy
+    name = f"eval_{tag}_{args.scenario}_{args.episodes}ep_seed{args.seed}"
     csv_path, json_path = ev.write_results(rows, s, args.out, name)
     print(f"\nwrote {csv_path} and {json_path}")
     return 0
@@ -127,7 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--out", default="out", help="output directory (default: ./out)")
     d.set_defaults(func=cmd_demo)
     e = sub.add_parser("evaluate", help="a policy over many seeded episodes: table of metrics")
-    e.add_argument("--policy", choices=POLICIES, default="pso-mpc")
+    e.add_argument("--policy", default="pso-mpc",
+                   help=f"one of {', '.join(POLICIES)}, or sb3:PATH.zip (a model trained by baselines/)")
     e.add_argument("--scenario", choices=["paper", "random"], default="random")
     e.add_argument("--episodes", type=int, default=100)
     e.add_argument("--seed", type=int, default=0, help="first seed (episodes use seed, seed+1, …)")

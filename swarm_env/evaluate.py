@@ -36,6 +36,7 @@ SUMMARY_KEYS = (
     "control_step_us_p95",
     "pso_us_median",
     "mpc_solve_us_median",
+    "inference_us_per_step",
 )
 
 
@@ -90,9 +91,15 @@ def evaluate(
                 out.extend(evaluate_expert(cfg, policy, part))
                 bar.update(len(part))
         else:
-            fn = episode_fn or (run_random_policy if policy == "random" else None)
+            fn = episode_fn
+            if fn is None and policy == "random":
+                fn = run_random_policy
+            elif fn is None and policy.startswith("sb3:"):
+                from swarm_env.sb3_policy import SB3Policy
+
+                fn = SB3Policy(policy[4:])
             if fn is None:
-                raise ValueError(f"unknown policy {policy!r}; expected one of {POLICIES}")
+                raise ValueError(f"unknown policy {policy!r}; expected one of {POLICIES} or sb3:PATH.zip")
             for s in seeds:
                 out.append(fn(cfg, s))
                 bar.update(1)

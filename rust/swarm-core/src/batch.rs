@@ -133,7 +133,8 @@ impl BatchEnv {
             })
             .collect::<Result<Vec<_>, ConfigError>>()?;
         let (n, obs_dim) = (slots[0].env.n_drones(), slots[0].env.obs_dim());
-        Ok(Self { parallel: seeds.len() >= 8, slots, n, obs_dim })
+        // On the 2-vCPU machines measured here rayon only pays from ~64 worlds on.
+        Ok(Self { parallel: seeds.len() >= 64, slots, n, obs_dim })
     }
 
     pub fn num_worlds(&self) -> usize {
@@ -149,7 +150,7 @@ impl BatchEnv {
     pub fn rows(&self) -> usize {
         self.slots.len() * self.n
     }
-    /// Runs the worlds on rayon's pool when true (the default for ≥ 8 worlds).
+    /// Runs the worlds on rayon's pool when true (the default for ≥ 64 worlds).
     pub fn set_parallel(&mut self, on: bool) {
         self.parallel = on;
     }

@@ -413,7 +413,7 @@ impl PyBatchEnv {
     fn rows(&self) -> usize {
         self.inner.rows()
     }
-    /// Runs worlds on rayon's thread pool (default for ≥ 8 worlds).
+    /// Runs worlds on rayon's thread pool (default for ≥ 64 worlds).
     fn set_parallel(&mut self, on: bool) {
         self.inner.set_parallel(on);
     }
