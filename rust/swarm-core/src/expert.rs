@@ -301,6 +301,7 @@ pub struct Expert {
     terms: Vec<Term>,
     base: Vec<f64>,
     zero: Vec<f64>,
+    best: Vec<f64>,
     lower: Vec<f64>,
     upper: Vec<f64>,
     pub info: StepInfo,
@@ -366,6 +367,7 @@ impl Expert {
             terms: Vec::with_capacity(n * np * n_obs.max(1)),
             base: vec![0.0; dim],
             zero: vec![0.0; dim],
+            best: vec![0.0; dim],
             lower,
             upper,
             info: StepInfo {
@@ -780,17 +782,18 @@ impl Expert {
             }
             c + penalty_of(terms, x, base, dpg, dmin, wpen)
         };
-        let held = self.target.clone();
-        let seeds: [&[f64]; 2] = [&held, &self.zero];
-        let best = match self.pso.minimize(fitness, &self.lower, &self.upper, &seeds, rng) {
-            Ok(r) => r.best_position.to_vec(),
+        let seeds: [&[f64]; 2] = [&self.target, &self.zero];
+        match self.pso.minimize(fitness, &self.lower, &self.upper, &seeds, rng) {
+            Ok(r) => self.best.copy_from_slice(r.best_position),
             Err(_) => return, // dimensions are fixed at construction: cannot happen
-        };
+        }
+        let best = std::mem::take(&mut self.best);
         if dpg == 3 {
             self.start_ramp(k, Some(&best), None);
         } else {
             self.target.copy_from_slice(&best);
         }
+        self.best = best;
     }
 }
 
