@@ -11,7 +11,7 @@ from gymnasium import spaces
 from swarm_env import _core
 from swarm_env._render import RENDER_MODES, RenderMixin
 from swarm_env.config import ScenarioConfig, make_config
-from swarm_env.parallel import CAUSES, _check_seed
+from swarm_env.parallel import CAUSES, _check_seed, _initial_seed
 
 
 class SwarmGymEnv(RenderMixin, gym.Env):
@@ -65,9 +65,7 @@ class SwarmGymEnv(RenderMixin, gym.Env):
     ) -> None:
         self._init_render(render_mode, render_size)
         self.config: ScenarioConfig = make_config(scenario, **overrides)
-        import secrets
-
-        self._core = _core.CoreEnv(self.config.to_json(), secrets.randbits(63) if seed is None else _check_seed(seed))
+        self._core = _core.CoreEnv(self.config.to_json(), _initial_seed(seed))
         self.n_drones = self._core.n_drones
         d = self._core.obs_dim
         self.action_space = spaces.Box(-1.0, 1.0, (3 * self.n_drones,), np.float32)

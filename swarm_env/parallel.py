@@ -111,8 +111,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
     ) -> None:
         self._init_render(render_mode, render_size)
         self.config: ScenarioConfig = make_config(scenario, **overrides)
-        init_seed = secrets.randbits(63) if seed is None else _check_seed(seed)
-        self._core = _core.CoreEnv(self.config.to_json(), init_seed)
+        self._core = _core.CoreEnv(self.config.to_json(), _initial_seed(seed))
         n = self._core.n_drones
         self.possible_agents = [f"drone_{i}" for i in range(n)]
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -200,6 +199,12 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
     def core(self) -> _core.CoreEnv:
         """The Rust core (advanced use: the expert, batch tools)."""
         return self._core
+
+
+def _initial_seed(seed: Any) -> int:
+    """The core's construction seed: the given one, or a random one (Gymnasium's convention
+    for an env whose first reset has no seed)."""
+    return secrets.randbits(63) if seed is None else _check_seed(seed)
 
 
 def _check_seed(seed: Any) -> int:
