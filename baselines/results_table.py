@@ -30,7 +30,7 @@ def main(argv=None) -> int:
         s = json.loads(Path(path).read_text())
         label = label or Path(path).stem
         inf = s.get("inference_us_per_step") or s.get("control_step_us_median")
-        inf_txt = "–" if not inf else f"{inf['mean']:.0f}"
+        inf_txt = "–" if not inf else (f"{inf['mean']:.0f}" if inf["mean"] >= 10 else f"{inf['mean']:.1f}")
         print(f"| {label} | {s['collision_rate']:.2f} | {cell(s, 'formation_rms_m')} | "
               f"{cell(s, 'min_obstacle_distance_continuous_m')} | {cell(s, 'mean_agent_return', '{:.1f}')} | {inf_txt} |")
     return 0
