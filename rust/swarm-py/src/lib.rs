@@ -66,6 +66,16 @@ fn set_json(d: &Bound<'_, PyDict>, k: &str, v: serde_json::Value, inf_if_null: b
     d.set_item(k, json_to_py(d.py(), v, inf_if_null)?)
 }
 
+/// An RGB frame (height, width, 3) of one world, rendered with the GIL released.
+fn render_frame<'py>(py: Python<'py>, env: &SwarmEnv, width: usize, height: usize) -> PyResult<Bound<'py, PyAny>> {
+    if width == 0 || height == 0 || width > 8192 || height > 8192 {
+        return Err(PyValueError::new_err(format!("render size must be within 1..=8192, got {width}x{height}")));
+    }
+    let mut buf = vec![0u8; width * height * 3];
+    py.detach(|| env.render(width, height, &mut buf)).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    Ok(PyArray1::from_vec(py, buf).reshape([height, width, 3])?.into_any())
+}
+
 /// Validates a scenario configuration given as JSON; raises `ValueError` naming the field.
 #[pyfunction]
 fn validate_config(config_json: &str) -> PyResult<()> {
@@ -251,13 +261,7 @@ impl CoreEnv {
     /// An RGB frame (height, width, 3) uint8: top view and side view.
     #[pyo3(signature = (width = 800, height = 400))]
     fn render<'py>(&self, py: Python<'py>, width: usize, height: usize) -> PyResult<Bound<'py, PyAny>> {
-        if width == 0 || height == 0 || width > 8192 || height > 8192 {
-            return Err(PyValueError::new_err(format!("render size must be within 1..=8192, got {width}x{height}")));
-        }
-        let mut buf = vec![0u8; width * height * 3];
-        let inner = &self.inner;
-        py.detach(|| inner.render(width, height, &mut buf)).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-        Ok(PyArray1::from_vec(py, buf).reshape([height, width, 3])?.into_any())
+        render_frame(py, &self.inner, width, height)
     }
 
     /// Pickle support: `CoreEnv(config_json)` then `__setstate__(bytes)`.
@@ -515,12 +519,7 @@ impl PyBatchEnv {
     #[pyo3(signature = (e = 0, width = 800, height = 400))]
     fn render<'py>(&self, py: Python<'py>, e: usize, width: usize, height: usize) -> PyResult<Bound<'py, PyAny>> {
         self.check_world(e)?;
-        if width == 0 || height == 0 || width > 8192 || height > 8192 {
-            return Err(PyValueError::new_err(format!("render size must be within 1..=8192, got {width}x{height}")));
-        }
-        let mut buf = vec![0u8; width * height * 3];
-        self.inner.world(e).render(width, height, &mut buf).map_err(|er| PyRuntimeError::new_err(er.to_string()))?;
-        Ok(PyArray1::from_vec(py, buf).reshape([height, width, 3])?.into_any())
+        render_frame(py, self.inner.world(e), width, height)
     }
 }
 
