@@ -239,7 +239,8 @@ impl BatchExpert {
             out.copy_from_slice(ex.act(&mut slot.env)?);
             Ok(())
         };
-        if batch.parallel {
+        // A control step costs ~1 ms per world (12 MPC solves): parallel pays from 2 worlds.
+        if self.experts.len() >= 2 {
             self.experts.par_iter_mut().zip(batch.slots.par_iter_mut()).zip(self.actions.par_chunks_mut(n3)).try_for_each(run)?;
         } else {
             self.experts.iter_mut().zip(batch.slots.iter_mut()).zip(self.actions.chunks_mut(n3)).try_for_each(run)?;
