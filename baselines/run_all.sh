@@ -8,4 +8,4 @@ OUT=${OUT:-runs}
 python3 baselines/train_bc.py  --demo-steps 3000 --epochs 30 --worlds 16 --out "$OUT/bc" --no-progress
 python3 baselines/train_ppo.py --timesteps 25000000 --worlds 16 --out "$OUT/ppo" --no-progress
 python3 baselines/train_ppo.py --timesteps 15000000 --worlds 16 --init-from "$OUT/bc/bc.zip" --lr 1e-4 --out "$OUT/bc_ppo" --no-progress
-python3 baselines/train_sac.py --timesteps 2000000 --worlds 4 --out "$OUT/sac" --no-progress
+python3 baselines/train_sac.py --timesteps 600000 --worlds 4 --out "$OUT/sac" --no-progress

@@ -33,6 +33,8 @@ def test_contract_shapes_dtypes_and_fresh_copies():
     assert venv.get_attr("foo") == [3] * 36
     assert venv.env_is_wrapped(VecMonitor) == [False] * 36
     assert len(venv.env_method("world_metrics", indices=[0, 1])) == 2
+    venv.set_options({"unused": 1})  # accepted (reset takes no options) and cleared by reset
+    assert venv.reset().shape == (36, 68) and venv._options[0] == {}
     with pytest.raises(ValueError, match="drone_4"):
         bad = acts.copy()
         bad[16, 0] = np.nan
