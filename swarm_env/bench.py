@@ -10,16 +10,20 @@ import numpy as np
 import swarm_env
 
 
-def _timeit(fn: Callable[[], int], min_seconds: float) -> tuple[float, int]:
-    """Runs ``fn`` (which returns the steps it did) until ``min_seconds`` pass; (seconds, steps)."""
+def _timeit(fn: Callable[[], int | tuple[int, int]], min_seconds: float) -> tuple[float, int, int]:
+    """Runs ``fn`` until ``min_seconds`` pass, after one warm-up call. ``fn`` returns the env
+    steps it did, or (env steps, agent steps); returns (seconds, env steps, agent steps)."""
     fn()  # warm-up
     t0 = time.perf_counter()
-    steps = 0
+    steps = agents = 0
     while True:
-        steps += fn()
+        r = fn()
+        s, a = r if isinstance(r, tuple) else (r, r)
+        steps += s
+        agents += a
         dt = time.perf_counter() - t0
         if dt >= min_seconds:
-            return dt, steps
+            return dt, steps, agents
 
 
 def bench_parallel_env(scenario: str, seconds: float) -> dict[str, Any]:
@@ -28,21 +32,20 @@ def bench_parallel_env(scenario: str, seconds: float) -> dict[str, Any]:
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     n = len(env.possible_agents)
-    agent_steps = [0]
 
-    def chunk() -> int:
+    def chunk() -> tuple[int, int]:
+        agent_steps = 0
         for _ in range(200):
             if not env.agents:
                 env.reset()
             acts = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
-            agent_steps[0] += len(env.agents)
+            agent_steps += len(env.agents)
             env.step({a: acts[i] for i, a in enumerate(env.agents)})
-        return 200
+        return 200, agent_steps
 
-    agent_steps[0] = 0
-    dt, steps = _timeit(chunk, seconds)
+    dt, steps, agent_steps = _timeit(chunk, seconds)
     return {"env": f"swarm_env parallel_env({scenario!r})", "agents": n, "env_steps_per_s": steps / dt,
-            "agent_steps_per_s": agent_steps[0] / dt}
+            "agent_steps_per_s": agent_steps / dt}
 
 
 def bench_core(seconds: float) -> dict[str, Any]:
@@ -62,7 +65,7 @@ def bench_core(seconds: float) -> dict[str, Any]:
             core.step(acts[k])
         return 200
 
-    dt, steps = _timeit(chunk, seconds)
+    dt, steps, _ = _timeit(chunk, seconds)
     return {"env": "swarm_env._core.CoreEnv (paper)", "agents": n, "env_steps_per_s": steps / dt,
             "agent_steps_per_s": steps * n / dt}
 
@@ -78,7 +81,7 @@ def bench_render(seconds: float, size: tuple[int, int] = (800, 400)) -> dict[str
             env.render()
         return 50
 
-    dt, frames = _timeit(chunk, seconds)
+    dt, frames, _ = _timeit(chunk, seconds)
     return {"what": f"render rgb_array {size[0]}x{size[1]}", "frames_per_s": frames / dt}
 
 
@@ -91,21 +94,20 @@ def bench_mpe2(seconds: float, n_agents: int = 12) -> dict[str, Any] | None:
     env = simple_spread_v4.parallel_env(N=n_agents, max_cycles=25)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    agent_steps = [0]
 
-    def chunk() -> int:
+    def chunk() -> tuple[int, int]:
+        agent_steps = 0
         for _ in range(50):
             if not env.agents:
                 env.reset()
             a = rng.integers(0, 5, n_agents)
-            agent_steps[0] += len(env.agents)
+            agent_steps += len(env.agents)
             env.step({ag: int(a[i]) for i, ag in enumerate(env.agents)})
-        return 50
+        return 50, agent_steps
 
-    agent_steps[0] = 0
-    dt, steps = _timeit(chunk, seconds)
+    dt, steps, agent_steps = _timeit(chunk, seconds)
     return {"env": f"mpe2 simple_spread_v4 (N={n_agents})", "agents": n_agents, "env_steps_per_s": steps / dt,
-            "agent_steps_per_s": agent_steps[0] / dt}
+            "agent_steps_per_s": agent_steps / dt}
 
 
 def bench_batch(num_worlds: int, seconds: float, scenario: str = "random") -> dict[str, Any]:
@@ -130,7 +132,7 @@ def bench_batch(num_worlds: int, seconds: float, scenario: str = "random") -> di
             k[0] += 1
         return 8
 
-    dt, steps = _timeit(chunk, seconds)
+    dt, steps, _ = _timeit(chunk, seconds)
     out = {"worlds": num_worlds, "rows": rows, "engine_agent_steps_per_s": steps * rows / dt}
     try:
         from swarm_env.vector import SwarmVecEnv
@@ -144,7 +146,7 @@ def bench_batch(num_worlds: int, seconds: float, scenario: str = "random") -> di
             venv.step(acts[i])
         return 8
 
-    dt, steps = _timeit(chunk_vec, seconds)
+    dt, steps, _ = _timeit(chunk_vec, seconds)
     out["vecenv_agent_steps_per_s"] = steps * rows / dt
     return out
 
@@ -164,7 +166,7 @@ def bench_demonstrations(num_worlds: int, seconds: float, policy: str = "pso-mpc
             batch.step(ex.act(batch))
         return 4
 
-    dt, steps = _timeit(chunk, seconds)
+    dt, steps, _ = _timeit(chunk, seconds)
     return {"policy": policy, "worlds": num_worlds, "demos_per_s": steps * batch.rows / dt}
 
 

@@ -41,16 +41,9 @@ SUMMARY_KEYS = (
 
 
 def _progress(total: int, desc: str, enabled: bool):
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        tqdm = None
-    if tqdm is None or not enabled:
-        class _Null:
-            def update(self, n=1): ...
-            def close(self): ...
-        return _Null()
-    return tqdm(total=total, desc=desc, unit="ep")
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="ep", disable=not enabled)
 
 
 def run_random_policy(cfg: ScenarioConfig, seed: int) -> dict[str, Any]:

@@ -29,18 +29,6 @@ pub enum Cause {
     Ground = 4,
 }
 
-impl Cause {
-    pub fn name(self) -> &'static str {
-        match self {
-            Cause::None => "none",
-            Cause::ObstacleCollision => "obstacle_collision",
-            Cause::DroneCollision => "drone_collision",
-            Cause::OutOfBounds => "out_of_bounds",
-            Cause::Ground => "ground",
-        }
-    }
-}
-
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Status {
     /// Constructed but never reset.
@@ -177,25 +165,6 @@ impl SwarmEnv {
             let ac = a.map(|x| (x as f64).clamp(-1.0, 1.0));
             self.effort[i] = ac.iter().map(|x| x * x).sum();
             self.accel[i] = if self.world.alive[i] { action_to_accel(a, ma, mz) } else { Vector3::zeros() };
-        }
-        self.advance();
-        Ok(())
-    }
-
-    /// Steps with accelerations (m/s², one per drone; saturated by the world) — the
-    /// closed-loop form used by controllers in Rust. `effort` is then ‖u/limits‖².
-    pub fn step_accel(&mut self, accel: &[Vector3<f64>]) -> Result<(), EnvError> {
-        self.check_running()?;
-        let n = self.n_drones();
-        if accel.len() != n {
-            return Err(EnvError::ActionShape { expected: 3 * n, got: 3 * accel.len() });
-        }
-        let (ma, mz) = (self.world.cfg.swarm.max_acc, self.world.cfg.swarm.max_acc_z);
-        for i in 0..n {
-            let u = crate::dynamics::saturate(accel[i], ma, mz);
-            let sx = |v: f64, m: f64| if m > 0.0 { v / m } else { 0.0 };
-            self.effort[i] = sx(u.x, ma).powi(2) + sx(u.y, ma).powi(2) + sx(u.z, mz).powi(2);
-            self.accel[i] = if self.world.alive[i] { u } else { Vector3::zeros() };
         }
         self.advance();
         Ok(())

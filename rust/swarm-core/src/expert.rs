@@ -247,8 +247,6 @@ pub struct StepInfo {
     pub pso_ran: bool,
     /// An obstacle newly entered the trigger zone this step.
     pub onset: bool,
-    /// Any obstacle in the trigger zone this step.
-    pub in_zone: bool,
     /// Penalty term of the held plan with the latest prediction (before PSO; NaN when not
     /// evaluated), and of the plan after this step's PSO run (NaN when PSO did not run).
     pub penalty_before: f64,
@@ -373,7 +371,6 @@ impl Expert {
             info: StepInfo {
                 pso_ran: false,
                 onset: false,
-                in_zone: false,
                 penalty_before: f64::NAN,
                 penalty_after: f64::NAN,
                 phase: 0,
@@ -555,7 +552,6 @@ impl Expert {
         let pso_enabled = !matches!(mode, Ablation::NoPso | Ablation::RepulsionOnly);
         self.info.pso_ran = false;
         self.info.onset = onset;
-        self.info.in_zone = any_zone;
         self.info.penalty_before = f64::NAN;
         self.info.penalty_after = f64::NAN;
         let mut pso_us = 0.0;
