@@ -8,9 +8,18 @@ use swarm_core::rng::uniform;
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 fn main() {
-    let runs: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(40);
-    let dmin: f64 = std::env::args().nth(2).and_then(|s| s.parse().ok()).unwrap_or(2.5);
-    let np: usize = std::env::args().nth(3).and_then(|s| s.parse().ok()).unwrap_or(25);
+    let runs: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(40);
+    let dmin: f64 = std::env::args()
+        .nth(2)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(2.5);
+    let np: usize = std::env::args()
+        .nth(3)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(25);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2026);
     let mut coll = [0usize; 2];
     let mut mind = [f64::INFINITY; 2];
@@ -30,7 +39,15 @@ fn main() {
         for (vi, v) in [Variant::Paper, Variant::Adaptive].into_iter().enumerate() {
             let mut env = SwarmEnv::new(cfg.clone(), r as u64).unwrap();
             env.reset(Some(r as u64));
-            let base = if v == Variant::Paper { ExpertConfig::paper() } else { ExpertConfig { d_min_m: dmin, prediction_steps: np, ..ExpertConfig::adaptive() } };
+            let base = if v == Variant::Paper {
+                ExpertConfig::paper()
+            } else {
+                ExpertConfig {
+                    d_min_m: dmin,
+                    prediction_steps: np,
+                    ..ExpertConfig::adaptive()
+                }
+            };
             let mut ex = Expert::new(base, &env).unwrap();
             run_episode(&mut env, &mut ex, None).unwrap();
             let m = env.metrics();
@@ -38,8 +55,12 @@ fn main() {
                 coll[vi] += 1;
             }
             mind[vi] = mind[vi].min(m.min_obstacle_distance_continuous_m);
-            line += &format!("  {v:?}: coll={} dmin={:.2} pso={}", m.collisions, m.min_obstacle_distance_continuous_m,
-                m.controller.as_ref().unwrap().pso_runs);
+            line += &format!(
+                "  {v:?}: coll={} dmin={:.2} pso={}",
+                m.collisions,
+                m.min_obstacle_distance_continuous_m,
+                m.controller.as_ref().unwrap().pso_runs
+            );
         }
         println!("{line}");
     }

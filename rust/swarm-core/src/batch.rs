@@ -134,7 +134,12 @@ impl BatchEnv {
             .collect::<Result<Vec<_>, ConfigError>>()?;
         let (n, obs_dim) = (slots[0].env.n_drones(), slots[0].env.obs_dim());
         // On the 2-vCPU machines measured here rayon only pays from ~64 worlds on.
-        Ok(Self { parallel: seeds.len() >= 64, slots, n, obs_dim })
+        Ok(Self {
+            parallel: seeds.len() >= 64,
+            slots,
+            n,
+            obs_dim,
+        })
     }
 
     pub fn num_worlds(&self) -> usize {
@@ -163,7 +168,10 @@ impl BatchEnv {
     pub fn reset(&mut self, seeds: Option<&[u64]>) -> Result<(), ConfigError> {
         if let Some(s) = seeds {
             if s.len() != self.slots.len() {
-                return Err(ConfigError::new("seeds", format!("expected {} seeds, got {}", self.slots.len(), s.len())));
+                return Err(ConfigError::new(
+                    "seeds",
+                    format!("expected {} seeds, got {}", self.slots.len(), s.len()),
+                ));
             }
         }
         for (e, slot) in self.slots.iter_mut().enumerate() {
@@ -178,15 +186,27 @@ impl BatchEnv {
     pub fn step(&mut self, actions: &[f32]) -> Result<(), EnvError> {
         let n3 = 3 * self.n;
         if actions.len() != n3 * self.slots.len() {
-            return Err(EnvError::ActionShape { expected: n3 * self.slots.len(), got: actions.len() });
+            return Err(EnvError::ActionShape {
+                expected: n3 * self.slots.len(),
+                got: actions.len(),
+            });
         }
         if let Some(k) = actions.iter().position(|v| !v.is_finite()) {
-            return Err(EnvError::NonFiniteAction { drone: k / 3, value: actions[k] });
+            return Err(EnvError::NonFiniteAction {
+                drone: k / 3,
+                value: actions[k],
+            });
         }
         if self.parallel {
-            self.slots.par_iter_mut().zip(actions.par_chunks(n3)).for_each(|(s, a)| s.step(a));
+            self.slots
+                .par_iter_mut()
+                .zip(actions.par_chunks(n3))
+                .for_each(|(s, a)| s.step(a));
         } else {
-            self.slots.iter_mut().zip(actions.chunks(n3)).for_each(|(s, a)| s.step(a));
+            self.slots
+                .iter_mut()
+                .zip(actions.chunks(n3))
+                .for_each(|(s, a)| s.step(a));
         }
         Ok(())
     }
@@ -228,22 +248,38 @@ pub struct BatchExpert {
 
 impl BatchExpert {
     pub fn new(cfg: &ExpertConfig, batch: &BatchEnv) -> Result<Self, ConfigError> {
-        let experts = batch.slots.iter().map(|s| Expert::new(cfg.clone(), &s.env)).collect::<Result<Vec<_>, _>>()?;
-        Ok(Self { actions: vec![0.0; 3 * batch.rows()], experts })
+        let experts = batch
+            .slots
+            .iter()
+            .map(|s| Expert::new(cfg.clone(), &s.env))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            actions: vec![0.0; 3 * batch.rows()],
+            experts,
+        })
     }
 
     /// The expert's actions for every row (rows × 3) for the batch's current state.
     pub fn act(&mut self, batch: &mut BatchEnv) -> Result<&[f32], EnvError> {
         let n3 = 3 * batch.n;
-        let run = |((ex, slot), out): ((&mut Expert, &mut Slot), &mut [f32])| -> Result<(), EnvError> {
-            out.copy_from_slice(ex.act(&mut slot.env)?);
-            Ok(())
-        };
+        let run =
+            |((ex, slot), out): ((&mut Expert, &mut Slot), &mut [f32])| -> Result<(), EnvError> {
+                out.copy_from_slice(ex.act(&mut slot.env)?);
+                Ok(())
+            };
         // A control step costs ~1 ms per world (12 MPC solves): parallel pays from 2 worlds.
         if self.experts.len() >= 2 {
-            self.experts.par_iter_mut().zip(batch.slots.par_iter_mut()).zip(self.actions.par_chunks_mut(n3)).try_for_each(run)?;
+            self.experts
+                .par_iter_mut()
+                .zip(batch.slots.par_iter_mut())
+                .zip(self.actions.par_chunks_mut(n3))
+                .try_for_each(run)?;
         } else {
-            self.experts.iter_mut().zip(batch.slots.iter_mut()).zip(self.actions.chunks_mut(n3)).try_for_each(run)?;
+            self.experts
+                .iter_mut()
+                .zip(batch.slots.iter_mut())
+                .zip(self.actions.chunks_mut(n3))
+                .try_for_each(run)?;
         }
         Ok(&self.actions)
     }
@@ -269,10 +305,13 @@ mod tests {
         let rows = b.rows();
         let d = b.obs_dim();
         let mut obs = vec![0.0; rows * d];
-        let (mut rew, mut term, mut trunc) = (vec![0.0; rows], vec![false; rows], vec![false; rows]);
+        let (mut rew, mut term, mut trunc) =
+            (vec![0.0; rows], vec![false; rows], vec![false; rows]);
         let mut ends = 0;
         for k in 0..400 {
-            let a: Vec<f32> = (0..3 * rows).map(|j| (((k * 31 + j * 7) % 23) as f32 / 11.0) - 1.0).collect();
+            let a: Vec<f32> = (0..3 * rows)
+                .map(|j| (((k * 31 + j * 7) % 23) as f32 / 11.0) - 1.0)
+                .collect();
             b.step(&a).unwrap();
             b.write_observations(&mut obs);
             b.write_step(&mut rew, &mut term, &mut trunc);
@@ -285,7 +324,10 @@ mod tests {
                     assert_eq!(rew[e * 12 + i], s.rewards()[i] as f32);
                     assert_eq!(term[e * 12 + i], s.terminated()[i]);
                     if done {
-                        assert!(term[e * 12 + i] ^ trunc[e * 12 + i], "every row of an ended world is done");
+                        assert!(
+                            term[e * 12 + i] ^ trunc[e * 12 + i],
+                            "every row of an ended world is done"
+                        );
                     }
                 }
                 if done {
@@ -296,7 +338,10 @@ mod tests {
                 assert_eq!(&obs[e * 12 * d..(e + 1) * 12 * d], s.observations());
             }
         }
-        assert!(ends >= 3, "episodes must end (and auto-reset) in the test: {ends}");
+        assert!(
+            ends >= 3,
+            "episodes must end (and auto-reset) in the test: {ends}"
+        );
     }
 
     #[test]

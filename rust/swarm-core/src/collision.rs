@@ -11,13 +11,22 @@ use nalgebra::Vector3;
 pub fn closest_approach(d0: Vector3<f64>, d1: Vector3<f64>) -> (f64, f64) {
     let w = d1 - d0;
     let ww = w.norm_squared();
-    let s = if ww > 0.0 { (-d0.dot(&w) / ww).clamp(0.0, 1.0) } else { 0.0 };
+    let s = if ww > 0.0 {
+        (-d0.dot(&w) / ww).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     ((d0 + w * s).norm(), s)
 }
 
 /// Closest approach of two points moving linearly from `a0`→`a1` and `b0`→`b1` over one step.
 #[inline]
-pub fn segment_min_distance(a0: Vector3<f64>, a1: Vector3<f64>, b0: Vector3<f64>, b1: Vector3<f64>) -> f64 {
+pub fn segment_min_distance(
+    a0: Vector3<f64>,
+    a1: Vector3<f64>,
+    b0: Vector3<f64>,
+    b1: Vector3<f64>,
+) -> f64 {
     closest_approach(a0 - b0, a1 - b1).0
 }
 
@@ -30,7 +39,13 @@ mod tests {
     fn matches_brute_force_subsampling() {
         let mut r = stream_rng(42, Stream::Scenario);
         for _ in 0..2000 {
-            let mut v = || Vector3::new(uniform(&mut r, [-5.0, 5.0]), uniform(&mut r, [-5.0, 5.0]), uniform(&mut r, [-1.0, 1.0]));
+            let mut v = || {
+                Vector3::new(
+                    uniform(&mut r, [-5.0, 5.0]),
+                    uniform(&mut r, [-5.0, 5.0]),
+                    uniform(&mut r, [-1.0, 1.0]),
+                )
+            };
             let (a0, a1, b0, b1) = (v(), v(), v(), v());
             let exact = segment_min_distance(a0, a1, b0, b1);
             let n = 20_000;

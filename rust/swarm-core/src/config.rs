@@ -166,7 +166,10 @@ pub struct FilterConfig {
 
 impl Default for FilterConfig {
     fn default() -> Self {
-        Self { process_noise: 0.5, initial_velocity_std_mps: 10.0 }
+        Self {
+            process_noise: 0.5,
+            initial_velocity_std_mps: 10.0,
+        }
     }
 }
 
@@ -220,7 +223,11 @@ pub struct ObservationConfig {
 
 impl Default for ObservationConfig {
     fn default() -> Self {
-        Self { k_neighbors: 4, max_obstacles: 3, obstacle_range_m: 60.0 }
+        Self {
+            k_neighbors: 4,
+            max_obstacles: 3,
+            obstacle_range_m: 60.0,
+        }
     }
 }
 
@@ -291,7 +298,10 @@ impl ScenarioConfig {
 
     /// The `random` scenario of SPEC §6: the paper's swarm, 1–3 crossing obstacles per episode.
     pub fn random() -> Self {
-        Self { obstacles: ObstaclesConfig::Random(RandomObstaclesConfig::default()), ..Self::paper() }
+        Self {
+            obstacles: ObstaclesConfig::Random(RandomObstaclesConfig::default()),
+            ..Self::paper()
+        }
     }
 
     /// N, number of drones.
@@ -328,7 +338,10 @@ impl ScenarioConfig {
         if s.n_drones() > MAX_DRONES {
             return Err(ConfigError::new(
                 "swarm.n_groups",
-                format!("G·M = {} drones exceeds the supported maximum {MAX_DRONES}", s.n_drones()),
+                format!(
+                    "G·M = {} drones exceeds the supported maximum {MAX_DRONES}",
+                    s.n_drones()
+                ),
             ));
         }
         positive("swarm.slot_spacing_m", s.slot_spacing_m)?;
@@ -342,7 +355,10 @@ impl ScenarioConfig {
         pos_int("horizon", self.horizon)?;
         pos_int("episode_steps", self.episode_steps)?;
         positive("safety_radius_m", self.safety_radius_m)?;
-        positive("drone_collision_distance_m", self.drone_collision_distance_m)?;
+        positive(
+            "drone_collision_distance_m",
+            self.drone_collision_distance_m,
+        )?;
         positive("max_slot_deviation_m", self.max_slot_deviation_m)?;
         finite("min_altitude_m", self.min_altitude_m)?;
         if s.front_center_m[2] <= self.min_altitude_m {
@@ -354,7 +370,10 @@ impl ScenarioConfig {
 
         non_negative("sensor.noise_sigma_m", self.sensor.noise_sigma_m)?;
         non_negative("filter.process_noise", self.filter.process_noise)?;
-        positive("filter.initial_velocity_std_mps", self.filter.initial_velocity_std_mps)?;
+        positive(
+            "filter.initial_velocity_std_mps",
+            self.filter.initial_velocity_std_mps,
+        )?;
 
         let r = &self.reward;
         for (name, v) in [
@@ -371,7 +390,10 @@ impl ScenarioConfig {
 
         let o = &self.observation;
         if o.k_neighbors > MAX_DRONES {
-            return Err(ConfigError::new("observation.k_neighbors", format!("must be ≤ {MAX_DRONES}")));
+            return Err(ConfigError::new(
+                "observation.k_neighbors",
+                format!("must be ≤ {MAX_DRONES}"),
+            ));
         }
         pos_int("observation.max_obstacles", o.max_obstacles)?;
         if o.max_obstacles > MAX_OBSTACLES {
@@ -385,8 +407,14 @@ impl ScenarioConfig {
         match &self.obstacles {
             ObstaclesConfig::Explicit { obstacles } => {
                 for (j, ob) in obstacles.iter().enumerate() {
-                    finite3(&format!("obstacles.obstacles[{j}].position_m"), &ob.position_m)?;
-                    finite3(&format!("obstacles.obstacles[{j}].velocity_mps"), &ob.velocity_mps)?;
+                    finite3(
+                        &format!("obstacles.obstacles[{j}].position_m"),
+                        &ob.position_m,
+                    )?;
+                    finite3(
+                        &format!("obstacles.obstacles[{j}].velocity_mps"),
+                        &ob.velocity_mps,
+                    )?;
                     validate_motion(&format!("obstacles.obstacles[{j}].motion"), &ob.motion)?;
                 }
             }
@@ -418,7 +446,10 @@ impl ScenarioConfig {
                     non_negative(&format!("obstacles.motion_weights[{i}]"), *w)?;
                 }
                 if g.motion_weights.iter().sum::<f64>() <= 0.0 {
-                    return Err(ConfigError::new("obstacles.motion_weights", "must not all be zero".into()));
+                    return Err(ConfigError::new(
+                        "obstacles.motion_weights",
+                        "must not all be zero".into(),
+                    ));
                 }
                 non_negative("obstacles.accel_sigma_mps2", g.accel_sigma_mps2)?;
             }
@@ -481,7 +512,10 @@ fn finite3(field: &str, v: &[f64; 3]) -> Result<(), ConfigError> {
     if v.iter().all(|x| x.is_finite()) {
         Ok(())
     } else {
-        Err(ConfigError::new(field, format!("must be finite, got {v:?}")))
+        Err(ConfigError::new(
+            field,
+            format!("must be finite, got {v:?}"),
+        ))
     }
 }
 
@@ -517,7 +551,10 @@ fn range(field: &str, r: [f64; 2]) -> Result<(), ConfigError> {
     if r[0] <= r[1] {
         Ok(())
     } else {
-        Err(ConfigError::new(field, format!("low {} > high {}", r[0], r[1])))
+        Err(ConfigError::new(
+            field,
+            format!("low {} > high {}", r[0], r[1]),
+        ))
     }
 }
 
@@ -558,7 +595,10 @@ mod tests {
         if let ObstaclesConfig::Explicit { obstacles } = &mut c.obstacles {
             obstacles[1].velocity_mps[0] = f64::INFINITY;
         }
-        assert_eq!(c.validate().unwrap_err().field, "obstacles.obstacles[1].velocity_mps");
+        assert_eq!(
+            c.validate().unwrap_err().field,
+            "obstacles.obstacles[1].velocity_mps"
+        );
     }
 
     #[test]

@@ -27,7 +27,11 @@ pub fn saturate(u: Vector3<f64>, max_acc: f64, max_acc_z: f64) -> Vector3<f64> {
 #[inline]
 pub fn action_to_accel(a: [f32; 3], max_acc: f64, max_acc_z: f64) -> Vector3<f64> {
     let c = |x: f32| (x as f64).clamp(-1.0, 1.0);
-    saturate(Vector3::new(c(a[0]) * max_acc, c(a[1]) * max_acc, c(a[2]) * max_acc_z), max_acc, max_acc_z)
+    saturate(
+        Vector3::new(c(a[0]) * max_acc, c(a[1]) * max_acc, c(a[2]) * max_acc_z),
+        max_acc,
+        max_acc_z,
+    )
 }
 
 /// One step of eq. 2: p ← p + Ts·v, v ← v + Ts·u.
@@ -47,7 +51,10 @@ pub fn closed_form(
     ts: f64,
 ) -> (Vector3<f64>, Vector3<f64>) {
     let kf = k as f64;
-    (p0 + v0 * (kf * ts) + u * (ts * ts * kf * (kf - 1.0) / 2.0), v0 + u * (kf * ts))
+    (
+        p0 + v0 * (kf * ts) + u * (ts * ts * kf * (kf - 1.0) / 2.0),
+        v0 + u * (kf * ts),
+    )
 }
 
 #[cfg(test)]
@@ -82,7 +89,10 @@ mod tests {
         let x0 = nalgebra::SVector::<f64, 6>::from_column_slice(&[1., 2., 3., 4., 5., 6.]);
         let u = Vector3::new(0.3, -0.2, 0.1);
         let x1 = a * x0 + b * u;
-        let (mut p, mut v) = (x0.fixed_rows::<3>(0).into_owned(), x0.fixed_rows::<3>(3).into_owned());
+        let (mut p, mut v) = (
+            x0.fixed_rows::<3>(0).into_owned(),
+            x0.fixed_rows::<3>(3).into_owned(),
+        );
         step(&mut p, &mut v, &u, ts);
         assert!((p - x1.fixed_rows::<3>(0)).norm() < 1e-15);
         assert!((v - x1.fixed_rows::<3>(3)).norm() < 1e-15);

@@ -69,7 +69,11 @@ impl SwarmEnv {
     pub fn new(cfg: ScenarioConfig, seed: u64) -> Result<Self, ConfigError> {
         cfg.validate()?;
         let n = cfg.n_drones();
-        let od = obs_dim(cfg.swarm.n_groups, cfg.observation.k_neighbors, cfg.observation.max_obstacles);
+        let od = obs_dim(
+            cfg.swarm.n_groups,
+            cfg.observation.k_neighbors,
+            cfg.observation.max_obstacles,
+        );
         let sd = state_dim(n, cfg.observation.max_obstacles);
         let ring = (cfg.horizon + 1) * cfg.max_obstacle_count();
         let mut seeder = EpisodeSeeder::new(seed);
@@ -146,7 +150,10 @@ impl SwarmEnv {
         self.check_running()?;
         let n = self.n_drones();
         if actions.len() != 3 * n {
-            return Err(EnvError::ActionShape { expected: 3 * n, got: actions.len() });
+            return Err(EnvError::ActionShape {
+                expected: 3 * n,
+                got: actions.len(),
+            });
         }
         for i in 0..n {
             if !self.world.alive[i] {
@@ -164,7 +171,11 @@ impl SwarmEnv {
             let a = [actions[3 * i], actions[3 * i + 1], actions[3 * i + 2]];
             let ac = a.map(|x| (x as f64).clamp(-1.0, 1.0));
             self.effort[i] = ac.iter().map(|x| x * x).sum();
-            self.accel[i] = if self.world.alive[i] { action_to_accel(a, ma, mz) } else { Vector3::zeros() };
+            self.accel[i] = if self.world.alive[i] {
+                action_to_accel(a, ma, mz)
+            } else {
+                Vector3::zeros()
+            };
         }
         self.advance();
         Ok(())
@@ -286,7 +297,11 @@ impl SwarmEnv {
                 live += 1;
             }
         }
-        self.metrics.m.final_formation_rms_m = if live > 0 { (sq / live as f64).sqrt() } else { 0.0 };
+        self.metrics.m.final_formation_rms_m = if live > 0 {
+            (sq / live as f64).sqrt()
+        } else {
+            0.0
+        };
         self.metrics.m.survivors = w.alive.iter().filter(|&&a| a).count();
         self.metrics.m.steps = w.k;
         // Horizon-end prediction vs truth.
@@ -369,7 +384,8 @@ impl SwarmEnv {
     }
     /// Restores a state produced by [`to_state_bytes`](Self::to_state_bytes).
     pub fn from_state_bytes(b: &[u8]) -> Result<Self, ConfigError> {
-        let env: Self = ciborium::from_reader(b).map_err(|e| ConfigError::new("state", format!("cannot restore: {e}")))?;
+        let env: Self = ciborium::from_reader(b)
+            .map_err(|e| ConfigError::new("state", format!("cannot restore: {e}")))?;
         env.world.cfg.validate()?;
         Ok(env)
     }
@@ -379,7 +395,12 @@ impl SwarmEnv {
     /// Renders the current world into `out` (H×W×3 RGB, row-major): top view (x–y) and side
     /// view (x–z) following the swarm's nominal centre, with drones by subgroup, true
     /// obstacles, filter estimates and their predicted tracks over the horizon.
-    pub fn render(&self, width: usize, height: usize, out: &mut [u8]) -> Result<(), crate::render::RenderError> {
+    pub fn render(
+        &self,
+        width: usize,
+        height: usize,
+        out: &mut [u8],
+    ) -> Result<(), crate::render::RenderError> {
         let w = &self.world;
         let h = w.cfg.horizon;
         let c = w.formation.swarm_center(w.time());
@@ -389,9 +410,13 @@ impl SwarmEnv {
         let groups: Vec<usize> = (0..w.n_drones()).map(|i| w.formation.group_of(i)).collect();
         let obstacles: Vec<[f64; 3]> = w.obstacles.iter().map(|o| a(&o.pos)).collect();
         let estimates: Vec<[f64; 3]> = w.filters.iter().map(|f| a(&f.position())).collect();
-        let predicted: Vec<[f64; 3]> =
-            w.filters.iter().flat_map(|f| (1..=h).map(move |l| a(&f.predict_position(l)))).collect();
-        let half_width = 25.0 + 0.5 * (w.formation.n_groups as f64 - 1.0) * w.cfg.swarm.group_spacing_m;
+        let predicted: Vec<[f64; 3]> = w
+            .filters
+            .iter()
+            .flat_map(|f| (1..=h).map(move |l| a(&f.predict_position(l))))
+            .collect();
+        let half_width =
+            25.0 + 0.5 * (w.formation.n_groups as f64 - 1.0) * w.cfg.swarm.group_spacing_m;
         let scene = crate::render::RenderScene {
             center: [c.x, c.y, c.z],
             half_width_m: half_width,

@@ -11,13 +11,20 @@ pub struct ConfigError {
 
 impl ConfigError {
     pub fn new(field: impl Into<String>, reason: String) -> Self {
-        Self { field: field.into(), reason }
+        Self {
+            field: field.into(),
+            reason,
+        }
     }
 }
 
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "invalid configuration field `{}`: {}", self.field, self.reason)
+        write!(
+            f,
+            "invalid configuration field `{}`: {}",
+            self.field, self.reason
+        )
     }
 }
 

@@ -138,7 +138,11 @@ impl Default for ExpertConfig {
 impl ExpertConfig {
     /// The paper variant (SPEC §4.2): eq. 7 with d_min = 2 m.
     pub fn paper() -> Self {
-        Self { variant: Variant::Paper, d_min_m: 2.0, ..Self::default() }
+        Self {
+            variant: Variant::Paper,
+            d_min_m: 2.0,
+            ..Self::default()
+        }
     }
 
     /// The adaptive variant (SPEC §4.3), the default.
@@ -193,10 +197,19 @@ impl ExpertConfig {
         }
         let [lo, hi] = self.shift_bounds_z_m;
         if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-            return bad("shift_bounds_z_m", format!("must be finite with low ≤ high, got {:?}", self.shift_bounds_z_m));
+            return bad(
+                "shift_bounds_z_m",
+                format!(
+                    "must be finite with low ≤ high, got {:?}",
+                    self.shift_bounds_z_m
+                ),
+            );
         }
         if self.prediction_steps == 0 || self.prediction_steps > 1000 {
-            return bad("prediction_steps", format!("must be in 1..=1000, got {}", self.prediction_steps));
+            return bad(
+                "prediction_steps",
+                format!("must be in 1..=1000, got {}", self.prediction_steps),
+            );
         }
         if self.return_threshold_steps == 0 {
             return bad("return_threshold_steps", "must be ≥ 1".into());
@@ -208,7 +221,9 @@ impl ExpertConfig {
 
 fn pso_err(e: &PsoError) -> ConfigError {
     match e {
-        PsoError::InvalidParam { field, reason } => ConfigError::new(format!("expert.pso.{field}"), reason.clone()),
+        PsoError::InvalidParam { field, reason } => {
+            ConfigError::new(format!("expert.pso.{field}"), reason.clone())
+        }
         other => ConfigError::new("expert.pso", other.to_string()),
     }
 }
@@ -324,7 +339,10 @@ impl Expert {
         let mpcs = if cfg.ablation == Ablation::RepulsionOnly {
             Vec::new()
         } else {
-            (0..n).map(|_| DroneMpc::new(&params)).collect::<Result<Vec<_>, _>>().map_err(|e| mpc_err(&e))?
+            (0..n)
+                .map(|_| DroneMpc::new(&params))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| mpc_err(&e))?
         };
         let dpg = if cfg.variant == Variant::Paper { 2 } else { 3 };
         let dim = dpg * g;
@@ -338,7 +356,11 @@ impl Expert {
             }
         }
         let n_obs = sc.max_obstacle_count();
-        let np = if dpg == 3 { cfg.prediction_steps } else { sc.horizon };
+        let np = if dpg == 3 {
+            cfg.prediction_steps
+        } else {
+            sc.horizon
+        };
         Ok(Self {
             n,
             n_groups: g,
@@ -418,10 +440,14 @@ impl Expert {
     /// the same actions without advancing the controller.
     pub fn act(&mut self, env: &mut SwarmEnv) -> Result<&[f32], EnvError> {
         if env.status() != Status::Running {
-            return Err(EnvError::NeedsReset("the expert needs a running episode: call reset() first"));
+            return Err(EnvError::NeedsReset(
+                "the expert needs a running episode: call reset() first",
+            ));
         }
         if !self.compatible(env) {
-            return Err(EnvError::Incompatible("the expert was built for a different scenario (N, G, Ts, horizon, limits)"));
+            return Err(EnvError::Incompatible(
+                "the expert was built for a different scenario (N, G, Ts, horizon, limits)",
+            ));
         }
         let k = env.world.k;
         let seed = env.episode_seed();
@@ -447,7 +473,9 @@ impl Expert {
         }
         let total = t0.elapsed().as_secs_f64() * 1e6;
         env.report.step_us.push(total);
-        env.report.step_split_us.push([pso_us, mpc_us, (total - pso_us - mpc_us).max(0.0)]);
+        env.report
+            .step_split_us
+            .push([pso_us, mpc_us, (total - pso_us - mpc_us).max(0.0)]);
         Ok(&self.actions)
     }
 
@@ -462,7 +490,9 @@ impl Expert {
         }
         let mut longest: f64 = 0.0;
         for g in 0..self.n_groups {
-            let d2: f64 = (0..3).map(|c| (self.target[3 * g + c] - self.ramp_from[3 * g + c]).powi(2)).sum();
+            let d2: f64 = (0..3)
+                .map(|c| (self.target[3 * g + c] - self.ramp_from[3 * g + c]).powi(2))
+                .sum();
             longest = longest.max(d2.sqrt());
         }
         self.ramp_k0 = k;
@@ -531,7 +561,10 @@ impl Expert {
         }
         if self.phase == Phase::Returning {
             let t = w.time();
-            let home = (0..self.n).all(|i| !w.alive[i] || (w.pos[i] - w.formation.slot(i, t)).norm() <= self.cfg.return_tolerance_m);
+            let home = (0..self.n).all(|i| {
+                !w.alive[i]
+                    || (w.pos[i] - w.formation.slot(i, t)).norm() <= self.cfg.return_tolerance_m
+            });
             if home {
                 self.phase = Phase::Cruise;
                 if let Some(s) = rep.period_start_k.take() {
@@ -542,11 +575,12 @@ impl Expert {
 
         // The paper's climb rule (also kept by `no_pso`): the front subgroup's reference
         // altitude is z0 + H_clear while a front drone is within d_trig of an obstacle.
-        let climb = if front_threat && (self.cfg.variant == Variant::Paper || mode == Ablation::NoPso) {
-            self.cfg.climb_height_m
-        } else {
-            0.0
-        };
+        let climb =
+            if front_threat && (self.cfg.variant == Variant::Paper || mode == Ablation::NoPso) {
+                self.cfg.climb_height_m
+            } else {
+                0.0
+            };
 
         // (3) PSO, at most once per step, on onset or when the held plan is in conflict.
         let pso_enabled = !matches!(mode, Ablation::NoPso | Ablation::RepulsionOnly);
@@ -558,7 +592,11 @@ impl Expert {
         let mut mpc_us = 0.0;
         if pso_enabled && any_zone && self.phase == Phase::Avoiding {
             let has_terms = self.build_terms(w, k, climb);
-            let held = if has_terms { self.penalty(&self.target) } else { 0.0 };
+            let held = if has_terms {
+                self.penalty(&self.target)
+            } else {
+                0.0
+            };
             self.info.penalty_before = held;
             if onset || held > 0.0 {
                 let t0 = Instant::now();
@@ -614,14 +652,23 @@ impl Expert {
                     Vector3::zeros()
                 }
             };
-            u += repulsion::from_drones(i, &w.pos, &w.alive, self.cfg.repulsion_distance_m, self.cfg.k_rep);
+            u += repulsion::from_drones(
+                i,
+                &w.pos,
+                &w.alive,
+                self.cfg.repulsion_distance_m,
+                self.cfg.k_rep,
+            );
             for f in &w.filters {
                 u += repulsion::push(p, f.position(), r_obs, self.cfg.k_obs);
             }
             if returning {
                 // eq. 13: u_rigid = β·(slot − p). The adaptive variant pulls towards the
                 // ramped reference (slot + s(k)) so it does not fight the ramp.
-                let target = if self.dpg == 3 && mode != Ablation::NoPso && mode != Ablation::RepulsionOnly {
+                let target = if self.dpg == 3
+                    && mode != Ablation::NoPso
+                    && mode != Ablation::RepulsionOnly
+                {
                     slot_now + Vector3::from(self.ref_shift(g, k, 0, climb))
                 } else {
                     slot_now
@@ -651,7 +698,11 @@ impl Expert {
                 let f = l as f64 / self.horizon as f64;
                 [f * self.target[2 * g], f * self.target[2 * g + 1], dz]
             }
-            _ => [self.ramp(g, 0, k + l), self.ramp(g, 1, k + l), self.ramp(g, 2, k + l)],
+            _ => [
+                self.ramp(g, 0, k + l),
+                self.ramp(g, 1, k + l),
+                self.ramp(g, 2, k + l),
+            ],
         }
     }
 
@@ -672,7 +723,9 @@ impl Expert {
         self.terms.clear();
         let dmin = self.cfg.d_min_m;
         let b = self.cfg.shift_bound_xy_m;
-        let zmax = self.cfg.shift_bounds_z_m[0].abs().max(self.cfg.shift_bounds_z_m[1].abs());
+        let zmax = self.cfg.shift_bounds_z_m[0]
+            .abs()
+            .max(self.cfg.shift_bounds_z_m[1].abs());
         if self.dpg == 2 {
             // Paper, eq. 7: front subgroup only, against the priority obstacle: of those in the
             // zone, the one nearest the front subgroup.
@@ -761,11 +814,23 @@ impl Expert {
 
     /// W·Σ max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)² over the precomputed terms.
     fn penalty(&self, x: &[f64]) -> f64 {
-        penalty_of(&self.terms, x, &self.base, self.dpg, self.cfg.d_min_m, self.cfg.penalty_weight)
+        penalty_of(
+            &self.terms,
+            x,
+            &self.base,
+            self.dpg,
+            self.cfg.d_min_m,
+            self.cfg.penalty_weight,
+        )
     }
 
     fn run_pso(&mut self, rng: &mut rand_chacha::ChaCha8Rng, k: usize) {
-        let (dpg, dmin, wpen, wz) = (self.dpg, self.cfg.d_min_m, self.cfg.penalty_weight, self.cfg.vertical_cost_weight);
+        let (dpg, dmin, wpen, wz) = (
+            self.dpg,
+            self.cfg.d_min_m,
+            self.cfg.penalty_weight,
+            self.cfg.vertical_cost_weight,
+        );
         let terms = &self.terms;
         let base = &self.base;
         let fitness = |x: &[f64]| -> f64 {
@@ -779,7 +844,10 @@ impl Expert {
             c + penalty_of(terms, x, base, dpg, dmin, wpen)
         };
         let seeds: [&[f64]; 2] = [&self.target, &self.zero];
-        match self.pso.minimize(fitness, &self.lower, &self.upper, &seeds, rng) {
+        match self
+            .pso
+            .minimize(fitness, &self.lower, &self.upper, &seeds, rng)
+        {
             Ok(r) => self.best.copy_from_slice(r.best_position),
             Err(_) => return, // dimensions are fixed at construction: cannot happen
         }
@@ -799,7 +867,11 @@ fn penalty_of(terms: &[Term], x: &[f64], base: &[f64], dpg: usize, dmin: f64, w:
         let o = dpg * t.g;
         let sx = x[o] - base[o];
         let sy = x[o + 1] - base[o + 1];
-        let sz = if dpg == 3 { x[o + 2] - base[o + 2] } else { 0.0 };
+        let sz = if dpg == 3 {
+            x[o + 2] - base[o + 2]
+        } else {
+            0.0
+        };
         let d = Vector3::new(t.d0.x + t.r * sx, t.d0.y + t.r * sy, t.d0.z + t.r * sz).norm();
         let e = dmin - d;
         if e > 0.0 {
@@ -868,7 +940,11 @@ impl Trace {
 
 /// Runs the episode under way in `env` (reset it first) to its end with the expert in the
 /// loop; the metrics are then `env.metrics()`. With `trace`, records every step.
-pub fn run_episode(env: &mut SwarmEnv, expert: &mut Expert, mut trace: Option<&mut Trace>) -> Result<(), EnvError> {
+pub fn run_episode(
+    env: &mut SwarmEnv,
+    expert: &mut Expert,
+    mut trace: Option<&mut Trace>,
+) -> Result<(), EnvError> {
     let mut actions = vec![0.0f32; 3 * env.n_drones()];
     while env.status() == Status::Running {
         actions.copy_from_slice(expert.act(env)?);
@@ -898,7 +974,8 @@ pub fn evaluate_seeds(
             let mut env = SwarmEnv::new(scenario.clone(), seed)?;
             env.reset(Some(seed));
             let mut ex = Expert::new(expert.clone(), &env)?;
-            run_episode(&mut env, &mut ex, None).map_err(|e| ConfigError::new("expert", e.to_string()))?;
+            run_episode(&mut env, &mut ex, None)
+                .map_err(|e| ConfigError::new("expert", e.to_string()))?;
             Ok(env.metrics())
         })
         .collect()

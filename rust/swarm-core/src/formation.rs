@@ -121,14 +121,21 @@ mod tests {
 
     #[test]
     fn regular_polygon_for_other_sizes() {
-        let cfg = SwarmConfig { n_groups: 2, drones_per_group: 6, ..Default::default() };
+        let cfg = SwarmConfig {
+            n_groups: 2,
+            drones_per_group: 6,
+            ..Default::default()
+        };
         let f = Formation::new(&cfg);
         for i in 0..6 {
             assert!((f.offsets[i].norm() - 3.0).abs() < 1e-12);
         }
         // Regular hexagon: neighbouring vertices are a apart.
         assert!(((f.offsets[0] - f.offsets[1]).norm() - 3.0).abs() < 1e-12);
-        let one = Formation::new(&SwarmConfig { drones_per_group: 1, ..Default::default() });
+        let one = Formation::new(&SwarmConfig {
+            drones_per_group: 1,
+            ..Default::default()
+        });
         assert_eq!(one.offsets[0], Vector3::zeros());
     }
 }

@@ -30,7 +30,13 @@ pub struct CvKalman {
 
 impl CvKalman {
     /// A filter initialised from the first measurement `z` (m).
-    pub fn new(z: Vector3<f64>, ts: f64, process_noise: f64, meas_sigma: f64, init_vel_std: f64) -> Self {
+    pub fn new(
+        z: Vector3<f64>,
+        ts: f64,
+        process_noise: f64,
+        meas_sigma: f64,
+        init_vel_std: f64,
+    ) -> Self {
         let r = (meas_sigma * meas_sigma).max(MIN_MEASUREMENT_VAR);
         let mut x = V6::zeros();
         x.fixed_rows_mut::<3>(0).copy_from(&z);
@@ -39,7 +45,13 @@ impl CvKalman {
             p[(i, i)] = r;
             p[(i + 3, i + 3)] = init_vel_std * init_vel_std;
         }
-        Self { x, p, ts, q: process_noise, r }
+        Self {
+            x,
+            p,
+            ts,
+            q: process_noise,
+            r,
+        }
     }
 
     fn transition(dt: f64) -> M6 {
@@ -129,7 +141,12 @@ mod tests {
     use super::*;
     use crate::rng::{normal, stream_rng, Stream};
 
-    fn run_cv(sigma: f64, q: f64, seed: u64, steps: usize) -> (CvKalman, Vector3<f64>, Vector3<f64>) {
+    fn run_cv(
+        sigma: f64,
+        q: f64,
+        seed: u64,
+        steps: usize,
+    ) -> (CvKalman, Vector3<f64>, Vector3<f64>) {
         let mut r = stream_rng(seed, Stream::Sensor);
         let ts = 0.1;
         let v = Vector3::new(0.0, 6.0, -0.5);
@@ -160,7 +177,10 @@ mod tests {
         // measured and starts at 0 with a 6 m/s true speed.
         let (p5, v5) = rms_errors(0.1, 0.5, 50);
         assert!(v5 < 0.4, "velocity RMS after 5 s: {v5}");
-        assert!(p5 < 0.14, "position RMS {p5} must beat the raw measurement (0.17)");
+        assert!(
+            p5 < 0.14,
+            "position RMS {p5} must beat the raw measurement (0.17)"
+        );
         // With a small process noise (a filter tuned for straight tracks) it converges tightly.
         let (p, v) = rms_errors(0.1, 0.01, 100);
         assert!(v < 0.08, "velocity RMS {v}");
@@ -182,7 +202,10 @@ mod tests {
             var += kf.covariance()[(4, 4)];
         }
         let ratio = err2 / var;
-        assert!((0.8..1.25).contains(&ratio), "empirical/filter variance = {ratio}");
+        assert!(
+            (0.8..1.25).contains(&ratio),
+            "empirical/filter variance = {ratio}"
+        );
     }
 
     #[test]
@@ -194,7 +217,10 @@ mod tests {
         assert!((pred - (p + v * 1.0)).norm() < 0.02);
         let c1 = kf.predict_position_cov(1);
         let c10 = kf.predict_position_cov(10);
-        assert!(c10[(0, 0)] > c1[(0, 0)], "uncertainty grows with the horizon");
+        assert!(
+            c10[(0, 0)] > c1[(0, 0)],
+            "uncertainty grows with the horizon"
+        );
     }
 
     #[test]
@@ -205,7 +231,9 @@ mod tests {
         let mut o = Obstacle {
             pos: Vector3::new(0.0, 0.0, 10.0),
             vel: Vector3::new(8.0, 0.0, 0.0),
-            motion: MotionModel::ConstantTurn { turn_rate_rad_s: 0.2 },
+            motion: MotionModel::ConstantTurn {
+                turn_rate_rad_s: 0.2,
+            },
         };
         let mut m = stream_rng(0, Stream::Motion);
         let mut r = stream_rng(0, Stream::Sensor);

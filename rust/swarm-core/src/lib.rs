@@ -20,10 +20,10 @@ pub mod kalman;
 pub mod metrics;
 pub mod mpc;
 pub mod observation;
+pub mod obstacles;
 pub mod pso;
 pub mod render;
 pub mod repulsion;
-pub mod obstacles;
 pub mod rng;
 pub mod world;
 

@@ -126,7 +126,11 @@ impl ControllerReport {
         if let Some(s) = self.period_start_k {
             periods.push((k - s) as f64 * ts);
         }
-        let mean = if periods.is_empty() { None } else { Some(periods.iter().sum::<f64>() / periods.len() as f64) };
+        let mean = if periods.is_empty() {
+            None
+        } else {
+            Some(periods.iter().sum::<f64>() / periods.len() as f64)
+        };
         let delay = match (self.first_trigger_k, self.response_k) {
             (Some(a), Some(b)) => Some((b - a) as f64 * ts),
             _ => None,
@@ -196,7 +200,8 @@ impl MetricsAccumulator {
     #[inline]
     pub fn obstacle_distance(&mut self, sampled: f64, continuous: f64) {
         self.m.min_obstacle_distance_m = self.m.min_obstacle_distance_m.min(sampled);
-        self.m.min_obstacle_distance_continuous_m = self.m.min_obstacle_distance_continuous_m.min(continuous);
+        self.m.min_obstacle_distance_continuous_m =
+            self.m.min_obstacle_distance_continuous_m.min(continuous);
     }
 
     #[inline]

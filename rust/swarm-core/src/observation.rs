@@ -63,7 +63,13 @@ fn put3(out: &mut [f32], at: &mut usize, v: Vector3<f64>, scale: f64) {
 
 /// Writes drone `i`'s observation into `out` (length `obs_dim`). `scratch` holds at least
 /// N entries (reused for the neighbour search: no allocation).
-pub fn write_agent_obs(w: &World, i: usize, progress: f64, scratch: &mut [(f64, usize)], out: &mut [f32]) {
+pub fn write_agent_obs(
+    w: &World,
+    i: usize,
+    progress: f64,
+    scratch: &mut [(f64, usize)],
+    out: &mut [f32],
+) {
     let cfg = &w.cfg;
     let oc = &cfg.observation;
     out.fill(0.0);

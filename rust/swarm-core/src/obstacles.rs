@@ -23,7 +23,11 @@ pub struct Obstacle {
 
 impl Obstacle {
     pub fn from_spec(s: &ObstacleSpec) -> Self {
-        Self { pos: Vector3::from(s.position_m), vel: Vector3::from(s.velocity_mps), motion: s.motion }
+        Self {
+            pos: Vector3::from(s.position_m),
+            vel: Vector3::from(s.velocity_mps),
+            motion: s.motion,
+        }
     }
 
     /// Advances one step of `ts` seconds. Only `RandomAccel` draws from `rng` (two normals per
@@ -46,7 +50,9 @@ impl Obstacle {
                     self.vel.y = vx * s + vy * c;
                 }
             }
-            MotionModel::RandomAccel { accel_sigma_mps2: sig } => {
+            MotionModel::RandomAccel {
+                accel_sigma_mps2: sig,
+            } => {
                 let a = Vector3::new(sig * normal(rng), sig * normal(rng), 0.0);
                 self.pos += self.vel * ts + a * (0.5 * ts * ts);
                 self.vel += a * ts;
@@ -65,7 +71,9 @@ pub fn spawn(
 ) {
     out.clear();
     match cfg {
-        ObstaclesConfig::Explicit { obstacles } => out.extend(obstacles.iter().map(Obstacle::from_spec)),
+        ObstaclesConfig::Explicit { obstacles } => {
+            out.extend(obstacles.iter().map(Obstacle::from_spec))
+        }
         ObstaclesConfig::Random(g) => {
             use rand::RngExt;
             let n = rng.random_range(g.count[0]..=g.count[1]);
@@ -81,7 +89,12 @@ pub fn spawn(
 /// `crossing_time`) with the drawn speed and angle. The start is found by running its own
 /// motion model backwards-in-closed-form for CV, and by the straight-line start for the
 /// manoeuvring models (which then miss the point by their manoeuvre: that is the point).
-fn draw_crossing(g: &RandomObstaclesConfig, f: &Formation, _ts: f64, rng: &mut ChaCha8Rng) -> Obstacle {
+fn draw_crossing(
+    g: &RandomObstaclesConfig,
+    f: &Formation,
+    _ts: f64,
+    rng: &mut ChaCha8Rng,
+) -> Obstacle {
     use rand::RngExt;
     let t_c = uniform(rng, g.crossing_time_s);
     let offset = uniform(rng, g.crossing_offset_m);
@@ -101,9 +114,13 @@ fn draw_crossing(g: &RandomObstaclesConfig, f: &Formation, _ts: f64, rng: &mut C
     let motion = if pick < g.motion_weights[0] {
         MotionModel::ConstantVelocity
     } else if pick < g.motion_weights[0] + g.motion_weights[1] {
-        MotionModel::ConstantTurn { turn_rate_rad_s: turn }
+        MotionModel::ConstantTurn {
+            turn_rate_rad_s: turn,
+        }
     } else {
-        MotionModel::RandomAccel { accel_sigma_mps2: g.accel_sigma_mps2 }
+        MotionModel::RandomAccel {
+            accel_sigma_mps2: g.accel_sigma_mps2,
+        }
     };
     let (pos, vel) = match motion {
         MotionModel::ConstantTurn { turn_rate_rad_s: w } if w.abs() > 1e-9 => {
@@ -174,7 +191,9 @@ mod tests {
             let mut o = Obstacle {
                 pos: Vector3::zeros(),
                 vel: Vector3::zeros(),
-                motion: MotionModel::RandomAccel { accel_sigma_mps2: sig },
+                motion: MotionModel::RandomAccel {
+                    accel_sigma_mps2: sig,
+                },
             };
             for _ in 0..10 {
                 o.step(ts, &mut r);
@@ -191,12 +210,23 @@ mod tests {
     fn random_obstacles_cross_the_nominal_path() {
         let cfg = ScenarioConfig::random();
         let f = Formation::new(&SwarmConfig::default());
-        let crate::config::ObstaclesConfig::Random(g) = &cfg.obstacles else { unreachable!() };
-        let g = RandomObstaclesConfig { motion_weights: [1.0, 0.0, 0.0], ..g.clone() };
+        let crate::config::ObstaclesConfig::Random(g) = &cfg.obstacles else {
+            unreachable!()
+        };
+        let g = RandomObstaclesConfig {
+            motion_weights: [1.0, 0.0, 0.0],
+            ..g.clone()
+        };
         let mut r = stream_rng(5, Stream::Scenario);
         let mut out = Vec::new();
         for _ in 0..200 {
-            spawn(&ObstaclesConfig::Random(g.clone()), &f, 0.1, &mut r, &mut out);
+            spawn(
+                &ObstaclesConfig::Random(g.clone()),
+                &f,
+                0.1,
+                &mut r,
+                &mut out,
+            );
             assert!((1..=3).contains(&out.len()));
             for o in &out {
                 // Closest approach of the obstacle's line to the front-centre track's line
@@ -235,6 +265,10 @@ mod tests {
         for _ in 0..50 {
             o.step(0.1, &mut m);
         }
-        assert!((o.pos - f.center(0, 5.0)).norm() < 1e-6, "{:?}", o.pos - f.center(0, 5.0));
+        assert!(
+            (o.pos - f.center(0, 5.0)).norm() < 1e-6,
+            "{:?}",
+            o.pos - f.center(0, 5.0)
+        );
     }
 }

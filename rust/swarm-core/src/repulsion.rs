@@ -17,7 +17,13 @@ pub fn push(p: Vector3<f64>, q: Vector3<f64>, d0: f64, k: f64) -> Vector3<f64> {
 }
 
 /// Drone–drone repulsion on drone `i` from every other live drone within `d0` (k_rep, 1.5 m).
-pub fn from_drones(i: usize, pos: &[Vector3<f64>], alive: &[bool], d0: f64, k: f64) -> Vector3<f64> {
+pub fn from_drones(
+    i: usize,
+    pos: &[Vector3<f64>],
+    alive: &[bool],
+    d0: f64,
+    k: f64,
+) -> Vector3<f64> {
     let mut u = Vector3::zeros();
     for j in 0..pos.len() {
         if j != i && alive[j] {
@@ -38,9 +44,19 @@ mod tests {
         assert_eq!(push(p, q, 3.0, 15.0), Vector3::new(30.0, 0.0, 0.0));
         assert_eq!(push(p, q, 1.0, 15.0), Vector3::zeros());
         assert!(push(q, q, 1.0, 2.0).iter().all(|x| x.is_finite()));
-        let pos = [Vector3::zeros(), Vector3::new(1.0, 0.0, 0.0), Vector3::new(-1.0, 0.0, 0.0)];
+        let pos = [
+            Vector3::zeros(),
+            Vector3::new(1.0, 0.0, 0.0),
+            Vector3::new(-1.0, 0.0, 0.0),
+        ];
         // Symmetric neighbours cancel; a dead one does not push.
-        assert_eq!(from_drones(0, &pos, &[true, true, true], 1.5, 8.0), Vector3::zeros());
-        assert_eq!(from_drones(0, &pos, &[true, true, false], 1.5, 8.0), Vector3::new(-4.0, 0.0, 0.0));
+        assert_eq!(
+            from_drones(0, &pos, &[true, true, true], 1.5, 8.0),
+            Vector3::zeros()
+        );
+        assert_eq!(
+            from_drones(0, &pos, &[true, true, false], 1.5, 8.0),
+            Vector3::new(-4.0, 0.0, 0.0)
+        );
     }
 }

@@ -62,7 +62,9 @@ pub struct EpisodeSeeder {
 
 impl EpisodeSeeder {
     pub fn new(seed: u64) -> Self {
-        Self { rng: stream_rng(seed, Stream::Episodes) }
+        Self {
+            rng: stream_rng(seed, Stream::Episodes),
+        }
     }
     pub fn reseed(&mut self, seed: u64) {
         *self = Self::new(seed);
@@ -94,10 +96,25 @@ mod tests {
 
     #[test]
     fn streams_are_reproducible_and_independent() {
-        let a1: Vec<u64> = (0..8).map({ let mut r = stream_rng(7, Stream::Sensor); move |_| r.next_u64() }).collect();
-        let a2: Vec<u64> = (0..8).map({ let mut r = stream_rng(7, Stream::Sensor); move |_| r.next_u64() }).collect();
+        let a1: Vec<u64> = (0..8)
+            .map({
+                let mut r = stream_rng(7, Stream::Sensor);
+                move |_| r.next_u64()
+            })
+            .collect();
+        let a2: Vec<u64> = (0..8)
+            .map({
+                let mut r = stream_rng(7, Stream::Sensor);
+                move |_| r.next_u64()
+            })
+            .collect();
         assert_eq!(a1, a2);
-        let b: Vec<u64> = (0..8).map({ let mut r = stream_rng(7, Stream::Motion); move |_| r.next_u64() }).collect();
+        let b: Vec<u64> = (0..8)
+            .map({
+                let mut r = stream_rng(7, Stream::Motion);
+                move |_| r.next_u64()
+            })
+            .collect();
         assert_ne!(a1, b);
         // Drawing from one stream leaves another untouched.
         let mut e1 = EpisodeRngs::new(3);

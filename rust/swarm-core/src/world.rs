@@ -72,17 +72,30 @@ impl World {
             self.alive[i] = true;
             self.applied[i] = Vector3::zeros();
         }
-        obstacles::spawn(&self.cfg.obstacles, &self.formation, self.cfg.ts, &mut self.rngs.scenario, &mut self.obstacles);
+        obstacles::spawn(
+            &self.cfg.obstacles,
+            &self.formation,
+            self.cfg.ts,
+            &mut self.rngs.scenario,
+            &mut self.obstacles,
+        );
         let m = self.obstacles.len();
         self.prev_obstacle_pos.clear();
-        self.prev_obstacle_pos.extend(self.obstacles.iter().map(|o| o.pos));
+        self.prev_obstacle_pos
+            .extend(self.obstacles.iter().map(|o| o.pos));
         self.measurements.clear();
         self.filters.clear();
         for j in 0..m {
             let z = self.measure(j);
             self.measurements.push(z);
             let f = &self.cfg.filter;
-            self.filters.push(CvKalman::new(z, self.cfg.ts, f.process_noise, self.cfg.sensor.noise_sigma_m, f.initial_velocity_std_mps));
+            self.filters.push(CvKalman::new(
+                z,
+                self.cfg.ts,
+                f.process_noise,
+                self.cfg.sensor.noise_sigma_m,
+                f.initial_velocity_std_mps,
+            ));
         }
     }
 

@@ -23,8 +23,15 @@ fn coasting_swarm_stays_in_formation_and_meets_the_obstacles() {
     assert!(m.min_obstacle_distance_continuous_m < 1.0);
     assert!(m.min_obstacle_distance_continuous_m <= m.min_obstacle_distance_m);
     assert!(m.formation_rms_m < 1e-9, "{}", m.formation_rms_m);
-    assert!(m.kf_prediction_rmse_m > 0.0 && m.kf_prediction_rmse_m < 1.0, "{}", m.kf_prediction_rmse_m);
-    assert_eq!(m.survivors + m.obstacle_collisions + m.drone_collisions + m.out_of_bounds, 12);
+    assert!(
+        m.kf_prediction_rmse_m > 0.0 && m.kf_prediction_rmse_m < 1.0,
+        "{}",
+        m.kf_prediction_rmse_m
+    );
+    assert_eq!(
+        m.survivors + m.obstacle_collisions + m.drone_collisions + m.out_of_bounds,
+        12
+    );
     // The front subgroup is the one that is hit.
     let dead: Vec<usize> = (0..12).filter(|&i| !env.alive()[i]).collect();
     assert!(dead.iter().all(|&i| i < 4), "{dead:?}");
@@ -44,7 +51,10 @@ fn without_obstacles_nothing_happens_and_the_episode_truncates() {
         assert!(env.terminated().iter().all(|t| !t));
         assert_eq!(env.truncated().iter().all(|&t| t), k == 160);
     }
-    assert!(env.step(&a).is_err(), "stepping a finished episode is an error");
+    assert!(
+        env.step(&a).is_err(),
+        "stepping a finished episode is an error"
+    );
     let m = env.metrics();
     assert_eq!(m.survivors, 12);
     assert_eq!(m.steps, 160);
@@ -64,9 +74,15 @@ fn same_seed_same_episode_and_state_roundtrip_continues_identically() {
                 env = SwarmEnv::from_state_bytes(&env.to_state_bytes()).unwrap();
             }
             // Deterministic, non-trivial actions that make drones crash now and then.
-            let a: Vec<f32> = (0..36).map(|j| (((k * 37 + j * 11) % 17) as f32 / 8.0) - 1.0).collect();
+            let a: Vec<f32> = (0..36)
+                .map(|j| (((k * 37 + j * 11) % 17) as f32 / 8.0) - 1.0)
+                .collect();
             env.step(&a).unwrap();
-            trace.push((env.observations().to_vec(), env.rewards().to_vec(), env.terminated().to_vec()));
+            trace.push((
+                env.observations().to_vec(),
+                env.rewards().to_vec(),
+                env.terminated().to_vec(),
+            ));
             k += 1;
         }
         (trace, env.metrics())
@@ -84,7 +100,10 @@ fn state_roundtrips_before_reset_and_without_obstacles() {
     // Infinite minimum distances (nothing measured yet) must survive the round trip.
     let mut cfg = ScenarioConfig::paper();
     cfg.obstacles = ObstaclesConfig::Explicit { obstacles: vec![] };
-    for mut env in [SwarmEnv::new(cfg.clone(), 1).unwrap(), SwarmEnv::new(ScenarioConfig::random(), 2).unwrap()] {
+    for mut env in [
+        SwarmEnv::new(cfg.clone(), 1).unwrap(),
+        SwarmEnv::new(ScenarioConfig::random(), 2).unwrap(),
+    ] {
         let back = SwarmEnv::from_state_bytes(&env.to_state_bytes()).unwrap();
         assert_eq!(back.to_state_bytes(), env.to_state_bytes());
         env.reset(None);
@@ -130,7 +149,14 @@ fn bad_actions_are_errors_and_do_not_change_the_state() {
 #[test]
 fn drone_collisions_terminate_both_drones() {
     // Push drone 1 (left slot of the front diamond) towards drone 3 (right slot).
-    let mut env = SwarmEnv::new(ScenarioConfig { obstacles: ObstaclesConfig::Explicit { obstacles: vec![] }, ..ScenarioConfig::paper() }, 0).unwrap();
+    let mut env = SwarmEnv::new(
+        ScenarioConfig {
+            obstacles: ObstaclesConfig::Explicit { obstacles: vec![] },
+            ..ScenarioConfig::paper()
+        },
+        0,
+    )
+    .unwrap();
     env.reset(Some(0));
     let mut hit = false;
     for _ in 0..40 {

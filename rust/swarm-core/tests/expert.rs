@@ -1,6 +1,6 @@
 //! The hybrid PSO-MPC expert in closed loop: schedule, return, safety, fallback, config.
 
-use swarm_core::config::{ObstacleSpec, ObstaclesConfig, MotionModel};
+use swarm_core::config::{MotionModel, ObstacleSpec, ObstaclesConfig};
 use swarm_core::env::Status;
 use swarm_core::expert::{run_episode, Ablation, Expert, ExpertConfig, Phase, Trace};
 use swarm_core::{ScenarioConfig, SwarmEnv};
@@ -15,11 +15,18 @@ fn episode(cfg: ScenarioConfig, ex: ExpertConfig, seed: u64) -> (SwarmEnv, Trace
 }
 
 fn with_obstacles(obs: Vec<ObstacleSpec>) -> ScenarioConfig {
-    ScenarioConfig { obstacles: ObstaclesConfig::Explicit { obstacles: obs }, ..ScenarioConfig::paper() }
+    ScenarioConfig {
+        obstacles: ObstaclesConfig::Explicit { obstacles: obs },
+        ..ScenarioConfig::paper()
+    }
 }
 
 fn cv(p: [f64; 3], v: [f64; 3]) -> ObstacleSpec {
-    ObstacleSpec { position_m: p, velocity_mps: v, motion: MotionModel::ConstantVelocity }
+    ObstacleSpec {
+        position_m: p,
+        velocity_mps: v,
+        motion: MotionModel::ConstantVelocity,
+    }
 }
 
 #[test]
@@ -31,17 +38,32 @@ fn paper_scenario_both_variants_avoid_and_return_to_formation() {
         assert_eq!(m.collisions, 0, "{:?}: {m:?}", ex.variant);
         assert_eq!(m.survivors, 12);
         assert!(m.min_obstacle_distance_continuous_m > 1.0);
-        assert!(m.final_formation_rms_m < 0.5, "{:?}: final RMS {}", ex.variant, m.final_formation_rms_m);
+        assert!(
+            m.final_formation_rms_m < 0.5,
+            "{:?}: final RMS {}",
+            ex.variant,
+            m.final_formation_rms_m
+        );
         assert!(c.pso_runs > 0 && c.pso_runs < 80, "{}", c.pso_runs);
         assert_eq!(c.mpc_fallbacks, 0);
-        assert!(!c.avoidance_periods_s.is_empty() && !c.avoidance_unfinished, "{:?}: {c:?}", ex.variant);
+        assert!(
+            !c.avoidance_periods_s.is_empty() && !c.avoidance_unfinished,
+            "{:?}: {c:?}",
+            ex.variant
+        );
         // Δc is back to exactly 0 at the end, and the return happened.
         let last = tr.shift.len() - 3 * tr.n_groups;
-        assert!(tr.shift[last..].iter().all(|&x| x == 0.0), "{:?}", &tr.shift[last..]);
+        assert!(
+            tr.shift[last..].iter().all(|&x| x == 0.0),
+            "{:?}",
+            &tr.shift[last..]
+        );
         assert!(tr.phase.contains(&(Phase::Returning as u8)));
         assert_eq!(*tr.phase.last().unwrap(), Phase::Cruise as u8);
         // Timing figures are there.
-        assert!(c.control_step_us_median > 0.0 && c.mpc_solve_us_median > 0.0 && c.pso_us_median > 0.0);
+        assert!(
+            c.control_step_us_median > 0.0 && c.mpc_solve_us_median > 0.0 && c.pso_us_median > 0.0
+        );
     }
 }
 
@@ -69,7 +91,8 @@ fn pso_runs_exactly_when_the_schedule_says() {
             let mut onset = false;
             let mut any = false;
             for (j, f) in w.filters.iter().enumerate() {
-                let inside = (0..12).any(|i| w.alive[i] && (w.pos[i] - f.position()).xy().norm() < 22.0);
+                let inside =
+                    (0..12).any(|i| w.alive[i] && (w.pos[i] - f.position()).xy().norm() < 22.0);
                 onset |= inside && !was_in[j];
                 any |= inside;
                 was_in[j] = inside;
@@ -84,10 +107,16 @@ fn pso_runs_exactly_when_the_schedule_says() {
                 assert!(!info.pso_ran, "PSO outside the trigger zone");
             }
             if info.pso_ran && !onset {
-                assert!(info.penalty_before > 0.0, "PSO without a conflict of the held plan");
+                assert!(
+                    info.penalty_before > 0.0,
+                    "PSO without a conflict of the held plan"
+                );
             }
             if any && !info.pso_ran && info.phase == Phase::Avoiding as u8 {
-                assert_eq!(info.penalty_before, 0.0, "conflict of the held plan left unresolved");
+                assert_eq!(
+                    info.penalty_before, 0.0,
+                    "conflict of the held plan left unresolved"
+                );
             }
             runs += info.pso_ran as usize;
             env.step(&actions).unwrap();
@@ -110,7 +139,11 @@ fn conflict_free_zone_entry_returns_exactly_zero_shift() {
             assert!(tr.shift.chunks(3).all(|s| s[0] == 0.0 && s[1] == 0.0));
         } else {
             assert!(tr.shift.iter().all(|&x| x == 0.0));
-            assert!(env.metrics().formation_rms_m < 1e-6, "{}", env.metrics().formation_rms_m);
+            assert!(
+                env.metrics().formation_rms_m < 1e-6,
+                "{}",
+                env.metrics().formation_rms_m
+            );
         }
     }
 }
@@ -181,8 +214,15 @@ fn forced_solver_failure_applies_zero_and_is_counted() {
 
 #[test]
 fn ablations_run_and_repulsion_only_needs_no_mpc() {
-    for ab in [Ablation::NoPrediction, Ablation::NoPso, Ablation::RepulsionOnly] {
-        let ex = ExpertConfig { ablation: ab, ..ExpertConfig::adaptive() };
+    for ab in [
+        Ablation::NoPrediction,
+        Ablation::NoPso,
+        Ablation::RepulsionOnly,
+    ] {
+        let ex = ExpertConfig {
+            ablation: ab,
+            ..ExpertConfig::adaptive()
+        };
         let (env, _) = episode(ScenarioConfig::paper(), ex, 0);
         let c = env.metrics().controller.unwrap();
         match ab {
@@ -199,12 +239,51 @@ fn ablations_run_and_repulsion_only_needs_no_mpc() {
 fn bad_expert_configs_name_the_field() {
     let env = SwarmEnv::new(ScenarioConfig::paper(), 0).unwrap();
     let cases: Vec<(ExpertConfig, &str)> = vec![
-        (ExpertConfig { d_min_m: 0.0, ..Default::default() }, "expert.d_min_m"),
-        (ExpertConfig { q_pos: f64::NAN, ..Default::default() }, "expert.q_pos"),
-        (ExpertConfig { r: -1.0, ..Default::default() }, "expert.r"),
-        (ExpertConfig { prediction_steps: 0, ..Default::default() }, "expert.prediction_steps"),
-        (ExpertConfig { pso: swarm_core::pso::PsoParams { particles: 0, ..Default::default() }, ..Default::default() }, "expert.pso.particles"),
-        (ExpertConfig { shift_bounds_z_m: [3.0, 1.0], ..Default::default() }, "expert.shift_bounds_z_m"),
+        (
+            ExpertConfig {
+                d_min_m: 0.0,
+                ..Default::default()
+            },
+            "expert.d_min_m",
+        ),
+        (
+            ExpertConfig {
+                q_pos: f64::NAN,
+                ..Default::default()
+            },
+            "expert.q_pos",
+        ),
+        (
+            ExpertConfig {
+                r: -1.0,
+                ..Default::default()
+            },
+            "expert.r",
+        ),
+        (
+            ExpertConfig {
+                prediction_steps: 0,
+                ..Default::default()
+            },
+            "expert.prediction_steps",
+        ),
+        (
+            ExpertConfig {
+                pso: swarm_core::pso::PsoParams {
+                    particles: 0,
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+            "expert.pso.particles",
+        ),
+        (
+            ExpertConfig {
+                shift_bounds_z_m: [3.0, 1.0],
+                ..Default::default()
+            },
+            "expert.shift_bounds_z_m",
+        ),
     ];
     for (c, field) in cases {
         let e = Expert::new(c, &env).err().expect("must be rejected");
@@ -213,5 +292,11 @@ fn bad_expert_configs_name_the_field() {
     let mut zero_acc = ScenarioConfig::paper();
     zero_acc.swarm.max_acc = 0.0;
     let env0 = SwarmEnv::new(zero_acc, 0).unwrap();
-    assert_eq!(Expert::new(ExpertConfig::adaptive(), &env0).err().unwrap().field, "swarm.max_acc");
+    assert_eq!(
+        Expert::new(ExpertConfig::adaptive(), &env0)
+            .err()
+            .unwrap()
+            .field,
+        "swarm.max_acc"
+    );
 }

@@ -13,8 +13,8 @@ use numpy::PyReadwriteArray1;
 use numpy::PyReadwriteArray2;
 use swarm_core::batch::{BatchEnv, BatchExpert};
 use swarm_core::env::{Status, SwarmEnv};
-use swarm_core::expert::{self, Expert, ExpertConfig, Trace};
 use swarm_core::error::{ConfigError, EnvError};
+use swarm_core::expert::{self, Expert, ExpertConfig, Trace};
 use swarm_core::ScenarioConfig;
 
 fn config_err(e: ConfigError) -> PyErr {
@@ -31,7 +31,10 @@ fn env_err(e: EnvError) -> PyErr {
 /// Converts metrics into a dict. Minimum distances with nothing to measure (serialised as
 /// JSON `null`) become `float('inf')`; other absent figures (`avoidance_time_s`,
 /// `response_delay_s` when there was no trigger / no response) become `None`.
-fn metrics_dict<'py>(py: Python<'py>, m: &swarm_core::metrics::EpisodeMetrics) -> PyResult<Bound<'py, PyDict>> {
+fn metrics_dict<'py>(
+    py: Python<'py>,
+    m: &swarm_core::metrics::EpisodeMetrics,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let val = serde_json::to_value(m).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     if let serde_json::Value::Object(map) = val {
@@ -43,7 +46,11 @@ fn metrics_dict<'py>(py: Python<'py>, m: &swarm_core::metrics::EpisodeMetrics) -
     Ok(d)
 }
 
-fn json_to_py<'py>(py: Python<'py>, v: serde_json::Value, inf_if_null: bool) -> PyResult<Bound<'py, PyAny>> {
+fn json_to_py<'py>(
+    py: Python<'py>,
+    v: serde_json::Value,
+    inf_if_null: bool,
+) -> PyResult<Bound<'py, PyAny>> {
     use pyo3::IntoPyObjectExt;
     Ok(match v {
         serde_json::Value::Number(n) => match n.as_u64() {
@@ -62,24 +69,41 @@ fn json_to_py<'py>(py: Python<'py>, v: serde_json::Value, inf_if_null: bool) -> 
     })
 }
 
-fn set_json(d: &Bound<'_, PyDict>, k: &str, v: serde_json::Value, inf_if_null: bool) -> PyResult<()> {
+fn set_json(
+    d: &Bound<'_, PyDict>,
+    k: &str,
+    v: serde_json::Value,
+    inf_if_null: bool,
+) -> PyResult<()> {
     d.set_item(k, json_to_py(d.py(), v, inf_if_null)?)
 }
 
 /// An RGB frame (height, width, 3) of one world, rendered with the GIL released.
-fn render_frame<'py>(py: Python<'py>, env: &SwarmEnv, width: usize, height: usize) -> PyResult<Bound<'py, PyAny>> {
+fn render_frame<'py>(
+    py: Python<'py>,
+    env: &SwarmEnv,
+    width: usize,
+    height: usize,
+) -> PyResult<Bound<'py, PyAny>> {
     if width == 0 || height == 0 || width > 8192 || height > 8192 {
-        return Err(PyValueError::new_err(format!("render size must be within 1..=8192, got {width}x{height}")));
+        return Err(PyValueError::new_err(format!(
+            "render size must be within 1..=8192, got {width}x{height}"
+        )));
     }
     let mut buf = vec![0u8; width * height * 3];
-    py.detach(|| env.render(width, height, &mut buf)).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-    Ok(PyArray1::from_vec(py, buf).reshape([height, width, 3])?.into_any())
+    py.detach(|| env.render(width, height, &mut buf))
+        .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    Ok(PyArray1::from_vec(py, buf)
+        .reshape([height, width, 3])?
+        .into_any())
 }
 
 /// Validates a scenario configuration given as JSON; raises `ValueError` naming the field.
 #[pyfunction]
 fn validate_config(config_json: &str) -> PyResult<()> {
-    ScenarioConfig::from_json(config_json).map(|_| ()).map_err(config_err)
+    ScenarioConfig::from_json(config_json)
+        .map(|_| ())
+        .map_err(config_err)
 }
 
 /// The built-in presets (`"paper"`, `"random"`) as JSON: the single source of the defaults.
@@ -106,7 +130,9 @@ impl CoreEnv {
     fn obs_array<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let n = self.inner.n_drones();
         let d = self.inner.obs_dim();
-        Ok(PyArray1::from_slice(py, self.inner.observations()).reshape([n, d])?.into_any())
+        Ok(PyArray1::from_slice(py, self.inner.observations())
+            .reshape([n, d])?
+            .into_any())
     }
 }
 
@@ -118,7 +144,10 @@ impl CoreEnv {
         let cfg = ScenarioConfig::from_json(config_json).map_err(config_err)?;
         let inner = SwarmEnv::new(cfg, seed).map_err(config_err)?;
         let n = inner.n_drones();
-        Ok(Self { inner, actions: vec![0.0; 3 * n] })
+        Ok(Self {
+            inner,
+            actions: vec![0.0; 3 * n],
+        })
     }
 
     /// Number of drones N.
@@ -175,11 +204,20 @@ impl CoreEnv {
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f32>,
-    ) -> PyResult<(Bound<'py, PyAny>, Vec<f64>, Vec<bool>, Vec<bool>, Vec<bool>, Vec<u8>)> {
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        Vec<f64>,
+        Vec<bool>,
+        Vec<bool>,
+        Vec<bool>,
+        Vec<u8>,
+    )> {
         let n = self.inner.n_drones();
         let shape = actions.shape();
         if shape != [n, 3] {
-            return Err(PyValueError::new_err(format!("actions must have shape ({n}, 3), got {shape:?}")));
+            return Err(PyValueError::new_err(format!(
+                "actions must have shape ({n}, 3), got {shape:?}"
+            )));
         }
         match actions.as_slice() {
             Ok(s) => self.actions.copy_from_slice(s),
@@ -225,7 +263,10 @@ impl CoreEnv {
     }
 
     /// Drone positions (N, 3), velocities (N, 3) and nominal slots (N, 3), m and m/s.
-    fn drone_states<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    fn drone_states<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let w = &self.inner.world;
         let n = w.n_drones();
         let flat = |f: &dyn Fn(usize) -> [f64; 3]| -> Vec<f64> { (0..n).flat_map(f).collect() };
@@ -245,22 +286,46 @@ impl CoreEnv {
     fn obstacle_states<'py>(
         &self,
         py: Python<'py>,
-    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        Bound<'py, PyAny>,
+        Bound<'py, PyAny>,
+        Bound<'py, PyAny>,
+    )> {
         let w = &self.inner.world;
         let m = w.obstacles.len();
         let h = w.cfg.horizon;
-        let mk = |v: Vec<f64>| -> PyResult<Bound<'py, PyAny>> { Ok(PyArray1::from_vec(py, v).reshape([m, 3])?.into_any()) };
+        let mk = |v: Vec<f64>| -> PyResult<Bound<'py, PyAny>> {
+            Ok(PyArray1::from_vec(py, v).reshape([m, 3])?.into_any())
+        };
         Ok((
-            mk(w.obstacles.iter().flat_map(|o| <[f64; 3]>::from(o.pos)).collect())?,
-            mk(w.filters.iter().flat_map(|f| <[f64; 3]>::from(f.position())).collect())?,
-            mk(w.filters.iter().flat_map(|f| <[f64; 3]>::from(f.velocity())).collect())?,
-            mk(w.filters.iter().flat_map(|f| <[f64; 3]>::from(f.predict_position(h))).collect())?,
+            mk(w.obstacles
+                .iter()
+                .flat_map(|o| <[f64; 3]>::from(o.pos))
+                .collect())?,
+            mk(w.filters
+                .iter()
+                .flat_map(|f| <[f64; 3]>::from(f.position()))
+                .collect())?,
+            mk(w.filters
+                .iter()
+                .flat_map(|f| <[f64; 3]>::from(f.velocity()))
+                .collect())?,
+            mk(w.filters
+                .iter()
+                .flat_map(|f| <[f64; 3]>::from(f.predict_position(h)))
+                .collect())?,
         ))
     }
 
     /// An RGB frame (height, width, 3) uint8: top view and side view.
     #[pyo3(signature = (width = 800, height = 400))]
-    fn render<'py>(&self, py: Python<'py>, width: usize, height: usize) -> PyResult<Bound<'py, PyAny>> {
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        width: usize,
+        height: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
         render_frame(py, &self.inner, width, height)
     }
 
@@ -281,7 +346,9 @@ impl CoreEnv {
 /// Validates an expert configuration given as JSON; raises `ValueError` naming the field.
 #[pyfunction]
 fn validate_expert_config(config_json: &str) -> PyResult<()> {
-    ExpertConfig::from_json(config_json).map(|_| ()).map_err(config_err)
+    ExpertConfig::from_json(config_json)
+        .map(|_| ())
+        .map_err(config_err)
 }
 
 /// The expert presets (`"paper"`, `"adaptive"`) as JSON.
@@ -290,7 +357,9 @@ fn expert_preset_json(name: &str) -> PyResult<String> {
     match name {
         "paper" => Ok(ExpertConfig::paper().to_json()),
         "adaptive" => Ok(ExpertConfig::adaptive().to_json()),
-        other => Err(PyValueError::new_err(format!("unknown expert preset {other:?}: expected \"paper\" or \"adaptive\""))),
+        other => Err(PyValueError::new_err(format!(
+            "unknown expert preset {other:?}: expected \"paper\" or \"adaptive\""
+        ))),
     }
 }
 
@@ -305,7 +374,9 @@ fn evaluate_expert<'py>(
 ) -> PyResult<Vec<Bound<'py, PyDict>>> {
     let sc = ScenarioConfig::from_json(scenario_json).map_err(config_err)?;
     let ex = ExpertConfig::from_json(expert_json).map_err(config_err)?;
-    let res = py.detach(|| expert::evaluate_seeds(&sc, &ex, &seeds)).map_err(config_err)?;
+    let res = py
+        .detach(|| expert::evaluate_seeds(&sc, &ex, &seeds))
+        .map_err(config_err)?;
     res.iter().map(|m| metrics_dict(py, m)).collect()
 }
 
@@ -320,7 +391,9 @@ impl PyExpert {
     #[new]
     fn new(config_json: &str, env: PyRef<'_, CoreEnv>) -> PyResult<Self> {
         let cfg = ExpertConfig::from_json(config_json).map_err(config_err)?;
-        Ok(Self { inner: Expert::new(cfg, &env.inner).map_err(config_err)? })
+        Ok(Self {
+            inner: Expert::new(cfg, &env.inner).map_err(config_err)?,
+        })
     }
 
     fn config_json(&self) -> String {
@@ -329,39 +402,79 @@ impl PyExpert {
 
     /// The normalised actions (N, 3) float32 for the env's current state (rows of crashed
     /// drones are zero). Advances the controller once per env step.
-    fn act<'py>(&mut self, py: Python<'py>, env: &Bound<'py, CoreEnv>) -> PyResult<Bound<'py, PyAny>> {
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        env: &Bound<'py, CoreEnv>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let mut env = env.borrow_mut();
         let n = env.inner.n_drones();
         let inner = &mut self.inner;
         let core = &mut env.inner;
-        let out: Vec<f32> = py.detach(|| inner.act(core).map(|a| a.to_vec())).map_err(env_err)?;
+        let out: Vec<f32> = py
+            .detach(|| inner.act(core).map(|a| a.to_vec()))
+            .map_err(env_err)?;
         Ok(PyArray1::from_vec(py, out).reshape([n, 3])?.into_any())
     }
 
     /// Runs the env's current episode to its end with the expert in the loop (GIL released).
     /// With `record=True` returns the per-step trace as a dict of arrays, else None.
     #[pyo3(signature = (env, record = false))]
-    fn run_episode<'py>(&mut self, py: Python<'py>, env: &Bound<'py, CoreEnv>, record: bool) -> PyResult<Option<Bound<'py, PyDict>>> {
+    fn run_episode<'py>(
+        &mut self,
+        py: Python<'py>,
+        env: &Bound<'py, CoreEnv>,
+        record: bool,
+    ) -> PyResult<Option<Bound<'py, PyDict>>> {
         let mut env = env.borrow_mut();
         let inner = &mut self.inner;
         let core = &mut env.inner;
         let mut trace = Trace::default();
-        py.detach(|| expert::run_episode(core, inner, if record { Some(&mut trace) } else { None })).map_err(env_err)?;
+        py.detach(|| {
+            expert::run_episode(core, inner, if record { Some(&mut trace) } else { None })
+        })
+        .map_err(env_err)?;
         if !record {
             return Ok(None);
         }
         let d = PyDict::new(py);
-        let (t, n, m, g) = (trace.steps, trace.n_drones, trace.n_obstacles, trace.n_groups);
+        let (t, n, m, g) = (
+            trace.steps,
+            trace.n_drones,
+            trace.n_obstacles,
+            trace.n_groups,
+        );
         d.set_item("t", PyArray1::from_vec(py, trace.t))?;
-        d.set_item("drones", PyArray1::from_vec(py, trace.drones).reshape([t, n, 3])?)?;
-        d.set_item("alive", PyArray1::from_vec(py, trace.alive).reshape([t, n])?)?;
-        d.set_item("obstacles", PyArray1::from_vec(py, trace.obstacles).reshape([t, m, 3])?)?;
-        d.set_item("estimates", PyArray1::from_vec(py, trace.estimates).reshape([t, m, 3])?)?;
-        d.set_item("shift", PyArray1::from_vec(py, trace.shift).reshape([t, g, 3])?)?;
-        d.set_item("accel", PyArray1::from_vec(py, trace.accel).reshape([t, n, 3])?)?;
+        d.set_item(
+            "drones",
+            PyArray1::from_vec(py, trace.drones).reshape([t, n, 3])?,
+        )?;
+        d.set_item(
+            "alive",
+            PyArray1::from_vec(py, trace.alive).reshape([t, n])?,
+        )?;
+        d.set_item(
+            "obstacles",
+            PyArray1::from_vec(py, trace.obstacles).reshape([t, m, 3])?,
+        )?;
+        d.set_item(
+            "estimates",
+            PyArray1::from_vec(py, trace.estimates).reshape([t, m, 3])?,
+        )?;
+        d.set_item(
+            "shift",
+            PyArray1::from_vec(py, trace.shift).reshape([t, g, 3])?,
+        )?;
+        d.set_item(
+            "accel",
+            PyArray1::from_vec(py, trace.accel).reshape([t, n, 3])?,
+        )?;
         d.set_item("phase", PyArray1::from_vec(py, trace.phase))?;
         d.set_item("pso_ran", PyArray1::from_vec(py, trace.pso_ran))?;
-        d.set_item("min_obstacle_distance", PyArray1::from_vec(py, trace.min_obstacle_distance))?;
+        d.set_item(
+            "min_obstacle_distance",
+            PyArray1::from_vec(py, trace.min_obstacle_distance),
+        )?;
         Ok(Some(d))
     }
 
@@ -383,11 +496,18 @@ impl PyBatchEnv {
     fn read_actions(&mut self, actions: &PyReadonlyArray2<'_, f32>) -> PyResult<()> {
         let rows = self.inner.rows();
         if actions.shape() != [rows, 3] {
-            return Err(PyValueError::new_err(format!("actions must have shape ({rows}, 3), got {:?}", actions.shape())));
+            return Err(PyValueError::new_err(format!(
+                "actions must have shape ({rows}, 3), got {:?}",
+                actions.shape()
+            )));
         }
         match actions.as_slice() {
             Ok(s) => self.actions.copy_from_slice(s),
-            Err(_) => self.actions.iter_mut().zip(actions.as_array().iter()).for_each(|(d, s)| *d = *s),
+            Err(_) => self
+                .actions
+                .iter_mut()
+                .zip(actions.as_array().iter())
+                .for_each(|(d, s)| *d = *s),
         }
         Ok(())
     }
@@ -399,7 +519,10 @@ impl PyBatchEnv {
     fn new(config_json: &str, seeds: Vec<u64>) -> PyResult<Self> {
         let cfg = ScenarioConfig::from_json(config_json).map_err(config_err)?;
         let inner = BatchEnv::new(&cfg, &seeds).map_err(config_err)?;
-        Ok(Self { actions: vec![0.0; 3 * inner.rows()], inner })
+        Ok(Self {
+            actions: vec![0.0; 3 * inner.rows()],
+            inner,
+        })
     }
     #[getter]
     fn num_worlds(&self) -> usize {
@@ -425,7 +548,11 @@ impl PyBatchEnv {
     /// Resets every world (`seeds`: one per world, or None to continue each sequence);
     /// returns the observations (rows, D).
     #[pyo3(signature = (seeds = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seeds: Option<Vec<u64>>) -> PyResult<Bound<'py, PyAny>> {
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seeds: Option<Vec<u64>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         self.inner.reset(seeds.as_deref()).map_err(config_err)?;
         self.observations(py)
     }
@@ -434,7 +561,9 @@ impl PyBatchEnv {
     fn observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let mut buf = vec![0.0f32; self.inner.rows() * self.inner.obs_dim()];
         self.inner.write_observations(&mut buf);
-        Ok(PyArray1::from_vec(py, buf).reshape([self.inner.rows(), self.inner.obs_dim()])?.into_any())
+        Ok(PyArray1::from_vec(py, buf)
+            .reshape([self.inner.rows(), self.inner.obs_dim()])?
+            .into_any())
     }
 
     /// Steps every world (GIL released). Returns fresh arrays: (obs (rows, D) f32,
@@ -445,15 +574,29 @@ impl PyBatchEnv {
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f32>,
-    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>, Vec<usize>)> {
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        Bound<'py, PyArray1<f32>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray1<bool>>,
+        Vec<usize>,
+    )> {
         self.read_actions(&actions)?;
         let (inner, acts) = (&mut self.inner, &self.actions);
         py.detach(|| inner.step(acts)).map_err(env_err)?;
         let rows = self.inner.rows();
         let (mut r, mut te, mut tr) = (vec![0.0f32; rows], vec![false; rows], vec![false; rows]);
         self.inner.write_step(&mut r, &mut te, &mut tr);
-        let ended = (0..self.inner.num_worlds()).filter(|&e| self.inner.ended(e)).collect();
-        Ok((self.observations(py)?, PyArray1::from_vec(py, r), PyArray1::from_vec(py, te), PyArray1::from_vec(py, tr), ended))
+        let ended = (0..self.inner.num_worlds())
+            .filter(|&e| self.inner.ended(e))
+            .collect();
+        Ok((
+            self.observations(py)?,
+            PyArray1::from_vec(py, r),
+            PyArray1::from_vec(py, te),
+            PyArray1::from_vec(py, tr),
+            ended,
+        ))
     }
 
     /// Steps and writes into caller-owned buffers (no allocation): obs (rows, D) f32,
@@ -468,11 +611,19 @@ impl PyBatchEnv {
         mut truncated: PyReadwriteArray1<'_, bool>,
     ) -> PyResult<Vec<usize>> {
         let (rows, d) = (self.inner.rows(), self.inner.obs_dim());
-        if obs.shape() != [rows, d] || rewards.len() != rows || terminated.len() != rows || truncated.len() != rows {
-            return Err(PyValueError::new_err(format!("buffers must be obs ({rows}, {d}) and (rows,) = ({rows},) for rewards and flags")));
+        if obs.shape() != [rows, d]
+            || rewards.len() != rows
+            || terminated.len() != rows
+            || truncated.len() != rows
+        {
+            return Err(PyValueError::new_err(format!(
+                "buffers must be obs ({rows}, {d}) and (rows,) = ({rows},) for rewards and flags"
+            )));
         }
         self.read_actions(&actions)?;
-        let contiguous = |e: numpy::AsSliceError| PyValueError::new_err(format!("buffers must be C-contiguous: {e}"));
+        let contiguous = |e: numpy::AsSliceError| {
+            PyValueError::new_err(format!("buffers must be C-contiguous: {e}"))
+        };
         let (o, r, te, tr) = (
             obs.as_slice_mut().map_err(contiguous)?,
             rewards.as_slice_mut().map_err(contiguous)?,
@@ -487,14 +638,18 @@ impl PyBatchEnv {
             Ok(())
         })
         .map_err(env_err)?;
-        Ok((0..self.inner.num_worlds()).filter(|&e| self.inner.ended(e)).collect())
+        Ok((0..self.inner.num_worlds())
+            .filter(|&e| self.inner.ended(e))
+            .collect())
     }
 
     /// World e's final observations (N, D) of the episode that ended in the last step.
     fn final_observations<'py>(&self, py: Python<'py>, e: usize) -> PyResult<Bound<'py, PyAny>> {
         self.check_world(e)?;
         let (n, d) = (self.inner.n_drones(), self.inner.obs_dim());
-        Ok(PyArray1::from_slice(py, self.inner.final_observations(e)).reshape([n, d])?.into_any())
+        Ok(PyArray1::from_slice(py, self.inner.final_observations(e))
+            .reshape([n, d])?
+            .into_any())
     }
 
     /// Figures of world e's episode that ended in the last step.
@@ -517,7 +672,13 @@ impl PyBatchEnv {
 
     /// An RGB frame (height, width, 3) of world e.
     #[pyo3(signature = (e = 0, width = 800, height = 400))]
-    fn render<'py>(&self, py: Python<'py>, e: usize, width: usize, height: usize) -> PyResult<Bound<'py, PyAny>> {
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        e: usize,
+        width: usize,
+        height: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
         self.check_world(e)?;
         render_frame(py, self.inner.world(e), width, height)
     }
@@ -528,7 +689,10 @@ impl PyBatchEnv {
         if e < self.inner.num_worlds() {
             Ok(())
         } else {
-            Err(PyValueError::new_err(format!("world index {e} out of range (0..{})", self.inner.num_worlds())))
+            Err(PyValueError::new_err(format!(
+                "world index {e} out of range (0..{})",
+                self.inner.num_worlds()
+            )))
         }
     }
 }
@@ -544,15 +708,23 @@ impl PyBatchExpert {
     #[new]
     fn new(config_json: &str, batch: PyRef<'_, PyBatchEnv>) -> PyResult<Self> {
         let cfg = ExpertConfig::from_json(config_json).map_err(config_err)?;
-        Ok(Self { inner: BatchExpert::new(&cfg, &batch.inner).map_err(config_err)? })
+        Ok(Self {
+            inner: BatchExpert::new(&cfg, &batch.inner).map_err(config_err)?,
+        })
     }
 
     /// The expert's normalised actions (rows, 3) float32 for the batch's current state.
-    fn act<'py>(&mut self, py: Python<'py>, batch: &Bound<'py, PyBatchEnv>) -> PyResult<Bound<'py, PyAny>> {
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        batch: &Bound<'py, PyBatchEnv>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let mut b = batch.borrow_mut();
         let rows = b.inner.rows();
         let (inner, core) = (&mut self.inner, &mut b.inner);
-        let out: Vec<f32> = py.detach(|| inner.act(core).map(|a| a.to_vec())).map_err(env_err)?;
+        let out: Vec<f32> = py
+            .detach(|| inner.act(core).map(|a| a.to_vec()))
+            .map_err(env_err)?;
         Ok(PyArray1::from_vec(py, out).reshape([rows, 3])?.into_any())
     }
 }
