@@ -82,8 +82,9 @@ def finish(model, out: Path, name: str, algo: str, mode: str, args: argparse.Nam
     write_sidecar(path, algo, mode, **info)
     print(f"saved {path}")
     if args.eval_episodes > 0:
-        rows = ev.evaluate(f"sb3:{path}", "random", episodes=args.eval_episodes, seed=args.eval_seed,
-                           progress=not args.no_progress)
+        rows = ev.evaluate(
+            f"sb3:{path}", "random", episodes=args.eval_episodes, seed=args.eval_seed, progress=not args.no_progress
+        )
         s = ev.summarize(rows)
         print(ev.format_summary(f"{name} ({algo}, {mode})", s))
         ev.write_results(rows, s, out, f"eval_{name}")

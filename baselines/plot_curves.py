@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """One learning-curve figure from several training runs (their <name>_train.json files).
 
-    python baselines/plot_curves.py docs/learning_curves.png PPO=runs/ppo/ppo_train.json BC→PPO=runs/bc_ppo/bc_ppo_train.json
+python baselines/plot_curves.py docs/learning_curves.png PPO=runs/ppo/ppo_train.json BC→PPO=runs/bc_ppo/bc_ppo_train.json
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def main(argv=None) -> int:
             continue
         k = max(1, min(args.smooth, len(pts)))
         y = np.convolve(pts[:, 1], np.ones(k) / k, mode="valid")
-        ax.plot(pts[k - 1:, 0] / 1e6, y, lw=1.6, label=label)
+        ax.plot(pts[k - 1 :, 0] / 1e6, y, lw=1.6, label=label)
     ax.set_xlabel("training agent-steps (millions)")
     ax.set_ylabel("episode return per drone")
     ax.set_title("Parameter-shared PPO on random scenarios (moving average)")

@@ -23,7 +23,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("summaries", nargs="+", help="LABEL=PATH.json (or PATH.json)")
     args = p.parse_args(argv)
-    print("| policy | collision rate | formation RMS (m) | min obstacle distance, continuous (m) | mean episode reward (per drone) | inference per step (µs) |")
+    print(
+        "| policy | collision rate | formation RMS (m) | min obstacle distance, continuous (m) | mean episode reward (per drone) | inference per step (µs) |"
+    )
     print("|---|---|---|---|---|---|")
     for item in args.summaries:
         label, _, path = item.rpartition("=")
@@ -31,8 +33,10 @@ def main(argv=None) -> int:
         label = label or Path(path).stem
         inf = s.get("inference_us_per_step") or s.get("control_step_us_median")
         inf_txt = "–" if not inf else (f"{inf['mean']:.0f}" if inf["mean"] >= 10 else f"{inf['mean']:.1f}")
-        print(f"| {label} | {s['collision_rate']:.2f} | {cell(s, 'formation_rms_m')} | "
-              f"{cell(s, 'min_obstacle_distance_continuous_m')} | {cell(s, 'mean_agent_return', '{:.1f}')} | {inf_txt} |")
+        print(
+            f"| {label} | {s['collision_rate']:.2f} | {cell(s, 'formation_rms_m')} | "
+            f"{cell(s, 'min_obstacle_distance_continuous_m')} | {cell(s, 'mean_agent_return', '{:.1f}')} | {inf_txt} |"
+        )
     return 0
 
 

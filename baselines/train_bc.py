@@ -35,8 +35,9 @@ def collect(num_worlds: int, steps: int, scenario: str, seed: int, policy: str):
     return obs.reshape(-1, batch.obs_dim), act.reshape(-1, 3)
 
 
-def train_bc(model, obs: np.ndarray, act: np.ndarray, epochs: int, batch_size: int, lr: float, seed: int,
-             progress: bool = True) -> list[float]:
+def train_bc(
+    model, obs: np.ndarray, act: np.ndarray, epochs: int, batch_size: int, lr: float, seed: int, progress: bool = True
+) -> list[float]:
     """Maximum-likelihood fit of the policy's Gaussian to the expert's actions; returns the
     mean loss of each epoch."""
     import torch
@@ -56,7 +57,7 @@ def train_bc(model, obs: np.ndarray, act: np.ndarray, epochs: int, batch_size: i
         perm = torch.randperm(len(o), generator=g)
         total, n = 0.0, 0
         for i in range(0, len(o), batch_size):
-            idx = perm[i:i + batch_size]
+            idx = perm[i : i + batch_size]
             dist = policy.get_distribution(o[idx])
             loss = -dist.log_prob(a[idx]).mean()
             opt.zero_grad()
@@ -88,17 +89,40 @@ def main(argv=None) -> int:
         obs, act = collect(args.worlds, args.demo_steps, args.scenario, args.seed, args.expert)
     print(f"collected {len(obs):,} demonstrations in {tc.seconds:.1f} s ({len(obs) / tc.seconds:,.0f}/s)")
     venv = SwarmVecEnv(args.worlds, scenario=args.scenario, seed=args.seed)
-    model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": [128, 128]}, seed=args.seed, device="cpu",
-                tensorboard_log=args.tensorboard)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        policy_kwargs={"net_arch": [128, 128]},
+        seed=args.seed,
+        device="cpu",
+        tensorboard_log=args.tensorboard,
+    )
     with common.Timer() as tt:
         losses = train_bc(model, obs, act, args.epochs, args.batch_size, args.lr, args.seed, not args.no_progress)
     print(f"BC loss (negative log-likelihood): {losses[0]:.3f} → {losses[-1]:.3f} in {tt.seconds:.1f} s")
     out = Path(args.out)
-    common.plot_curve(list(enumerate(losses, start=1)), out / "bc_loss.png", "Behaviour cloning of the PSO-MPC expert",
-                      "epoch", "negative log-likelihood")
-    common.finish(model, out, "bc", "PPO", "shared", args, {
-        "expert": args.expert, "demonstrations": int(len(obs)), "collect_seconds": tc.seconds,
-        "train_seconds": tt.seconds, "losses": losses})
+    common.plot_curve(
+        list(enumerate(losses, start=1)),
+        out / "bc_loss.png",
+        "Behaviour cloning of the PSO-MPC expert",
+        "epoch",
+        "negative log-likelihood",
+    )
+    common.finish(
+        model,
+        out,
+        "bc",
+        "PPO",
+        "shared",
+        args,
+        {
+            "expert": args.expert,
+            "demonstrations": int(len(obs)),
+            "collect_seconds": tc.seconds,
+            "train_seconds": tt.seconds,
+            "losses": losses,
+        },
+    )
     return 0
 
 

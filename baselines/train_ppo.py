@@ -32,27 +32,74 @@ def main(argv=None) -> int:
 
     from swarm_env.vector import SwarmVecEnv
 
-    venv = VecNormalize(VecMonitor(SwarmVecEnv(args.worlds, scenario=args.scenario, seed=args.seed)),
-                        norm_obs=False, norm_reward=True, gamma=0.99)
+    venv = VecNormalize(
+        VecMonitor(SwarmVecEnv(args.worlds, scenario=args.scenario, seed=args.seed)),
+        norm_obs=False,
+        norm_reward=True,
+        gamma=0.99,
+    )
     if args.init_from:
-        model = PPO.load(args.init_from, env=venv, device="cpu", tensorboard_log=args.tensorboard,
-                         custom_objects={"learning_rate": args.lr, "n_steps": args.n_steps, "batch_size": args.batch_size,
-                                         "n_epochs": args.n_epochs})
+        model = PPO.load(
+            args.init_from,
+            env=venv,
+            device="cpu",
+            tensorboard_log=args.tensorboard,
+            custom_objects={
+                "learning_rate": args.lr,
+                "n_steps": args.n_steps,
+                "batch_size": args.batch_size,
+                "n_epochs": args.n_epochs,
+            },
+        )
     else:
-        model = PPO("MlpPolicy", venv, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.n_epochs,
-                    learning_rate=args.lr, gamma=0.99, gae_lambda=0.95, ent_coef=0.0, seed=args.seed,
-                    policy_kwargs={"net_arch": [128, 128]}, tensorboard_log=args.tensorboard, device="cpu", verbose=0)
+        model = PPO(
+            "MlpPolicy",
+            venv,
+            n_steps=args.n_steps,
+            batch_size=args.batch_size,
+            n_epochs=args.n_epochs,
+            learning_rate=args.lr,
+            gamma=0.99,
+            gae_lambda=0.95,
+            ent_coef=0.0,
+            seed=args.seed,
+            policy_kwargs={"net_arch": [128, 128]},
+            tensorboard_log=args.tensorboard,
+            device="cpu",
+            verbose=0,
+        )
     curve = common.learning_curve_callback()
     with common.Timer() as t:
-        model.learn(total_timesteps=int(args.timesteps), callback=curve, progress_bar=not args.no_progress,
-                    reset_num_timesteps=True)
+        model.learn(
+            total_timesteps=int(args.timesteps),
+            callback=curve,
+            progress_bar=not args.no_progress,
+            reset_num_timesteps=True,
+        )
     name = args.name or ("bc_ppo" if args.init_from else "ppo")
     out = Path(args.out)
-    common.plot_curve([(x, y) for x, y, _ in curve.points], out / f"{name}_curve.png",
-                      f"{name}: mean episode return of the shared drone policy", "agent-steps", "mean episode return per drone")
-    common.finish(model, out, name, "PPO", "shared", args, {
-        "timesteps": int(args.timesteps), "train_seconds": t.seconds, "worlds": args.worlds,
-        "init_from": args.init_from, "curve": curve.points})
+    common.plot_curve(
+        [(x, y) for x, y, _ in curve.points],
+        out / f"{name}_curve.png",
+        f"{name}: mean episode return of the shared drone policy",
+        "agent-steps",
+        "mean episode return per drone",
+    )
+    common.finish(
+        model,
+        out,
+        name,
+        "PPO",
+        "shared",
+        args,
+        {
+            "timesteps": int(args.timesteps),
+            "train_seconds": t.seconds,
+            "worlds": args.worlds,
+            "init_from": args.init_from,
+            "curve": curve.points,
+        },
+    )
     return 0
 
 

@@ -30,20 +30,45 @@ def main(argv=None) -> int:
 
     from swarm_env.vector import SwarmVecEnv
 
-    venv = VecNormalize(VecMonitor(SwarmVecEnv(args.worlds, scenario=args.scenario, seed=args.seed)),
-                        norm_obs=False, norm_reward=True)
-    model = SAC("MlpPolicy", venv, learning_rate=args.lr, buffer_size=args.buffer_size, batch_size=args.batch_size,
-                train_freq=1, gradient_steps=args.gradient_steps, learning_starts=2000, gamma=0.99,
-                policy_kwargs={"net_arch": [128, 128]}, seed=args.seed, device="cpu",
-                tensorboard_log=args.tensorboard, verbose=0)
+    venv = VecNormalize(
+        VecMonitor(SwarmVecEnv(args.worlds, scenario=args.scenario, seed=args.seed)), norm_obs=False, norm_reward=True
+    )
+    model = SAC(
+        "MlpPolicy",
+        venv,
+        learning_rate=args.lr,
+        buffer_size=args.buffer_size,
+        batch_size=args.batch_size,
+        train_freq=1,
+        gradient_steps=args.gradient_steps,
+        learning_starts=2000,
+        gamma=0.99,
+        policy_kwargs={"net_arch": [128, 128]},
+        seed=args.seed,
+        device="cpu",
+        tensorboard_log=args.tensorboard,
+        verbose=0,
+    )
     curve = common.learning_curve_callback()
     with common.Timer() as t:
         model.learn(total_timesteps=int(args.timesteps), callback=curve, progress_bar=not args.no_progress)
     out = Path(args.out)
-    common.plot_curve([(x, y) for x, y, _ in curve.points], out / "sac_curve.png",
-                      "SAC: mean episode return of the shared drone policy", "agent-steps", "mean episode return per drone")
-    common.finish(model, out, "sac", "SAC", "shared", args, {
-        "timesteps": int(args.timesteps), "train_seconds": t.seconds, "worlds": args.worlds, "curve": curve.points})
+    common.plot_curve(
+        [(x, y) for x, y, _ in curve.points],
+        out / "sac_curve.png",
+        "SAC: mean episode return of the shared drone policy",
+        "agent-steps",
+        "mean episode return per drone",
+    )
+    common.finish(
+        model,
+        out,
+        "sac",
+        "SAC",
+        "shared",
+        args,
+        {"timesteps": int(args.timesteps), "train_seconds": t.seconds, "worlds": args.worlds, "curve": curve.points},
+    )
     return 0
 
 

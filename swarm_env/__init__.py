@@ -55,7 +55,9 @@ __all__ = [
 ]
 
 
-def parallel_env(scenario: str | ScenarioConfig = "paper", render_mode: str | None = None, **kwargs: Any) -> SwarmParallelEnv:
+def parallel_env(
+    scenario: str | ScenarioConfig = "paper", render_mode: str | None = None, **kwargs: Any
+) -> SwarmParallelEnv:
     """The PettingZoo ``ParallelEnv`` (see :class:`SwarmParallelEnv` for spaces, rewards, ends)."""
     return SwarmParallelEnv(scenario, render_mode, **kwargs)
 

@@ -44,8 +44,12 @@ def bench_parallel_env(scenario: str, seconds: float) -> dict[str, Any]:
         return 200, agent_steps
 
     dt, steps, agent_steps = _timeit(chunk, seconds)
-    return {"env": f"swarm_env parallel_env({scenario!r})", "agents": n, "env_steps_per_s": steps / dt,
-            "agent_steps_per_s": agent_steps / dt}
+    return {
+        "env": f"swarm_env parallel_env({scenario!r})",
+        "agents": n,
+        "env_steps_per_s": steps / dt,
+        "agent_steps_per_s": agent_steps / dt,
+    }
 
 
 def bench_core(seconds: float) -> dict[str, Any]:
@@ -66,8 +70,12 @@ def bench_core(seconds: float) -> dict[str, Any]:
         return 200
 
     dt, steps, _ = _timeit(chunk, seconds)
-    return {"env": "swarm_env._core.CoreEnv (paper)", "agents": n, "env_steps_per_s": steps / dt,
-            "agent_steps_per_s": steps * n / dt}
+    return {
+        "env": "swarm_env._core.CoreEnv (paper)",
+        "agents": n,
+        "env_steps_per_s": steps / dt,
+        "agent_steps_per_s": steps * n / dt,
+    }
 
 
 def bench_render(seconds: float, size: tuple[int, int] = (800, 400)) -> dict[str, Any]:
@@ -106,8 +114,12 @@ def bench_mpe2(seconds: float, n_agents: int = 12) -> dict[str, Any] | None:
         return 50, agent_steps
 
     dt, steps, agent_steps = _timeit(chunk, seconds)
-    return {"env": f"mpe2 simple_spread_v4 (N={n_agents})", "agents": n_agents, "env_steps_per_s": steps / dt,
-            "agent_steps_per_s": agent_steps / dt}
+    return {
+        "env": f"mpe2 simple_spread_v4 (N={n_agents})",
+        "agents": n_agents,
+        "env_steps_per_s": steps / dt,
+        "agent_steps_per_s": agent_steps / dt,
+    }
 
 
 def bench_batch(num_worlds: int, seconds: float, scenario: str = "random") -> dict[str, Any]:
@@ -213,23 +225,33 @@ def print_report(res: dict[str, Any]) -> None:
     for r in res["env"]:
         print(f"{r['env']:<42} {r['agents']:>6} {r['env_steps_per_s']:>12,.0f} {r['agent_steps_per_s']:>14,.0f}")
     if "ratio_vs_mpe2_agent_steps" in res:
-        print(f"\nParallelEnv (paper) vs mpe2 simple_spread_v4 N=12: {res['ratio_vs_mpe2_agent_steps']:.1f}x agent-steps/s")
+        print(
+            f"\nParallelEnv (paper) vs mpe2 simple_spread_v4 N=12: {res['ratio_vs_mpe2_agent_steps']:.1f}x agent-steps/s"
+        )
     else:
         print("\n(mpe2 not installed: `pip install swarm-env[bench]` adds the simple_spread_v4 reference)")
     r = res["render"]
     print(f"{r['what']}: {r['frames_per_s']:,.0f} frames/s")
     print("\nPSO-MPC expert, paper scenario (12 drones), µs per control step (median / p95):")
-    print(f"  {'policy':<15} {'step':>15} {'PSO':>13} {'MPC (12 solves)':>17} {'rest':>11}   per PSO run  per MPC solve")
+    print(
+        f"  {'policy':<15} {'step':>15} {'PSO':>13} {'MPC (12 solves)':>17} {'rest':>11}   per PSO run  per MPC solve"
+    )
     for e in res.get("expert", []):
         m, p = e["split_us_median"], e["split_us_p95"]
-        print(f"  {e['policy']:<15} {e['step_us_median']:>7.0f} / {e['step_us_p95']:<5.0f} "
-              f"{m['pso']:>5.0f} / {p['pso']:<5.0f} {m['mpc']:>7.0f} / {p['mpc']:<7.0f} {m['rest']:>4.0f} / {p['rest']:<4.0f}"
-              f"   {e['pso_us_per_run_median']:>9.0f}  {e['mpc_us_per_solve_median']:>11.0f}")
+        print(
+            f"  {e['policy']:<15} {e['step_us_median']:>7.0f} / {e['step_us_p95']:<5.0f} "
+            f"{m['pso']:>5.0f} / {p['pso']:<5.0f} {m['mpc']:>7.0f} / {p['mpc']:<7.0f} {m['rest']:>4.0f} / {p['rest']:<4.0f}"
+            f"   {e['pso_us_per_run_median']:>9.0f}  {e['mpc_us_per_solve_median']:>11.0f}"
+        )
     print("\nBatched worlds (random scenario, random actions), agent-steps/s:")
     print(f"  {'worlds':>6} {'rows':>6} {'engine (step_into)':>20} {'SB3 SwarmVecEnv':>17}")
     for b in res.get("batch", []):
         v = b.get("vecenv_agent_steps_per_s")
-        print(f"  {b['worlds']:>6} {b['rows']:>6} {b['engine_agent_steps_per_s']:>20,.0f} {'–' if v is None else f'{v:,.0f}':>17}")
+        print(
+            f"  {b['worlds']:>6} {b['rows']:>6} {b['engine_agent_steps_per_s']:>20,.0f} {'–' if v is None else f'{v:,.0f}':>17}"
+        )
     if "demonstrations" in res:
         d = res["demonstrations"]
-        print(f"\nBatched expert ({d['policy']}, {d['worlds']} worlds): {d['demos_per_s']:,.0f} demonstrations/s (observation, action pairs)")
+        print(
+            f"\nBatched expert ({d['policy']}, {d['worlds']} worlds): {d['demos_per_s']:,.0f} demonstrations/s (observation, action pairs)"
+        )

@@ -75,7 +75,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(f"{'metric':<36} {'paper (reported)':>17} {'paper variant':>15} {'adaptive variant':>17}")
     for k in DEMO_KEYS:
         ref = PAPER_FIGURES.get(k)
-        print(f"{k:<36} {_fmt(ref):>17} {_fmt(metrics['paper variant'].get(k)):>15} {_fmt(metrics['adaptive variant'].get(k)):>17}")
+        print(
+            f"{k:<36} {_fmt(ref):>17} {_fmt(metrics['paper variant'].get(k)):>15} {_fmt(metrics['adaptive variant'].get(k)):>17}"
+        )
 
     cfg = swarm_env.ScenarioConfig.paper()
     files = [
@@ -99,8 +101,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from swarm_env import evaluate as ev
 
     if args.policy not in ev.POLICIES and not args.policy.startswith("sb3:"):
-        print(f"swarm-env evaluate: unknown policy {args.policy!r}; expected one of {', '.join(ev.POLICIES)} "
-              "or sb3:PATH.zip", file=sys.stderr)
+        print(
+            f"swarm-env evaluate: unknown policy {args.policy!r}; expected one of {', '.join(ev.POLICIES)} "
+            "or sb3:PATH.zip",
+            file=sys.stderr,
+        )
         return 2
     rows = ev.evaluate(args.policy, args.scenario, episodes=args.episodes, seed=args.seed, progress=not args.quiet)
     s = ev.summarize(rows)
@@ -132,8 +137,11 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--out", default="out", help="output directory (default: ./out)")
     d.set_defaults(func=cmd_demo)
     e = sub.add_parser("evaluate", help="a policy over many seeded episodes: table of metrics")
-    e.add_argument("--policy", default="pso-mpc",
-                   help=f"one of {', '.join(POLICIES)}, or sb3:PATH.zip (a model trained by baselines/)")
+    e.add_argument(
+        "--policy",
+        default="pso-mpc",
+        help=f"one of {', '.join(POLICIES)}, or sb3:PATH.zip (a model trained by baselines/)",
+    )
     e.add_argument("--scenario", choices=["paper", "random"], default="random")
     e.add_argument("--episodes", type=int, default=100)
     e.add_argument("--seed", type=int, default=0, help="first seed (episodes use seed, seed+1, …)")

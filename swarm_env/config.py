@@ -196,10 +196,10 @@ class FilterConfig:
 class RewardConfig:
     """Per-agent reward weights. Each step, for drone i::
 
-        r = −formation·‖p − slot‖
-            − proximity·Σ_obs max(0, r_safe + obstacle_margin − d)²
-            − separation·Σ_j max(0, separation_distance − d_ij)²
-            − effort·‖a‖²  −  collision·[crashed this step]
+    r = −formation·‖p − slot‖
+        − proximity·Σ_obs max(0, r_safe + obstacle_margin − d)²
+        − separation·Σ_j max(0, separation_distance − d_ij)²
+        − effort·‖a‖²  −  collision·[crashed this step]
     """
 
     formation: float = 0.05
@@ -268,8 +268,13 @@ class ScenarioConfig:
     """A drone below this altitude has hit the ground, m."""
 
     def __post_init__(self) -> None:
-        for name, kind in [("swarm", SwarmConfig), ("sensor", SensorConfig), ("filter", FilterConfig),
-                           ("reward", RewardConfig), ("observation", ObservationConfig)]:
+        for name, kind in [
+            ("swarm", SwarmConfig),
+            ("sensor", SensorConfig),
+            ("filter", FilterConfig),
+            ("reward", RewardConfig),
+            ("observation", ObservationConfig),
+        ]:
             if not isinstance(getattr(self, name), kind):
                 raise TypeError(f"{name} must be a {kind.__name__}, got {getattr(self, name)!r}")
         obs = self.obstacles
@@ -303,8 +308,11 @@ class ScenarioConfig:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if f.name == "obstacles":
-                d[f.name] = v.to_core() if isinstance(v, RandomObstacles) else {
-                    "kind": "explicit", "obstacles": [o.to_core() for o in v]}
+                d[f.name] = (
+                    v.to_core()
+                    if isinstance(v, RandomObstacles)
+                    else {"kind": "explicit", "obstacles": [o.to_core() for o in v]}
+                )
             elif dataclasses.is_dataclass(v):
                 d[f.name] = {g.name: _plain(getattr(v, g.name)) for g in dataclasses.fields(v)}
             else:
@@ -317,8 +325,13 @@ class ScenarioConfig:
     @classmethod
     def from_core(cls, d: dict) -> ScenarioConfig:
         """Builds a config from the Rust core's JSON layout (e.g. ``_core.preset_config_json``)."""
-        subs = {"swarm": SwarmConfig, "sensor": SensorConfig, "filter": FilterConfig,
-                "reward": RewardConfig, "observation": ObservationConfig}
+        subs = {
+            "swarm": SwarmConfig,
+            "sensor": SensorConfig,
+            "filter": FilterConfig,
+            "reward": RewardConfig,
+            "observation": ObservationConfig,
+        }
         kw: dict[str, Any] = {}
         for k, v in d.items():
             if k in subs:
@@ -326,7 +339,11 @@ class ScenarioConfig:
             elif k == "obstacles":
                 v = dict(v)
                 kind = v.pop("kind")
-                kw[k] = RandomObstacles(**v) if kind == "random" else tuple(ObstacleSpec.from_core(o) for o in v["obstacles"])
+                kw[k] = (
+                    RandomObstacles(**v)
+                    if kind == "random"
+                    else tuple(ObstacleSpec.from_core(o) for o in v["obstacles"])
+                )
             else:
                 kw[k] = v
         return cls(**kw)

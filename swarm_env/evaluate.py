@@ -80,7 +80,7 @@ def evaluate(
         if episode_fn is None and policy in EXPERT_POLICIES:
             chunk = 8
             for i in range(0, episodes, chunk):
-                part = seeds[i:i + chunk]
+                part = seeds[i : i + chunk]
                 out.extend(evaluate_expert(cfg, policy, part))
                 bar.update(len(part))
         else:
@@ -130,21 +130,33 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _n_drones(r: dict) -> int:
-    return r.get("survivors", 0) + r.get("obstacle_collisions", 0) + r.get("drone_collisions", 0) + r.get("out_of_bounds", 0)
+    return (
+        r.get("survivors", 0)
+        + r.get("obstacle_collisions", 0)
+        + r.get("drone_collisions", 0)
+        + r.get("out_of_bounds", 0)
+    )
 
 
 def format_summary(name: str, s: dict[str, Any]) -> str:
-    lines = [f"policy {name}: {s['episodes']} episodes",
-             f"  {'collision rate':<38} {s['collision_rate']:.3f}",
-             f"  {'crash rate (any drone lost)':<38} {s['crash_rate']:.3f}"]
+    lines = [
+        f"policy {name}: {s['episodes']} episodes",
+        f"  {'collision rate':<38} {s['collision_rate']:.3f}",
+        f"  {'crash rate (any drone lost)':<38} {s['crash_rate']:.3f}",
+    ]
     for k in SUMMARY_KEYS:
         if k in s:
             v = s[k]
-            lines.append(f"  {k:<38} {v['mean']:>10.3f} ± {v['std']:<8.3f}" + ("" if v["n"] == s["episodes"] else f" (n={v['n']})"))
+            lines.append(
+                f"  {k:<38} {v['mean']:>10.3f} ± {v['std']:<8.3f}"
+                + ("" if v["n"] == s["episodes"] else f" (n={v['n']})")
+            )
     return "\n".join(lines)
 
 
-def write_results(rows: list[dict[str, Any]], summary: dict[str, Any], out_dir: str | Path, name: str) -> tuple[Path, Path]:
+def write_results(
+    rows: list[dict[str, Any]], summary: dict[str, Any], out_dir: str | Path, name: str
+) -> tuple[Path, Path]:
     """Per-episode CSV and summary JSON."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -65,8 +65,14 @@ def plot_trajectories_3d(runs: Mapping[str, dict], path: str | Path) -> Path:
         d = tr["drones"]
         for i in range(d.shape[1]):
             g = i // m
-            ax.plot(d[:, i, 0], d[:, i, 1], d[:, i, 2], color=GROUP_COLORS[g % 6], lw=0.9,
-                    label=f"{_group_name(g)} subgroup" if i % m == 0 else None)
+            ax.plot(
+                d[:, i, 0],
+                d[:, i, 1],
+                d[:, i, 2],
+                color=GROUP_COLORS[g % 6],
+                lw=0.9,
+                label=f"{_group_name(g)} subgroup" if i % m == 0 else None,
+            )
         for j in range(tr["obstacles"].shape[1]):
             o = tr["obstacles"][:, j]
             ax.plot(o[:, 0], o[:, 1], o[:, 2], color="red", lw=2.0, ls="--", label="obstacles" if j == 0 else None)
@@ -88,7 +94,7 @@ def plot_altitude(runs: Mapping[str, dict], path: str | Path) -> Path:
     for ax, (label, tr) in zip(axes[0], runs.items()):
         g_n, m = _groups(tr)
         for g in range(g_n):
-            z = tr["drones"][:, g * m:(g + 1) * m, 2].mean(axis=1)
+            z = tr["drones"][:, g * m : (g + 1) * m, 2].mean(axis=1)
             ax.plot(tr["t"], z, color=GROUP_COLORS[g % 6], lw=2, label=f"{_group_name(g)} subgroup")
         _events(ax, tr)
         ax.set_xlabel("time (s)")
@@ -100,8 +106,9 @@ def plot_altitude(runs: Mapping[str, dict], path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def plot_min_distance(runs: Mapping[str, dict], path: str | Path, safety_radius: float = 1.0,
-                      d_min: float = 2.0) -> Path:
+def plot_min_distance(
+    runs: Mapping[str, dict], path: str | Path, safety_radius: float = 1.0, d_min: float = 2.0
+) -> Path:
     """Minimum drone–obstacle distance (true, 3-D) over time for every run."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 4.2))
@@ -109,7 +116,9 @@ def plot_min_distance(runs: Mapping[str, dict], path: str | Path, safety_radius:
         d = np.where(np.isfinite(tr["min_obstacle_distance"]), tr["min_obstacle_distance"], np.nan)
         ax.plot(tr["t"], d, color=c, lw=1.8, label=label)
         k = int(np.nanargmin(d))
-        ax.annotate(f"{d[k]:.2f} m", (tr["t"][k], d[k]), textcoords="offset points", xytext=(5, -12), color=c, fontsize=8)
+        ax.annotate(
+            f"{d[k]:.2f} m", (tr["t"][k], d[k]), textcoords="offset points", xytext=(5, -12), color=c, fontsize=8
+        )
     ax.axhline(safety_radius, color="red", ls="--", label=f"safety radius r = {safety_radius:g} m")
     ax.axhline(d_min, color="grey", ls=":", label=f"d_min = {d_min:g} m")
     ax.set_ylim(0, 30)
@@ -131,7 +140,9 @@ def plot_shifts(runs: Mapping[str, dict], path: str | Path) -> Path:
         for row, (c, name) in enumerate(((1, "Δc_y (m)"), (2, "Δc_z (m)"))):
             ax = axes[row][col]
             for g in range(g_n):
-                ax.plot(tr["t"], tr["shift"][:, g, c], color=GROUP_COLORS[g % 6], lw=1.8, label=f"{_group_name(g)} subgroup")
+                ax.plot(
+                    tr["t"], tr["shift"][:, g, c], color=GROUP_COLORS[g % 6], lw=1.8, label=f"{_group_name(g)} subgroup"
+                )
             _events(ax, tr)
             ax.set_ylabel(name)
             ax.grid(alpha=0.3)

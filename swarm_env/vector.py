@@ -98,7 +98,9 @@ class SwarmVecEnv(VecEnv):
         bad = ~np.isfinite(a).all(axis=1)
         if bad.any():
             r = int(np.argmax(bad))
-            raise ValueError(f"action of row {r} (world {r // self.n_drones}, drone_{r % self.n_drones}) is not finite: {a[r]}")
+            raise ValueError(
+                f"action of row {r} (world {r // self.n_drones}, drone_{r % self.n_drones}) is not finite: {a[r]}"
+            )
         self._actions = a
 
     def step_wait(self):

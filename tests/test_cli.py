@@ -18,8 +18,25 @@ def test_demo_writes_metrics_and_figures(tmp_path, capsys):
 
 def test_evaluate_writes_a_table(tmp_path, capsys):
     for policy in ("pso-mpc", "random"):
-        assert cli.main(["evaluate", "--policy", policy, "--scenario", "random", "--episodes", "3",
-                         "--seed", "1", "--out", str(tmp_path), "--quiet"]) == 0
+        assert (
+            cli.main(
+                [
+                    "evaluate",
+                    "--policy",
+                    policy,
+                    "--scenario",
+                    "random",
+                    "--episodes",
+                    "3",
+                    "--seed",
+                    "1",
+                    "--out",
+                    str(tmp_path),
+                    "--quiet",
+                ]
+            )
+            == 0
+        )
     out = capsys.readouterr().out
     assert "collision rate" in out and "±" in out
     summary = json.loads((tmp_path / "eval_pso-mpc_random_3ep_seed1.json").read_text())

@@ -17,8 +17,19 @@ from swarm_env.expert import (
     run_expert_episode,
 )
 
-TIMING = {k for k in ("control_step_us_median", "control_step_us_p95", "pso_us_median", "pso_us_p95",
-                      "mpc_solve_us_median", "mpc_solve_us_p95", "step_split_us_median", "step_split_us_p95")}
+TIMING = {
+    k
+    for k in (
+        "control_step_us_median",
+        "control_step_us_p95",
+        "pso_us_median",
+        "pso_us_p95",
+        "mpc_solve_us_median",
+        "mpc_solve_us_p95",
+        "step_split_us_median",
+        "step_split_us_p95",
+    )
+}
 
 
 def strip(m):
@@ -80,7 +91,9 @@ def test_adaptive_variant_survives_perturbed_crossings_where_the_paper_collides(
             (m,) = evaluate_expert(cfg, policy, [i])
             hits += m["collisions"] > 0
         rates[policy] = hits / len(configs)
-    print(f"\ncollision rate over 20 perturbed crossings: paper {rates['pso-mpc-paper']:.2f}, adaptive {rates['pso-mpc']:.2f}")
+    print(
+        f"\ncollision rate over 20 perturbed crossings: paper {rates['pso-mpc-paper']:.2f}, adaptive {rates['pso-mpc']:.2f}"
+    )
     assert rates["pso-mpc"] == 0.0
     assert rates["pso-mpc-paper"] > 0.2
 

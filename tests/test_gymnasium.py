@@ -21,7 +21,9 @@ def test_gymnasium_check_env_without_warnings(env_id):
         check_env(env.unwrapped)
     # check_env itself warns when render_mode is None (it then skips its render checks);
     # that one is about the checker's coverage, not about the env. Nothing else may warn.
-    messages = [str(w.message) for w in caught if "render" not in str(w.message).lower() or "render_mode" not in str(w.message)]
+    messages = [
+        str(w.message) for w in caught if "render" not in str(w.message).lower() or "render_mode" not in str(w.message)
+    ]
     assert messages == [], messages
     env.close()
 

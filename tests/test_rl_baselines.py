@@ -18,8 +18,13 @@ SCRIPTS = ["train_ppo.py", "train_sac.py", "train_bc.py"]
 
 
 def run(script, *args, timeout=120):
-    return subprocess.run([sys.executable, str(ROOT / "baselines" / script), *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT)
+    return subprocess.run(
+        [sys.executable, str(ROOT / "baselines" / script), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+    )
 
 
 @pytest.mark.parametrize("script", SCRIPTS)
@@ -31,31 +36,78 @@ def test_help(script):
 
 def test_bc_then_ppo_then_evaluate(tmp_path):
     bc = tmp_path / "bc"
-    r = run("train_bc.py", "--demo-steps", "40", "--epochs", "3", "--worlds", "2", "--eval-episodes", "2",
-            "--out", str(bc), "--no-progress")
+    r = run(
+        "train_bc.py",
+        "--demo-steps",
+        "40",
+        "--epochs",
+        "3",
+        "--worlds",
+        "2",
+        "--eval-episodes",
+        "2",
+        "--out",
+        str(bc),
+        "--no-progress",
+    )
     assert r.returncode == 0, r.stderr
     assert (bc / "bc.zip").exists() and (bc / "bc.swarm.json").exists() and (bc / "bc_loss.png").exists()
     assert json.loads((bc / "eval_bc.json").read_text())["episodes"] == 2
 
     ppo = tmp_path / "ppo"
-    r = run("train_ppo.py", "--timesteps", "3000", "--worlds", "2", "--n-steps", "32", "--batch-size", "256",
-            "--init-from", str(bc / "bc.zip"), "--eval-episodes", "2", "--out", str(ppo), "--no-progress",
-            "--tensorboard", str(tmp_path / "tb"))
+    r = run(
+        "train_ppo.py",
+        "--timesteps",
+        "3000",
+        "--worlds",
+        "2",
+        "--n-steps",
+        "32",
+        "--batch-size",
+        "256",
+        "--init-from",
+        str(bc / "bc.zip"),
+        "--eval-episodes",
+        "2",
+        "--out",
+        str(ppo),
+        "--no-progress",
+        "--tensorboard",
+        str(tmp_path / "tb"),
+    )
     assert r.returncode == 0, r.stderr
     assert (ppo / "bc_ppo.zip").exists() and (ppo / "bc_ppo_curve.png").exists()
     assert any((tmp_path / "tb").iterdir()), "TensorBoard logs written"
 
     from swarm_env import cli
 
-    assert cli.main(["evaluate", "--policy", f"sb3:{ppo / 'bc_ppo.zip'}", "--episodes", "2", "--out", str(tmp_path),
-                     "--quiet"]) == 0
+    assert (
+        cli.main(
+            ["evaluate", "--policy", f"sb3:{ppo / 'bc_ppo.zip'}", "--episodes", "2", "--out", str(tmp_path), "--quiet"]
+        )
+        == 0
+    )
     summary = json.loads((tmp_path / "eval_bc_ppo_random_2ep_seed0.json").read_text())
     assert summary["episodes"] == 2 and summary["inference_us_per_step"]["mean"] > 0
 
 
 def test_sac_smoke(tmp_path):
-    r = run("train_sac.py", "--timesteps", "3000", "--worlds", "1", "--eval-episodes", "1", "--out", str(tmp_path),
-            "--no-progress", "--batch-size", "64", "--gradient-steps", "1")
+    r = run(
+        "train_sac.py",
+        "--timesteps",
+        "3000",
+        "--worlds",
+        "1",
+        "--eval-episodes",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+        "--batch-size",
+        "64",
+        "--gradient-steps",
+        "1",
+    )
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "sac.zip").exists() and (tmp_path / "sac_curve.png").exists()
     assert json.loads((tmp_path / "sac.swarm.json").read_text())["algo"] == "SAC"
