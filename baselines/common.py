@@ -4,53 +4,107 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from swarm_env import evaluate as ev  # noqa: E402
-from swarm_env.sb3_policy import write_sidecar  # noqa: E402
+from swarm_env import evaluate as ev
+from swarm_env import protocol
+from swarm_env.sb3_policy import write_sidecar
 
 
 def base_parser(description: str, out_default: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--scenario", choices=["paper", "random"], default="random", help="training scenario")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help=f"training seed (0–{protocol.MAX_TRAINING_SEED}): seeds torch/numpy and keys the training worlds "
+        f"seed·{protocol.TRAIN_SEED_STRIDE} + e (disjoint from the evaluation seeds)",
+    )
     p.add_argument("--out", default=out_default, help="output directory (model, curve, evaluation)")
     p.add_argument("--tensorboard", default=None, metavar="DIR", help="write TensorBoard logs here")
     p.add_argument("--eval-episodes", type=int, default=100, help="final evaluation episodes (random scenarios)")
-    p.add_argument("--eval-seed", type=int, default=0, help="first seed of the final evaluation")
+    p.add_argument(
+        "--eval-seed", type=int, default=protocol.EVAL_SEED_BASE, help="first seed of the final (held-out) evaluation"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
 
-def learning_curve_callback():
-    """An SB3 callback recording (timesteps, mean return over the episodes ended since the
-    last record) from VecMonitor's ``info["episode"]``."""
+def world_seeds(args: argparse.Namespace, num_worlds: int, offset: int = 0) -> list[int]:
+    """The protocol's keys of this run's training worlds (``offset`` selects a disjoint block
+    of the same training seed, e.g. for validation worlds)."""
+    seeds = protocol.train_world_seeds(args.seed, offset + num_worlds)
+    return seeds[offset:]
+
+
+def seed_everything(seed: int) -> None:
+    """torch, numpy and random, without reseeding any env (the worlds keep the protocol's keys)."""
+    from stable_baselines3.common.utils import set_random_seed
+
+    set_random_seed(seed)
+
+
+def learning_curve_callback(n_drones: int = 12):
+    """An SB3 callback recording (timesteps, mean return over the row-episodes ended since
+    the last record, their count, share of world-episodes with a crash) from VecMonitor's
+    ``info["episode"]`` and SwarmVecEnv's ``info["episode_crashed"]``."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Curve(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
-            self.points: list[tuple[int, float, int]] = []
+            self.points: list[tuple[int, float, int, float]] = []
             self._buf: list[float] = []
+            self._crash: list[bool] = []
 
         def _on_step(self) -> bool:
-            for info in self.locals.get("infos", []):
+            for r, info in enumerate(self.locals.get("infos", [])):
                 ep = info.get("episode")
                 if ep is not None:
                     self._buf.append(float(ep["r"]))
-            if len(self._buf) >= 64:
-                self.points.append((self.num_timesteps, float(np.mean(self._buf)), len(self._buf)))
+                    if r % n_drones == 0 and "episode_crashed" in info:
+                        self._crash.append(bool(info["episode_crashed"]))
+            if len(self._buf) >= 64 * n_drones:
+                rate = float(np.mean(self._crash)) if self._crash else float("nan")
+                self.points.append((self.num_timesteps, float(np.mean(self._buf)), len(self._buf), rate))
+                self.logger.record("swarm/crash_rate", rate)
                 self._buf.clear()
+                self._crash.clear()
             return True
 
     return Curve()
+
+
+def plot_learning(points, path: Path, title: str, xlabel: str = "agent-steps") -> Path:
+    """Two panels over training: mean episode return per drone, and the share of episodes in
+    which a drone crashed. ``points``: (x, return, count, crash rate) tuples."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9.6, 3.4))
+    if points:
+        x = [p[0] for p in points]
+        a.plot(x, [p[1] for p in points], lw=1.5, color="tab:blue")
+        b.plot(x, [p[3] for p in points], lw=1.5, color="tab:red")
+    a.set_ylabel("mean episode return per drone")
+    b.set_ylabel("episodes with a crash")
+    b.set_ylim(0, 1)
+    for ax in (a, b):
+        ax.set_xlabel(xlabel)
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
 
 
 def plot_curve(points: list[tuple[float, float]], path: Path, title: str, xlabel: str, ylabel: str) -> Path:
@@ -74,21 +128,54 @@ def plot_curve(points: list[tuple[float, float]], path: Path, title: str, xlabel
     return path
 
 
-def finish(model, out: Path, name: str, algo: str, mode: str, args: argparse.Namespace, info: dict[str, Any]) -> None:
-    """Saves the model (+ sidecar), evaluates it like any other policy and writes the table."""
+def finish(
+    model,
+    out: Path,
+    name: str,
+    algo: str,
+    mode: str,
+    args: argparse.Namespace,
+    info: dict[str, Any],
+    train_seeds: list[int],
+    spec: dict[str, Any] | None = None,
+) -> None:
+    """Saves the model (+ sidecar naming its training worlds), evaluates it like any other
+    policy on the held-out seeds, unshielded and (with ``--eval-shield``) shielded, and writes
+    the tables."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{name}.zip"
     model.save(path)
-    write_sidecar(path, algo, mode, **info)
+    meta = {
+        **(spec or {"obs": "local"}),
+        "training_seed": args.seed,
+        "train_world_seeds": protocol.seed_ranges(train_seeds),
+        "eval_seeds_first": args.eval_seed,
+        "scenario": args.scenario,
+        **info,
+    }
+    write_sidecar(path, algo, mode, **{k: v for k, v in meta.items() if not k.startswith("curve")})
     print(f"saved {path}")
+    summaries: dict[str, Any] = {}
     if args.eval_episodes > 0:
-        rows = ev.evaluate(
-            f"sb3:{path}", "random", episodes=args.eval_episodes, seed=args.eval_seed, progress=not args.no_progress
-        )
-        s = ev.summarize(rows)
-        print(ev.format_summary(f"{name} ({algo}, {mode})", s))
-        ev.write_results(rows, s, out, f"eval_{name}")
-        (out / f"{name}_train.json").write_text(json.dumps({**info, "evaluation": s}, indent=2, default=lambda o: None))
+        variants: list[tuple[str, Any]] = [("", None)]
+        if getattr(args, "eval_shield", False):
+            from swarm_env.shield import SafetyShield
+
+            variants.append(("_shielded", SafetyShield()))
+        for suffix, shield in variants:
+            rows = ev.evaluate(
+                f"sb3:{path}",
+                "random",
+                episodes=args.eval_episodes,
+                seed=args.eval_seed,
+                progress=not args.no_progress,
+                shield=shield,
+            )
+            s = ev.summarize(rows)
+            print(ev.format_summary(f"{name}{suffix} ({algo}, {mode})", s))
+            ev.write_results(rows, s, out, f"eval_{name}{suffix}")
+            summaries["evaluation" + suffix] = s
+    (out / f"{name}_train.json").write_text(json.dumps({**meta, **summaries}, indent=2, default=lambda o: None))
 
 
 class Timer:

@@ -18,13 +18,13 @@ import numpy as np
 import common
 
 
-def collect(num_worlds: int, steps: int, scenario: str, seed: int, policy: str):
+def collect(world_seeds: list[int], steps: int, scenario: str, policy: str):
     """Expert demonstrations: obs (M, D) float32 and actions (M, 3) float32."""
     from swarm_env import _core
     from swarm_env.config import make_config
     from swarm_env.expert import expert_config
 
-    batch = _core.BatchEnv(make_config(scenario).to_json(), [seed + e for e in range(num_worlds)])
+    batch = _core.BatchEnv(make_config(scenario).to_json(), list(world_seeds))
     expert = _core.BatchExpert(expert_config(policy).to_json(), batch)
     obs = np.empty((steps, batch.rows, batch.obs_dim), np.float32)
     act = np.empty((steps, batch.rows, 3), np.float32)
@@ -84,16 +84,16 @@ def main(argv=None) -> int:
 
     from swarm_env.vector import SwarmVecEnv
 
-    torch.manual_seed(args.seed)
+    common.seed_everything(args.seed)
+    seeds = common.world_seeds(args, args.worlds)
     with common.Timer() as tc:
-        obs, act = collect(args.worlds, args.demo_steps, args.scenario, args.seed, args.expert)
+        obs, act = collect(seeds, args.demo_steps, args.scenario, args.expert)
     print(f"collected {len(obs):,} demonstrations in {tc.seconds:.1f} s ({len(obs) / tc.seconds:,.0f}/s)")
-    venv = SwarmVecEnv(args.worlds, scenario=args.scenario, seed=args.seed)
+    venv = SwarmVecEnv(args.worlds, scenario=args.scenario, seed=seeds[0])
     model = PPO(
         "MlpPolicy",
         venv,
         policy_kwargs={"net_arch": [128, 128]},
-        seed=args.seed,
         device="cpu",
         tensorboard_log=args.tensorboard,
     )
@@ -122,6 +122,7 @@ def main(argv=None) -> int:
             "train_seconds": tt.seconds,
             "losses": losses,
         },
+        seeds,
     )
     return 0
 

@@ -3,9 +3,16 @@
 
     python baselines/train_ppo.py --timesteps 20000000 --worlds 16
     python baselines/train_ppo.py --init-from runs/bc/bc.zip     # BC → PPO
+    python baselines/train_ppo.py --critic state                 # MAPPO: centralised critic
+    python baselines/train_ppo.py --residual pso-mpc             # residual on top of the expert
 
 Writes <out>/ppo.zip (+ .swarm.json), <out>/ppo_curve.png, the final evaluation table
-(<out>/eval_ppo.{csv,json}) on 100 random scenarios, and optional TensorBoard logs.
+(<out>/eval_ppo.{csv,json}) on 100 held-out random scenarios, and optional TensorBoard logs.
+
+``--critic state`` trains swarm_env.mappo.CentralCriticPolicy: the shared actor reads each drone's
+own observation, the critic the world's global state as well (rows of SwarmVecEnv with
+observe_state=True). ``--residual EXPERT`` makes the learner output a bounded correction
+(``--residual-scale``) on top of the batched expert's action.
 """
 
 from __future__ import annotations
@@ -24,7 +31,14 @@ def main(argv=None) -> int:
     p.add_argument("--n-epochs", type=int, default=5)
     p.add_argument("--lr", type=float, default=3e-4)
     p.add_argument("--init-from", default=None, metavar="ZIP", help="start from this PPO policy (e.g. BC's)")
-    p.add_argument("--name", default=None, help="model name (default: ppo, or bc_ppo with --init-from)")
+    p.add_argument("--name", default=None, help="model name (default: ppo, mappo, residual_ppo or bc_ppo)")
+    p.add_argument(
+        "--critic", choices=["shared", "state"], default="shared", help="value input: own obs, or + global state"
+    )
+    p.add_argument("--net", type=int, nargs="+", default=[128, 128], help="hidden layer sizes (actor and critic)")
+    p.add_argument("--residual", default=None, metavar="EXPERT", help="learn a correction on top of this expert")
+    p.add_argument("--residual-scale", type=float, default=0.3, help="bound of the residual correction")
+    p.add_argument("--eval-shield", action="store_true", help="also evaluate with the safety shield")
     args = p.parse_args(argv)
 
     from stable_baselines3 import PPO
@@ -32,12 +46,24 @@ def main(argv=None) -> int:
 
     from swarm_env.vector import SwarmVecEnv
 
-    venv = VecNormalize(
-        VecMonitor(SwarmVecEnv(args.worlds, scenario=args.scenario, seed=args.seed)),
-        norm_obs=False,
-        norm_reward=True,
-        gamma=0.99,
+    common.seed_everything(args.seed)
+    seeds = common.world_seeds(args, args.worlds)
+    raw = SwarmVecEnv(
+        args.worlds,
+        scenario=args.scenario,
+        seed=seeds[0],
+        observe_state=args.critic == "state",
+        residual=args.residual,
+        residual_scale=args.residual_scale,
     )
+    venv = VecNormalize(VecMonitor(raw), norm_obs=False, norm_reward=True, gamma=0.99)
+    policy: object = "MlpPolicy"
+    policy_kwargs: dict = {"net_arch": list(args.net)}
+    if args.critic == "state":
+        from swarm_env.mappo import CentralCriticPolicy
+
+        policy = CentralCriticPolicy
+        policy_kwargs["local_obs_dim"] = raw.local_obs_dim
     if args.init_from:
         model = PPO.load(
             args.init_from,
@@ -53,7 +79,7 @@ def main(argv=None) -> int:
         )
     else:
         model = PPO(
-            "MlpPolicy",
+            policy,
             venv,
             n_steps=args.n_steps,
             batch_size=args.batch_size,
@@ -62,8 +88,7 @@ def main(argv=None) -> int:
             gamma=0.99,
             gae_lambda=0.95,
             ent_coef=0.0,
-            seed=args.seed,
-            policy_kwargs={"net_arch": [128, 128]},
+            policy_kwargs=policy_kwargs,
             tensorboard_log=args.tensorboard,
             device="cpu",
             verbose=0,
@@ -76,15 +101,17 @@ def main(argv=None) -> int:
             progress_bar=not args.no_progress,
             reset_num_timesteps=True,
         )
-    name = args.name or ("bc_ppo" if args.init_from else "ppo")
-    out = Path(args.out)
-    common.plot_curve(
-        [(x, y) for x, y, _ in curve.points],
-        out / f"{name}_curve.png",
-        f"{name}: mean episode return of the shared drone policy",
-        "agent-steps",
-        "mean episode return per drone",
+    name = args.name or (
+        "bc_ppo"
+        if args.init_from
+        else "mappo"
+        if args.critic == "state"
+        else "residual_ppo"
+        if args.residual
+        else "ppo"
     )
+    out = Path(args.out)
+    common.plot_learning(curve.points, out / f"{name}_curve.png", f"{name}: the shared drone policy in training")
     common.finish(
         model,
         out,
@@ -97,8 +124,12 @@ def main(argv=None) -> int:
             "train_seconds": t.seconds,
             "worlds": args.worlds,
             "init_from": args.init_from,
+            "critic": args.critic,
+            "net": list(args.net),
             "curve": curve.points,
         },
+        seeds,
+        raw.model_spec(),
     )
     return 0
 

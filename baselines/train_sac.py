@@ -30,8 +30,10 @@ def main(argv=None) -> int:
 
     from swarm_env.vector import SwarmVecEnv
 
+    common.seed_everything(args.seed)
+    seeds = common.world_seeds(args, args.worlds)
     venv = VecNormalize(
-        VecMonitor(SwarmVecEnv(args.worlds, scenario=args.scenario, seed=args.seed)), norm_obs=False, norm_reward=True
+        VecMonitor(SwarmVecEnv(args.worlds, scenario=args.scenario, seed=seeds[0])), norm_obs=False, norm_reward=True
     )
     model = SAC(
         "MlpPolicy",
@@ -44,7 +46,6 @@ def main(argv=None) -> int:
         learning_starts=2000,
         gamma=0.99,
         policy_kwargs={"net_arch": [128, 128]},
-        seed=args.seed,
         device="cpu",
         tensorboard_log=args.tensorboard,
         verbose=0,
@@ -53,13 +54,7 @@ def main(argv=None) -> int:
     with common.Timer() as t:
         model.learn(total_timesteps=int(args.timesteps), callback=curve, progress_bar=not args.no_progress)
     out = Path(args.out)
-    common.plot_curve(
-        [(x, y) for x, y, _ in curve.points],
-        out / "sac_curve.png",
-        "SAC: mean episode return of the shared drone policy",
-        "agent-steps",
-        "mean episode return per drone",
-    )
+    common.plot_learning(curve.points, out / "sac_curve.png", "SAC: the shared drone policy in training")
     common.finish(
         model,
         out,
@@ -68,6 +63,7 @@ def main(argv=None) -> int:
         "shared",
         args,
         {"timesteps": int(args.timesteps), "train_seconds": t.seconds, "worlds": args.worlds, "curve": curve.points},
+        seeds,
     )
     return 0
 

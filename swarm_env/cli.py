@@ -107,10 +107,22 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    rows = ev.evaluate(args.policy, args.scenario, episodes=args.episodes, seed=args.seed, progress=not args.quiet)
+    shield = None
+    if args.shield:
+        if not args.policy.startswith("sb3:"):
+            print("swarm-env evaluate: --shield applies to sb3:PATH.zip policies", file=sys.stderr)
+            return 2
+        from swarm_env.shield import SafetyShield
+
+        shield = SafetyShield()
+    rows = ev.evaluate(
+        args.policy, args.scenario, episodes=args.episodes, seed=args.seed, progress=not args.quiet, shield=shield
+    )
     s = ev.summarize(rows)
     print(ev.format_summary(args.policy, s))
     tag = Path(args.policy[4:]).stem if args.policy.startswith("sb3:") else args.policy
+    if shield is not None:
+        tag += "_shielded"
     name = f"eval_{tag}_{args.scenario}_{args.episodes}ep_seed{args.seed}"
     csv_path, json_path = ev.write_results(rows, s, args.out, name)
     print(f"\nwrote {csv_path} and {json_path}")
@@ -129,6 +141,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     from swarm_env.evaluate import POLICIES
+    from swarm_env.protocol import EVAL_SEED_BASE
 
     p = argparse.ArgumentParser(prog="swarm-env", description="swarm-env: UAV swarm environment and PSO-MPC expert")
     sub = p.add_subparsers(dest="command", required=True)
@@ -144,7 +157,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     e.add_argument("--scenario", choices=["paper", "random"], default="random")
     e.add_argument("--episodes", type=int, default=100)
-    e.add_argument("--seed", type=int, default=0, help="first seed (episodes use seed, seed+1, …)")
+    e.add_argument(
+        "--seed",
+        type=int,
+        default=EVAL_SEED_BASE,
+        help="first seed (episodes use seed, seed+1, …); the default starts the held-out evaluation scenarios, "
+        "disjoint from every training world of baselines/ (swarm_env.protocol)",
+    )
+    e.add_argument("--shield", action="store_true", help="filter an sb3: policy's actions with the safety shield")
     e.add_argument("--out", default="out", help="directory for the CSV (per episode) and JSON (summary)")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=cmd_evaluate)

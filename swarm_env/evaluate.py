@@ -13,6 +13,7 @@ import numpy as np
 import swarm_env
 from swarm_env.config import ScenarioConfig, make_config
 from swarm_env.expert import EXPERT_POLICIES, evaluate_expert
+from swarm_env.protocol import EVAL_SEED_BASE, check_disjoint, wilson
 
 POLICIES = (*EXPERT_POLICIES, "random")
 
@@ -37,6 +38,7 @@ SUMMARY_KEYS = (
     "pso_us_median",
     "mpc_solve_us_median",
     "inference_us_per_step",
+    "shield_intervention_rate",
 )
 
 
@@ -61,19 +63,27 @@ def evaluate(
     policy: str,
     scenario: str | ScenarioConfig = "random",
     episodes: int = 100,
-    seed: int = 0,
+    seed: int = EVAL_SEED_BASE,
     progress: bool = True,
     episode_fn: Callable[[ScenarioConfig, int], dict[str, Any]] | None = None,
+    shield: Any = None,
     **overrides: Any,
 ) -> list[dict[str, Any]]:
     """Per-episode metrics of ``policy`` over seeds ``seed … seed+episodes−1``.
 
-    ``policy`` is an expert name (:data:`swarm_env.expert.EXPERT_POLICIES`), ``"random"``, or
-    anything else together with ``episode_fn(cfg, seed) -> metrics``."""
-    if episodes < 1:
-        raise ValueError(f"episodes must be ≥ 1, got {episodes}")
+    ``policy`` is an expert name (:data:`swarm_env.expert.EXPERT_POLICIES`), ``"random"``,
+    ``"sb3:PATH.zip"``, or anything else together with ``episode_fn(cfg, seed) -> metrics``.
+    The default seeds are the held-out evaluation scenarios of :mod:`swarm_env.protocol`; an
+    SB3 model whose sidecar names training worlds among ``seeds`` is refused (``ValueError``).
+    ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters an SB3 policy's actions."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an int ≥ 1, got {episodes!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be an int ≥ 0, got {seed!r}")
     cfg = make_config(scenario, **overrides)
     seeds = list(range(seed, seed + episodes))
+    if shield is not None and not policy.startswith("sb3:"):
+        raise ValueError("shield applies to sb3:PATH.zip policies")
     bar = _progress(episodes, policy, progress)
     out: list[dict[str, Any]] = []
     try:
@@ -90,7 +100,9 @@ def evaluate(
             elif fn is None and policy.startswith("sb3:"):
                 from swarm_env.sb3_policy import SB3Policy
 
-                fn = SB3Policy(policy[4:])
+                pol = SB3Policy(policy[4:], shield=shield)
+                check_disjoint(pol.meta, seeds, f"model {policy[4:]}")
+                fn = pol
             if fn is None:
                 raise ValueError(f"unknown policy {policy!r}; expected one of {POLICIES} or sb3:PATH.zip")
             for s in seeds:
@@ -117,9 +129,13 @@ def _finite_values(rows: Iterable[dict], key: str) -> list[float]:
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Collision rate (episodes with any collision) and mean ± std of every figure."""
     n = len(rows)
+    k = sum(1 for r in rows if r.get("collisions", 0) > 0)
+    seeds = [r["seed"] for r in rows if "seed" in r]
     summary: dict[str, Any] = {
         "episodes": n,
-        "collision_rate": sum(1 for r in rows if r.get("collisions", 0) > 0) / n if n else math.nan,
+        "seeds": [min(seeds), max(seeds)] if seeds else None,
+        "collision_rate": k / n if n else math.nan,
+        "collision_rate_wilson95": list(wilson(k, n)),
         "crash_rate": sum(1 for r in rows if r.get("survivors", 0) < _n_drones(r)) / n if n else math.nan,
     }
     for k in SUMMARY_KEYS:
@@ -141,7 +157,12 @@ def _n_drones(r: dict) -> int:
 def format_summary(name: str, s: dict[str, Any]) -> str:
     lines = [
         f"policy {name}: {s['episodes']} episodes",
-        f"  {'collision rate':<38} {s['collision_rate']:.3f}",
+        f"  {'collision rate':<38} {s['collision_rate']:.3f}"
+        + (
+            " (95 % Wilson {:.3f}–{:.3f})".format(*s["collision_rate_wilson95"])
+            if "collision_rate_wilson95" in s
+            else ""
+        ),
         f"  {'crash rate (any drone lost)':<38} {s['crash_rate']:.3f}",
     ]
     for k in SUMMARY_KEYS:

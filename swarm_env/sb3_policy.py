@@ -3,7 +3,14 @@
 Models saved by the scripts in ``baselines/`` carry a sidecar ``PATH.swarm.json`` saying which
 algorithm trained them and in which mode: ``"shared"`` (one policy per drone on the
 per-drone observation, as over :class:`swarm_env.vector.SwarmVecEnv`) or ``"central"`` (one
-policy for the whole swarm on the Gymnasium env's flat observation).
+policy for the whole swarm on the Gymnasium env's flat observation). Shared models may
+also have trained on extended rows (``"obs"``: ``"local+state"`` for a centralised critic,
+``"local+expert"`` for a residual on top of an expert, ``"residual"`` then names the expert
+and the scale), and name the seeds that keyed their training worlds
+(``"train_world_seeds"``, see :mod:`swarm_env.protocol`).
+
+Inference of PPO/A2C MLP policies runs through :class:`NumpyActor` (the same deterministic
+action as SB3's ``predict``, without torch's per-call overhead); other models use ``predict``.
 """
 
 from __future__ import annotations
@@ -26,51 +33,151 @@ def sidecar_path(model_path: str | Path) -> Path:
 
 def write_sidecar(model_path: str | Path, algo: str, mode: str, **extra: Any) -> Path:
     path = sidecar_path(model_path)
-    path.write_text(json.dumps({"algo": algo, "mode": mode, **extra}, indent=2))
+    path.write_text(json.dumps({"algo": algo, "mode": mode, **extra}, indent=2, default=lambda o: None))
     return path
 
 
-def load_model(model_path: str | Path):
-    """(model, mode) for a saved SB3 model."""
+def read_sidecar(model_path: str | Path) -> dict[str, Any]:
+    """The sidecar of a model (defaults for a model saved without one)."""
+    meta: dict[str, Any] = {"algo": "PPO", "mode": "shared", "obs": "local"}
+    sp = sidecar_path(model_path)
+    if sp.exists():
+        meta.update(json.loads(sp.read_text()))
+    return meta
+
+
+def load_model(model_path: str | Path) -> tuple[Any, dict[str, Any]]:
+    """(model, sidecar) for a saved SB3 model."""
     import stable_baselines3 as sb3
 
     path = Path(model_path)
     if not path.exists():
         raise FileNotFoundError(f"no SB3 model at {path}")
-    meta = {"algo": "PPO", "mode": "shared"}
-    if sidecar_path(path).exists():
-        meta.update(json.loads(sidecar_path(path).read_text()))
+    meta = read_sidecar(path)
     algo = getattr(sb3, meta["algo"], None)
     if algo is None:
         raise ValueError(f"unknown SB3 algorithm {meta['algo']!r} in {sidecar_path(path)}")
-    return algo.load(path, device="cpu"), meta["mode"]
+    return algo.load(path, device="cpu"), meta
+
+
+class NumpyActor:
+    """The deterministic action of an SB3 ``ActorCriticPolicy`` MLP (PPO/A2C ``MlpPolicy``
+    or :class:`swarm_env.mappo.CentralCriticPolicy`) evaluated with numpy: the Gaussian's
+    mean, clipped to the action space — what ``model.predict(obs, deterministic=True)``
+    returns, at a fraction of its per-call cost. Raises ``TypeError`` for other policies."""
+
+    def __init__(self, policy: Any) -> None:
+        from stable_baselines3.common.distributions import DiagGaussianDistribution
+        from stable_baselines3.common.torch_layers import FlattenExtractor
+        from torch import nn
+
+        if not isinstance(getattr(policy, "action_dist", None), DiagGaussianDistribution):
+            raise TypeError("NumpyActor needs a diagonal-Gaussian actor-critic policy")
+        if not isinstance(policy.pi_features_extractor, FlattenExtractor) or getattr(policy, "squash_output", False):
+            raise TypeError("NumpyActor needs the flatten features extractor and no output squashing")
+        self.in_dim = getattr(policy.mlp_extractor, "local_dim", None)
+        self.layers: list[tuple[str, Any, Any]] = []
+        for m in policy.mlp_extractor.policy_net:
+            if isinstance(m, nn.Linear):
+                self.layers.append(("linear", m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()))
+            elif isinstance(m, nn.Tanh):
+                self.layers.append(("tanh", None, None))
+            elif isinstance(m, nn.ReLU):
+                self.layers.append(("relu", None, None))
+            else:
+                raise TypeError(f"NumpyActor: unsupported layer {m!r}")
+        an = policy.action_net
+        self.layers.append(("linear", an.weight.detach().numpy().T.copy(), an.bias.detach().numpy().copy()))
+        self.low = policy.action_space.low
+        self.high = policy.action_space.high
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32)
+        if self.in_dim is not None:
+            x = x[..., : self.in_dim]
+        for kind, w, b in self.layers:
+            if kind == "linear":
+                x = x @ w + b
+            elif kind == "tanh":
+                x = np.tanh(x)
+            else:
+                x = np.maximum(x, 0.0)
+        return np.clip(x, self.low, self.high)
 
 
 class SB3Policy:
-    """Callable episode runner for :func:`swarm_env.evaluate.evaluate` (``episode_fn``)."""
+    """Callable episode runner for :func:`swarm_env.evaluate.evaluate` (``episode_fn``).
 
-    def __init__(self, model_path: str | Path) -> None:
-        self.model, self.mode = load_model(model_path)
+    Flies one ParallelEnv episode: a crash ends that drone, the others fly on (as the expert
+    is evaluated). ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters the actions
+    when given; the metrics then carry the shield's intervention counts."""
+
+    def __init__(self, model_path: str | Path, shield: Any = None) -> None:
+        self.model, self.meta = load_model(model_path)
+        self.mode = self.meta["mode"]
         if self.mode not in ("shared", "central"):
             raise ValueError(f"unknown policy mode {self.mode!r}")
+        self.obs_mode = self.meta.get("obs", "local")
+        if self.obs_mode not in ("local", "local+state", "local+expert"):
+            raise ValueError(f"unknown observation mode {self.obs_mode!r} in {sidecar_path(model_path)}")
+        self.residual = self.meta.get("residual")
+        self.shield = shield
+        try:
+            self.actor: Any = NumpyActor(self.model.policy)
+        except (TypeError, AttributeError):
+            self.actor = None
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        if self.actor is not None:
+            return self.actor(obs)
+        act, _ = self.model.predict(obs, deterministic=True)
+        return np.asarray(act, np.float32)
 
     def __call__(self, cfg: ScenarioConfig, seed: int) -> dict[str, Any]:
+        from swarm_env import _core
+
         env = swarm_env.parallel_env(cfg)
         env.reset(seed=seed)
+        core = env.core
         names = env.possible_agents
+        expert = None
+        if self.residual is not None:
+            from swarm_env.expert import expert_config
+
+            expert = _core.Expert(expert_config(self.residual["expert"]).to_json(), core)
         spent = 0.0
         steps = 0
+        interventions = 0
+        decisions = 0
         while env.agents:
-            obs = env.core.observations()
+            obs = core.observations()
             t0 = time.perf_counter()
             if self.mode == "shared":
-                act, _ = self.model.predict(obs, deterministic=True)
+                base = None
+                if self.obs_mode == "local+state":
+                    obs = np.concatenate([obs, np.repeat(core.state()[None, :], len(names), axis=0)], axis=1)
+                elif self.obs_mode == "local+expert":
+                    assert expert is not None
+                    base = expert.act(core)
+                    obs = np.concatenate([obs, base], axis=1)
+                act = self._act(obs)
+                if base is not None:
+                    act = np.clip(base + float(self.residual["scale"]) * act, -1.0, 1.0)
             else:
-                act, _ = self.model.predict(obs.reshape(-1), deterministic=True)
-                act = np.asarray(act).reshape(len(names), 3)
+                a, _ = self.model.predict(obs.reshape(-1), deterministic=True)
+                act = np.asarray(a).reshape(len(names), 3)
+            act = np.asarray(act, np.float32)
+            if self.shield is not None:
+                act, intervened, _ = self.shield.filter_core(core, act)
+                alive = np.asarray(core.alive())
+                interventions += int(np.count_nonzero(np.asarray(intervened) & alive))
+                decisions += int(np.count_nonzero(alive))
             spent += time.perf_counter() - t0
             steps += 1
             env.step({a: np.asarray(act[i], np.float32) for i, a in enumerate(names) if a in env.agents})
         m = env.metrics()
         m["inference_us_per_step"] = 1e6 * spent / max(steps, 1)
+        if self.shield is not None:
+            m["shield_interventions"] = interventions
+            m["shield_intervention_rate"] = interventions / max(decisions, 1)
         return m

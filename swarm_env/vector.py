@@ -9,9 +9,22 @@ that world — crashed rows with ``done=True`` and ``TimeLimit.truncated=False``
 with ``done=True`` and ``TimeLimit.truncated=True`` (their own state is not terminal, so SB3
 bootstraps them) — and the world resets inside Rust. No row ever reports a fake transition of
 a dead drone. At the time limit every row is done with ``TimeLimit.truncated=True``. Every
-done row carries ``infos[i]["terminal_observation"]``. ``seed(s)`` seeds world e with
+done row carries ``infos[i]["terminal_observation"]`` and ``infos[i]["episode_crashed"]`` (did any
+drone of its world crash: the episode's outcome, for learning curves). ``seed(s)`` seeds world e with
 ``s + e`` at the next ``reset()``; worlds that end are reset with the next seed of their own
 sequence, so a run is reproducible from its seeds.
+
+Two options extend each row's observation (the first ``D`` entries are always the drone's own
+observation, so an actor that reads only those is a decentralised policy):
+
+* ``observe_state=True`` appends the world's global state (``S`` entries, the env's
+  ``state()``): the input of a centralised critic (MAPPO-style; see
+  :class:`swarm_env.mappo.CentralCriticPolicy`, whose actor reads the first ``D`` entries only).
+* ``residual="pso-mpc"`` (any expert policy name) makes the learner's action a bounded
+  correction of the expert's: the batched expert runs alongside, the applied action is
+  ``clip(a_expert + residual_scale · a, −1, 1)`` and the expert's action (3 entries) is
+  appended to the observation. In ``terminal_observation`` the appended expert action is the
+  one applied in the last step (the world has been reset when the expert could act again).
 """
 
 from __future__ import annotations
@@ -50,6 +63,9 @@ class SwarmVecEnv(VecEnv):
         seed: int = 0,
         render_mode: str | None = None,
         render_size: tuple[int, int] = (800, 400),
+        observe_state: bool = False,
+        residual: str | None = None,
+        residual_scale: float = 0.3,
         **overrides: Any,
     ) -> None:
         if isinstance(num_worlds, bool) or not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
@@ -64,10 +80,26 @@ class SwarmVecEnv(VecEnv):
         self._world_seeds = [int(seed) + e for e in range(self.num_worlds)]
         self.batch = _core.BatchEnv(self.config.to_json(), self._world_seeds)
         self.n_drones = self.batch.n_drones
-        d = self.batch.obs_dim
+        self.local_obs_dim = d = self.batch.obs_dim
+        self.observe_state = bool(observe_state)
+        self.residual = residual
+        self.residual_scale = float(residual_scale)
+        self._expert = None
+        self._expert_actions: np.ndarray | None = None
+        if residual is not None:
+            from swarm_env.expert import EXPERT_POLICIES, expert_config
+
+            if residual not in EXPERT_POLICIES:
+                raise ValueError(f"residual must be one of {EXPERT_POLICIES} or None, got {residual!r}")
+            if not (0.0 < self.residual_scale <= 2.0):
+                raise ValueError(f"residual_scale must be in (0, 2], got {residual_scale!r}")
+            self._expert = _core.BatchExpert(expert_config(residual).to_json(), self.batch)
+            self._expert_actions = self._expert.act(self.batch).copy()
+        self.state_dim = self.batch.state_dim if self.observe_state else 0
+        full = d + self.state_dim + (3 if residual is not None else 0)
         super().__init__(
             num_envs=self.batch.rows,
-            observation_space=spaces.Box(-1.0, 1.0, (d,), np.float32),
+            observation_space=spaces.Box(-1.0, 1.0, (full,), np.float32),
             action_space=spaces.Box(-1.0, 1.0, (3,), np.float32),
         )
         self._actions: np.ndarray | None = None
@@ -80,7 +112,20 @@ class SwarmVecEnv(VecEnv):
         obs = self.batch.reset(seeds)
         self._reset_seeds()
         self._reset_options()
-        return obs
+        if self._expert is not None:
+            self._expert_actions = self._expert.act(self.batch).copy()
+        return self._compose(obs)
+
+    def _compose(self, obs: np.ndarray) -> np.ndarray:
+        """Appends the options' entries (global state, expert action) to the rows' own obs."""
+        if not self.observe_state and self._expert is None:
+            return obs
+        parts = [obs]
+        if self.observe_state:
+            parts.append(np.repeat(self.batch.states(), self.n_drones, axis=0))
+        if self._expert_actions is not None:
+            parts.append(self._expert_actions)
+        return np.concatenate(parts, axis=1)
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seeds world e with ``seed + e`` at the next reset; returns the seed of each row."""
@@ -106,17 +151,34 @@ class SwarmVecEnv(VecEnv):
     def step_wait(self):
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async()")
-        obs, rewards, terminated, truncated, ended = self.batch.step(self._actions)
+        applied = self._actions
+        last_expert = self._expert_actions
+        if last_expert is not None:
+            applied = np.clip(last_expert + self.residual_scale * np.clip(applied, -1.0, 1.0), -1.0, 1.0)
+            applied = applied.astype(np.float32)
+        obs, rewards, terminated, truncated, ended = self.batch.step(applied)
         self._actions = None
+        if self._expert is not None:
+            self._expert_actions = self._expert.act(self.batch).copy()
+        obs = self._compose(obs)
         dones = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         n = self.n_drones
         for e in ended:
+            crashed = bool(terminated[e * n : (e + 1) * n].any())
             final = self.batch.final_observations(e)
+            if self.observe_state or last_expert is not None:
+                parts = [final]
+                if self.observe_state:
+                    parts.append(np.repeat(self.batch.final_state(e)[None, :], n, axis=0))
+                if last_expert is not None:
+                    parts.append(last_expert[e * n : (e + 1) * n])
+                final = np.concatenate(parts, axis=1)
             for i in range(n):
                 r = e * n + i
                 infos[r]["terminal_observation"] = final[i]
                 infos[r]["TimeLimit.truncated"] = bool(truncated[r] and not terminated[r])
+                infos[r]["episode_crashed"] = crashed
         return obs, rewards, dones, infos
 
     def close(self) -> None:
@@ -158,6 +220,14 @@ class SwarmVecEnv(VecEnv):
         return None
 
     # -- extras -----------------------------------------------------------------------------
+    def model_spec(self) -> dict[str, Any]:
+        """What a model trained on this env needs at evaluation (written into its sidecar)."""
+        return {
+            "obs": "local" + ("+state" if self.observe_state else "") + ("+expert" if self._expert else ""),
+            "local_obs_dim": self.local_obs_dim,
+            "residual": None if self.residual is None else {"expert": self.residual, "scale": self.residual_scale},
+        }
+
     def world_metrics(self, e: int = 0) -> dict[str, Any]:
         """Metrics of world e's current episode."""
         return self.batch.world_metrics(e)

@@ -14,7 +14,7 @@ require("stable_baselines3")
 require("torch")
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPTS = ["train_ppo.py", "train_sac.py", "train_bc.py"]
+SCRIPTS = ["train_ppo.py", "train_sac.py", "train_bc.py", "train_dagger.py"]
 
 
 def run(script, *args, timeout=120):
@@ -87,7 +87,7 @@ def test_bc_then_ppo_then_evaluate(tmp_path):
         )
         == 0
     )
-    summary = json.loads((tmp_path / "eval_bc_ppo_random_2ep_seed0.json").read_text())
+    summary = json.loads((tmp_path / "eval_bc_ppo_random_2ep_seed1000000.json").read_text())
     assert summary["episodes"] == 2 and summary["inference_us_per_step"]["mean"] > 0
 
 
@@ -120,7 +120,7 @@ def test_bc_loss_decreases_on_expert_data():
 
     from swarm_env.vector import SwarmVecEnv
 
-    obs, act = train_bc.collect(4, 150, "random", 0, "pso-mpc")
+    obs, act = train_bc.collect([0, 1, 2, 3], 150, "random", "pso-mpc")
     assert obs.shape == (4 * 12 * 150, 68) and act.shape == (4 * 12 * 150, 3)
     assert np.abs(act).max() <= 1.0 + 1e-6 and np.abs(act).mean() > 0.001
     import torch
@@ -139,3 +139,120 @@ def test_bc_loss_decreases_on_expert_data():
     assert all(b <= a + 1e-3 for a, b in zip(losses, losses[1:])), losses
     after = np.mean((mean_action() - act[busy]) ** 2)
     assert after < 0.7 * before, (before, after)
+
+
+def test_sidecar_names_training_worlds_and_evaluation_refuses_them(tmp_path):
+    r = run(
+        "train_ppo.py",
+        "--timesteps",
+        "2000",
+        "--worlds",
+        "2",
+        "--n-steps",
+        "32",
+        "--batch-size",
+        "256",
+        "--seed",
+        "3",
+        "--eval-episodes",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    )
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((tmp_path / "ppo.swarm.json").read_text())
+    assert meta["training_seed"] == 3 and meta["train_world_seeds"] == [[30000, 30001]]
+    ev = json.loads((tmp_path / "eval_ppo.json").read_text())
+    assert ev["seeds"] == [1_000_000, 1_000_000], "the final evaluation runs on held-out seeds"
+    from swarm_env import evaluate
+
+    with pytest.raises(ValueError, match="training worlds"):
+        evaluate.evaluate(f"sb3:{tmp_path / 'ppo.zip'}", "random", episodes=2, seed=30000, progress=False)
+
+
+def test_mappo_and_residual_smoke(tmp_path):
+    common = ["--timesteps", "1500", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    r = run("train_ppo.py", *common, "--critic", "state", "--eval-episodes", "1", "--out", str(tmp_path / "m"))
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((tmp_path / "m" / "mappo.swarm.json").read_text())
+    assert meta["obs"] == "local+state" and meta["local_obs_dim"] == 68
+    r = run("train_ppo.py", *common, "--residual", "pso-mpc", "--eval-episodes", "1", "--out", str(tmp_path / "r"))
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((tmp_path / "r" / "residual_ppo.swarm.json").read_text())
+    assert meta["obs"] == "local+expert" and meta["residual"] == {"expert": "pso-mpc", "scale": 0.3}
+    assert json.loads((tmp_path / "r" / "eval_residual_ppo.json").read_text())["episodes"] == 1
+
+
+def test_dagger_smoke_and_validation_curve(tmp_path):
+    r = run(
+        "train_dagger.py",
+        "--rounds",
+        "3",
+        "--round-steps",
+        "40",
+        "--val-steps",
+        "40",
+        "--worlds",
+        "2",
+        "--val-worlds",
+        "1",
+        "--fit-steps",
+        "60",
+        "--batch-size",
+        "512",
+        "--net",
+        "64",
+        "64",
+        "--eval-episodes",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+        "--tensorboard",
+        str(tmp_path / "tb"),
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    info = json.loads((tmp_path / "dagger_train.json").read_text())
+    rounds = info["curve_rounds"]
+    assert [c["round"] for c in rounds] == [0, 1, 2]
+    assert rounds[0]["beta"] == 1.0 and rounds[1]["beta"] == 0.5 and rounds[2]["beta"] == pytest.approx(0.3)
+    assert rounds[2]["samples"] == 3 * 40 * 24, "every visited state of every round is labelled and kept"
+    assert all(c["val_loss"] > 0 for c in rounds)
+    assert info["train_world_seeds"] == [[0, 2]], "training and validation worlds are both recorded"
+    assert (tmp_path / "dagger.zip").exists() and (tmp_path / "dagger_curve.png").exists()
+    assert any((tmp_path / "tb").rglob("events.*"))
+
+
+def test_dagger_labels_follow_the_learners_trajectory():
+    """The batched expert labels states the learner reached: with the learner flying, the
+    states differ from the expert's own closed loop, and the labels are the expert's actions
+    for exactly those states (equal to a fresh expert replaying the learner's trajectory)."""
+    sys.path.insert(0, str(ROOT / "baselines"))
+    import train_dagger
+
+    from swarm_env import _core
+    from swarm_env.config import make_config
+    from swarm_env.expert import expert_config
+
+    cfg, ex = make_config("random").to_json(), expert_config("pso-mpc").to_json()
+    b = _core.BatchEnv(cfg, [5, 6])
+    bex = _core.BatchExpert(ex, b)
+    data = train_dagger.Dataset(b.obs_dim, capacity=10)
+    learner = lambda obs: np.full((len(obs), 3), 0.05, np.float32)  # noqa: E731  a poor learner: drifts
+    ended, *_ = train_dagger.rollout(b, bex, learner, 60, 0.0, np.random.default_rng(0), data)
+    assert data.n == 60 * 24  # (world 1 may end; world 0 is replayed below)
+    # Replay: a single env of world 0 driven by the same learner, with its own expert labelling.
+    env = _core.CoreEnv(cfg, 5)
+    env.reset(5)
+    solo = _core.Expert(ex, env)
+    own = _core.CoreEnv(cfg, 5)  # the expert's own closed loop from the same start, for contrast
+    own.reset(5)
+    own_ex = _core.Expert(ex, own)
+    for k in range(60):
+        np.testing.assert_array_equal(env.observations(), data.obs[k * 24 : k * 24 + 12])
+        own.step(own_ex.act(own))
+        np.testing.assert_allclose(solo.act(env), data.act[k * 24 : k * 24 + 12], atol=1e-6)
+        env.step(np.full((12, 3), 0.05, np.float32))
+    assert np.abs(own.observations()[:, :3] - env.observations()[:, :3]).max() > 0.05, "the learner's states differ"

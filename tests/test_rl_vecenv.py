@@ -107,3 +107,94 @@ def test_supersuit_path_on_the_parallel_env():
     model.learn(total_timesteps=12 * 16 * 2)
     obs = venv.reset()
     assert obs.shape == (12, 68)
+
+
+def test_observe_state_rows_carry_the_worlds_global_state():
+    venv = SwarmVecEnv(num_worlds=2, scenario="random", seed=4, observe_state=True)
+    plain = SwarmVecEnv(num_worlds=2, scenario="random", seed=4)
+    d, s = venv.local_obs_dim, venv.state_dim
+    assert venv.observation_space.shape == (d + s,) and s == venv.batch.state_dim
+    obs, ref = venv.reset(), plain.reset()
+    np.testing.assert_array_equal(obs[:, :d], ref)
+    states = venv.batch.states()
+    for r in range(24):
+        np.testing.assert_array_equal(obs[r, d:], states[r // 12])
+    assert venv.observation_space.contains(obs[0])
+    zero = np.zeros((24, 3), np.float32)
+    for _ in range(200):
+        obs, _, dones, infos = venv.step(zero)
+        plain.step(zero)
+        if dones.any():
+            break
+    assert dones.any()
+    r = int(np.argmax(dones))
+    e = r // 12
+    term = infos[r]["terminal_observation"]
+    assert term.shape == (d + s,)
+    np.testing.assert_array_equal(term[d:], venv.batch.final_state(e))
+    assert term[6] == pytest.approx(1.0) or infos[r]["episode_crashed"]
+
+
+def test_residual_applies_expert_plus_bounded_correction():
+    from swarm_env import _core
+    from swarm_env.expert import expert_config
+
+    venv = SwarmVecEnv(num_worlds=1, scenario="paper", seed=0, residual="pso-mpc", residual_scale=0.25)
+    d = venv.local_obs_dim
+    assert venv.observation_space.shape == (d + 3,)
+    venv.seed(0)
+    obs = venv.reset()
+    # The same world flown by the expert alone, plus the same correction.
+    env = _core.CoreEnv(venv.config.to_json(), 0)
+    env.reset(0)
+    ex = _core.Expert(expert_config("pso-mpc").to_json(), env)
+    corr = np.tile(np.array([[0.4, -1.0, 3.0]], np.float32), (12, 1))  # 3.0 is clipped to 1 first
+    for _ in range(30):
+        base = ex.act(env)
+        np.testing.assert_allclose(obs[:, d:], base, atol=1e-6)
+        np.testing.assert_array_equal(obs[:, :d], env.observations())
+        env.step(np.clip(base + 0.25 * np.clip(corr, -1, 1), -1, 1).astype(np.float32))
+        obs, *_ = venv.step(corr)
+    with pytest.raises(ValueError, match="residual"):
+        SwarmVecEnv(num_worlds=1, residual="nope")
+    with pytest.raises(ValueError, match="residual_scale"):
+        SwarmVecEnv(num_worlds=1, residual="pso-mpc", residual_scale=0.0)
+
+
+def test_numpy_actor_equals_sb3_predict_and_mappo_actor_ignores_the_state():
+    import torch
+
+    from swarm_env.mappo import CentralCriticPolicy
+    from swarm_env.sb3_policy import NumpyActor
+
+    venv = SwarmVecEnv(num_worlds=1, scenario="random", seed=2)
+    model = PPO("MlpPolicy", venv, device="cpu", policy_kwargs={"net_arch": [32, 16]}, seed=0)
+    with torch.no_grad():  # make the mean non-trivial (an untrained head is near zero)
+        model.policy.action_net.weight.mul_(50.0)
+        model.policy.action_net.bias[0] = 3.0  # the x component saturates: clipping is part of the action
+    obs = venv.reset()
+    want, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(NumpyActor(model.policy)(obs), want, atol=1e-5)
+    assert np.abs(want).max() == 1.0, "clipping to the action space is part of the action"
+
+    cv = SwarmVecEnv(num_worlds=1, scenario="random", seed=2, observe_state=True)
+    m = PPO(CentralCriticPolicy, cv, device="cpu", policy_kwargs={"local_obs_dim": cv.local_obs_dim}, seed=0)
+    o = cv.reset()
+    o2 = o.copy()
+    o2[:, cv.local_obs_dim :] = np.random.default_rng(0).uniform(-1, 1, o2[:, cv.local_obs_dim :].shape)
+    a1, _ = m.predict(o, deterministic=True)
+    a2, _ = m.predict(o2, deterministic=True)
+    np.testing.assert_array_equal(a1, a2)  # the actor reads the own observation only
+    with torch.no_grad():
+        v1 = m.policy.predict_values(torch.as_tensor(o))
+        v2 = m.policy.predict_values(torch.as_tensor(o2))
+    assert not torch.allclose(v1, v2), "the critic reads the global state"
+    np.testing.assert_allclose(NumpyActor(m.policy)(o), a1, atol=1e-5)
+    # Saved and loaded (custom policy kwargs survive), it still acts identically.
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        m.save(Path(tmp) / "m.zip")
+        back = PPO.load(Path(tmp) / "m.zip", device="cpu")
+        np.testing.assert_array_equal(back.predict(o, deterministic=True)[0], a1)

@@ -39,6 +39,8 @@ struct Slot {
     env: SwarmEnv,
     obs: Vec<f32>,
     final_obs: Vec<f32>,
+    /// Global state (S) at the end of the episode that ended in the last step.
+    final_state: Vec<f32>,
     rewards: Vec<f32>,
     terminated: Vec<bool>,
     truncated: Vec<bool>,
@@ -53,6 +55,7 @@ impl Slot {
         let mut s = Self {
             obs: vec![0.0; n * d],
             final_obs: vec![0.0; n * d],
+            final_state: vec![0.0; env.state_dim()],
             rewards: vec![0.0; n],
             terminated: vec![false; n],
             truncated: vec![false; n],
@@ -96,6 +99,7 @@ impl Slot {
                 }
             }
             self.final_obs.copy_from_slice(env.observations());
+            env.write_state(&mut self.final_state);
             let m = env.metrics();
             self.end = EpisodeEnd {
                 mean_return: self.ret,
@@ -218,6 +222,20 @@ impl BatchEnv {
             o.copy_from_slice(&s.obs);
         }
     }
+    /// Length S of one world's global state (see [`SwarmEnv::write_state`]).
+    pub fn state_dim(&self) -> usize {
+        self.slots[0].env.state_dim()
+    }
+
+    /// Gathers every world's global state into `out` (worlds × S) — the centralised critic's
+    /// input.
+    pub fn write_states(&self, out: &mut [f32]) {
+        let s = self.state_dim();
+        for (slot, o) in self.slots.iter().zip(out.chunks_mut(s)) {
+            slot.env.write_state(o);
+        }
+    }
+
     /// Gathers rewards, terminated and truncated flags of every row.
     pub fn write_step(&self, rewards: &mut [f32], terminated: &mut [bool], truncated: &mut [bool]) {
         let n = self.n;
@@ -234,6 +252,10 @@ impl BatchEnv {
     /// World e's final observations (N × D) and figures of the episode that ended.
     pub fn final_observations(&self, e: usize) -> &[f32] {
         &self.slots[e].final_obs
+    }
+    /// World e's global state (S) at the end of the episode that ended in the last step.
+    pub fn final_state(&self, e: usize) -> &[f32] {
+        &self.slots[e].final_state
     }
     pub fn episode_end(&self, e: usize) -> EpisodeEnd {
         self.slots[e].end

@@ -652,6 +652,26 @@ impl PyBatchEnv {
             .into_any())
     }
 
+    /// Length S of one world's global state.
+    #[getter]
+    fn state_dim(&self) -> usize {
+        self.inner.state_dim()
+    }
+
+    /// Every world's global state (E, S) float32 (a fresh array): the centralised critic's input.
+    fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let (e, s) = (self.inner.num_worlds(), self.inner.state_dim());
+        let mut buf = vec![0.0f32; e * s];
+        self.inner.write_states(&mut buf);
+        Ok(PyArray1::from_vec(py, buf).reshape([e, s])?.into_any())
+    }
+
+    /// World e's global state (S,) at the end of the episode that ended in the last step.
+    fn final_state<'py>(&self, py: Python<'py>, e: usize) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        self.check_world(e)?;
+        Ok(PyArray1::from_slice(py, self.inner.final_state(e)))
+    }
+
     /// Figures of world e's episode that ended in the last step.
     fn episode_end<'py>(&self, py: Python<'py>, e: usize) -> PyResult<Bound<'py, PyDict>> {
         self.check_world(e)?;
