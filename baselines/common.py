@@ -32,7 +32,25 @@ def base_parser(description: str, out_default: str) -> argparse.ArgumentParser:
         "--eval-seed", type=int, default=protocol.EVAL_SEED_BASE, help="first seed of the final (held-out) evaluation"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--conflict-features",
+        action="store_true",
+        help="observe per obstacle the time to closest approach and the predicted miss vector "
+        "(ObservationConfig.conflict_features; recorded in the sidecar and applied at evaluation)",
+    )
     return p
+
+
+def scenario(args: argparse.Namespace):
+    """The training scenario config (preset + the observation options of the flags)."""
+    import dataclasses
+
+    from swarm_env.config import make_config
+
+    cfg = make_config(args.scenario)
+    if getattr(args, "conflict_features", False):
+        cfg = dataclasses.replace(cfg, observation=dataclasses.replace(cfg.observation, conflict_features=True))
+    return cfg
 
 
 def world_seeds(args: argparse.Namespace, num_worlds: int, offset: int = 0) -> list[int]:
@@ -151,6 +169,7 @@ def finish(
         "train_world_seeds": protocol.seed_ranges(train_seeds),
         "eval_seeds_first": args.eval_seed,
         "scenario": args.scenario,
+        "observation": {"conflict_features": bool(getattr(args, "conflict_features", False))},
         **info,
     }
     write_sidecar(path, algo, mode, **{k: v for k, v in meta.items() if not k.startswith("curve")})

@@ -18,7 +18,7 @@ import numpy as np
 import common
 
 
-def collect(world_seeds: list[int], steps: int, scenario: str, policy: str):
+def collect(world_seeds: list[int], steps: int, scenario, policy: str):
     """Expert demonstrations: obs (M, D) float32 and actions (M, 3) float32."""
     from swarm_env import _core
     from swarm_env.config import make_config
@@ -87,9 +87,9 @@ def main(argv=None) -> int:
     common.seed_everything(args.seed)
     seeds = common.world_seeds(args, args.worlds)
     with common.Timer() as tc:
-        obs, act = collect(seeds, args.demo_steps, args.scenario, args.expert)
+        obs, act = collect(seeds, args.demo_steps, common.scenario(args), args.expert)
     print(f"collected {len(obs):,} demonstrations in {tc.seconds:.1f} s ({len(obs) / tc.seconds:,.0f}/s)")
-    venv = SwarmVecEnv(args.worlds, scenario=args.scenario, seed=seeds[0])
+    venv = SwarmVecEnv(args.worlds, scenario=common.scenario(args), seed=seeds[0])
     model = PPO(
         "MlpPolicy",
         venv,

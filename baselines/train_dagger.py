@@ -23,6 +23,7 @@ rate are the learning curve. Everything lands in <out>/dagger.zip (+ sidecar), t
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -120,10 +121,11 @@ def main(argv=None) -> int:
     p.add_argument("--val-steps", type=int, default=320, help="batch steps of the validation worlds per round")
     p.add_argument("--beta0", type=float, default=0.5, help="expert share in round 1")
     p.add_argument("--beta-decay", type=float, default=0.6, help="β_i = β0 · decay^(i−1)")
-    p.add_argument("--fit-steps", type=int, default=1500, help="gradient steps per round")
-    p.add_argument("--batch-size", type=int, default=4096)
+    p.add_argument("--fit-steps", type=int, default=600, help="gradient steps per round")
+    p.add_argument("--batch-size", type=int, default=2048)
     p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--net", type=int, nargs="+", default=[256, 256], help="hidden layer sizes")
+    p.add_argument("--net", type=int, nargs="+", default=[128, 128], help="hidden layer sizes")
+    p.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (the expert uses the cores)")
     p.add_argument("--eval-shield", action="store_true", help="also evaluate with the safety shield")
     args = p.parse_args(argv)
 
@@ -132,21 +134,22 @@ def main(argv=None) -> int:
     from tqdm.auto import tqdm
 
     from swarm_env import _core
-    from swarm_env.config import make_config
     from swarm_env.expert import expert_config
     from swarm_env.sb3_policy import NumpyActor
     from swarm_env.vector import SwarmVecEnv
 
+    torch.set_num_threads(args.torch_threads)
     common.seed_everything(args.seed)
     seeds = common.world_seeds(args, args.worlds)
     val_seeds = common.world_seeds(args, args.val_worlds, offset=args.worlds)
-    cfg_json = make_config(args.scenario).to_json()
+    cfg = common.scenario(args)
+    cfg_json = cfg.to_json()
     ex_json = expert_config(args.expert).to_json()
     batch = _core.BatchEnv(cfg_json, seeds)
     expert = _core.BatchExpert(ex_json, batch)
     vbatch = _core.BatchEnv(cfg_json, val_seeds)
     vexpert = _core.BatchExpert(ex_json, vbatch)
-    venv = SwarmVecEnv(args.worlds, scenario=args.scenario, seed=seeds[0])
+    venv = SwarmVecEnv(args.worlds, scenario=cfg, seed=seeds[0])
     model = PPO(
         "MlpPolicy",
         venv,
@@ -168,10 +171,14 @@ def main(argv=None) -> int:
         for i in bar:
             beta = 1.0 if i == 0 else args.beta0 * args.beta_decay ** (i - 1)
             actor = NumpyActor(model.policy)
+            t0 = time.perf_counter()
             ended, crashed, ret, _ = rollout(batch, expert, actor, args.round_steps, beta, rng, data)
+            t1 = time.perf_counter()
             loss = fit(model, data, args.fit_steps, args.batch_size, args.lr, gen)
+            t2 = time.perf_counter()
             actor = NumpyActor(model.policy)
             v_end, v_crash, v_ret, v_loss = rollout(vbatch, vexpert, actor, args.val_steps, 0.0, rng, None)
+            t3 = time.perf_counter()
             point = {
                 "round": i,
                 "beta": beta,
@@ -182,7 +189,9 @@ def main(argv=None) -> int:
                 "val_crash_rate": v_crash / v_end if v_end else math.nan,
                 "val_return": v_ret,
                 "rollout_crash_rate": crashed / ended if ended else math.nan,
-                "seconds": 0.0,
+                "rollout_s": t1 - t0,
+                "fit_s": t2 - t1,
+                "validation_s": t3 - t2,
             }
             curve.append(point)
             if writer is not None:
@@ -195,7 +204,8 @@ def main(argv=None) -> int:
             if args.no_progress:
                 print(
                     f"round {i:2d} β={beta:.3f} samples={data.n:,} train={loss:.4f} val={v_loss:.4f} "
-                    f"val crash={point['val_crash_rate']:.2f} ({v_end} ep)",
+                    f"val crash={point['val_crash_rate']:.2f} ({v_end} ep) "
+                    f"[{t1 - t0:.0f} s fly, {t2 - t1:.0f} s fit, {t3 - t2:.0f} s validate]",
                     flush=True,
                 )
     if writer is not None:

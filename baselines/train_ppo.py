@@ -50,7 +50,7 @@ def main(argv=None) -> int:
     seeds = common.world_seeds(args, args.worlds)
     raw = SwarmVecEnv(
         args.worlds,
-        scenario=args.scenario,
+        scenario=common.scenario(args),
         seed=seeds[0],
         observe_state=args.critic == "state",
         residual=args.residual,

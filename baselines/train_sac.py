@@ -33,7 +33,9 @@ def main(argv=None) -> int:
     common.seed_everything(args.seed)
     seeds = common.world_seeds(args, args.worlds)
     venv = VecNormalize(
-        VecMonitor(SwarmVecEnv(args.worlds, scenario=args.scenario, seed=seeds[0])), norm_obs=False, norm_reward=True
+        VecMonitor(SwarmVecEnv(args.worlds, scenario=common.scenario(args), seed=seeds[0])),
+        norm_obs=False,
+        norm_reward=True,
     )
     model = SAC(
         "MlpPolicy",

@@ -61,7 +61,14 @@ _KINDS = {
     "Range": lambda n, v: _seq(n, v, 2, float),
     "IntRange": lambda n, v: _seq(n, v, 2, int),
     "tuple[float, float, float]": lambda n, v: _seq(n, v, 3, float),
+    "bool": lambda n, v: _bool(n, v),
 }
+
+
+def _bool(name: str, value: Any) -> bool:
+    if isinstance(value, bool) or type(value).__name__ == "bool_":
+        return bool(value)
+    raise TypeError(f"{name} must be a bool, got {value!r}")
 
 
 def _coerce(obj: Any, prefix: str) -> None:
@@ -224,6 +231,9 @@ class ObservationConfig:
     """Obstacle slots (padded with a mask); must cover every obstacle of the scenario."""
     obstacle_range_m: float = 60.0
     """Horizontal range within which an obstacle estimate is visible, m."""
+    conflict_features: bool = False
+    """Adds 4 entries per obstacle slot: time to closest approach (scale 5 s) and the predicted
+    miss vector then (scale 10 m). Off by default (the v0 layout)."""
 
     def __post_init__(self) -> None:
         _coerce(self, "observation.")

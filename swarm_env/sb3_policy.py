@@ -133,10 +133,19 @@ class SB3Policy:
         act, _ = self.model.predict(obs, deterministic=True)
         return np.asarray(act, np.float32)
 
+    def scenario(self, cfg: ScenarioConfig) -> ScenarioConfig:
+        """``cfg`` with the observation options the model was trained with (sidecar)."""
+        import dataclasses
+
+        want = bool(self.meta.get("observation", {}).get("conflict_features", False))
+        if cfg.observation.conflict_features == want:
+            return cfg
+        return dataclasses.replace(cfg, observation=dataclasses.replace(cfg.observation, conflict_features=want))
+
     def __call__(self, cfg: ScenarioConfig, seed: int) -> dict[str, Any]:
         from swarm_env import _core
 
-        env = swarm_env.parallel_env(cfg)
+        env = swarm_env.parallel_env(self.scenario(cfg))
         env.reset(seed=seed)
         core = env.core
         names = env.possible_agents

@@ -219,6 +219,9 @@ pub struct ObservationConfig {
     pub max_obstacles: usize,
     /// Horizontal range within which an obstacle's estimate is visible to a drone, m.
     pub obstacle_range_m: f64,
+    /// Adds per obstacle slot the time to closest approach and the predicted miss vector
+    /// (see `observation.rs`); off by default (the v0 layout).
+    pub conflict_features: bool,
 }
 
 impl Default for ObservationConfig {
@@ -227,6 +230,7 @@ impl Default for ObservationConfig {
             k_neighbors: 4,
             max_obstacles: 3,
             obstacle_range_m: 60.0,
+            conflict_features: false,
         }
     }
 }

@@ -73,6 +73,7 @@ impl SwarmEnv {
             cfg.swarm.n_groups,
             cfg.observation.k_neighbors,
             cfg.observation.max_obstacles,
+            cfg.observation.conflict_features,
         );
         let sd = state_dim(n, cfg.observation.max_obstacles);
         let ring = (cfg.horizon + 1) * cfg.max_obstacle_count();

@@ -16,6 +16,12 @@
 //! |                  | predicted rel. position at the horizon end (3),      | m     | R     |
 //! |                  | visible (1)                                          | –     | 1     |
 //!
+//! With `conflict_features` (off by default; the layout above is then unchanged) every
+//! obstacle slot has 4 more entries after `visible`: the time to closest approach t* of the
+//! drone (at its current velocity) and the obstacle estimate (at its estimated velocity),
+//! clamped to [0, 5 s] (scale 5 s), and the estimate's position relative to the drone at t*
+//! (3, the predicted miss vector, scale 10 m) — so D = 7 + G + 7·K + 14·O.
+//!
 //! Neighbours are the K nearest live drones (ties by index), absent slots are zero with
 //! present = 0. Obstacle slots follow the scenario's obstacle order; an obstacle is visible
 //! when its estimated horizontal distance is below R = `obstacle_range_m`; invisible and
@@ -37,10 +43,35 @@ pub const NEIGHBOR_VEL_SCALE: f64 = 10.0;
 pub const OBSTACLE_VEL_SCALE: f64 = 20.0;
 pub const STATE_POS_SCALE: f64 = 100.0;
 pub const STATE_VEL_SCALE: f64 = 20.0;
+/// Look-ahead cap and scale of the time to closest approach, s.
+pub const CONFLICT_TIME_CAP_S: f64 = 5.0;
+/// Scale of the predicted miss vector, m.
+pub const CONFLICT_MISS_SCALE: f64 = 10.0;
+
+/// Entries per obstacle slot.
+pub fn per_obstacle(conflict_features: bool) -> usize {
+    if conflict_features {
+        14
+    } else {
+        10
+    }
+}
 
 /// Length of one agent's observation.
-pub fn obs_dim(n_groups: usize, k: usize, max_obstacles: usize) -> usize {
-    7 + n_groups + 7 * k + 10 * max_obstacles
+pub fn obs_dim(n_groups: usize, k: usize, max_obstacles: usize, conflict_features: bool) -> usize {
+    7 + n_groups + 7 * k + per_obstacle(conflict_features) * max_obstacles
+}
+
+/// Time to closest approach (clamped to [0, cap]) and the relative position then, for a
+/// relative position `rel` and relative velocity `w` (constant-velocity motion of both).
+pub fn closest_approach(rel: Vector3<f64>, w: Vector3<f64>, cap: f64) -> (f64, Vector3<f64>) {
+    let w2 = w.norm_squared();
+    let t = if w2 > 1e-12 {
+        (-rel.dot(&w) / w2).clamp(0.0, cap)
+    } else {
+        0.0
+    };
+    (t, rel + t * w)
 }
 
 /// Length of the global state.
@@ -109,17 +140,24 @@ pub fn write_agent_obs(
     at += 7 * oc.k_neighbors;
 
     let range = oc.obstacle_range_m;
+    let per = per_obstacle(oc.conflict_features);
     for (o, f) in w.filters.iter().enumerate().take(oc.max_obstacles) {
         let est = f.position();
         let rel = est - p;
         if rel.xy().norm() >= range {
             continue;
         }
-        let mut q = at + 10 * o;
+        let mut q = at + per * o;
         put3(out, &mut q, rel, range);
         put3(out, &mut q, f.velocity(), OBSTACLE_VEL_SCALE);
         put3(out, &mut q, f.predict_position(cfg.horizon) - p, range);
         out[q] = 1.0;
+        q += 1;
+        if oc.conflict_features {
+            let (t, miss) = closest_approach(rel, f.velocity() - v, CONFLICT_TIME_CAP_S);
+            put(out, &mut q, t, CONFLICT_TIME_CAP_S);
+            put3(out, &mut q, miss, CONFLICT_MISS_SCALE);
+        }
     }
 }
 
@@ -146,4 +184,39 @@ pub fn write_state(w: &World, progress: f64, out: &mut [f32]) {
         }
     }
     put(out, &mut at, progress, 1.0);
+}
+
+#[cfg(test)]
+mod conflict_tests {
+    use super::*;
+
+    #[test]
+    fn closest_approach_of_a_crossing() {
+        // Obstacle 10 m ahead and 4 m to the left, closing at 5 m/s along x: closest at t = 2 s,
+        // 4 m to the left.
+        let (t, miss) = closest_approach(
+            Vector3::new(10.0, 4.0, 0.0),
+            Vector3::new(-5.0, 0.0, 0.0),
+            5.0,
+        );
+        assert!((t - 2.0).abs() < 1e-12 && (miss - Vector3::new(0.0, 4.0, 0.0)).norm() < 1e-12);
+        // Receding: closest now. Too far ahead: capped.
+        let (t, miss) = closest_approach(
+            Vector3::new(10.0, 0.0, 0.0),
+            Vector3::new(1.0, 0.0, 0.0),
+            5.0,
+        );
+        assert_eq!((t, miss), (0.0, Vector3::new(10.0, 0.0, 0.0)));
+        let (t, miss) = closest_approach(
+            Vector3::new(100.0, 0.0, 0.0),
+            Vector3::new(-1.0, 0.0, 0.0),
+            5.0,
+        );
+        assert_eq!((t, miss), (5.0, Vector3::new(95.0, 0.0, 0.0)));
+        // No relative motion.
+        assert_eq!(
+            closest_approach(Vector3::new(1.0, 2.0, 3.0), Vector3::zeros(), 5.0).0,
+            0.0
+        );
+    }
 }
