@@ -25,6 +25,7 @@ pub mod pso;
 pub mod render;
 pub mod repulsion;
 pub mod rng;
+pub mod shield;
 pub mod world;
 
 pub use config::ScenarioConfig;
