@@ -115,3 +115,35 @@ class BatchExpert:
     def __init__(self, config_json: str, batch: BatchEnv) -> None: ...
     def act(self, batch: BatchEnv) -> npt.NDArray[np.float32]:
         """Normalised expert actions (rows, 3)."""
+
+def validate_shield_config(config_json: str) -> None:
+    """Raises ``ValueError`` naming the first invalid shield field (``shield.<field>``)."""
+
+def shield_default_config_json() -> str:
+    """The default shield configuration as JSON."""
+
+class Shield:
+    """The safety shield (``swarm_core::shield``) for the drones of a ``CoreEnv``."""
+
+    def __init__(self, config_json: str, env: CoreEnv) -> None: ...
+    def config_json(self) -> str: ...
+    def filter(
+        self, env: CoreEnv, actions: npt.NDArray[np.float32]
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+        """actions (N, 3) float32 → (filtered (N, 3) float32, intervened (N,), infeasible (N,))."""
+    def stats(self) -> dict[str, float]:
+        """decisions, interventions, infeasible, solves, solver_failures, constraints, intervention_rate."""
+    def reset_stats(self) -> None: ...
+
+class BatchShield:
+    """One shield per world of a ``BatchEnv`` (parallel over worlds)."""
+
+    def __init__(self, config_json: str, batch: BatchEnv) -> None: ...
+    def config_json(self) -> str: ...
+    def set_parallel(self, on: bool) -> None: ...
+    def filter(
+        self, batch: BatchEnv, actions: npt.NDArray[np.float32]
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+        """actions (rows, 3) float32 → (filtered (rows, 3) float32, intervened (rows,), infeasible (rows,))."""
+    def stats(self) -> dict[str, float]: ...
+    def reset_stats(self) -> None: ...

@@ -15,6 +15,7 @@ use swarm_core::batch::{BatchEnv, BatchExpert};
 use swarm_core::env::{Status, SwarmEnv};
 use swarm_core::error::{ConfigError, EnvError};
 use swarm_core::expert::{self, Expert, ExpertConfig, Trace};
+use swarm_core::shield::{BatchShield, SafetyShield, ShieldConfig, ShieldStats};
 use swarm_core::ScenarioConfig;
 
 fn config_err(e: ConfigError) -> PyErr {
@@ -729,6 +730,188 @@ impl PyBatchExpert {
     }
 }
 
+// ---- safety shield -------------------------------------------------------------------------
+
+/// Validates a shield configuration given as JSON; raises `ValueError` naming the field.
+#[pyfunction]
+fn validate_shield_config(config_json: &str) -> PyResult<()> {
+    ShieldConfig::from_json(config_json)
+        .map(|_| ())
+        .map_err(config_err)
+}
+
+/// The default shield configuration as JSON (the single source of the defaults).
+#[pyfunction]
+fn shield_default_config_json() -> String {
+    ShieldConfig::default().to_json()
+}
+
+fn shield_stats_dict<'py>(py: Python<'py>, s: &ShieldStats) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("decisions", s.decisions)?;
+    d.set_item("interventions", s.interventions)?;
+    d.set_item("infeasible", s.infeasible)?;
+    d.set_item("solves", s.solves)?;
+    d.set_item("solver_failures", s.solver_failures)?;
+    d.set_item("constraints", s.constraints)?;
+    let rate = if s.decisions > 0 {
+        s.interventions as f64 / s.decisions as f64
+    } else {
+        0.0
+    };
+    d.set_item("intervention_rate", rate)?;
+    Ok(d)
+}
+
+/// Copies a (rows, 3) float32 array into `buf`, or raises `ValueError` naming `actions`.
+fn read_rows3(
+    actions: &PyReadonlyArray2<'_, f32>,
+    rows: usize,
+    buf: &mut Vec<f32>,
+) -> PyResult<()> {
+    if actions.shape() != [rows, 3] {
+        return Err(PyValueError::new_err(format!(
+            "actions must have shape ({rows}, 3), got {:?}",
+            actions.shape()
+        )));
+    }
+    buf.clear();
+    match actions.as_slice() {
+        Ok(s) => buf.extend_from_slice(s),
+        Err(_) => buf.extend(actions.as_array().iter().copied()),
+    }
+    Ok(())
+}
+
+fn shield_err(e: EnvError) -> PyErr {
+    match e {
+        EnvError::NeedsReset(_) => PyRuntimeError::new_err(e.to_string()),
+        _ => PyValueError::new_err(format!("actions: {e}")),
+    }
+}
+
+type ShieldOut<'py> = (
+    Bound<'py, PyAny>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+);
+
+/// The safety shield (swarm_core::shield) for the drones of a `CoreEnv`: minimally changes
+/// proposed normalised actions so the predicted separation from the obstacle estimates and
+/// the neighbours stays above a margin over a short look-ahead.
+#[pyclass(module = "swarm_env._core", name = "Shield")]
+struct PyShield {
+    inner: SafetyShield,
+    buf: Vec<f32>,
+}
+
+#[pymethods]
+impl PyShield {
+    #[new]
+    fn new(config_json: &str, env: PyRef<'_, CoreEnv>) -> PyResult<Self> {
+        let cfg = ShieldConfig::from_json(config_json).map_err(config_err)?;
+        Ok(Self {
+            inner: SafetyShield::new(cfg).map_err(config_err)?,
+            buf: Vec::with_capacity(3 * env.inner.n_drones()),
+        })
+    }
+
+    fn config_json(&self) -> String {
+        self.inner.config().to_json()
+    }
+
+    /// Filters proposed actions (N, 3) float32 for the env's current state (GIL released).
+    /// Returns (actions (N, 3) float32, intervened (N,) bool, infeasible (N,) bool).
+    fn filter<'py>(
+        &mut self,
+        py: Python<'py>,
+        env: &Bound<'py, CoreEnv>,
+        actions: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<ShieldOut<'py>> {
+        let env = env.borrow();
+        let n = env.inner.n_drones();
+        read_rows3(&actions, n, &mut self.buf)?;
+        let (inner, core, buf) = (&mut self.inner, &env.inner, &self.buf);
+        let out: Vec<f32> = py
+            .detach(|| inner.filter(core, buf).map(|a| a.to_vec()))
+            .map_err(shield_err)?;
+        Ok((
+            PyArray1::from_vec(py, out).reshape([n, 3])?.into_any(),
+            PyArray1::from_slice(py, self.inner.intervened()),
+            PyArray1::from_slice(py, self.inner.infeasible()),
+        ))
+    }
+
+    /// Counters since construction: decisions, interventions, infeasible, solves,
+    /// solver_failures, constraints, intervention_rate.
+    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        shield_stats_dict(py, &self.inner.stats())
+    }
+
+    fn reset_stats(&mut self) {
+        self.inner.reset_stats();
+    }
+}
+
+/// One shield per world of a `BatchEnv` (parallel over worlds, GIL released).
+#[pyclass(module = "swarm_env._core", name = "BatchShield")]
+struct PyBatchShield {
+    inner: BatchShield,
+    buf: Vec<f32>,
+}
+
+#[pymethods]
+impl PyBatchShield {
+    #[new]
+    fn new(config_json: &str, batch: PyRef<'_, PyBatchEnv>) -> PyResult<Self> {
+        let cfg = ShieldConfig::from_json(config_json).map_err(config_err)?;
+        Ok(Self {
+            inner: BatchShield::new(&cfg, &batch.inner).map_err(config_err)?,
+            buf: Vec::with_capacity(3 * batch.inner.rows()),
+        })
+    }
+
+    fn config_json(&self) -> String {
+        self.inner.config().to_json()
+    }
+
+    /// Runs the worlds on rayon's pool (default for ≥ 4 worlds).
+    fn set_parallel(&mut self, on: bool) {
+        self.inner.set_parallel(on);
+    }
+
+    /// Filters proposed actions (rows, 3) float32 for the batch's current state.
+    /// Returns (actions (rows, 3) float32, intervened (rows,) bool, infeasible (rows,) bool).
+    fn filter<'py>(
+        &mut self,
+        py: Python<'py>,
+        batch: &Bound<'py, PyBatchEnv>,
+        actions: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<ShieldOut<'py>> {
+        let b = batch.borrow();
+        let rows = b.inner.rows();
+        read_rows3(&actions, rows, &mut self.buf)?;
+        let (inner, core, buf) = (&mut self.inner, &b.inner, &self.buf);
+        let out: Vec<f32> = py
+            .detach(|| inner.filter(core, buf).map(|a| a.to_vec()))
+            .map_err(shield_err)?;
+        Ok((
+            PyArray1::from_vec(py, out).reshape([rows, 3])?.into_any(),
+            PyArray1::from_slice(py, self.inner.intervened()),
+            PyArray1::from_slice(py, self.inner.infeasible()),
+        ))
+    }
+
+    /// Counters summed over the worlds (see `Shield.stats`).
+    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        shield_stats_dict(py, &self.inner.stats())
+    }
+
+    fn reset_stats(&mut self) {
+        self.inner.reset_stats();
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
@@ -741,5 +924,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(validate_expert_config, m)?)?;
     m.add_function(wrap_pyfunction!(expert_preset_json, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_expert, m)?)?;
+    m.add_class::<PyShield>()?;
+    m.add_class::<PyBatchShield>()?;
+    m.add_function(wrap_pyfunction!(validate_shield_config, m)?)?;
+    m.add_function(wrap_pyfunction!(shield_default_config_json, m)?)?;
     Ok(())
 }
