@@ -33,19 +33,22 @@ from swarm_env.config import (
 from swarm_env.expert import ExpertConfig, PsoMpcExpert
 from swarm_env.gym_env import SwarmGymEnv
 from swarm_env.parallel import SwarmParallelEnv
+from swarm_env.shield import SafetyShield, ShieldConfig
 
 __version__ = _core.__version__
 
 __all__ = [
     "ExpertConfig",
-    "PsoMpcExpert",
     "FilterConfig",
     "ObservationConfig",
     "ObstacleSpec",
+    "PsoMpcExpert",
     "RandomObstacles",
     "RewardConfig",
+    "SafetyShield",
     "ScenarioConfig",
     "SensorConfig",
+    "ShieldConfig",
     "SwarmConfig",
     "SwarmGymEnv",
     "SwarmParallelEnv",
