@@ -52,7 +52,7 @@ fn main() {
             let st = shield.stats();
             mins.sort_by(|a, b| a.total_cmp(b));
             println!(
-                "{policy:7} shield={shielded:5}: collision rate {:.2} ({contacts} contacts), min cont. dist {:.2} (p10 {:.2}), interventions {:.4} infeasible {:.4} solves/decision {:.4} fails {} | {:.1} µs/step",
+                "{policy:7} shield={shielded:5}: collision rate {:.2} ({contacts} contacts), min cont. dist {:.2} (p10 {:.2}), interventions {:.4} infeasible {:.4} solves/decision {:.4} fails {} | {:.1} µs/step, {:.1} µs/solve (incl. pass-through work), {:.1} constraints/solve",
                 coll_eps as f64 / episodes as f64,
                 min_d,
                 mins[mins.len() / 10],
@@ -60,7 +60,9 @@ fn main() {
                 st.infeasible as f64 / st.decisions.max(1) as f64,
                 st.solves as f64 / st.decisions.max(1) as f64,
                 st.solver_failures,
-                1e6 * t / steps.max(1) as f64
+                1e6 * t / steps.max(1) as f64,
+                1e6 * t / st.solves.max(1) as f64,
+                st.constraints as f64 / st.solves.max(1) as f64
             );
         }
     }
