@@ -1,11 +1,37 @@
 #!/usr/bin/env bash
-# Reproduces the README's learned-policy results on this kind of machine (2 cores, ~1 hour):
-# BC from the batched expert, PPO from scratch, BC → PPO, SAC; each evaluated on the same
-# 100 random scenarios (seeds 0-99) as `swarm-env evaluate`.
+# Reproduces the README's learned-policy results (evaluation protocol of swarm_env.protocol):
+# every method is trained with 3 training seeds (worlds keyed seed·10000 + e), evaluated on the
+# 100 held-out random scenarios (seeds 1,000,000–1,000,099, the default of `swarm-env
+# evaluate`), unshielded and shielded, and aggregated as mean ± 95 % t-interval over the seeds.
+#
+#   bash baselines/run_all.sh                 # all methods, seeds 0 1 2 (hours on 2 cores)
+#   SEEDS="0" METHODS="dagger" bash baselines/run_all.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-OUT=${OUT:-runs}
-python3 baselines/train_bc.py  --demo-steps 3000 --epochs 30 --worlds 16 --out "$OUT/bc" --no-progress
-python3 baselines/train_ppo.py --timesteps 25000000 --worlds 16 --out "$OUT/ppo" --no-progress
-python3 baselines/train_ppo.py --timesteps 15000000 --worlds 16 --init-from "$OUT/bc/bc.zip" --lr 1e-4 --out "$OUT/bc_ppo" --no-progress
-python3 baselines/train_sac.py --timesteps 600000 --worlds 4 --out "$OUT/sac" --no-progress
+OUT=${OUT:-runs/protocol}
+SEEDS=${SEEDS:-"0 1 2"}
+METHODS=${METHODS:-"ppo mappo dagger residual"}
+mkdir -p "$OUT"
+for s in $SEEDS; do
+  for m in $METHODS; do
+    case $m in
+      ppo) python3 baselines/train_ppo.py --conflict-features --timesteps 1500000 --worlds 16 --seed "$s" \
+             --eval-shield --out "$OUT/ppo_s$s" --no-progress ;;
+      mappo) python3 baselines/train_ppo.py --critic state --conflict-features --timesteps 1500000 --worlds 16 \
+             --seed "$s" --eval-shield --out "$OUT/mappo_s$s" --no-progress ;;
+      dagger) python3 baselines/train_dagger.py --conflict-features --rounds 8 --round-steps 200 --val-steps 200 \
+             --worlds 8 --val-worlds 4 --fit-steps 500 --net 128 128 --batch-size 2048 --seed "$s" --eval-shield \
+             --out "$OUT/dagger_s$s" --no-progress ;;
+      residual) python3 baselines/train_ppo.py --residual pso-mpc --residual-scale 0.3 --conflict-features \
+             --timesteps 300000 --worlds 8 --n-steps 128 --batch-size 2048 --seed "$s" --eval-shield \
+             --out "$OUT/residual_s$s" --no-progress ;;
+      *) echo "unknown method $m" >&2; exit 2 ;;
+    esac
+  done
+done
+python3 baselines/aggregate.py \
+  "PPO=$OUT/ppo_s*/eval_ppo.json" "MAPPO=$OUT/mappo_s*/eval_mappo.json" \
+  "DAgger=$OUT/dagger_s*/eval_dagger.json" "residual PPO=$OUT/residual_s*/eval_residual_ppo.json" \
+  "PPO + shield=$OUT/ppo_s*/eval_ppo_shielded.json" "MAPPO + shield=$OUT/mappo_s*/eval_mappo_shielded.json" \
+  "DAgger + shield=$OUT/dagger_s*/eval_dagger_shielded.json" \
+  --json "$OUT/learned_summary.json"
