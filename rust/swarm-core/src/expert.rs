@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use crate::dynamics::saturate;
 use crate::env::{Status, SwarmEnv};
 use crate::error::{ConfigError, EnvError};
-use crate::mpc::{DroneMpc, MpcError, MpcParams, MpcStatus};
+use crate::mpc::{Mpc, MpcError, MpcParams, MpcSolver, MpcSolverKind, MpcStatus};
 use crate::pso::{Pso, PsoError, PsoParams};
 use crate::repulsion;
 use crate::world::World;
@@ -97,6 +97,9 @@ pub struct ExpertConfig {
     pub pd_kd: f64,
     /// Commanded u_z above which the front subgroup counts as responding, m/s².
     pub response_threshold_mps2: f64,
+    /// MPC backend: `"fast"` (default, exact structure-exploiting solver, [`crate::mpc_fast`])
+    /// or `"clarabel"` (the interior-point reference). Both solve the same QP (eq. 10–12).
+    pub mpc_solver: MpcSolverKind,
 }
 
 impl Default for ExpertConfig {
@@ -131,6 +134,7 @@ impl Default for ExpertConfig {
             pd_kp: 1.0,
             pd_kd: 2.0,
             response_threshold_mps2: 0.5,
+            mpc_solver: MpcSolverKind::Fast,
         }
     }
 }
@@ -271,6 +275,19 @@ pub struct StepInfo {
     pub shift: Vec<[f64; 3]>,
 }
 
+/// One recorded MPC problem (test and benchmark hook, [`Expert::record_mpc_instances`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MpcInstance {
+    /// Drone index (each drone has its own solver, so warm starts follow this drone).
+    pub drone: usize,
+    /// Control step.
+    pub k: usize,
+    /// State `[p (m), v (m/s)]`, world frame.
+    pub x0: [f64; 6],
+    /// Reference for steps `1..=N`.
+    pub x_ref: Vec<[f64; 6]>,
+}
+
 /// One penalty term of the fitness: max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)².
 #[derive(Clone, Copy, Debug)]
 struct Term {
@@ -292,7 +309,7 @@ pub struct Expert {
     max_acc_z: f64,
     /// PSO dimensions per subgroup (2 for paper, 3 for adaptive).
     dpg: usize,
-    mpcs: Vec<DroneMpc>,
+    mpcs: Vec<Mpc>,
     pso: Pso,
     // -- avoidance state (reset per episode) --
     phase: Phase,
@@ -318,6 +335,8 @@ pub struct Expert {
     lower: Vec<f64>,
     upper: Vec<f64>,
     pub info: StepInfo,
+    /// Recorded MPC instances (only when [`Expert::record_mpc_instances`] is on).
+    recorded: Option<Vec<MpcInstance>>,
 }
 
 impl Expert {
@@ -339,10 +358,7 @@ impl Expert {
         let mpcs = if cfg.ablation == Ablation::RepulsionOnly {
             Vec::new()
         } else {
-            (0..n)
-                .map(|_| DroneMpc::new(&params))
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(|e| mpc_err(&e))?
+            Mpc::build(cfg.mpc_solver, &params, n).map_err(|e| mpc_err(&e))?
         };
         let dpg = if cfg.variant == Variant::Paper { 2 } else { 3 };
         let dim = dpg * g;
@@ -398,6 +414,7 @@ impl Expert {
                 phase: 0,
                 shift: vec![[0.0; 3]; g],
             },
+            recorded: None,
             cfg,
         })
     }
@@ -425,13 +442,42 @@ impl Expert {
         self.ramp_from.fill(0.0);
         self.ramp_k0 = 0;
         self.ramp_len = self.horizon;
+        // A new episode must not depend on the previous one through warm starts.
+        for m in &mut self.mpcs {
+            m.reset_warm_start();
+        }
+    }
+
+    /// Test/benchmark hook: while on, every MPC problem the controller solves is appended to
+    /// a list (allocates); [`Expert::take_mpc_instances`] hands it out.
+    #[doc(hidden)]
+    pub fn record_mpc_instances(&mut self, on: bool) {
+        match (on, self.recorded.is_some()) {
+            (true, false) => self.recorded = Some(Vec::new()),
+            (false, true) => self.recorded = None,
+            _ => {}
+        }
+    }
+
+    /// The MPC problems recorded so far (emptying the list).
+    #[doc(hidden)]
+    pub fn take_mpc_instances(&mut self) -> Vec<MpcInstance> {
+        self.recorded
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
+    }
+
+    /// The MPC backend in use.
+    pub fn mpc_solver(&self) -> MpcSolverKind {
+        self.cfg.mpc_solver
     }
 
     /// Forces every MPC solve to fail (for testing the u = 0 fallback for real).
     #[doc(hidden)]
     pub fn force_mpc_failure_for_test(&mut self, on: bool) {
         for m in &mut self.mpcs {
-            let _ = m.force_failure_for_test(on);
+            m.force_failure_for_test(on);
         }
     }
 
@@ -640,6 +686,14 @@ impl Expert {
                     self.xref[l - 1] = [pr.x, pr.y, pr.z, vc.x, vc.y, vc.z];
                 }
                 let x0 = [p.x, p.y, p.z, v.x, v.y, v.z];
+                if let Some(rec) = self.recorded.as_mut() {
+                    rec.push(MpcInstance {
+                        drone: i,
+                        k,
+                        x0,
+                        x_ref: self.xref.clone(),
+                    });
+                }
                 let t1 = Instant::now();
                 let sol = self.mpcs[i].solve(&x0, &self.xref);
                 let dt = t1.elapsed().as_secs_f64() * 1e6;

@@ -19,6 +19,7 @@ pub mod formation;
 pub mod kalman;
 pub mod metrics;
 pub mod mpc;
+pub mod mpc_fast;
 pub mod observation;
 pub mod obstacles;
 pub mod pso;

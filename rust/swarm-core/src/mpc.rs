@@ -1,4 +1,14 @@
-//! Per-drone model predictive controller of the paper (eq. 10–12), solved with Clarabel.
+//! Per-drone model predictive controller of the paper (eq. 10–12) and its solver interface.
+//!
+//! Two backends solve the same QP, chosen by the expert's `mpc_solver` field
+//! ([`MpcSolverKind`]) and used through the [`MpcSolver`] trait / the [`Mpc`] enum:
+//! * `"fast"` (default): [`crate::mpc_fast`], exact and structure-exploiting (unconstrained
+//!   closed form first, else a projected Newton method on the dual, warm-started), all
+//!   config-only matrices shared by the drones in one `Arc`;
+//! * `"clarabel"`: [`DroneMpc`] below, the general interior-point solver, kept unchanged as
+//!   the reference.
+//!
+//! The rest of this page documents the problem and the Clarabel backend.
 //!
 //! # Model (eq. 11, SPEC §2)
 //! Each drone is a double integrator with state `x = (p, v) ∈ R⁶` (position in m, velocity in
@@ -166,9 +176,10 @@ pub enum MpcStatus {
 pub struct MpcSolution {
     /// First input `u(0)` (m/s², world frame) — the one to apply. `[0, 0, 0]` when `Failed`.
     pub u0: [f64; 3],
-    /// Whether Clarabel solved the problem.
+    /// Whether the solver solved the problem.
     pub status: MpcStatus,
-    /// Interior-point iterations Clarabel used (0 if the solver was not run).
+    /// Clarabel: interior-point iterations (0 if the solver was not run). Fast backend: dual
+    /// Newton iterations over both groups, 0 when the unconstrained optimum was feasible.
     pub iterations: u32,
 }
 
@@ -178,6 +189,147 @@ impl MpcSolution {
             u0: [0.0; 3],
             status: MpcStatus::Failed,
             iterations,
+        }
+    }
+}
+
+/// Which backend solves the MPC (the expert's `mpc_solver` field).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MpcSolverKind {
+    /// [`crate::mpc_fast::FastMpc`]: exact, structure-exploiting (the default).
+    #[default]
+    Fast,
+    /// [`DroneMpc`]: Clarabel's interior-point method (the reference).
+    Clarabel,
+}
+
+impl MpcSolverKind {
+    /// The config spelling (`"fast"`, `"clarabel"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fast => "fast",
+            Self::Clarabel => "clarabel",
+        }
+    }
+}
+
+/// What a per-drone MPC backend offers the controller.
+pub trait MpcSolver: Send {
+    /// Solves eq. 10–12 for the state `x0 = [p (m), v (m/s)]` and the reference `x_ref`
+    /// (`N` entries `[p, v]` for steps `1..=N`, world frame) and returns `u(0)` (m/s²);
+    /// `Failed` with `u0 = 0` on any failure or malformed input (SPEC §4.1).
+    fn solve(&mut self, x0: &[f64; 6], x_ref: &[[f64; 6]]) -> MpcSolution;
+    /// Like [`MpcSolver::solve`], also writing the whole `U` (interleaved `[u_x, u_y, u_z]` per
+    /// step, length `3N`) into `u_out`; zeros on failure.
+    fn solve_full(&mut self, x0: &[f64; 6], x_ref: &[[f64; 6]], u_out: &mut [f64]) -> MpcSolution;
+    /// Forgets any state carried from earlier solves (warm starts). No-op for Clarabel.
+    fn reset_warm_start(&mut self);
+    /// Makes every following solve fail for real when `on` (tests of the fallback).
+    fn force_failure_for_test(&mut self, on: bool);
+    /// Whether the last solve ended with the unconstrained optimum (always false for Clarabel).
+    fn last_was_unconstrained(&self) -> bool;
+}
+
+impl MpcSolver for DroneMpc {
+    fn solve(&mut self, x0: &[f64; 6], x_ref: &[[f64; 6]]) -> MpcSolution {
+        DroneMpc::solve(self, x0, x_ref)
+    }
+    fn solve_full(&mut self, x0: &[f64; 6], x_ref: &[[f64; 6]], u_out: &mut [f64]) -> MpcSolution {
+        DroneMpc::solve_full(self, x0, x_ref, u_out)
+    }
+    fn reset_warm_start(&mut self) {}
+    fn force_failure_for_test(&mut self, on: bool) {
+        let _ = DroneMpc::force_failure_for_test(self, on);
+    }
+    fn last_was_unconstrained(&self) -> bool {
+        false
+    }
+}
+
+impl MpcSolver for crate::mpc_fast::FastMpc {
+    fn solve(&mut self, x0: &[f64; 6], x_ref: &[[f64; 6]]) -> MpcSolution {
+        crate::mpc_fast::FastMpc::solve(self, x0, x_ref)
+    }
+    fn solve_full(&mut self, x0: &[f64; 6], x_ref: &[[f64; 6]], u_out: &mut [f64]) -> MpcSolution {
+        crate::mpc_fast::FastMpc::solve_full(self, x0, x_ref, u_out)
+    }
+    fn reset_warm_start(&mut self) {
+        crate::mpc_fast::FastMpc::reset_warm_start(self)
+    }
+    fn force_failure_for_test(&mut self, on: bool) {
+        crate::mpc_fast::FastMpc::force_failure_for_test(self, on)
+    }
+    fn last_was_unconstrained(&self) -> bool {
+        crate::mpc_fast::FastMpc::last_was_unconstrained(self)
+    }
+}
+
+/// One drone's MPC with the backend chosen by [`MpcSolverKind`] (static dispatch).
+#[derive(Debug)]
+pub enum Mpc {
+    Fast(crate::mpc_fast::FastMpc),
+    Clarabel(Box<DroneMpc>),
+}
+
+impl Mpc {
+    /// `count` controllers for `params`. The fast backend builds its model once and shares it
+    /// (one `Arc`); Clarabel needs one solver (with its own copy of the data) per drone.
+    pub fn build(
+        kind: MpcSolverKind,
+        params: &MpcParams,
+        count: usize,
+    ) -> Result<Vec<Mpc>, MpcError> {
+        match kind {
+            MpcSolverKind::Fast => {
+                let model = crate::mpc_fast::FastMpcModel::new(params)?;
+                Ok((0..count)
+                    .map(|_| Mpc::Fast(crate::mpc_fast::FastMpc::new(model.clone())))
+                    .collect())
+            }
+            MpcSolverKind::Clarabel => (0..count)
+                .map(|_| DroneMpc::new(params).map(|m| Mpc::Clarabel(Box::new(m))))
+                .collect(),
+        }
+    }
+
+    /// The backend.
+    pub fn kind(&self) -> MpcSolverKind {
+        match self {
+            Mpc::Fast(_) => MpcSolverKind::Fast,
+            Mpc::Clarabel(_) => MpcSolverKind::Clarabel,
+        }
+    }
+
+    fn inner(&mut self) -> &mut dyn MpcSolver {
+        match self {
+            Mpc::Fast(m) => m,
+            Mpc::Clarabel(m) => m.as_mut(),
+        }
+    }
+}
+
+impl MpcSolver for Mpc {
+    #[inline]
+    fn solve(&mut self, x0: &[f64; 6], x_ref: &[[f64; 6]]) -> MpcSolution {
+        match self {
+            Mpc::Fast(m) => m.solve(x0, x_ref),
+            Mpc::Clarabel(m) => m.solve(x0, x_ref),
+        }
+    }
+    fn solve_full(&mut self, x0: &[f64; 6], x_ref: &[[f64; 6]], u_out: &mut [f64]) -> MpcSolution {
+        self.inner().solve_full(x0, x_ref, u_out)
+    }
+    fn reset_warm_start(&mut self) {
+        self.inner().reset_warm_start()
+    }
+    fn force_failure_for_test(&mut self, on: bool) {
+        self.inner().force_failure_for_test(on)
+    }
+    fn last_was_unconstrained(&self) -> bool {
+        match self {
+            Mpc::Fast(m) => m.last_was_unconstrained(),
+            Mpc::Clarabel(_) => false,
         }
     }
 }
