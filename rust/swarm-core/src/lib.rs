@@ -15,6 +15,7 @@ pub mod dynamics;
 pub mod env;
 pub mod error;
 pub mod expert;
+pub mod expert_bench;
 pub mod formation;
 pub mod kalman;
 pub mod metrics;

@@ -97,20 +97,26 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
 }
 
 /// Solves `L Lᵀ x = b` in place (`l` lower factor from [`cholesky`], row-major `n × n`).
+/// Both substitutions run along rows of `L` (dot products forward, axpys backward), so the
+/// inner loops are contiguous.
 fn chol_solve(l: &[f64], n: usize, x: &mut [f64]) {
-    for i in 0..n {
-        let mut s = x[i];
-        for k in 0..i {
-            s -= l[i * n + k] * x[k];
-        }
-        x[i] = s / l[i * n + i];
-    }
+    forward(l, n, x, 0);
     for i in (0..n).rev() {
-        let mut s = x[i];
-        for k in i + 1..n {
-            s -= l[k * n + i] * x[k];
+        let row = &l[i * n..i * n + i];
+        let xi = x[i] / l[i * n + i];
+        x[i] = xi;
+        for (xk, lik) in x[..i].iter_mut().zip(row) {
+            *xk -= lik * xi;
         }
-        x[i] = s / l[i * n + i];
+    }
+}
+
+/// Forward substitution `L y = x` in place, for an `x` whose entries before `start` are 0.
+fn forward(l: &[f64], n: usize, x: &mut [f64], start: usize) {
+    for i in start..n {
+        let row = &l[i * n + start..i * n + i];
+        let s: f64 = row.iter().zip(&x[start..i]).map(|(a, b)| a * b).sum();
+        x[i] = (x[i] - s) / l[i * n + i];
     }
 }
 
@@ -188,7 +194,8 @@ struct Work {
     free: Vec<usize>,
     active: Vec<bool>,
     hess: Vec<f64>,
-    col: Vec<f64>,
+    /// Columns `L⁻¹ e_b` for the free indices (`nf × N`).
+    linv: Vec<f64>,
     rhs: Vec<f64>,
 }
 
@@ -205,7 +212,7 @@ impl Work {
             free: Vec::with_capacity(n),
             active: vec![false; n],
             hess: vec![0.0; n * n],
-            col: vec![0.0; n],
+            linv: vec![0.0; n * n],
             rhs: vec![0.0; n],
         }
     }
@@ -225,6 +232,7 @@ pub struct FastMpc {
     work: Work,
     force_failure: bool,
     last_unconstrained: bool,
+    max_iterations: u32,
 }
 
 impl FastMpc {
@@ -239,6 +247,7 @@ impl FastMpc {
             work: Work::new(n),
             force_failure: false,
             last_unconstrained: false,
+            max_iterations: FAST_MAX_ITERATIONS,
             model,
         }
     }
@@ -263,6 +272,12 @@ impl FastMpc {
     #[doc(hidden)]
     pub fn force_failure_for_test(&mut self, on: bool) {
         self.force_failure = on;
+    }
+
+    /// Changes the Newton iteration cap per group (tests of the cap → `Failed` mapping).
+    #[doc(hidden)]
+    pub fn set_max_iterations_for_test(&mut self, cap: u32) {
+        self.max_iterations = cap;
     }
 
     /// Solves eq. 10–12 (same contract as [`crate::mpc::DroneMpc::solve`]). `iterations` is
@@ -357,6 +372,7 @@ impl FastMpc {
             shift_warm_start(&mut self.mu_xy);
             iters += dual_newton(
                 m,
+                self.max_iterations,
                 &mut self.work,
                 &self.q[..2 * n],
                 2,
@@ -371,6 +387,7 @@ impl FastMpc {
             shift_warm_start(&mut self.mu_z);
             iters += dual_newton(
                 m,
+                self.max_iterations,
                 &mut self.work,
                 &self.q[2 * n..],
                 1,
@@ -429,6 +446,7 @@ fn eval_dual(
 /// returns the number of Newton iterations (≥ 1).
 fn dual_newton(
     m: &FastMpcModel,
+    max_iterations: u32,
     w: &mut Work,
     q: &[f64],
     d: usize,
@@ -445,7 +463,7 @@ fn dual_newton(
         }
     }
     let mut f = eval_dual(m, mu, q, d, c2, &mut w.l, &mut w.u[..d * n])?;
-    for it in 1..=FAST_MAX_ITERATIONS {
+    for it in 1..=max_iterations {
         // Gradient and natural residual.
         let mut res: f64 = 0.0;
         for j in 0..n {
@@ -481,28 +499,35 @@ fn dual_newton(
                 w.free.push(j);
             }
         }
-        // Reduced Hessian 2·(M⁻¹)_FF ∘ W_FF, W = Σ_a U_a U_aᵀ.
+        // Reduced Hessian 2·(M⁻¹)_FF ∘ W_FF, W = Σ_a U_a U_aᵀ, with (M⁻¹)_ab = y_a·y_b for
+        // y_b = L⁻¹ e_b (zero above b), one forward substitution per free index.
         let nf = w.free.len();
         for (bi, &jb) in w.free.iter().enumerate() {
-            w.col.fill(0.0);
-            w.col[jb] = 1.0;
-            chol_solve(&w.l, n, &mut w.col);
-            for (ai, &ja) in w.free.iter().enumerate() {
+            let y = &mut w.linv[bi * n..(bi + 1) * n];
+            y.fill(0.0);
+            y[jb] = 1.0;
+            forward(&w.l, n, y, jb);
+        }
+        for bi in 0..nf {
+            let jb = w.free[bi];
+            for ai in 0..=bi {
+                let ja = w.free[ai];
+                let lo = ja.max(jb);
+                let ya = &w.linv[ai * n + lo..(ai + 1) * n];
+                let yb = &w.linv[bi * n + lo..(bi + 1) * n];
+                let minv: f64 = ya.iter().zip(yb).map(|(a, b)| a * b).sum();
                 let mut wab = 0.0;
                 for a in 0..d {
                     wab += w.u[a * n + ja] * w.u[a * n + jb];
                 }
-                w.hess[ai * nf + bi] = 2.0 * w.col[ja] * wab;
+                let v = 2.0 * minv * wab;
+                w.hess[ai * nf + bi] = v;
+                w.hess[bi * nf + ai] = v;
             }
         }
-        // Symmetrise, regularise a little (W may be singular where U(l) = 0) and factor.
+        // Regularise a little (W may be singular where U(l) = 0) and factor.
         let mut dmax: f64 = 0.0;
         for ai in 0..nf {
-            for bi in 0..ai {
-                let s = 0.5 * (w.hess[ai * nf + bi] + w.hess[bi * nf + ai]);
-                w.hess[ai * nf + bi] = s;
-                w.hess[bi * nf + ai] = s;
-            }
             dmax = dmax.max(w.hess[ai * nf + ai]);
         }
         let reg = 1e-13 * dmax + 1e-300;
@@ -573,6 +598,7 @@ fn dual_newton(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mpc::MpcStatus;
 
     #[test]
     fn cholesky_solves_a_known_system() {
@@ -584,6 +610,139 @@ mod tests {
         assert!((x[0] - 0.5).abs() < 1e-15 && x[1].abs() < 1e-15, "{x:?}");
         let mut not_pd = vec![1.0, 2.0, 2.0, 1.0];
         assert!(!cholesky(&mut not_pd, 2));
+    }
+
+    fn saturating() -> ([f64; 6], Vec<[f64; 6]>) {
+        let p = MpcParams::default();
+        let x0 = [0.0, 0.0, 10.0, 15.0, 0.0, 0.0];
+        let x_ref = (1..=p.horizon)
+            .map(|l| {
+                let t = l as f64 * p.ts;
+                [15.0 * t, 40.0, 30.0, 15.0, 0.0, 0.0]
+            })
+            .collect();
+        (x0, x_ref)
+    }
+
+    #[test]
+    fn saturating_step_hits_both_limits_exactly() {
+        let p = MpcParams::default();
+        let mut mpc = FastMpc::new(FastMpcModel::new(&p).unwrap());
+        let (x0, x_ref) = saturating();
+        let sol = mpc.solve(&x0, &x_ref);
+        assert_eq!(sol.status, MpcStatus::Solved);
+        assert!(sol.iterations > 0 && !mpc.last_was_unconstrained());
+        let [ux, uy, uz] = sol.u0;
+        assert!((ux.hypot(uy) - p.max_acc).abs() < 1e-12, "{:?}", sol.u0);
+        assert!((uz - p.max_acc_z).abs() < 1e-12, "{:?}", sol.u0);
+        assert!(ux.abs() < 1e-6 && uy > 0.0, "{:?}", sol.u0);
+    }
+
+    #[test]
+    fn warm_start_changes_iterations_not_the_solution() {
+        let p = MpcParams::default();
+        let model = FastMpcModel::new(&p).unwrap();
+        let (x0, x_ref) = saturating();
+        let mut cold = FastMpc::new(model.clone());
+        let mut warm = FastMpc::new(model);
+        let (mut uc, mut uw) = (vec![0.0; 3 * p.horizon], vec![0.0; 3 * p.horizon]);
+        // Warm: solve a neighbouring problem first, so the multipliers carry over.
+        let mut near = x_ref.clone();
+        for x in &mut near {
+            x[1] -= 0.5;
+        }
+        warm.solve(&x0, &near);
+        let a = cold.solve_full(&x0, &x_ref, &mut uc);
+        let b = warm.solve_full(&x0, &x_ref, &mut uw);
+        assert_eq!((a.status, b.status), (MpcStatus::Solved, MpcStatus::Solved));
+        let d = uc
+            .iter()
+            .zip(&uw)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(d < 1e-9, "cold vs warm differ by {d}");
+        // After a reset the warm solver is a cold one again, bit for bit.
+        warm.reset_warm_start();
+        let c = warm.solve_full(&x0, &x_ref, &mut uw);
+        assert_eq!(a, c);
+        assert_eq!(uc, uw);
+    }
+
+    #[test]
+    fn iteration_cap_forced_failure_and_bad_input_give_zero() {
+        let p = MpcParams::default();
+        let mut mpc = FastMpc::new(FastMpcModel::new(&p).unwrap());
+        let (x0, x_ref) = saturating();
+        let mut u = vec![1.0; 3 * p.horizon];
+        mpc.set_max_iterations_for_test(1);
+        let s = mpc.solve_full(&x0, &x_ref, &mut u);
+        assert_eq!(s.status, MpcStatus::Failed);
+        assert_eq!(s.u0, [0.0; 3]);
+        assert!(u.iter().all(|&v| v == 0.0));
+        mpc.set_max_iterations_for_test(FAST_MAX_ITERATIONS);
+        assert_eq!(mpc.solve(&x0, &x_ref).status, MpcStatus::Solved);
+        mpc.force_failure_for_test(true);
+        assert_eq!(mpc.solve(&x0, &x_ref).status, MpcStatus::Failed);
+        mpc.force_failure_for_test(false);
+        assert_eq!(
+            mpc.solve(&x0, &x_ref[..p.horizon - 1]).status,
+            MpcStatus::Failed
+        );
+        let mut nan = x_ref.clone();
+        nan[2][3] = f64::NAN;
+        assert_eq!(mpc.solve(&x0, &nan).status, MpcStatus::Failed);
+        let mut inf = x0;
+        inf[4] = f64::INFINITY;
+        assert_eq!(mpc.solve(&inf, &x_ref).status, MpcStatus::Failed);
+        assert_eq!(
+            mpc.solve_full(&x0, &x_ref, &mut [0.0; 4]).status,
+            MpcStatus::Failed
+        );
+        assert_eq!(mpc.solve(&x0, &x_ref).status, MpcStatus::Solved);
+    }
+
+    #[test]
+    fn hessian_block_matches_impulse_responses() {
+        // H against one axis of eq. 11 simulated directly.
+        let p = MpcParams {
+            horizon: 7,
+            ts: 0.13,
+            q_pos: 3.0,
+            q_vel: 0.7,
+            r: 0.2,
+            ..MpcParams::default()
+        };
+        let model = FastMpcModel::new(&p).unwrap();
+        let h = model.hessian_block();
+        let mut sim_h = vec![0.0; 49];
+        // Impulse responses of eq. 11 on one axis: p(l) after a unit input at step j.
+        let resp = |j: usize| -> Vec<(f64, f64)> {
+            let (mut pos, mut vel) = (0.0, 0.0);
+            (0..p.horizon)
+                .map(|l| {
+                    pos += p.ts * vel;
+                    vel += if l == j { p.ts } else { 0.0 };
+                    (pos, vel)
+                })
+                .collect()
+        };
+        for a in 0..7 {
+            for b in 0..7 {
+                let (ra, rb) = (resp(a), resp(b));
+                sim_h[a * 7 + b] = ra
+                    .iter()
+                    .zip(&rb)
+                    .map(|(x, y)| p.q_pos * x.0 * y.0 + p.q_vel * x.1 * y.1)
+                    .sum::<f64>()
+                    + if a == b { p.r } else { 0.0 };
+            }
+        }
+        let err = h
+            .iter()
+            .zip(&sim_h)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-12, "{err}");
     }
 
     #[test]

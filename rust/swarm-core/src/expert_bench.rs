@@ -1,0 +1,110 @@
+//! Benchmark paths of the expert (`swarm-env bench`): both MPC backends timed on the same
+//! recorded MPC problems.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::error::ConfigError;
+use crate::expert::{run_episode, Expert, ExpertConfig, MpcInstance};
+use crate::metrics::percentiles;
+use crate::mpc::{Mpc, MpcParams, MpcSolver, MpcSolverKind, MpcStatus};
+use crate::{ScenarioConfig, SwarmEnv};
+
+/// Per-solve timing of one MPC backend over a set of recorded problems.
+#[derive(Clone, Debug, Serialize)]
+pub struct SolveTiming {
+    /// `"fast"` or `"clarabel"`.
+    pub backend: &'static str,
+    /// Solves timed (problems × repeats).
+    pub solves: usize,
+    /// Wall-clock time per solve, µs (one `Instant` pair around each call).
+    pub mean_us: f64,
+    pub median_us: f64,
+    pub p95_us: f64,
+    /// Share of solves that ended with the unconstrained optimum (fast backend; 0 for Clarabel).
+    pub unconstrained_share: f64,
+    /// Mean solver iterations per solve (IPM iterations, or dual Newton iterations).
+    pub mean_iterations: f64,
+    /// Solves that did not end `Solved`.
+    pub failed: usize,
+}
+
+/// The MPC problems of closed-loop episodes: one episode per seed with the expert `expert`
+/// (its own backend) on `scenario`, every solve recorded in order.
+pub fn record_instances(
+    scenario: &ScenarioConfig,
+    expert: &ExpertConfig,
+    seeds: &[u64],
+) -> Result<(MpcParams, Vec<MpcInstance>), ConfigError> {
+    let mut all = Vec::new();
+    for &seed in seeds {
+        let mut env = SwarmEnv::new(scenario.clone(), seed)?;
+        env.reset(Some(seed));
+        let mut ex = Expert::new(expert.clone(), &env)?;
+        ex.record_mpc_instances(true);
+        run_episode(&mut env, &mut ex, None)
+            .map_err(|e| ConfigError::new("expert", e.to_string()))?;
+        all.extend(ex.take_mpc_instances());
+    }
+    let params = MpcParams {
+        ts: scenario.ts,
+        horizon: scenario.horizon,
+        q_pos: expert.q_pos,
+        q_vel: expert.q_vel,
+        r: expert.r,
+        max_acc: scenario.swarm.max_acc,
+        max_acc_z: scenario.swarm.max_acc_z,
+    };
+    Ok((params, all))
+}
+
+/// Times both backends on the same problems, in their recorded order with one solver per
+/// drone (so the fast backend's warm starts see what they see in the controller), `repeats`
+/// times, the backends interleaved per repeat so that load from other processes hits both.
+pub fn time_backends(
+    params: &MpcParams,
+    instances: &[MpcInstance],
+    repeats: usize,
+) -> Result<Vec<SolveTiming>, ConfigError> {
+    let n_drones = instances.iter().map(|m| m.drone + 1).max().unwrap_or(1);
+    let kinds = [MpcSolverKind::Fast, MpcSolverKind::Clarabel];
+    let mut times: Vec<Vec<f64>> = vec![Vec::with_capacity(instances.len() * repeats); 2];
+    let mut unc = [0usize; 2];
+    let mut iters = [0u64; 2];
+    let mut failed = [0usize; 2];
+    for _ in 0..repeats.max(1) {
+        for (b, &kind) in kinds.iter().enumerate() {
+            let mut mpcs = Mpc::build(kind, params, n_drones)
+                .map_err(|e| ConfigError::new("expert", e.to_string()))?;
+            for inst in instances {
+                let m = &mut mpcs[inst.drone];
+                let t0 = Instant::now();
+                let sol = m.solve(&inst.x0, &inst.x_ref);
+                times[b].push(t0.elapsed().as_secs_f64() * 1e6);
+                unc[b] += m.last_was_unconstrained() as usize;
+                iters[b] += sol.iterations as u64;
+                failed[b] += (sol.status != MpcStatus::Solved) as usize;
+            }
+        }
+    }
+    Ok(kinds
+        .iter()
+        .enumerate()
+        .map(|(b, kind)| {
+            let t = &times[b];
+            let (median_us, p95_us) = percentiles(t);
+            let n = t.len().max(1) as f64;
+            SolveTiming {
+                backend: kind.name(),
+                solves: t.len(),
+                mean_us: t.iter().sum::<f64>() / n,
+                median_us,
+                p95_us,
+                unconstrained_share: unc[b] as f64 / n,
+                mean_iterations: iters[b] as f64 / n,
+                failed: failed[b],
+            }
+        })
+        .collect())
+}
