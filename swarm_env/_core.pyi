@@ -63,6 +63,13 @@ def expert_preset_json(name: str) -> str:
 def evaluate_expert(scenario_json: str, expert_json: str, seeds: list[int]) -> list[dict[str, object]]:
     """One closed-loop expert episode per seed (GIL released, parallel); metrics in seed order."""
 
+def bench_mpc_backends(scenario_json: str, expert_json: str, seeds: list[int], repeats: int = 3) -> str:
+    """Times the ``fast`` and ``clarabel`` MPC backends on the MPC problems of one closed-loop
+    episode per seed; a JSON list with one object per backend (``backend``, ``solves``,
+    ``mean_us``, ``median_us``, ``p95_us``, ``unconstrained_share``, ``mean_iterations``,
+    ``failed``). Raises ``ValueError`` for bad configs, ``repeats`` outside 1..=1000 or an
+    empty seed list."""
+
 class Expert:
     """The hybrid PSO-MPC expert (or an ablation) for the scenario of a ``CoreEnv``."""
 

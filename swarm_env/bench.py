@@ -163,14 +163,16 @@ def bench_batch(num_worlds: int, seconds: float, scenario: str = "random") -> di
     return out
 
 
-def bench_demonstrations(num_worlds: int, seconds: float, policy: str = "pso-mpc") -> dict[str, Any]:
+def bench_demonstrations(
+    num_worlds: int, seconds: float, policy: str = "pso-mpc", mpc_solver: str = "fast"
+) -> dict[str, Any]:
     """Demonstrations/s: (observation, expert action) pairs per second from the batched expert."""
     from swarm_env import _core
     from swarm_env.config import make_config
     from swarm_env.expert import expert_config
 
     batch = _core.BatchEnv(make_config("random").to_json(), list(range(num_worlds)))
-    ex = _core.BatchExpert(expert_config(policy).to_json(), batch)
+    ex = _core.BatchExpert(expert_config(policy, mpc_solver=mpc_solver).to_json(), batch)
 
     def chunk() -> int:
         for _ in range(4):
@@ -179,22 +181,24 @@ def bench_demonstrations(num_worlds: int, seconds: float, policy: str = "pso-mpc
         return 4
 
     dt, steps, _ = _timeit(chunk, seconds)
-    return {"policy": policy, "worlds": num_worlds, "demos_per_s": steps * batch.rows / dt}
+    return {"policy": policy, "mpc_solver": mpc_solver, "worlds": num_worlds, "demos_per_s": steps * batch.rows / dt}
 
 
-def bench_expert(policy: str, episodes: int = 5) -> dict[str, Any]:
+def bench_expert(policy: str, episodes: int = 5, mpc_solver: str = "fast") -> dict[str, Any]:
     """The expert's time per control step on the 12-drone paper scenario (closed loop, one
     thread), split into PSO, MPC and the rest: medians over episodes of each episode's
     median and p95."""
-    from swarm_env.expert import run_expert_episode
+    from swarm_env.expert import expert_config, run_expert_episode
 
-    run_expert_episode("paper", policy, seed=0)  # warm-up
-    ms = [run_expert_episode("paper", policy, seed=s)[0] for s in range(episodes)]
+    cfg = expert_config(policy, mpc_solver=mpc_solver)
+    run_expert_episode("paper", cfg, seed=0)  # warm-up
+    ms = [run_expert_episode("paper", cfg, seed=s)[0] for s in range(episodes)]
     med = lambda key: float(np.median([m[key] for m in ms]))  # noqa: E731
     split_med = np.median([m["step_split_us_median"] for m in ms], axis=0)
     split_p95 = np.median([m["step_split_us_p95"] for m in ms], axis=0)
     return {
         "policy": policy,
+        "mpc_solver": mpc_solver,
         "episodes": episodes,
         "step_us_median": med("control_step_us_median"),
         "step_us_p95": med("control_step_us_p95"),
@@ -205,16 +209,62 @@ def bench_expert(policy: str, episodes: int = 5) -> dict[str, Any]:
     }
 
 
+def bench_mpc_solves(policy: str, seeds: tuple[int, ...] = (0, 1), repeats: int = 3) -> list[dict[str, Any]]:
+    """Both MPC backends timed per solve on the same recorded MPC problems (the paper
+    scenario's closed-loop episodes with ``policy``): mean / median / p95 µs, the share of
+    solves the fast backend ends with the unconstrained closed form."""
+    import json
+
+    from swarm_env import _core
+    from swarm_env.config import ScenarioConfig
+    from swarm_env.expert import expert_config
+
+    cfg = expert_config(policy, mpc_solver="clarabel")
+    rows = json.loads(_core.bench_mpc_backends(ScenarioConfig.paper().to_json(), cfg.to_json(), list(seeds), repeats))
+    for r in rows:
+        r["policy"] = policy
+    return rows
+
+
+def bench_evaluate(mpc_solver: str, episodes: int = 16, policy: str = "pso-mpc") -> dict[str, Any]:
+    """``evaluate_expert`` over random-scenario episodes (Rust, parallel over episodes on all
+    cores): drone-decisions/s = Σ steps × N / wall time."""
+    from swarm_env.config import make_config
+    from swarm_env.expert import evaluate_expert, expert_config
+
+    cfg = expert_config(policy, mpc_solver=mpc_solver)
+    sc = make_config("random")
+    evaluate_expert(sc, cfg, [1000])  # warm-up
+    t0 = time.perf_counter()
+    ms = evaluate_expert(sc, cfg, list(range(episodes)))
+    dt = time.perf_counter() - t0
+    decisions = sum(m["steps"] for m in ms) * sc.swarm.n_drones
+    return {"policy": policy, "mpc_solver": mpc_solver, "episodes": episodes, "decisions_per_s": decisions / dt}
+
+
+SOLVERS = ("fast", "clarabel")
+
+
 def run(seconds: float = 3.0) -> dict[str, Any]:
     rows = [bench_parallel_env("paper", seconds), bench_parallel_env("random", seconds), bench_core(seconds)]
     ref = bench_mpe2(seconds)
     if ref is not None:
         rows.append(ref)
     render = bench_render(seconds)
-    experts = [bench_expert(p) for p in ("pso-mpc-paper", "pso-mpc")]
+    experts = [bench_expert(p, mpc_solver=s) for p in ("pso-mpc-paper", "pso-mpc") for s in SOLVERS]
+    solves = [r for p in ("pso-mpc-paper", "pso-mpc") for r in bench_mpc_solves(p, repeats=1 if seconds < 1 else 3)]
     batches = [bench_batch(e, seconds) for e in (1, 16, 256)]
-    demos = bench_demonstrations(16, seconds)
-    out: dict[str, Any] = {"env": rows, "render": render, "expert": experts, "batch": batches, "demonstrations": demos}
+    demos = [bench_demonstrations(16, seconds, mpc_solver=s) for s in SOLVERS]
+    evals = [bench_evaluate(s, episodes=4 if seconds < 1 else 16) for s in SOLVERS]
+    out: dict[str, Any] = {
+        "env": rows,
+        "render": render,
+        "expert": experts,
+        "mpc_solves": solves,
+        "batch": batches,
+        "demonstrations": demos,
+        "evaluate_expert": evals,
+    }
     if ref is not None:
         out["ratio_vs_mpe2_agent_steps"] = rows[0]["agent_steps_per_s"] / ref["agent_steps_per_s"]
     return out
@@ -234,15 +284,26 @@ def print_report(res: dict[str, Any]) -> None:
     print(f"{r['what']}: {r['frames_per_s']:,.0f} frames/s")
     print("\nPSO-MPC expert, paper scenario (12 drones), µs per control step (median / p95):")
     print(
-        f"  {'policy':<15} {'step':>15} {'PSO':>13} {'MPC (12 solves)':>17} {'rest':>11}   per PSO run  per MPC solve"
+        f"  {'policy':<15} {'MPC':<9} {'step':>15} {'PSO':>13} {'MPC (12 solves)':>17} {'rest':>11}"
+        "   per PSO run  per MPC solve"
     )
     for e in res.get("expert", []):
         m, p = e["split_us_median"], e["split_us_p95"]
         print(
-            f"  {e['policy']:<15} {e['step_us_median']:>7.0f} / {e['step_us_p95']:<5.0f} "
+            f"  {e['policy']:<15} {e['mpc_solver']:<9} {e['step_us_median']:>7.0f} / {e['step_us_p95']:<5.0f} "
             f"{m['pso']:>5.0f} / {p['pso']:<5.0f} {m['mpc']:>7.0f} / {p['mpc']:<7.0f} {m['rest']:>4.0f} / {p['rest']:<4.0f}"
-            f"   {e['pso_us_per_run_median']:>9.0f}  {e['mpc_us_per_solve_median']:>11.0f}"
+            f"   {e['pso_us_per_run_median']:>9.0f}  {e['mpc_us_per_solve_median']:>11.1f}"
         )
+    if res.get("mpc_solves"):
+        print("\nMPC per solve, both backends on the same recorded paper-scenario problems, µs:")
+        print(
+            f"  {'policy':<15} {'backend':<9} {'solves':>7} {'mean':>8} {'median':>8} {'p95':>8} {'unconstrained':>14}"
+        )
+        for r in res["mpc_solves"]:
+            print(
+                f"  {r['policy']:<15} {r['backend']:<9} {r['solves']:>7} {r['mean_us']:>8.1f} {r['median_us']:>8.1f}"
+                f" {r['p95_us']:>8.1f} {r['unconstrained_share']:>13.0%}"
+            )
     print("\nBatched worlds (random scenario, random actions), agent-steps/s:")
     print(f"  {'worlds':>6} {'rows':>6} {'engine (step_into)':>20} {'SB3 SwarmVecEnv':>17}")
     for b in res.get("batch", []):
@@ -250,8 +311,15 @@ def print_report(res: dict[str, Any]) -> None:
         print(
             f"  {b['worlds']:>6} {b['rows']:>6} {b['engine_agent_steps_per_s']:>20,.0f} {'–' if v is None else f'{v:,.0f}':>17}"
         )
-    if "demonstrations" in res:
-        d = res["demonstrations"]
+    for d in res.get("demonstrations", []):
         print(
-            f"\nBatched expert ({d['policy']}, {d['worlds']} worlds): {d['demos_per_s']:,.0f} demonstrations/s (observation, action pairs)"
+            f"\nBatched expert ({d['policy']}, MPC {d['mpc_solver']}, {d['worlds']} worlds): "
+            f"{d['demos_per_s']:,.0f} demonstrations/s (observation, action pairs)",
+            end="",
+        )
+    print()
+    for e in res.get("evaluate_expert", []):
+        print(
+            f"evaluate_expert ({e['policy']}, MPC {e['mpc_solver']}, {e['episodes']} random episodes, all cores): "
+            f"{e['decisions_per_s']:,.0f} drone-decisions/s"
         )

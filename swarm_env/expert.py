@@ -29,6 +29,7 @@ from swarm_env.config import ScenarioConfig, _coerce, make_config
 
 VARIANTS = ("paper", "adaptive")
 ABLATIONS = ("none", "no_prediction", "no_pso", "repulsion_only")
+MPC_SOLVERS = ("fast", "clarabel")
 
 
 @dataclass(frozen=True)
@@ -85,12 +86,18 @@ class ExpertConfig:
     pd_kp: float = 1.0
     pd_kd: float = 2.0
     response_threshold_mps2: float = 0.5
+    mpc_solver: str = "fast"
+    """MPC backend: ``"fast"`` (exact, structure-exploiting: closed form when the limits are
+    inactive, else a projected dual Newton method; ≈ 2 µs per solve) or ``"clarabel"`` (the
+    interior-point reference, ≈ 60–100 µs). Same QP, same solutions to ≈ 1e-6 (see README)."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ValueError(f"expert.variant must be one of {VARIANTS}, got {self.variant!r}")
         if self.ablation not in ABLATIONS:
             raise ValueError(f"expert.ablation must be one of {ABLATIONS}, got {self.ablation!r}")
+        if self.mpc_solver not in MPC_SOLVERS:
+            raise ValueError(f"expert.mpc_solver must be one of {MPC_SOLVERS}, got {self.mpc_solver!r}")
         if not isinstance(self.pso, PsoConfig):
             raise TypeError(f"expert.pso must be a PsoConfig, got {self.pso!r}")
         _coerce(self, "expert.")

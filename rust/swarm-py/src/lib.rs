@@ -380,6 +380,42 @@ fn evaluate_expert<'py>(
     res.iter().map(|m| metrics_dict(py, m)).collect()
 }
 
+/// Benchmark of the MPC backends: records every MPC problem of one closed-loop episode per
+/// seed (with the expert's own backend), then times the fast and the Clarabel backends on
+/// the same problems, `repeats` times, interleaved. Returns a JSON list, one object per
+/// backend (`backend`, `solves`, `mean_us`, `median_us`, `p95_us`, `unconstrained_share`,
+/// `mean_iterations`, `failed`). GIL released.
+#[pyfunction]
+#[pyo3(signature = (scenario_json, expert_json, seeds, repeats = 3))]
+fn bench_mpc_backends(
+    py: Python<'_>,
+    scenario_json: &str,
+    expert_json: &str,
+    seeds: Vec<u64>,
+    repeats: usize,
+) -> PyResult<String> {
+    let sc = ScenarioConfig::from_json(scenario_json).map_err(config_err)?;
+    let ex = ExpertConfig::from_json(expert_json).map_err(config_err)?;
+    if !(1..=1000).contains(&repeats) {
+        return Err(PyValueError::new_err(format!(
+            "repeats must be in 1..=1000, got {repeats}"
+        )));
+    }
+    if seeds.is_empty() || seeds.len() > 1000 {
+        return Err(PyValueError::new_err(format!(
+            "seeds must hold 1..=1000 seeds, got {}",
+            seeds.len()
+        )));
+    }
+    let res = py
+        .detach(|| {
+            let (params, inst) = swarm_core::expert_bench::record_instances(&sc, &ex, &seeds)?;
+            swarm_core::expert_bench::time_backends(&params, &inst, repeats)
+        })
+        .map_err(config_err)?;
+    serde_json::to_string(&res).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
 /// The hybrid PSO-MPC expert (and its ablations) for the scenario of a `CoreEnv`.
 #[pyclass(module = "swarm_env._core", name = "Expert")]
 struct PyExpert {
@@ -741,5 +777,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(validate_expert_config, m)?)?;
     m.add_function(wrap_pyfunction!(expert_preset_json, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_expert, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_mpc_backends, m)?)?;
     Ok(())
 }
