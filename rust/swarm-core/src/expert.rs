@@ -288,12 +288,45 @@ pub struct MpcInstance {
     pub x_ref: Vec<[f64; 6]>,
 }
 
-/// One penalty term of the fitness: max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)².
-#[derive(Clone, Copy, Debug)]
-struct Term {
-    d0: Vector3<f64>,
-    r: f64,
-    g: usize,
+/// The fitness's penalty terms `max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)²`, structure of
+/// arrays (one contiguous array per field, in insertion order, so the fitness sums them in
+/// exactly the order of the original array-of-structs code: bit-identical values).
+#[derive(Clone, Debug, Default)]
+struct Terms {
+    d0x: Vec<f64>,
+    d0y: Vec<f64>,
+    d0z: Vec<f64>,
+    r: Vec<f64>,
+    g: Vec<usize>,
+}
+
+impl Terms {
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            d0x: Vec::with_capacity(n),
+            d0y: Vec::with_capacity(n),
+            d0z: Vec::with_capacity(n),
+            r: Vec::with_capacity(n),
+            g: Vec::with_capacity(n),
+        }
+    }
+    fn clear(&mut self) {
+        self.d0x.clear();
+        self.d0y.clear();
+        self.d0z.clear();
+        self.r.clear();
+        self.g.clear();
+    }
+    fn push(&mut self, d0: Vector3<f64>, r: f64, g: usize) {
+        self.d0x.push(d0.x);
+        self.d0y.push(d0.y);
+        self.d0z.push(d0.z);
+        self.r.push(r);
+        self.g.push(g);
+    }
+    fn is_empty(&self) -> bool {
+        self.r.is_empty()
+    }
 }
 
 /// The controller. Build once per env configuration; it follows episodes by itself (it
@@ -328,7 +361,9 @@ pub struct Expert {
     actions: Vec<f32>,
     accel: Vec<Vector3<f64>>,
     xref: Vec<[f64; 6]>,
-    terms: Vec<Term>,
+    terms: Terms,
+    /// Scratch of the fitness: Δc_g − base_g per coordinate.
+    delta: Vec<f64>,
     base: Vec<f64>,
     zero: Vec<f64>,
     best: Vec<f64>,
@@ -400,7 +435,8 @@ impl Expert {
             actions: vec![0.0; 3 * n],
             accel: vec![Vector3::zeros(); n],
             xref: vec![[0.0; 6]; sc.horizon],
-            terms: Vec::with_capacity(n * np * n_obs.max(1)),
+            terms: Terms::with_capacity(n * np * n_obs.max(1)),
+            delta: vec![0.0; dim],
             base: vec![0.0; dim],
             zero: vec![0.0; dim],
             best: vec![0.0; dim],
@@ -639,7 +675,7 @@ impl Expert {
         if pso_enabled && any_zone && self.phase == Phase::Avoiding {
             let has_terms = self.build_terms(w, k, climb);
             let held = if has_terms {
-                self.penalty(&self.target)
+                self.target_penalty()
             } else {
                 0.0
             };
@@ -652,7 +688,7 @@ impl Expert {
                 rep.pso_us.push(pso_us);
                 rep.pso_runs += 1;
                 self.info.pso_ran = true;
-                self.info.penalty_after = self.penalty(&self.target);
+                self.info.penalty_after = self.target_penalty();
             }
         }
         let w = &env.world;
@@ -822,7 +858,7 @@ impl Expert {
                     let pt = Vector3::new(p.x + lt * v.x, p.y + lt * v.y, p.z + r * (z_ref - p.z));
                     let d0 = pt - self.predict(f, l);
                     if d0.norm() < dmin + r * smax {
-                        self.terms.push(Term { d0, r, g: 0 });
+                        self.terms.push(d0, r, 0);
                     }
                 }
             }
@@ -857,7 +893,7 @@ impl Expert {
                     for f in &w.filters {
                         let d0 = pt - self.predict(f, l);
                         if d0.norm() < dmin + r * smax {
-                            self.terms.push(Term { d0, r, g });
+                            self.terms.push(d0, r, g);
                         }
                     }
                 }
@@ -866,41 +902,36 @@ impl Expert {
         !self.terms.is_empty()
     }
 
-    /// W·Σ max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)² over the precomputed terms.
-    fn penalty(&self, x: &[f64]) -> f64 {
-        penalty_of(
-            &self.terms,
-            x,
-            &self.base,
-            self.dpg,
-            self.cfg.d_min_m,
-            self.cfg.penalty_weight,
-        )
+    /// W·Σ max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)² over the precomputed terms, for the
+    /// held plan `target`.
+    fn target_penalty(&mut self) -> f64 {
+        let f = Fitness {
+            terms: &self.terms,
+            base: &self.base,
+            dpg: self.dpg,
+            dmin: self.cfg.d_min_m,
+            w: self.cfg.penalty_weight,
+            wz: self.cfg.vertical_cost_weight,
+        };
+        f.penalty(&self.target, &mut self.delta, 0.0, f64::INFINITY)
     }
 
     fn run_pso(&mut self, rng: &mut rand_chacha::ChaCha8Rng, k: usize) {
-        let (dpg, dmin, wpen, wz) = (
-            self.dpg,
-            self.cfg.d_min_m,
-            self.cfg.penalty_weight,
-            self.cfg.vertical_cost_weight,
-        );
-        let terms = &self.terms;
-        let base = &self.base;
-        let fitness = |x: &[f64]| -> f64 {
-            let mut c = 0.0;
-            for g in 0..x.len() / dpg {
-                c += x[dpg * g] * x[dpg * g] + x[dpg * g + 1] * x[dpg * g + 1];
-                if dpg == 3 {
-                    c += wz * x[3 * g + 2] * x[3 * g + 2];
-                }
-            }
-            c + penalty_of(terms, x, base, dpg, dmin, wpen)
+        let dpg = self.dpg;
+        let f = Fitness {
+            terms: &self.terms,
+            base: &self.base,
+            dpg,
+            dmin: self.cfg.d_min_m,
+            w: self.cfg.penalty_weight,
+            wz: self.cfg.vertical_cost_weight,
         };
+        let delta = &mut self.delta;
+        let fitness = |x: &[f64], bound: f64| -> f64 { f.value(x, delta, bound) };
         let seeds: [&[f64]; 2] = [&self.target, &self.zero];
         match self
             .pso
-            .minimize(fitness, &self.lower, &self.upper, &seeds, rng)
+            .minimize_bounded(fitness, &self.lower, &self.upper, &seeds, rng)
         {
             Ok(r) => self.best.copy_from_slice(r.best_position),
             Err(_) => return, // dimensions are fixed at construction: cannot happen
@@ -915,24 +946,79 @@ impl Expert {
     }
 }
 
-fn penalty_of(terms: &[Term], x: &[f64], base: &[f64], dpg: usize, dmin: f64, w: f64) -> f64 {
-    let mut pen = 0.0;
-    for t in terms {
-        let o = dpg * t.g;
-        let sx = x[o] - base[o];
-        let sy = x[o + 1] - base[o + 1];
-        let sz = if dpg == 3 {
-            x[o + 2] - base[o + 2]
-        } else {
-            0.0
-        };
-        let d = Vector3::new(t.d0.x + t.r * sx, t.d0.y + t.r * sy, t.d0.z + t.r * sz).norm();
-        let e = dmin - d;
-        if e > 0.0 {
-            pen += e * e;
+/// The PSO fitness: Σ_g (Δc_x² + Δc_y² [+ w_z·Δc_z²]) + W·Σ_terms max(d_min − ‖…‖, 0)²
+/// (eq. 7 and its adaptive reading).
+struct Fitness<'a> {
+    terms: &'a Terms,
+    base: &'a [f64],
+    dpg: usize,
+    dmin: f64,
+    w: f64,
+    wz: f64,
+}
+
+impl Fitness<'_> {
+    /// The fitness of `x`, exact when it is below `bound`; otherwise possibly a partial sum
+    /// that is already ≥ `bound` (every term is ≥ 0 and IEEE addition and multiplication are
+    /// monotone, so the full sum is ≥ the partial one: the PSO's `value < personal best` test
+    /// gets the same answer). Allocates nothing (`delta` is scratch of length `dim`).
+    #[inline]
+    fn value(&self, x: &[f64], delta: &mut [f64], bound: f64) -> f64 {
+        let dpg = self.dpg;
+        let mut c = 0.0;
+        for g in 0..x.len() / dpg {
+            c += x[dpg * g] * x[dpg * g] + x[dpg * g + 1] * x[dpg * g + 1];
+            if dpg == 3 {
+                c += self.wz * x[3 * g + 2] * x[3 * g + 2];
+            }
         }
+        if c >= bound {
+            return c;
+        }
+        c + self.penalty(x, delta, c, bound)
     }
-    w * pen
+
+    /// `W·Σ` of the penalty terms; stops early once `c + W·partial ≥ bound`.
+    #[inline]
+    fn penalty(&self, x: &[f64], delta: &mut [f64], c: f64, bound: f64) -> f64 {
+        let dpg = self.dpg;
+        for (d, (xi, bi)) in delta.iter_mut().zip(x.iter().zip(self.base)) {
+            *d = xi - bi;
+        }
+        let dmin = self.dmin;
+        // ‖·‖² above this ⇒ ‖·‖ > d_min for certain (margin ≫ rounding): the term is 0 and
+        // the square root can be skipped without changing any bit of the sum.
+        let far2 = dmin * dmin * (1.0 + 1e-9);
+        let t = self.terms;
+        let n = t.r.len();
+        let mut pen = 0.0;
+        let mut i = 0;
+        while i < n {
+            let end = (i + 16).min(n);
+            for j in i..end {
+                let o = dpg * t.g[j];
+                let r = t.r[j];
+                let sz = if dpg == 3 { delta[o + 2] } else { 0.0 };
+                let dx = t.d0x[j] + r * delta[o];
+                let dy = t.d0y[j] + r * delta[o + 1];
+                let dz = t.d0z[j] + r * sz;
+                // Same evaluation order as nalgebra's Vector3::norm: (x² + y²) + z².
+                let n2 = dx * dx + dy * dy + dz * dz;
+                if n2 > far2 {
+                    continue;
+                }
+                let e = dmin - n2.sqrt();
+                if e > 0.0 {
+                    pen += e * e;
+                }
+            }
+            i = end;
+            if end < n && c + self.w * pen >= bound {
+                return self.w * pen;
+            }
+        }
+        self.w * pen
+    }
 }
 
 /// Per-step record of a closed-loop episode (for figures). Arrays are flat, step-major.

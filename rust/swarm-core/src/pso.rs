@@ -254,6 +254,23 @@ impl Pso {
         seeds: &[&[f64]],
         rng: &mut ChaCha8Rng,
     ) -> Result<PsoResult<'_>, PsoError> {
+        self.minimize_bounded(|x, _| f(x), lower, upper, seeds, rng)
+    }
+
+    /// [`Pso::minimize`] with a fitness that may stop early: `f(x, bound)` receives the
+    /// particle's personal best value (`+∞` for the initial evaluations) and must return the
+    /// exact value when it is `< bound`, and may return any value `≥ bound` otherwise (e.g. a
+    /// partial sum of non-negative terms that already reached it). The personal best is only
+    /// replaced on `value < bound`, so the run — positions, random draws, result — is
+    /// bit-identical to [`Pso::minimize`] with the exact fitness.
+    pub fn minimize_bounded<F: FnMut(&[f64], f64) -> f64>(
+        &mut self,
+        mut f: F,
+        lower: &[f64],
+        upper: &[f64],
+        seeds: &[&[f64]],
+        rng: &mut ChaCha8Rng,
+    ) -> Result<PsoResult<'_>, PsoError> {
         let d = self.dim;
         let np = self.params.particles;
         self.check_inputs(lower, upper, seeds)?;
@@ -287,7 +304,7 @@ impl Pso {
         let mut gbest_idx = 0usize;
         for i in 0..np {
             let x = &self.pos[i * d..(i + 1) * d];
-            let val = sanitize(f(x));
+            let val = sanitize(f(x, f64::INFINITY));
             self.pbest_val[i] = val;
             self.pbest_pos[i * d..(i + 1) * d].copy_from_slice(x);
             if val < gbest_val {
@@ -312,7 +329,7 @@ impl Pso {
                     v[k] = vk.clamp(-vmax, vmax);
                     x[k] = (x[k] + v[k]).clamp(lower[k], upper[k]);
                 }
-                let val = sanitize(f(x));
+                let val = sanitize(f(x, self.pbest_val[i]));
                 if val < self.pbest_val[i] {
                     self.pbest_val[i] = val;
                     self.pbest_pos[row].copy_from_slice(x);
