@@ -320,3 +320,81 @@ fn fast_backend_matches_clarabel_on_recorded_and_random_instances() {
     total += st.n;
     assert!(total >= 10_000, "only {total} instances");
 }
+
+/// Closed loop: the 100 random scenarios (seeds 0–99) with the adaptive expert, once per
+/// backend. The two runs are not bit-identical: the backends' inputs differ by Clarabel's
+/// tolerance (≈ 1e-5–1e-2 m/s²), which moves the states slightly, and a PSO comparison can
+/// then flip and pick another (equally good) plan. So, per episode:
+/// * collisions and survivors: **equal** in every episode (the requirement);
+/// * no MPC fallback with the fast backend;
+/// * |Δ min obstacle distance (continuous)| ≤ 0.01 m — measured max 2.1e-4 m: the closest
+///   approach is set by the plan, which rarely changes; 0.01 m is well below the 1 m safety
+///   radius and the 1.5 m margin the adaptive expert keeps;
+/// * |Δ formation RMS| ≤ 0.25 m per episode (measured max 0.075 m, in the 4 episodes whose PSO
+///   took another plan) and ≤ 0.01 m on the mean over the 100 episodes (measured 6.1e-5 m);
+/// * PSO runs within ±5 per episode (measured max 2).
+#[test]
+fn closed_loop_random_scenarios_same_outcome_with_either_backend() {
+    use swarm_core::expert::evaluate_seeds;
+    let sc = ScenarioConfig::random();
+    let seeds: Vec<u64> = (0..100).collect();
+    let run = |kind| {
+        evaluate_seeds(
+            &sc,
+            &ExpertConfig {
+                mpc_solver: kind,
+                ..ExpertConfig::adaptive()
+            },
+            &seeds,
+        )
+        .unwrap()
+    };
+    let fast = run(MpcSolverKind::Fast);
+    let clar = run(MpcSolverKind::Clarabel);
+    let (mut worst_dmin, mut worst_rms, mut sum_rms) = (0.0f64, 0.0f64, 0.0f64);
+    let mut worst_pso = 0usize;
+    for (s, (f, c)) in fast.iter().zip(&clar).enumerate() {
+        assert_eq!(
+            f.collisions, c.collisions,
+            "seed {s}: collisions fast {} vs Clarabel {}",
+            f.collisions, c.collisions
+        );
+        assert_eq!(f.survivors, c.survivors, "seed {s}");
+        let (fc, cc) = (
+            f.controller.as_ref().unwrap(),
+            c.controller.as_ref().unwrap(),
+        );
+        assert_eq!(fc.mpc_fallbacks, 0, "seed {s}: fast fallbacks");
+        let dd =
+            (f.min_obstacle_distance_continuous_m - c.min_obstacle_distance_continuous_m).abs();
+        let dr = (f.formation_rms_m - c.formation_rms_m).abs();
+        let dp = fc.pso_runs.abs_diff(cc.pso_runs);
+        assert!(
+            dd <= 0.01,
+            "seed {s}: min distance {} vs {}",
+            f.min_obstacle_distance_continuous_m,
+            c.min_obstacle_distance_continuous_m
+        );
+        assert!(
+            dr <= 0.25,
+            "seed {s}: formation RMS {} vs {}",
+            f.formation_rms_m,
+            c.formation_rms_m
+        );
+        assert!(
+            dp <= 5,
+            "seed {s}: PSO runs {} vs {}",
+            fc.pso_runs,
+            cc.pso_runs
+        );
+        worst_dmin = worst_dmin.max(dd);
+        worst_rms = worst_rms.max(dr);
+        worst_pso = worst_pso.max(dp);
+        sum_rms += f.formation_rms_m - c.formation_rms_m;
+    }
+    let mean_rms = (sum_rms / 100.0).abs();
+    assert!(mean_rms <= 0.01, "mean formation RMS differs by {mean_rms}");
+    eprintln!(
+        "100 random episodes: collisions equal; worst |Δ min distance| {worst_dmin:.2e} m, worst |Δ formation RMS| {worst_rms:.2e} m, |Δ mean RMS| {mean_rms:.2e} m, worst |Δ PSO runs| {worst_pso}"
+    );
+}
