@@ -139,6 +139,7 @@ def test_forced_solver_failure_applies_zero_and_counts():
         (lambda: ExpertConfig(q_pos=-1.0), "expert.q_pos"),
         (lambda: ExpertConfig(variant="clever"), "expert.variant"),
         (lambda: ExpertConfig(ablation="no_brain"), "expert.ablation"),
+        (lambda: ExpertConfig(mpc_solver="osqp"), "expert.mpc_solver"),
         (lambda: swarm_env.expert.expert_config("telepathy"), "policy"),
     ],
 )
@@ -163,3 +164,39 @@ def test_every_named_policy_runs():
     for policy in EXPERT_POLICIES:
         m, _ = run_expert_episode("paper", policy, seed=1)
         assert m["steps"] > 0
+
+
+def test_both_mpc_backends_fly_the_paper_scenario_alike():
+    """The fast backend (default) and the Clarabel reference solve the same QP: on the paper
+    scenario both avoid without fallbacks, the closest approaches agree to 1 cm and the fast
+    backend's control step is far below Clarabel's."""
+    assert ExpertConfig().mpc_solver == "fast"
+    res = {}
+    for solver in ("fast", "clarabel"):
+        cfg = swarm_env.expert.expert_config("pso-mpc", mpc_solver=solver)
+        assert json.loads(cfg.to_json())["mpc_solver"] == solver
+        m, _ = run_expert_episode("paper", cfg, seed=0)
+        assert m["collisions"] == 0 and m["mpc_fallbacks"] == 0
+        res[solver] = m
+    f, c = res["fast"], res["clarabel"]
+    assert abs(f["min_obstacle_distance_continuous_m"] - c["min_obstacle_distance_continuous_m"]) < 0.01
+    assert f["mpc_solve_us_median"] < c["mpc_solve_us_median"]
+
+
+def test_bench_mpc_backends_reports_both_and_validates():
+    from swarm_env import _core
+    from swarm_env.config import ScenarioConfig
+
+    sc = ScenarioConfig.paper().to_json()
+    ex = ExpertConfig(mpc_solver="clarabel").to_json()
+    rows = json.loads(_core.bench_mpc_backends(sc, ex, [0], 1))
+    assert [r["backend"] for r in rows] == ["fast", "clarabel"]
+    assert rows[0]["solves"] == rows[1]["solves"] == 12 * 160
+    assert rows[0]["failed"] == rows[1]["failed"] == 0
+    assert 0.5 < rows[0]["unconstrained_share"] < 1.0 and rows[1]["unconstrained_share"] == 0.0
+    with pytest.raises(ValueError, match="repeats"):
+        _core.bench_mpc_backends(sc, ex, [0], 0)
+    with pytest.raises(ValueError, match="seeds"):
+        _core.bench_mpc_backends(sc, ex, [], 1)
+    with pytest.raises(ValueError, match="cvx"):
+        _core.bench_mpc_backends(sc, ex.replace('"clarabel"', '"cvx"'), [0], 1)

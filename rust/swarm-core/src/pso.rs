@@ -941,4 +941,52 @@ mod tests {
         assert_eq!(r.evaluations, 30);
         assert_eq!(calls, 30);
     }
+
+    #[test]
+    fn bounded_early_exit_is_bit_identical_to_the_exact_fitness() {
+        // A sum of many non-negative terms; the bounded version stops as soon as the partial
+        // sum reaches the bound, and must give the same run bit for bit.
+        let centres: Vec<[f64; 3]> = (0..200)
+            .map(|i| {
+                let t = i as f64 * 0.37;
+                [3.0 * t.sin(), 2.0 * t.cos(), (0.5 * t).sin()]
+            })
+            .collect();
+        let exact = |x: &[f64]| -> f64 {
+            centres
+                .iter()
+                .map(|c| {
+                    let d2: f64 = (0..3).map(|k| (x[k] - c[k]).powi(2)).sum();
+                    (1.5 - d2.sqrt()).max(0.0).powi(2) + 1e-3 * d2
+                })
+                .sum()
+        };
+        let mut exits = 0usize;
+        let mut bounded = |x: &[f64], bound: f64| -> f64 {
+            let mut s = 0.0;
+            for c in &centres {
+                let d2: f64 = (0..3).map(|k| (x[k] - c[k]).powi(2)).sum();
+                s += (1.5 - d2.sqrt()).max(0.0).powi(2) + 1e-3 * d2;
+                if s >= bound {
+                    exits += 1;
+                    return s;
+                }
+            }
+            s
+        };
+        let p = PsoParams::default();
+        let (lo, hi) = ([-4.0; 3], [4.0; 3]);
+        let mut a = Pso::new(3, &p).unwrap();
+        let mut b = Pso::new(3, &p).unwrap();
+        let ra = a.minimize(exact, &lo, &hi, &[], &mut rng(9)).unwrap();
+        let (pa, va) = (ra.best_position.to_vec(), ra.best_value);
+        let rb = b
+            .minimize_bounded(&mut bounded, &lo, &hi, &[], &mut rng(9))
+            .unwrap();
+        assert_eq!(pa, rb.best_position);
+        assert_eq!(va.to_bits(), rb.best_value.to_bits());
+        assert_eq!(a.pbest_val, b.pbest_val);
+        assert_eq!(a.pos, b.pos);
+        assert!(exits > 100, "the early exit must actually happen ({exits})");
+    }
 }
