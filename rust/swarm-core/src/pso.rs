@@ -254,6 +254,23 @@ impl Pso {
         seeds: &[&[f64]],
         rng: &mut ChaCha8Rng,
     ) -> Result<PsoResult<'_>, PsoError> {
+        self.minimize_bounded(|x, _| f(x), lower, upper, seeds, rng)
+    }
+
+    /// [`Pso::minimize`] with a fitness that may stop early: `f(x, bound)` receives the
+    /// particle's personal best value (`+∞` for the initial evaluations) and must return the
+    /// exact value when it is `< bound`, and may return any value `≥ bound` otherwise (e.g. a
+    /// partial sum of non-negative terms that already reached it). The personal best is only
+    /// replaced on `value < bound`, so the run — positions, random draws, result — is
+    /// bit-identical to [`Pso::minimize`] with the exact fitness.
+    pub fn minimize_bounded<F: FnMut(&[f64], f64) -> f64>(
+        &mut self,
+        mut f: F,
+        lower: &[f64],
+        upper: &[f64],
+        seeds: &[&[f64]],
+        rng: &mut ChaCha8Rng,
+    ) -> Result<PsoResult<'_>, PsoError> {
         let d = self.dim;
         let np = self.params.particles;
         self.check_inputs(lower, upper, seeds)?;
@@ -287,7 +304,7 @@ impl Pso {
         let mut gbest_idx = 0usize;
         for i in 0..np {
             let x = &self.pos[i * d..(i + 1) * d];
-            let val = sanitize(f(x));
+            let val = sanitize(f(x, f64::INFINITY));
             self.pbest_val[i] = val;
             self.pbest_pos[i * d..(i + 1) * d].copy_from_slice(x);
             if val < gbest_val {
@@ -312,7 +329,7 @@ impl Pso {
                     v[k] = vk.clamp(-vmax, vmax);
                     x[k] = (x[k] + v[k]).clamp(lower[k], upper[k]);
                 }
-                let val = sanitize(f(x));
+                let val = sanitize(f(x, self.pbest_val[i]));
                 if val < self.pbest_val[i] {
                     self.pbest_val[i] = val;
                     self.pbest_pos[row].copy_from_slice(x);
@@ -923,5 +940,53 @@ mod tests {
             .unwrap();
         assert_eq!(r.evaluations, 30);
         assert_eq!(calls, 30);
+    }
+
+    #[test]
+    fn bounded_early_exit_is_bit_identical_to_the_exact_fitness() {
+        // A sum of many non-negative terms; the bounded version stops as soon as the partial
+        // sum reaches the bound, and must give the same run bit for bit.
+        let centres: Vec<[f64; 3]> = (0..200)
+            .map(|i| {
+                let t = i as f64 * 0.37;
+                [3.0 * t.sin(), 2.0 * t.cos(), (0.5 * t).sin()]
+            })
+            .collect();
+        let exact = |x: &[f64]| -> f64 {
+            centres
+                .iter()
+                .map(|c| {
+                    let d2: f64 = (0..3).map(|k| (x[k] - c[k]).powi(2)).sum();
+                    (1.5 - d2.sqrt()).max(0.0).powi(2) + 1e-3 * d2
+                })
+                .sum()
+        };
+        let mut exits = 0usize;
+        let mut bounded = |x: &[f64], bound: f64| -> f64 {
+            let mut s = 0.0;
+            for c in &centres {
+                let d2: f64 = (0..3).map(|k| (x[k] - c[k]).powi(2)).sum();
+                s += (1.5 - d2.sqrt()).max(0.0).powi(2) + 1e-3 * d2;
+                if s >= bound {
+                    exits += 1;
+                    return s;
+                }
+            }
+            s
+        };
+        let p = PsoParams::default();
+        let (lo, hi) = ([-4.0; 3], [4.0; 3]);
+        let mut a = Pso::new(3, &p).unwrap();
+        let mut b = Pso::new(3, &p).unwrap();
+        let ra = a.minimize(exact, &lo, &hi, &[], &mut rng(9)).unwrap();
+        let (pa, va) = (ra.best_position.to_vec(), ra.best_value);
+        let rb = b
+            .minimize_bounded(&mut bounded, &lo, &hi, &[], &mut rng(9))
+            .unwrap();
+        assert_eq!(pa, rb.best_position);
+        assert_eq!(va.to_bits(), rb.best_value.to_bits());
+        assert_eq!(a.pbest_val, b.pbest_val);
+        assert_eq!(a.pos, b.pos);
+        assert!(exits > 100, "the early exit must actually happen ({exits})");
     }
 }
