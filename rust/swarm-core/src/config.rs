@@ -50,8 +50,10 @@ impl Default for SwarmConfig {
 
 impl SwarmConfig {
     /// N = G · M.
+    /// Saturates instead of overflowing (an unvalidated config may hold any sizes;
+    /// [`ScenarioConfig::validate`] rejects products above [`MAX_DRONES`]).
     pub fn n_drones(&self) -> usize {
-        self.n_groups * self.drones_per_group
+        self.n_groups.saturating_mul(self.drones_per_group)
     }
 }
 
@@ -335,14 +337,19 @@ impl ScenarioConfig {
         let s = &self.swarm;
         pos_int("swarm.n_groups", s.n_groups)?;
         pos_int("swarm.drones_per_group", s.drones_per_group)?;
-        if s.n_drones() > MAX_DRONES {
-            return Err(ConfigError::new(
-                "swarm.n_groups",
-                format!(
-                    "G·M = {} drones exceeds the supported maximum {MAX_DRONES}",
-                    s.n_drones()
-                ),
-            ));
+        match s.n_groups.checked_mul(s.drones_per_group) {
+            Some(n) if n <= MAX_DRONES => {}
+            n => {
+                return Err(ConfigError::new(
+                    "swarm.n_groups",
+                    format!(
+                        "G·M = {} × {} = {} drones exceeds the supported maximum {MAX_DRONES}",
+                        s.n_groups,
+                        s.drones_per_group,
+                        n.map_or("overflow".to_string(), |n| n.to_string()),
+                    ),
+                ));
+            }
         }
         positive("swarm.slot_spacing_m", s.slot_spacing_m)?;
         positive("swarm.group_spacing_m", s.group_spacing_m)?;
@@ -353,7 +360,9 @@ impl ScenarioConfig {
 
         positive("ts", self.ts)?;
         pos_int("horizon", self.horizon)?;
+        at_most("horizon", self.horizon, MAX_HORIZON)?;
         pos_int("episode_steps", self.episode_steps)?;
+        at_most("episode_steps", self.episode_steps, MAX_EPISODE_STEPS)?;
         positive("safety_radius_m", self.safety_radius_m)?;
         positive(
             "drone_collision_distance_m",
@@ -403,6 +412,19 @@ impl ScenarioConfig {
             ));
         }
         positive("observation.obstacle_range_m", o.obstacle_range_m)?;
+        // The observation buffer holds N × D f32 (twice in a batch world): bound its size.
+        let d = crate::observation::obs_dim(s.n_groups, o.k_neighbors, o.max_obstacles);
+        let values = s.n_drones().checked_mul(d).unwrap_or(usize::MAX);
+        if values > MAX_OBS_VALUES {
+            return Err(ConfigError::new(
+                "observation.k_neighbors",
+                format!(
+                    "N × D = {} drones × {d} features = {values} observation values exceed the \
+                     supported maximum {MAX_OBS_VALUES} (fewer drones or neighbours)",
+                    s.n_drones()
+                ),
+            ));
+        }
 
         match &self.obstacles {
             ObstaclesConfig::Explicit { obstacles } => {
@@ -483,10 +505,19 @@ impl ScenarioConfig {
     }
 }
 
+// Every size that allocates is bounded, so no configuration can make an allocation fail
+// (which aborts the process instead of raising an error).
+
 /// Largest supported swarm.
 pub const MAX_DRONES: usize = 4096;
 /// Largest supported number of obstacle slots.
 pub const MAX_OBSTACLES: usize = 64;
+/// Largest prediction horizon N_h, steps (the paper uses 10; the MPC's problem grows as N_h²).
+pub const MAX_HORIZON: usize = 100;
+/// Longest episode, steps (10⁶ steps = 27.8 h at Ts = 0.1 s; a recorded trace grows with it).
+pub const MAX_EPISODE_STEPS: usize = 1_000_000;
+/// Largest observation buffer of one world, N × D values (2²⁴ f32 = 64 MiB).
+pub const MAX_OBS_VALUES: usize = 1 << 24;
 
 fn validate_motion(field: &str, m: &MotionModel) -> Result<(), ConfigError> {
     match *m {
@@ -542,6 +573,14 @@ fn pos_int(field: &str, v: usize) -> Result<(), ConfigError> {
         Ok(())
     } else {
         Err(ConfigError::new(field, "must be ≥ 1".into()))
+    }
+}
+
+fn at_most(field: &str, v: usize, max: usize) -> Result<(), ConfigError> {
+    if v <= max {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, format!("must be ≤ {max}, got {v}")))
     }
 }
 

@@ -387,7 +387,123 @@ impl SwarmEnv {
         let env: Self = ciborium::from_reader(b)
             .map_err(|e| ConfigError::new("state", format!("cannot restore: {e}")))?;
         env.world.cfg.validate()?;
+        env.check_restored()?;
         Ok(env)
+    }
+
+    /// Checks that a deserialised state is one this code could have produced for its
+    /// configuration: every buffer has the length the configuration implies, counters are in
+    /// range and the kinematic state is finite. Stepping, observing or rendering a state that
+    /// passes cannot index out of bounds.
+    fn check_restored(&self) -> Result<(), ConfigError> {
+        let bad = |what: &str, reason: String| ConfigError::new(format!("state.{what}"), reason);
+        let len = |what: &str, got: usize, want: usize| -> Result<(), ConfigError> {
+            if got == want {
+                Ok(())
+            } else {
+                Err(bad(
+                    what,
+                    format!("has {got} entries, the configuration implies {want}"),
+                ))
+            }
+        };
+        let cfg = &self.world.cfg;
+        let w = &self.world;
+        let n = cfg.n_drones();
+        let o_max = cfg.max_obstacle_count();
+        let od = obs_dim(
+            cfg.swarm.n_groups,
+            cfg.observation.k_neighbors,
+            cfg.observation.max_obstacles,
+        );
+        if w.formation != crate::formation::Formation::new(&cfg.swarm) {
+            return Err(bad(
+                "world.formation",
+                "does not match the swarm configuration".into(),
+            ));
+        }
+        len("obs_dim", self.obs_dim, od)?;
+        len(
+            "state_dim",
+            self.state_dim,
+            state_dim(n, cfg.observation.max_obstacles),
+        )?;
+        for (what, got) in [
+            ("world.pos", w.pos.len()),
+            ("world.vel", w.vel.len()),
+            ("world.prev_pos", w.prev_pos.len()),
+            ("world.alive", w.alive.len()),
+            ("world.applied", w.applied.len()),
+            ("rewards", self.rewards.len()),
+            ("terminated", self.terminated.len()),
+            ("truncated", self.truncated.len()),
+            ("causes", self.causes.len()),
+            ("acting", self.acting.len()),
+            ("accel", self.accel.len()),
+            ("effort", self.effort.len()),
+            ("scratch", self.scratch.len()),
+        ] {
+            len(what, got, n)?;
+        }
+        len("obs", self.obs.len(), n * od)?;
+        len("pred_ring", self.pred_ring.len(), (cfg.horizon + 1) * o_max)?;
+        let m = w.obstacles.len();
+        let m_min = match &cfg.obstacles {
+            crate::config::ObstaclesConfig::Explicit { obstacles } => obstacles.len(),
+            crate::config::ObstaclesConfig::Random(r) => r.count[0],
+        };
+        if m < m_min || m > o_max {
+            return Err(bad(
+                "world.obstacles",
+                format!("has {m} obstacles, the configuration allows {m_min}..={o_max}"),
+            ));
+        }
+        len("world.prev_obstacle_pos", w.prev_obstacle_pos.len(), m)?;
+        len("world.measurements", w.measurements.len(), m)?;
+        len("world.filters", w.filters.len(), m)?;
+        if w.k > cfg.episode_steps {
+            return Err(bad(
+                "world.k",
+                format!(
+                    "step {} is beyond episode_steps = {}",
+                    w.k, cfg.episode_steps
+                ),
+            ));
+        }
+        let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+        let kinematics = w
+            .pos
+            .iter()
+            .chain(&w.vel)
+            .chain(&w.prev_pos)
+            .chain(&w.applied)
+            .chain(&w.prev_obstacle_pos)
+            .chain(&w.measurements)
+            .chain(&self.accel)
+            .chain(w.obstacles.iter().flat_map(|o| [&o.pos, &o.vel]));
+        if !kinematics.into_iter().all(finite) {
+            return Err(bad(
+                "world",
+                "holds a non-finite position, velocity or acceleration".into(),
+            ));
+        }
+        if !w.filters.iter().all(|f| f.is_valid()) {
+            return Err(bad(
+                "world.filters",
+                "holds an invalid Kalman filter state".into(),
+            ));
+        }
+        let r = &self.report;
+        let k_ok = |v: Option<usize>| v.is_none_or(|v| v <= w.k);
+        if !(k_ok(r.period_start_k) && k_ok(r.first_trigger_k) && k_ok(r.response_k))
+            || matches!((r.first_trigger_k, r.response_k), (Some(a), Some(b)) if b < a)
+        {
+            return Err(bad(
+                "report",
+                "holds a controller event after the current step".into(),
+            ));
+        }
+        Ok(())
     }
 }
 

@@ -116,6 +116,20 @@ impl CvKalman {
         self.x.fixed_rows::<3>(3).into_owned()
     }
 
+    /// True when the state, covariance and parameters are finite and the covariance has a
+    /// non-negative diagonal (checked on a restored state).
+    pub fn is_valid(&self) -> bool {
+        self.x.iter().all(|v| v.is_finite())
+            && self.p.iter().all(|v| v.is_finite())
+            && (0..6).all(|i| self.p[(i, i)] >= 0.0)
+            && self.ts.is_finite()
+            && self.ts > 0.0
+            && self.q.is_finite()
+            && self.q >= 0.0
+            && self.r.is_finite()
+            && self.r >= MIN_MEASUREMENT_VAR
+    }
+
     /// Full covariance of (p, v).
     pub fn covariance(&self) -> &M6 {
         &self.p
