@@ -6,7 +6,9 @@ their ``vector_entry_point``). Each sub-env is :class:`swarm_env.SwarmGymEnv`: o
 crash, truncated at the time limit. Autoreset mode is **same-step**: the step that ends an
 episode returns the first observation of the next one, with the last observation and info
 in ``infos["final_obs"]`` / ``infos["final_info"]`` (masks ``infos["_final_obs"]``,
-``infos["_final_info"]``).
+``infos["_final_info"]``). A final info holds, like the single env's last info, the episode's
+``"metrics"`` and (when drones crashed) ``"causes"`` (agent name → cause), plus
+``"episode_end"`` (mean return, length, crashed, collisions).
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from swarm_env import _core
-from swarm_env._render import RENDER_MODES
+from swarm_env._render import RENDER_MODES, check_render_size
 from swarm_env.config import ScenarioConfig, make_config
+from swarm_env.parallel import CAUSES, _check_seed
 
 try:
     from gymnasium.vector import AutoresetMode
@@ -50,10 +53,12 @@ class SwarmVectorEnv(VectorEnv):
         if max_episode_steps is not None:
             overrides.setdefault("episode_steps", int(max_episode_steps))
         self.config = make_config(scenario, **overrides)
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.config.ts}
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
-        self._render_size = (int(render_size[0]), int(render_size[1]))
-        self._batch = _core.BatchEnv(self.config.to_json(), [int(seed) + e for e in range(self.num_envs)])
+        self._render_size = check_render_size(render_size)
+        seed = _check_seed(seed, self.num_envs)
+        self._batch = _core.BatchEnv(self.config.to_json(), [seed + e for e in range(self.num_envs)])
         n, d = self._batch.n_drones, self._batch.obs_dim
         self.n_drones = n
         self.single_observation_space = spaces.Box(-1.0, 1.0, (n * d,), np.float32)
@@ -62,15 +67,18 @@ class SwarmVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
-        super().reset(seed=seed if isinstance(seed, int) or seed is None else None)
         if seed is None:
             seeds = None
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + e for e in range(self.num_envs)]
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            first = _check_seed(seed, self.num_envs)
+            seeds = [first + e for e in range(self.num_envs)]
         else:
-            seeds = [int(s) for s in seed]
+            if isinstance(seed, (str, bytes)) or not hasattr(seed, "__len__"):
+                raise TypeError(f"seed must be an int or a list of {self.num_envs} ints, got {seed!r}")
+            seeds = [_check_seed(s, name=f"seed[{i}]") for i, s in enumerate(seed)]
             if len(seeds) != self.num_envs:
                 raise ValueError(f"expected {self.num_envs} seeds, got {len(seeds)}")
+        super().reset(seed=seeds[0] if seeds is not None else None)
         obs = self._batch.reset(seeds)
         return obs.reshape(self.num_envs, -1), {}
 
@@ -93,7 +101,14 @@ class SwarmVectorEnv(VectorEnv):
             mask = np.zeros(self.num_envs, dtype=bool)
             for e in ended:
                 final_obs[e] = self._batch.final_observations(e).reshape(-1)
-                final_info[e] = {"episode_end": self._batch.episode_end(e)}
+                info: dict[str, Any] = {
+                    "episode_end": self._batch.episode_end(e),
+                    "metrics": self._batch.final_metrics(e),
+                }
+                crashed = {f"drone_{i}": CAUSES[c] for i, c in enumerate(self._batch.final_causes(e)) if c}
+                if crashed:
+                    info["causes"] = crashed
+                final_info[e] = info
                 mask[e] = True
             infos = {"final_obs": final_obs, "_final_obs": mask, "final_info": final_info, "_final_info": mask.copy()}
         return obs.reshape(self.num_envs, -1), rewards, terminated, truncated, infos

@@ -18,9 +18,10 @@
 use rayon::prelude::*;
 
 use crate::config::ScenarioConfig;
-use crate::env::{Status, SwarmEnv};
+use crate::env::{Cause, Status, SwarmEnv};
 use crate::error::{ConfigError, EnvError};
 use crate::expert::{Expert, ExpertConfig};
+use crate::metrics::EpisodeMetrics;
 
 /// Figures of a finished episode of one world.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -44,6 +45,9 @@ struct Slot {
     truncated: Vec<bool>,
     ended: bool,
     end: EpisodeEnd,
+    /// Metrics and per-drone causes of the last step of the episode that ended.
+    final_metrics: EpisodeMetrics,
+    final_causes: Vec<Cause>,
     ret: f64,
 }
 
@@ -58,6 +62,8 @@ impl Slot {
             truncated: vec![false; n],
             ended: false,
             end: EpisodeEnd::default(),
+            final_metrics: EpisodeMetrics::default(),
+            final_causes: vec![Cause::None; n],
             ret: 0.0,
             env,
         };
@@ -103,12 +109,17 @@ impl Slot {
                 crashed: m.obstacle_collisions + m.drone_collisions + m.out_of_bounds,
                 collisions: m.collisions,
             };
+            self.final_metrics = m;
+            self.final_causes.copy_from_slice(env.causes());
             self.ret = 0.0;
             env.reset(None);
         }
         self.obs.copy_from_slice(env.observations());
     }
 }
+
+/// Largest number of observation values (worlds × N × D) in one batch: 2²⁶ f32 = 256 MiB.
+pub const MAX_BATCH_OBS_VALUES: usize = 1 << 26;
 
 pub struct BatchEnv {
     slots: Vec<Slot>,
@@ -124,6 +135,28 @@ impl BatchEnv {
             return Err(ConfigError::new("num_worlds", "must be ≥ 1".into()));
         }
         cfg.validate()?;
+        // Each world holds two N × D observation buffers; the caller's gathered arrays hold
+        // the same again: bound the total so a large batch is an error, not an abort.
+        let d = crate::observation::obs_dim(
+            cfg.swarm.n_groups,
+            cfg.observation.k_neighbors,
+            cfg.observation.max_obstacles,
+        );
+        let values = seeds
+            .len()
+            .checked_mul(cfg.n_drones())
+            .and_then(|r| r.checked_mul(d));
+        if values.is_none_or(|v| v > MAX_BATCH_OBS_VALUES) {
+            return Err(ConfigError::new(
+                "num_worlds",
+                format!(
+                    "{} worlds × {} drones × {d} features exceed the supported maximum of \
+                     {MAX_BATCH_OBS_VALUES} observation values in one batch",
+                    seeds.len(),
+                    cfg.n_drones()
+                ),
+            ));
+        }
         let slots = seeds
             .iter()
             .map(|&s| {
@@ -237,6 +270,14 @@ impl BatchEnv {
     }
     pub fn episode_end(&self, e: usize) -> EpisodeEnd {
         self.slots[e].end
+    }
+    /// World e's metrics at the end of the episode that ended (as `SwarmEnv::metrics`).
+    pub fn final_metrics(&self, e: usize) -> &EpisodeMetrics {
+        &self.slots[e].final_metrics
+    }
+    /// Why each drone of world e left in the last step of the episode that ended.
+    pub fn final_causes(&self, e: usize) -> &[Cause] {
+        &self.slots[e].final_causes
     }
 }
 

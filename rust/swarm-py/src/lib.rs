@@ -85,12 +85,13 @@ fn render_frame<'py>(
     width: usize,
     height: usize,
 ) -> PyResult<Bound<'py, PyAny>> {
-    if width == 0 || height == 0 || width > 8192 || height > 8192 {
+    let bytes = width.checked_mul(height).and_then(|p| p.checked_mul(3));
+    if width == 0 || height == 0 || width > 8192 || height > 8192 || bytes.is_none() {
         return Err(PyValueError::new_err(format!(
             "render size must be within 1..=8192, got {width}x{height}"
         )));
     }
-    let mut buf = vec![0u8; width * height * 3];
+    let mut buf = vec![0u8; bytes.unwrap_or(0)];
     py.detach(|| env.render(width, height, &mut buf))
         .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     Ok(PyArray1::from_vec(py, buf)
@@ -662,6 +663,24 @@ impl PyBatchEnv {
         d.set_item("crashed", end.crashed)?;
         d.set_item("collisions", end.collisions)?;
         Ok(d)
+    }
+
+    /// World e's metrics at the end of the episode that ended in the last step.
+    fn final_metrics<'py>(&self, py: Python<'py>, e: usize) -> PyResult<Bound<'py, PyDict>> {
+        self.check_world(e)?;
+        metrics_dict(py, self.inner.final_metrics(e))
+    }
+
+    /// World e's per-drone causes (0 none, 1 obstacle, 2 drone, 3 out of bounds, 4 ground)
+    /// in the last step of the episode that ended.
+    fn final_causes(&self, e: usize) -> PyResult<Vec<u8>> {
+        self.check_world(e)?;
+        Ok(self
+            .inner
+            .final_causes(e)
+            .iter()
+            .map(|c| *c as u8)
+            .collect())
     }
 
     /// World e's metrics of its current episode.
