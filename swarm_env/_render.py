@@ -10,6 +10,17 @@ import numpy as np
 RENDER_MODES = ["rgb_array", "human"]
 
 
+def check_render_size(render_size: Any) -> tuple[int, int]:
+    """``(width, height)`` as ints within 16..8192 pixels, else ``ValueError``."""
+    try:
+        w, h = (int(v) for v in render_size)
+    except (TypeError, ValueError, OverflowError) as e:
+        raise ValueError(f"render_size must be (width, height), got {render_size!r}") from e
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise ValueError(f"render_size must be within 16..8192 pixels, got {render_size!r}")
+    return w, h
+
+
 class RenderMixin:
     """``render()``/``close()`` over ``self._core`` (a ``CoreEnv``)."""
 
@@ -21,14 +32,8 @@ class RenderMixin:
     def _init_render(self, render_mode: str | None, render_size: tuple[int, int]) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
-        try:
-            w, h = (int(v) for v in render_size)
-        except (TypeError, ValueError) as e:
-            raise ValueError(f"render_size must be (width, height), got {render_size!r}") from e
-        if not (16 <= w <= 8192 and 16 <= h <= 8192):
-            raise ValueError(f"render_size must be within 16..8192 pixels, got {render_size!r}")
         self.render_mode = render_mode
-        self._render_size = (w, h)
+        self._render_size = check_render_size(render_size)
         self._viewer = None
 
     def render(self) -> np.ndarray | None:
@@ -43,7 +48,7 @@ class RenderMixin:
         if self.render_mode == "rgb_array":
             return frame
         if self._viewer is None:
-            self._viewer = HumanViewer(10)
+            self._viewer = HumanViewer(float(getattr(self, "metadata", {}).get("render_fps", 10)))
         self._viewer.show(frame)
         return None
 

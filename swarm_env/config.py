@@ -34,13 +34,16 @@ def _num(name: str, value: Any, kind: type) -> Any:
             raise ValueError(f"{name} must be an integer, got {value!r}")
         try:
             iv = int(value)
-        except (OverflowError, ValueError) as e:
+        except (OverflowError, TypeError, ValueError) as e:
             raise ValueError(f"{name} must be an integer, got {value!r}") from e
         if not 0 <= iv < 2**63:
             # Every integer field is a count or a size.
             raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
         return iv
-    v = float(value)
+    try:
+        v = float(value)
+    except (OverflowError, TypeError, ValueError) as e:
+        raise ValueError(f"{name} must be a finite number, got {value!r}") from e
     if not math.isfinite(v):
         raise ValueError(f"{name} must be finite, got {value!r}")
     return v

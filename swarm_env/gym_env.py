@@ -41,10 +41,10 @@ class SwarmGymEnv(RenderMixin, gym.Env):
 
     ## Episode End
     **Terminated** when any drone crashes (a centralised policy has no partial episodes; the
-    cause is in ``info["causes"]``). **Truncated** at ``episode_steps`` (160); registered ids
-    also carry a ``TimeLimit`` of 160 steps — pass ``max_episode_steps`` to ``gym.make`` when
-    you change ``episode_steps``. The final step's ``info["metrics"]`` holds the episode
-    metrics. Stepping a finished episode raises ``RuntimeError``.
+    cause is in ``info["causes"]``). **Truncated** at ``episode_steps`` (160 unless
+    overridden, e.g. ``gym.make(id, episode_steps=200)``); the registered ids carry no
+    ``TimeLimit``: the env ends its own episodes. The final step's ``info["metrics"]`` holds
+    the episode metrics. Stepping a finished episode raises ``RuntimeError``.
 
     ## Arguments
     ``gym.make("swarm_env/Swarm-v0", render_mode=None, seed=None, render_size=(800, 400), **overrides)``
@@ -52,7 +52,7 @@ class SwarmGymEnv(RenderMixin, gym.Env):
     (``swarm_env/SwarmRandom-v0`` uses ``scenario="random"``).
     """
 
-    metadata = {"render_modes": RENDER_MODES, "render_fps": 10}
+    metadata = {"name": "swarm_v0", "render_modes": RENDER_MODES, "render_fps": 10}
 
     def __init__(
         self,
@@ -66,6 +66,8 @@ class SwarmGymEnv(RenderMixin, gym.Env):
         self._init_render(render_mode, render_size)
         self.config: ScenarioConfig = make_config(scenario, **overrides)
         self._core = _core.CoreEnv(self.config.to_json(), _initial_seed(seed))
+        # One frame per control step: real time at 1 / Ts frames per second.
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.config.ts}
         self.n_drones = self._core.n_drones
         d = self._core.obs_dim
         self.action_space = spaces.Box(-1.0, 1.0, (3 * self.n_drones,), np.float32)
@@ -73,8 +75,9 @@ class SwarmGymEnv(RenderMixin, gym.Env):
         self._ended = True
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        seed = None if seed is None else _check_seed(seed)  # TypeError / ValueError before Gymnasium's own check
         super().reset(seed=seed)
-        obs = self._core.reset(None if seed is None else _check_seed(seed))
+        obs = self._core.reset(seed)
         self._ended = False
         if self.render_mode == "human":
             self.render()

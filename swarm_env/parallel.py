@@ -112,6 +112,8 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         self._init_render(render_mode, render_size)
         self.config: ScenarioConfig = make_config(scenario, **overrides)
         self._core = _core.CoreEnv(self.config.to_json(), _initial_seed(seed))
+        # One frame per control step: real time at 1 / Ts frames per second.
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.config.ts}
         n = self._core.n_drones
         self.possible_agents = [f"drone_{i}" for i in range(n)]
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -153,10 +155,13 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         buf.fill(0.0)
         index = self._index
         live = self.agents
+        live_set = set(live)
         for agent, a in actions.items():
-            i = index.get(agent)
+            i = index.get(agent) if isinstance(agent, str) else None
             if i is None:
                 raise ValueError(f"unknown agent {agent!r}; agents are drone_0 … drone_{len(index) - 1}")
+            if agent not in live_set:
+                continue  # documented: actions of agents that left the episode are ignored
             try:
                 row = np.asarray(a, dtype=np.float32)
             except (TypeError, ValueError) as e:
@@ -207,10 +212,13 @@ def _initial_seed(seed: Any) -> int:
     return secrets.randbits(63) if seed is None else _check_seed(seed)
 
 
-def _check_seed(seed: Any) -> int:
+def _check_seed(seed: Any, count: int = 1, name: str = "seed") -> int:
+    """``seed`` as an int such that ``seed … seed + count − 1`` are all valid core seeds
+    (``[0, 2**64)``); TypeError / ValueError otherwise."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed must be an int, got {type(seed).__name__}")
+        raise TypeError(f"{name} must be an int, got {type(seed).__name__}")
     seed = int(seed)
-    if not 0 <= seed < 2**64:
-        raise ValueError(f"seed must be in [0, 2**64), got {seed}")
+    if not 0 <= seed <= 2**64 - count:
+        hi = "2**64" if count == 1 else f"2**64 - {count - 1}"
+        raise ValueError(f"{name} must be in [0, {hi}), got {seed}")
     return seed

@@ -24,6 +24,7 @@ from gymnasium import spaces
 from swarm_env import _core
 from swarm_env._render import RENDER_MODES, HumanViewer
 from swarm_env.config import ScenarioConfig, make_config
+from swarm_env.parallel import _check_seed
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv
@@ -61,7 +62,8 @@ class SwarmVecEnv(VecEnv):
         self.render_mode = render_mode
         self._render_size = (int(render_size[0]), int(render_size[1]))
         self._viewer: HumanViewer | None = None
-        self._world_seeds = [int(seed) + e for e in range(self.num_worlds)]
+        seed = _check_seed(seed, self.num_worlds)
+        self._world_seeds = [seed + e for e in range(self.num_worlds)]
         self.batch = _core.BatchEnv(self.config.to_json(), self._world_seeds)
         self.n_drones = self.batch.n_drones
         d = self.batch.obs_dim
@@ -86,7 +88,8 @@ class SwarmVecEnv(VecEnv):
         """Seeds world e with ``seed + e`` at the next reset; returns the seed of each row."""
         if seed is None:
             seed = int(np.random.SeedSequence().generate_state(1, dtype=np.uint32)[0])
-        self._seeds = [int(seed) + r // self.n_drones for r in range(self.num_envs)]
+        seed = _check_seed(seed, self.num_worlds)
+        self._seeds = [seed + r // self.n_drones for r in range(self.num_envs)]
         return self._seeds
 
     def step_async(self, actions: np.ndarray) -> None:
