@@ -16,8 +16,6 @@ Quick start::
 
 from __future__ import annotations
 
-from typing import Any
-
 from swarm_env import _core
 from swarm_env.config import (
     FilterConfig,
@@ -33,6 +31,7 @@ from swarm_env.config import (
 from swarm_env.expert import ExpertConfig, PsoMpcExpert
 from swarm_env.gym_env import SwarmGymEnv
 from swarm_env.parallel import SwarmParallelEnv
+from swarm_env.swarm_v0 import env, parallel_env, raw_env
 
 __version__ = _core.__version__
 
@@ -52,35 +51,35 @@ __all__ = [
     "env",
     "make_config",
     "parallel_env",
+    "raw_env",
 ]
 
 
-def parallel_env(
-    scenario: str | ScenarioConfig = "paper", render_mode: str | None = None, **kwargs: Any
-) -> SwarmParallelEnv:
-    """The PettingZoo ``ParallelEnv`` (see :class:`SwarmParallelEnv` for spaces, rewards, ends)."""
-    return SwarmParallelEnv(scenario, render_mode, **kwargs)
-
-
-def env(scenario: str | ScenarioConfig = "paper", render_mode: str | None = None, **kwargs: Any):
-    """The PettingZoo AEC form (``parallel_to_aec`` of :func:`parallel_env`)."""
-    from pettingzoo.utils.conversions import parallel_to_aec
-
-    return parallel_to_aec(parallel_env(scenario, render_mode, **kwargs))
-
-
 def _register() -> None:
+    """Registers the ids in Gymnasium's registry and, with PettingZoo ≥ 1.28, in PettingZoo's
+    (parallel and AEC). No ``max_episode_steps`` / ``max_cycles``: the env ends its own
+    episodes at the configured ``episode_steps`` (an override such as
+    ``gym.make(id, episode_steps=200)`` is honoured)."""
     import gymnasium
+    import pettingzoo
 
-    for env_id, scenario in (("swarm_env/Swarm-v0", "paper"), ("swarm_env/SwarmRandom-v0", "random")):
+    ids = (("swarm_env/Swarm-v0", "paper"), ("swarm_env/SwarmRandom-v0", "random"))
+    for env_id, scenario in ids:
         if env_id not in gymnasium.registry:
             gymnasium.register(
                 id=env_id,
                 entry_point="swarm_env.gym_env:SwarmGymEnv",
-                max_episode_steps=160,
                 kwargs={"scenario": scenario},
                 vector_entry_point="swarm_env.gym_vector:SwarmVectorEnv",
             )
+    if hasattr(pettingzoo, "register"):  # the registry is new in PettingZoo 1.28
+        for env_id, scenario in ids:
+            for kind, entry in (("parallel", "parallel_env"), ("aec", "env")):
+                registry = pettingzoo.parallel_registry if kind == "parallel" else pettingzoo.aec_registry
+                if env_id not in registry:
+                    pettingzoo.register(
+                        kind, env_id, entry_point=f"swarm_env.swarm_v0:{entry}", kwargs={"scenario": scenario}
+                    )
 
 
 _register()

@@ -38,9 +38,9 @@ def test_gymnasium_check_env_with_rendering(env_id):
     env.close()
 
 
-def test_make_sets_time_limit_and_episode_runs_to_it():
+def test_make_episode_runs_to_the_configured_limit():
     env = gym.make("swarm_env/Swarm-v0", scenario=swarm_env.ScenarioConfig(obstacles=()))
-    assert env.spec.max_episode_steps == 160
+    assert env.spec.max_episode_steps is None  # the env ends its own episodes (episode_steps)
     obs, info = env.reset(seed=1)
     assert obs.shape == env.observation_space.shape and obs.dtype == np.float32
     steps = 0

@@ -156,8 +156,9 @@ def test_random_configs_are_rejected_clearly_or_run(kw, seed, steps):
             break
         env.step({a: env.action_space(a).sample() for a in env.agents})
     assert env.state().shape == env.state_space.shape
+    # The core's JSON layout round-trips (fields a motion model does not use are dropped).
     again = ScenarioConfig.from_core(cfg.to_core())
-    assert again == cfg
+    assert again.to_core() == cfg.to_core()
 
 
 @settings(**SETTINGS)
