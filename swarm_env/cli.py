@@ -62,8 +62,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from swarm_env import plots
     from swarm_env.expert import run_expert_episode
 
+    _check_seed(args.seed)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"cannot create the output directory {str(out)!r}: {e}") from e
     runs = {"paper variant": "pso-mpc-paper", "adaptive variant": "pso-mpc"}
     metrics: dict[str, dict] = {}
     traces: dict[str, dict] = {}
@@ -97,17 +101,36 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+class UsageError(Exception):
+    """A bad command-line value: printed as one line, exit code 2 (argparse's convention)."""
+
+
+def _fail(command: str, message: str) -> int:
+    print(f"swarm-env {command}: error: {message}", file=sys.stderr)
+    return 2
+
+
+def _check_seed(seed: int, count: int = 1) -> None:
+    if not 0 <= seed <= 2**64 - count:
+        raise UsageError(f"--seed must be in [0, 2**64 - {count}], got {seed}")
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from swarm_env import evaluate as ev
 
     if args.policy not in ev.POLICIES and not args.policy.startswith("sb3:"):
-        print(
-            f"swarm-env evaluate: unknown policy {args.policy!r}; expected one of {', '.join(ev.POLICIES)} "
-            "or sb3:PATH.zip",
-            file=sys.stderr,
-        )
-        return 2
-    rows = ev.evaluate(args.policy, args.scenario, episodes=args.episodes, seed=args.seed, progress=not args.quiet)
+        raise UsageError(f"unknown policy {args.policy!r}; expected one of {', '.join(ev.POLICIES)} or sb3:PATH.zip")
+    if args.policy.startswith("sb3:") and not Path(args.policy[4:]).is_file():
+        raise UsageError(f"no such model file: {args.policy[4:]!r} (from --policy {args.policy})")
+    if args.episodes < 1:
+        raise UsageError(f"--episodes must be ≥ 1, got {args.episodes}")
+    _check_seed(args.seed, args.episodes)
+    try:
+        rows = ev.evaluate(args.policy, args.scenario, episodes=args.episodes, seed=args.seed, progress=not args.quiet)
+    except ImportError as e:
+        raise UsageError(f"{args.policy} needs an optional dependency: {e} (pip install 'swarm-env[rl]')") from e
+    except (ValueError, OSError) as e:  # e.g. a model for another scenario, an unreadable zip
+        raise UsageError(f"cannot evaluate {args.policy}: {e}") from e
     s = ev.summarize(rows)
     print(ev.format_summary(args.policy, s))
     tag = Path(args.policy[4:]).stem if args.policy.startswith("sb3:") else args.policy
@@ -120,6 +143,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from swarm_env import bench
 
+    if not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
+        raise UsageError(f"--seconds must be in (0, 3600], got {args.seconds}")
     res = bench.run(seconds=args.seconds)
     bench.print_report(res)
     if args.json:
@@ -130,30 +155,38 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     from swarm_env.evaluate import POLICIES
 
-    p = argparse.ArgumentParser(prog="swarm-env", description="swarm-env: UAV swarm environment and PSO-MPC expert")
+    fmt = argparse.ArgumentDefaultsHelpFormatter  # every --help shows the defaults
+    p = argparse.ArgumentParser(
+        prog="swarm-env", description="swarm-env: UAV swarm environment and PSO-MPC expert", formatter_class=fmt
+    )
     sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("demo", help="the paper scenario with both expert variants: metrics and figures")
-    d.add_argument("--seed", type=int, default=0)
-    d.add_argument("--out", default="out", help="output directory (default: ./out)")
+    d = sub.add_parser(
+        "demo", help="the paper scenario with both expert variants: metrics and figures", formatter_class=fmt
+    )
+    d.add_argument("--seed", type=int, default=0, help="episode seed")
+    d.add_argument("--out", default="out", help="output directory")
     d.set_defaults(func=cmd_demo)
-    e = sub.add_parser("evaluate", help="a policy over many seeded episodes: table of metrics")
+    e = sub.add_parser("evaluate", help="a policy over many seeded episodes: table of metrics", formatter_class=fmt)
     e.add_argument(
         "--policy",
         default="pso-mpc",
         help=f"one of {', '.join(POLICIES)}, or sb3:PATH.zip (a model trained by baselines/)",
     )
-    e.add_argument("--scenario", choices=["paper", "random"], default="random")
-    e.add_argument("--episodes", type=int, default=100)
+    e.add_argument("--scenario", choices=["paper", "random"], default="random", help="scenario preset")
+    e.add_argument("--episodes", type=int, default=100, help="number of episodes (≥ 1)")
     e.add_argument("--seed", type=int, default=0, help="first seed (episodes use seed, seed+1, …)")
     e.add_argument("--out", default="out", help="directory for the CSV (per episode) and JSON (summary)")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=cmd_evaluate)
-    b = sub.add_parser("bench", help="print throughput figures")
+    b = sub.add_parser("bench", help="print throughput figures", formatter_class=fmt)
     b.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     b.add_argument("--json", default=None, help="also write the figures to this JSON file")
     b.set_defaults(func=cmd_bench)
     args = p.parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except UsageError as e:
+        return _fail(args.command, str(e))
 
 
 if __name__ == "__main__":

@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from swarm_env import cli
 
 
@@ -48,3 +50,47 @@ def test_bench_prints_figures(capsys):
     assert cli.main(["bench", "--seconds", "0.2"]) == 0
     out = capsys.readouterr().out
     assert "agent-steps/s" in out and "frames/s" in out and "per control step" in out
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["evaluate", "--episodes", "0", "--quiet"], "--episodes must be ≥ 1, got 0"),
+        (["evaluate", "--policy", "sb3:missing.zip", "--quiet"], "no such model file: 'missing.zip'"),
+        (["evaluate", "--policy", "nonsense", "--quiet"], "unknown policy 'nonsense'"),
+        (["evaluate", "--seed", "-1", "--episodes", "2", "--quiet"], "--seed must be in"),
+        (["demo", "--seed", "-5"], "--seed must be in"),
+        (["bench", "--seconds", "0"], "--seconds must be in"),
+    ],
+)
+def test_bad_values_are_one_line_errors_with_exit_code_2(argv, needle, capsys, tmp_path):
+    assert cli.main([*argv, "--out", str(tmp_path)] if argv[0] != "bench" else argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith(f"swarm-env {argv[0]}: error: ") and needle in err, err
+    assert not any(tmp_path.iterdir()), "nothing is written on a usage error"
+
+
+def test_an_unreadable_model_is_a_one_line_error(capsys, tmp_path):
+    bad = tmp_path / "bad.zip"
+    bad.write_bytes(b"not a zip")
+    assert cli.main(["evaluate", "--policy", f"sb3:{bad}", "--episodes", "1", "--quiet", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"cannot evaluate sb3:{bad}" in err, err
+
+
+@pytest.mark.parametrize("command", [[], ["demo"], ["evaluate"], ["bench"]])
+def test_every_help_shows_the_defaults(command, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main([*command, "--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    if command:
+        assert "(default: " in out
+    expected = {
+        "demo": ["(default: out)", "(default: 0)"],
+        "evaluate": ["(default: pso-mpc)", "(default: 100)"],
+        "bench": ["(default: 3.0)"],
+    }
+    for s in expected.get(command[0] if command else "", []):
+        assert s in out, (s, out)
