@@ -1,13 +1,17 @@
 #!/usr/bin/env bash
 # Installs everything the test suite needs and runs all of it: the Rust core's tests
-# (cargo test) and the Python tests (pytest), including the RL extras (torch, SB3).
+# (cargo test), the Python tests (pytest), including the RL extras (torch, SB3), and a
+# packaging check (the wheel built by maturin, installed into a clean venv, run from there).
+# Installs into the active virtual environment, else into the project venv ./.venv (created
+# here). The first run downloads ≈ 5.8 GB (torch with its CUDA wheels) and takes ≈ 10 min
+# to install and build, plus ≈ 15 min of tests on 2 cores.
 # Any failure fails the script; pytest's "no tests collected" (exit 5) is a failure too.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-
-python3 -m pip install --quiet --upgrade pip
+source scripts/_install.sh
+swarm_python
 # The project with its test, benchmark-reference and RL extras (torch comes with SB3).
-python3 -m pip install --quiet -e ".[test,bench,rl]"
+swarm_install "test,bench,rl"
 
 echo "== cargo test (swarm-core) =="
 cargo test --locked
@@ -16,12 +20,19 @@ echo "== pytest =="
 # Optional dependencies must be present here: a missing one fails instead of skipping.
 export SWARM_ENV_REQUIRE_ALL=1
 export MPLBACKEND=Agg
+# Property-based tests run their CI profile (≥ 1,000 examples per strategy).
+export HYPOTHESIS_PROFILE=ci
 set +e
-python3 -m pytest tests -q
+"$PY" -m pytest tests -q
 status=$?
 set -e
 if [ "$status" -eq 5 ]; then
   echo "pytest collected no tests: failing" >&2
   exit 1
 fi
-exit "$status"
+if [ "$status" -ne 0 ]; then
+  exit "$status"
+fi
+
+echo "== packaging: the wheel, installed into a clean venv =="
+bash scripts/check_wheel.sh "$PY"

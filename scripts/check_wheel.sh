@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Builds the abi3 wheel with maturin, installs it (non-editable) into a fresh venv with only
+# its own dependencies, and runs `swarm-env demo` and a smoke test from outside the source
+# tree, so nothing of the repository is importable. Usage: scripts/check_wheel.sh [PYTHON]
+# (PYTHON must have maturin; scripts/test.sh passes the project venv's).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY="${1:-python3}"
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+maturin=$(dirname "$PY")/maturin
+[ -x "$maturin" ] || maturin=maturin
+"$maturin" build --release --locked --out "$work/dist"
+wheel=$(ls "$work"/dist/*.whl)
+echo "built $(basename "$wheel")"
+case "$(basename "$wheel")" in
+  *-abi3-*) ;;
+  *) echo "the wheel is not abi3: $(basename "$wheel")" >&2; exit 1 ;;
+esac
+"$PY" -m venv "$work/venv"
+"$work/venv/bin/python" -m pip install "$wheel"
+cd "$work"
+"$work/venv/bin/swarm-env" demo --out "$work/out"
+test -s "$work/out/metrics.json"
+"$work/venv/bin/python" - <<'PYEOF'
+import pathlib
+
+import gymnasium as gym
+import numpy as np
+import pettingzoo
+
+import swarm_env
+
+root = pathlib.Path(swarm_env.__file__).resolve().parent
+assert "site-packages" in root.parts, f"imported from the source tree: {root}"
+assert (root / "py.typed").exists() and (root / "_core.pyi").exists()
+env = swarm_env.parallel_env("random")
+obs, _ = env.reset(seed=0)
+steps = 0
+while env.agents:
+    env.step({a: env.action_space(a).sample() for a in env.agents})
+    steps += 1
+assert steps >= 1 and "min_obstacle_distance_m" in env.metrics()
+g = gym.make("swarm_env/Swarm-v0", render_mode="rgb_array")
+g.reset(seed=0)
+assert g.render().shape == (400, 800, 3)
+p = pettingzoo.make("parallel", "swarm_env/Swarm-v0")
+p.reset(seed=1)
+print(f"wheel smoke test: ok ({swarm_env.__version__} from {root})")
+PYEOF
