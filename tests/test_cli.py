@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from swarm_env import cli
@@ -14,8 +15,17 @@ def test_demo_writes_metrics_and_figures(tmp_path, capsys):
     doc = json.loads((tmp_path / "metrics.json").read_text())
     assert set(doc["runs"]) == {"paper variant", "adaptive variant"}
     assert doc["runs"]["adaptive variant"]["collisions"] == 0
+    import matplotlib.image
+
     for name in ("trajectories_3d", "altitude", "min_distance", "shifts"):
-        assert (tmp_path / f"{name}.png").stat().st_size > 10_000
+        path = tmp_path / f"{name}.png"
+        assert path.stat().st_size > 10_000
+        img = matplotlib.image.imread(path)  # a decodable, non-blank figure
+        assert img.ndim == 3 and min(img.shape[:2]) > 200
+        assert len(np.unique(img.reshape(-1, img.shape[2]), axis=0)) > 50, name
+    # The printed table and the JSON agree.
+    adaptive = doc["runs"]["adaptive variant"]
+    assert f"{adaptive['min_obstacle_distance_m']:.3f}" in out
 
 
 def test_evaluate_writes_a_table(tmp_path, capsys):

@@ -1,5 +1,6 @@
 """PettingZoo's own test battery on our envs (paper and random scenarios, with deaths)."""
 
+import dataclasses
 import sys
 
 import numpy as np
@@ -55,20 +56,29 @@ def test_render():
 def test_random_actions_kill_drones_and_they_leave_agents():
     """The checkers above must have seen agent deaths: random actions crash drones."""
     env = swarm_env.parallel_env("random")
+    # The same world without the crash penalty (rewards do not affect the dynamics): the
+    # rewards of the two differ by exactly the penalty on the step a drone crashes, else not.
+    twin = swarm_env.parallel_env("random", reward=dataclasses.replace(env.config.reward, collision=0.0))
+    penalty = env.config.reward.collision
     deaths = 0
     for seed in range(5):
         env.reset(seed=seed)
+        twin.reset(seed=seed)
         while env.agents:
             before = list(env.agents)
             actions = {a: env.action_space(a).sample() for a in env.agents}
             obs, rew, term, trunc, infos = env.step(actions)
+            _, rew0, term0, _, _ = twin.step(actions)
+            assert term0 == term
+            for a in before:
+                assert rew[a] - rew0[a] == pytest.approx(-penalty if term[a] else 0.0, abs=1e-9), (a, term[a])
             assert set(obs) == set(rew) == set(term) == set(trunc) == set(infos) == set(before)
             for a in before:
                 if term[a]:
                     deaths += 1
                     assert a not in env.agents
                     assert infos[a]["cause"] in ("obstacle_collision", "drone_collision", "out_of_bounds", "ground")
-                    assert rew[a] <= -100.0 + 1e-9 or rew[a] < 0
+                    assert rew[a] <= -penalty  # every other term is ≤ 0
             if not env.agents and any(trunc.values()):
                 # At the time limit every remaining agent is truncated.
                 assert all(trunc[a] or term[a] for a in before)

@@ -34,3 +34,5 @@ def test_render_without_mode_warns_and_returns_none(recwarn):
     env = swarm_env.parallel_env()
     env.reset(seed=0)
     assert env.render() is None
+    messages = [str(w.message) for w in recwarn]
+    assert any("render_mode" in m for m in messages), messages
