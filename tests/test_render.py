@@ -36,3 +36,31 @@ def test_render_without_mode_warns_and_returns_none(recwarn):
     assert env.render() is None
     messages = [str(w.message) for w in recwarn]
     assert any("render_mode" in m for m in messages), messages
+
+
+def test_record_video_end_to_end(tmp_path):
+    """Gymnasium's RecordVideo writes a playable video of a whole episode at 1 / Ts fps."""
+    import gymnasium as gym
+
+    from _support import require
+
+    require("moviepy")
+    imageio_ffmpeg = require("imageio_ffmpeg")
+    env = gym.make("swarm_env/Swarm-v0", render_mode="rgb_array", render_size=(320, 160), episode_steps=30, ts=0.05)
+    env = gym.wrappers.RecordVideo(env, str(tmp_path), episode_trigger=lambda e: True, disable_logger=True)
+    env.reset(seed=0)
+    steps, done = 0, False
+    while not done:
+        _, _, term, trunc, _ = env.step(np.zeros(env.action_space.shape, np.float32))
+        steps += 1
+        done = term or trunc
+    env.close()
+    videos = sorted(tmp_path.glob("*.mp4"))
+    assert len(videos) == 1, list(tmp_path.iterdir())
+    reader = imageio_ffmpeg.read_frames(str(videos[0]))
+    meta = next(reader)
+    frames = [np.frombuffer(f, np.uint8).reshape(meta["size"][1], meta["size"][0], 3) for f in reader]
+    assert meta["fps"] == 20.0  # render_fps = 1 / Ts
+    assert tuple(meta["size"]) == (320, 160)
+    assert len(frames) == steps + 1  # the reset frame and one per step
+    assert not np.array_equal(frames[0], frames[-1]), "the swarm moves in the video"
