@@ -549,6 +549,7 @@ impl SwarmEnv {
             safety_margin: w.cfg.reward.obstacle_margin_m,
             trigger_radius: None,
             progress: w.k as f64 / w.cfg.episode_steps as f64,
+            time_s: w.time(),
         };
         crate::render::render(&scene, width, height, out)
     }

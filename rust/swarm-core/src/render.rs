@@ -10,6 +10,18 @@
 //! the side view keeps the x scale of the top view and stretches z to fit its range, so metric
 //! discs (obstacles, rings) are drawn as ellipses there while drone and slot markers stay round.
 //!
+//! Annotations: the simulated time and a scale bar (a round number of metres) in the top view,
+//! panel names, and a legend (drones by subgroup colour, slots, obstacles, Kalman estimates,
+//! predicted tracks) in the side view, written with a built-in 5×7 bitmap font; they are left
+//! out when a panel is too small to hold them.
+//!
+//! Why a hand-written rasteriser rather than a drawing crate (tiny-skia + a font rasteriser):
+//! the frame must cost well under 0.5 ms at 800×400 (≥ 2,000 frames/s is the target, so that
+//! `rgb_array` recording never dominates an RL loop), be bit-identical across platforms and
+//! crate versions (frames are compared in tests), never allocate per frame, and accept any
+//! input without panicking; the scene needs only discs, rings, lines and a handful of labels,
+//! which this file covers with span-based fills and one small bitmap font.
+//!
 //! Every primitive is anti-aliased and clipped to its panel. Non-finite coordinates are
 //! skipped, huge ones are clipped, inconsistent slice lengths draw what is consistent, and a
 //! frame too small for the layout is filled with the background. The only error is an output
@@ -59,6 +71,8 @@ pub struct RenderScene<'a> {
     pub trigger_radius: Option<f64>,
     /// Episode progress in [0, 1] (clamped; NaN → 0), shown by the bar along the bottom.
     pub progress: f64,
+    /// Simulated time, s, printed in the top view's corner ("t = 12.3 s"); NaN → not shown.
+    pub time_s: f64,
 }
 
 /// Error returned by [`render`]: only for an output buffer of the wrong length.
@@ -216,7 +230,233 @@ pub fn render(
         cv.frame(o, BORDER);
     }
     draw_progress(&mut cv, lay.bar, scene.progress);
+    draw_annotations(&mut cv, &top, &side, scene);
     Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Annotations: time, scale bar, panel names, legend (5×7 bitmap font)
+
+/// Label text colour.
+const TEXT: Rgb = [40, 44, 52];
+/// Background of label boxes.
+const LABEL_BG: Rgb = [250, 250, 250];
+
+/// 5×7 glyphs, one row per byte (bit 4 = leftmost column).
+fn glyph(c: char) -> [u8; 7] {
+    match c {
+        '0' => [14, 17, 19, 21, 25, 17, 14],
+        '1' => [4, 12, 4, 4, 4, 4, 14],
+        '2' => [14, 17, 1, 2, 4, 8, 31],
+        '3' => [31, 2, 4, 2, 1, 17, 14],
+        '4' => [2, 6, 10, 18, 31, 2, 2],
+        '5' => [31, 16, 30, 1, 1, 17, 14],
+        '6' => [6, 8, 16, 30, 17, 17, 14],
+        '7' => [31, 1, 2, 4, 8, 8, 8],
+        '8' => [14, 17, 17, 14, 17, 17, 14],
+        '9' => [14, 17, 17, 15, 1, 2, 12],
+        '.' => [0, 0, 0, 0, 0, 12, 12],
+        '=' => [0, 0, 31, 0, 31, 0, 0],
+        '-' => [0, 0, 0, 31, 0, 0, 0],
+        '–' => [0, 0, 0, 31, 0, 0, 0],
+        'a' => [0, 0, 14, 1, 15, 17, 15],
+        'b' => [16, 16, 22, 25, 17, 17, 30],
+        'c' => [0, 0, 14, 16, 16, 17, 14],
+        'd' => [1, 1, 13, 19, 17, 17, 15],
+        'e' => [0, 0, 14, 17, 31, 16, 14],
+        'f' => [6, 9, 8, 28, 8, 8, 8],
+        'g' => [0, 15, 17, 17, 15, 1, 14],
+        'h' => [16, 16, 22, 25, 17, 17, 17],
+        'i' => [4, 0, 12, 4, 4, 4, 14],
+        'k' => [16, 16, 18, 20, 24, 20, 18],
+        'l' => [12, 4, 4, 4, 4, 4, 14],
+        'm' => [0, 0, 26, 21, 21, 17, 17],
+        'n' => [0, 0, 22, 25, 17, 17, 17],
+        'o' => [0, 0, 14, 17, 17, 17, 14],
+        'p' => [0, 0, 30, 17, 30, 16, 16],
+        'r' => [0, 0, 22, 25, 16, 16, 16],
+        's' => [0, 0, 14, 16, 14, 1, 30],
+        't' => [8, 8, 28, 8, 8, 9, 6],
+        'u' => [0, 0, 17, 17, 17, 19, 13],
+        'v' => [0, 0, 17, 17, 17, 10, 4],
+        'w' => [0, 0, 17, 17, 21, 21, 10],
+        'x' => [0, 0, 17, 10, 4, 10, 17],
+        'y' => [0, 0, 17, 17, 15, 1, 14],
+        'z' => [0, 0, 31, 2, 4, 8, 31],
+        'K' => [17, 18, 20, 24, 20, 18, 17],
+        'F' => [31, 16, 16, 30, 16, 16, 16],
+        _ => [0; 7],
+    }
+}
+
+/// Pixel width of `text` at scale `k` (6·k per character, no trailing gap).
+fn text_width(text: &str, k: i64) -> i64 {
+    (text.chars().count() as i64 * 6 - 1).max(0) * k
+}
+
+/// Draws `text` with its top-left corner at `(x, y)`, each font pixel a `k`×`k` block,
+/// clipped to `clip`.
+fn text(cv: &mut Canvas, clip: Rect, x: i64, y: i64, k: i64, s: &str, c: Rgb) {
+    let mut cx = x;
+    for ch in s.chars() {
+        let g = glyph(ch);
+        for (row, bits) in g.iter().enumerate() {
+            for col in 0..5 {
+                if bits & (16 >> col) != 0 {
+                    let r = Rect {
+                        x0: cx + col * k,
+                        y0: y + row as i64 * k,
+                        x1: cx + (col + 1) * k,
+                        y1: y + (row as i64 + 1) * k,
+                    };
+                    let r = Rect {
+                        x0: r.x0.max(clip.x0),
+                        y0: r.y0.max(clip.y0),
+                        x1: r.x1.min(clip.x1),
+                        y1: r.y1.min(clip.y1),
+                    };
+                    cv.fill(r, c);
+                }
+            }
+        }
+        cx += 6 * k;
+    }
+}
+
+/// `text` on a light box with a thin border, top-left at `(x, y)`; returns the box.
+fn label(cv: &mut Canvas, clip: Rect, x: i64, y: i64, k: i64, s: &str) -> Rect {
+    let b = Rect {
+        x0: x,
+        y0: y,
+        x1: x + text_width(s, k) + 4 * k,
+        y1: y + 11 * k,
+    };
+    let inner = Rect {
+        x0: b.x0.max(clip.x0),
+        y0: b.y0.max(clip.y0),
+        x1: b.x1.min(clip.x1),
+        y1: b.y1.min(clip.y1),
+    };
+    cv.fill(inner, LABEL_BG);
+    text(cv, clip, x + 2 * k, y + 2 * k, k, s, TEXT);
+    b
+}
+
+/// The largest of 1, 2, 5 × 10ⁿ m not longer than `max_m`.
+fn nice_length(max_m: f64) -> f64 {
+    if !(max_m.is_finite() && max_m > 0.0) {
+        return 0.0;
+    }
+    let p = 10f64.powf(max_m.log10().floor());
+    [5.0, 2.0, 1.0]
+        .into_iter()
+        .map(|f| f * p)
+        .find(|&l| l <= max_m)
+        .unwrap_or(p)
+}
+
+fn draw_annotations(cv: &mut Canvas, top: &View, side: &View, s: &RenderScene) {
+    let k = if top.r.h() >= 600 { 2 } else { 1 };
+    let room = |r: Rect| r.w() >= 150 * k && r.h() >= 60 * k;
+    if room(top.r) {
+        let r = top.r;
+        let mut x = r.x0 + 4 * k;
+        x = label(cv, r, x, r.y0 + 4 * k, k, "top x-y").x1 + 4 * k;
+        if s.time_s.is_finite() && s.time_s.abs() < 1e9 {
+            label(cv, r, x, r.y0 + 4 * k, k, &format!("t = {:.1} s", s.time_s));
+        }
+        // Scale bar: a round length of at most a quarter of the panel width.
+        let len_m = nice_length(0.25 * r.w() as f64 / top.su);
+        let len_px = (len_m * top.su).round() as i64;
+        if len_px >= 8 {
+            let text_s = format!("{} m", len_m);
+            let bx = r.x0 + 4 * k;
+            let by = r.y1 - 14 * k;
+            let bar_box = Rect {
+                x0: bx,
+                y0: by - 2 * k,
+                x1: bx + len_px.max(text_width(&text_s, k)) + 8 * k,
+                y1: r.y1 - 3 * k,
+            };
+            cv.fill(bar_box, LABEL_BG);
+            let y = by + 8 * k;
+            cv.fill(
+                Rect {
+                    x0: bx + 4 * k,
+                    y0: y,
+                    x1: bx + 4 * k + len_px,
+                    y1: y + k + 1,
+                },
+                TEXT,
+            );
+            for xe in [bx + 4 * k, bx + 4 * k + len_px - 1] {
+                cv.vline(xe, y - 2 * k, y + 2 * k + 1, TEXT);
+            }
+            text(cv, r, bx + 4 * k, by, k, &text_s, TEXT);
+        }
+    }
+    if room(side.r) {
+        let r = side.r;
+        label(cv, r, r.x0 + 4 * k, r.y0 + 4 * k, k, "side x-z");
+        // Legend, top right: marker, then its name.
+        let entries = ["drones", "slot", "obstacle", "KF estimate", "prediction"];
+        let w = entries.iter().map(|e| text_width(e, k)).max().unwrap_or(0) + 26 * k;
+        let row_h = 10 * k;
+        let lx = r.x1 - w - 4 * k;
+        let ly = r.y0 + 4 * k;
+        let b = Rect {
+            x0: lx,
+            y0: ly,
+            x1: r.x1 - 4 * k,
+            y1: ly + entries.len() as i64 * row_h + 4 * k,
+        };
+        if lx <= r.x0 + 70 * k || b.y1 >= r.y1 {
+            return;
+        }
+        cv.fill(b, LABEL_BG);
+        cv.frame(b, GRID);
+        let marker_x = (lx + 9 * k) as f64;
+        for (i, name) in entries.iter().enumerate() {
+            let y0 = ly + 3 * k + i as i64 * row_h;
+            let cy = (y0 + 3 * k) as f64 + 0.5;
+            let rr = 3.0 * k as f64;
+            match i {
+                0 => {
+                    for g in 0..3 {
+                        let c = PALETTE[g % PALETTE.len()];
+                        let cx = marker_x - 4.0 * k as f64 + 4.0 * (g as f64) * k as f64;
+                        ellipse(
+                            cv,
+                            b,
+                            cx,
+                            cy,
+                            1.8 * k as f64,
+                            1.8 * k as f64,
+                            0.0,
+                            c,
+                            1.0,
+                            0.0,
+                        );
+                    }
+                }
+                1 => ellipse(cv, b, marker_x, cy, rr, rr, 1.0, SLOT, 1.0, 0.0),
+                2 => ellipse(cv, b, marker_x, cy, rr, rr, 0.0, OBSTACLE, 1.0, 0.0),
+                3 => ellipse(cv, b, marker_x, cy, rr, rr, 1.2, ESTIMATE, 1.0, 0.0),
+                _ => line(
+                    cv,
+                    b,
+                    marker_x - 6.0,
+                    cy,
+                    marker_x + 6.0,
+                    cy,
+                    1.2,
+                    ESTIMATE,
+                    0.8,
+                ),
+            }
+            text(cv, b, lx + 20 * k, y0, k, name, TEXT);
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1017,6 +1257,7 @@ mod tests {
             safety_margin: 0.0,
             trigger_radius: None,
             progress: 0.5,
+            time_s: f64::NAN,
         }
     }
 
@@ -1361,6 +1602,68 @@ mod tests {
         let (tx, ty) = centre(l.top);
         let c = px(&b, W, tx, ty);
         assert!(c[0] < 120 && c[1] < 120 && c[2] < 120, "dead centre {c:?}");
-        assert!(!b.chunks(3).any(|p| p == PALETTE[0]));
+        // Nowhere in the top view (the side view's legend shows the palette on purpose).
+        for y in l.top.y0..l.top.y1 {
+            for x in l.top.x0..l.top.x1 {
+                assert_ne!(px(&b, W, x, y), PALETTE[0], "palette colour at ({x}, {y})");
+            }
+        }
+    }
+
+    #[test]
+    fn annotations_show_time_scale_and_legend() {
+        let l = layout(W, H).unwrap();
+        let mut s = scene(&[], &[], &[], &[]);
+        let blank = draw(&s, W, H);
+        s.time_s = 12.3;
+        let with_time = draw(&s, W, H);
+        // The time label changes pixels only in the top view's top band.
+        let changed: Vec<(i64, i64)> = (0..H as i64)
+            .flat_map(|y| (0..W as i64).map(move |x| (x, y)))
+            .filter(|&(x, y)| px(&blank, W, x, y) != px(&with_time, W, x, y))
+            .collect();
+        assert!(
+            changed.len() > 40,
+            "the time is drawn: {} px",
+            changed.len()
+        );
+        assert!(changed
+            .iter()
+            .all(|&(x, y)| x < l.top.x1 && y < l.top.y0 + 20));
+        s.time_s = 12.4;
+        assert_ne!(draw(&s, W, H), with_time, "another time, another label");
+        // Scale bar: 40 m half width, at most a quarter of the panel → 20 m ≈ 100 px.
+        let y_bar = (l.top.y1 - 14 + 8) as i64;
+        let dark = (l.top.x0..l.top.x0 + 120)
+            .filter(|&x| px(&blank, W, x, y_bar)[0] < 100)
+            .count() as f64;
+        let twenty_m = 20.0 * l.top.w() as f64 / 80.0;
+        assert!((dark - twenty_m).abs() <= 2.0, "{dark} px vs {twenty_m}");
+        // Legend, side view top right: every marker colour is present there.
+        let legend = |c: Rgb| {
+            (l.side.y0..l.side.y0 + 60).any(|y| {
+                (l.side.x1 - 120..l.side.x1).any(|x| {
+                    let p = px(&blank, W, x, y);
+                    p.iter()
+                        .zip(c.iter())
+                        .all(|(a, b)| (*a as i32 - *b as i32).abs() < 30)
+                })
+            })
+        };
+        for c in [PALETTE[0], PALETTE[1], PALETTE[2], OBSTACLE, ESTIMATE] {
+            assert!(legend(c), "legend colour {c:?}");
+        }
+        // Too small a frame: no annotations, no panic.
+        let small = draw(&s, 120, 60);
+        assert_eq!(small.len(), 120 * 60 * 3);
+    }
+
+    #[test]
+    fn nice_lengths_are_round() {
+        assert_eq!(nice_length(12.0), 10.0);
+        assert_eq!(nice_length(27.0), 20.0);
+        assert_eq!(nice_length(0.7), 0.5);
+        assert_eq!(nice_length(5.0), 5.0);
+        assert_eq!(nice_length(f64::NAN), 0.0);
     }
 }
