@@ -17,6 +17,9 @@ PAPER_FIGURES = {
     "pso_runs": 11,
 }
 
+# The expert preset behind each demo run (for its d_min in the figures).
+EXPERT_PRESETS = {"paper variant": "paper", "adaptive variant": "adaptive"}
+
 DEMO_KEYS = (
     "collisions",
     "min_obstacle_distance_m",
@@ -59,7 +62,7 @@ def _fmt(v: Any) -> str:
 def cmd_demo(args: argparse.Namespace) -> int:
     """The paper scenario with both expert variants: metrics vs the paper, figures."""
     import swarm_env
-    from swarm_env import plots
+    from swarm_env import _core, plots
     from swarm_env.expert import run_expert_episode
 
     _check_seed(args.seed)
@@ -87,7 +90,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     files = [
         plots.plot_trajectories_3d(traces, out / "trajectories_3d.png"),
         plots.plot_altitude(traces, out / "altitude.png"),
-        plots.plot_min_distance(traces, out / "min_distance.png", cfg.safety_radius_m, 2.0),
+        plots.plot_min_distance(
+            traces,
+            out / "min_distance.png",
+            cfg.safety_radius_m,
+            {
+                label: json.loads(_core.expert_preset_json(preset))["d_min_m"]
+                for label, preset in EXPERT_PRESETS.items()
+            },
+            {label: m["min_obstacle_distance_continuous_m"] for label, m in metrics.items()},
+        ),
         plots.plot_shifts(traces, out / "shifts.png"),
     ]
     doc = {

@@ -107,26 +107,42 @@ def plot_altitude(runs: Mapping[str, dict], path: str | Path) -> Path:
 
 
 def plot_min_distance(
-    runs: Mapping[str, dict], path: str | Path, safety_radius: float = 1.0, d_min: float = 2.0
+    runs: Mapping[str, dict],
+    path: str | Path,
+    safety_radius: float = 1.0,
+    d_min: float | Mapping[str, float] = 2.0,
+    continuous_min: Mapping[str, float] | None = None,
 ) -> Path:
-    """Minimum drone–obstacle distance (true, 3-D) over time for every run."""
+    """Minimum drone–obstacle distance (true, 3-D) over time for every run.
+
+    ``d_min``: the expert's d_min (eq. 7), one value or one per run (the variants differ);
+    ``continuous_min``: per run, the continuous closest approach between control steps
+    (``metrics["min_obstacle_distance_continuous_m"]``), quoted in the legend next to the
+    sampled minimum, which is marked on its curve."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 4.2))
-    for (label, tr), c in zip(runs.items(), ("tab:blue", "tab:orange", "tab:green", "tab:red")):
+    fig, ax = plt.subplots(figsize=(8, 5.0))
+    colors = ("tab:blue", "tab:orange", "tab:green", "tab:red")
+    for (label, tr), c in zip(runs.items(), colors):
         d = np.where(np.isfinite(tr["min_obstacle_distance"]), tr["min_obstacle_distance"], np.nan)
-        ax.plot(tr["t"], d, color=c, lw=1.8, label=label)
         k = int(np.nanargmin(d))
-        ax.annotate(
-            f"{d[k]:.2f} m", (tr["t"][k], d[k]), textcoords="offset points", xytext=(5, -12), color=c, fontsize=8
-        )
+        text = f"{label}: min {d[k]:.2f} m sampled"
+        if continuous_min is not None and label in continuous_min and np.isfinite(continuous_min[label]):
+            text += f", {continuous_min[label]:.2f} m continuous"
+        ax.plot(tr["t"], d, color=c, lw=1.8, label=text)
+        ax.plot(tr["t"][k], d[k], "o", color=c, ms=6, mec="black", mew=0.6, zorder=5)
     ax.axhline(safety_radius, color="red", ls="--", label=f"safety radius r = {safety_radius:g} m")
-    ax.axhline(d_min, color="grey", ls=":", label=f"d_min = {d_min:g} m")
+    if isinstance(d_min, Mapping):
+        for (label, value), c in zip(d_min.items(), colors):
+            ax.axhline(value, color=c, ls=":", lw=1.4, label=f"d_min = {value:g} m ({label})")
+    else:
+        ax.axhline(d_min, color="grey", ls=":", label=f"d_min = {d_min:g} m")
     ax.set_ylim(0, 30)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("min distance to an obstacle (m)")
-    ax.set_title("Minimum drone–obstacle distance (sampled at the control steps)")
+    ax.set_title("Minimum drone–obstacle distance (sampled at the control steps; dots: minima)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    # Below the axes: over them it would hide the curves.
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     fig.tight_layout()
     return _save(fig, path)
 
