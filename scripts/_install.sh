@@ -87,7 +87,10 @@ EOF
   )
   echo "== installing ${#deps[@]} dependencies (extras: ${extras:-none}) =="
   "$PY" -m pip install "${deps[@]}"
-  echo "== building the Rust extension (release build: ≈ 3–5 min on 2 cores the first time) =="
+  # The extension is an abi3 module (_core.abi3.so); an older per-version build left in the
+  # tree (_core.cpython-3XX-….so) would take precedence on import: remove it.
+  rm -f swarm_env/_core.cpython-*.so
+  echo "== building the Rust extension (release build: ≈ 3–5 min on 2 idle cores the first time) =="
   # -v: pip passes cargo's "Compiling …" lines through, so the build shows its progress.
   "$PY" -m pip install -v --no-deps --no-build-isolation -e .
 }
