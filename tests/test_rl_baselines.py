@@ -17,6 +17,30 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ["train_ppo.py", "train_sac.py", "train_bc.py"]
 
 
+def check_png(path, min_bytes=10_000):
+    """A real figure: a PNG that decodes to a non-blank RGB(A) image, not just a file."""
+    import matplotlib.image
+
+    assert path.stat().st_size > min_bytes, path
+    img = matplotlib.image.imread(path)
+    assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100, img.shape
+    assert len(np.unique(img.reshape(-1, img.shape[2]), axis=0)) > 10, "a blank figure"
+
+
+def check_model(path, algo):
+    """The saved model loads and acts on a real observation: (3,) actions in [-1, 1]."""
+    import stable_baselines3
+
+    import swarm_env
+
+    model = getattr(stable_baselines3, algo).load(path, device="cpu")
+    env = swarm_env.parallel_env("random")
+    obs, _ = env.reset(seed=0)
+    act, _ = model.predict(np.stack(list(obs.values())), deterministic=True)
+    assert act.shape == (12, 3) and np.all(np.abs(act) <= 1.0), act
+    assert model.observation_space.shape == (68,)
+
+
 def run(script, *args, timeout=120):
     return subprocess.run(
         [sys.executable, str(ROOT / "baselines" / script), *args],
@@ -51,7 +75,9 @@ def test_bc_then_ppo_then_evaluate(tmp_path):
         "--no-progress",
     )
     assert r.returncode == 0, r.stderr
-    assert (bc / "bc.zip").exists() and (bc / "bc.swarm.json").exists() and (bc / "bc_loss.png").exists()
+    check_model(bc / "bc.zip", "PPO")  # BC saves a PPO model
+    assert json.loads((bc / "bc.swarm.json").read_text())
+    check_png(bc / "bc_loss.png")
     assert json.loads((bc / "eval_bc.json").read_text())["episodes"] == 2
 
     ppo = tmp_path / "ppo"
@@ -76,7 +102,8 @@ def test_bc_then_ppo_then_evaluate(tmp_path):
         str(tmp_path / "tb"),
     )
     assert r.returncode == 0, r.stderr
-    assert (ppo / "bc_ppo.zip").exists() and (ppo / "bc_ppo_curve.png").exists()
+    check_model(ppo / "bc_ppo.zip", "PPO")
+    check_png(ppo / "bc_ppo_curve.png")
     assert any((tmp_path / "tb").iterdir()), "TensorBoard logs written"
 
     from swarm_env import cli
@@ -109,7 +136,8 @@ def test_sac_smoke(tmp_path):
         "1",
     )
     assert r.returncode == 0, r.stderr
-    assert (tmp_path / "sac.zip").exists() and (tmp_path / "sac_curve.png").exists()
+    check_model(tmp_path / "sac.zip", "SAC")
+    check_png(tmp_path / "sac_curve.png")
     assert json.loads((tmp_path / "sac.swarm.json").read_text())["algo"] == "SAC"
 
 
