@@ -8,7 +8,7 @@ panel (or a curve) per run, and saves it as PNG.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -32,6 +32,33 @@ def _group_name(g: int) -> str:
 def _groups(trace) -> tuple[int, int]:
     g = trace["shift"].shape[1]
     return g, trace["drones"].shape[1] // g
+
+
+def _group_lines(ax, t, series, g_n: int) -> None:
+    """One line per subgroup, drawn rear first and wider so that coinciding curves (e.g. the
+    middle and rear subgroups both at cruise altitude) stay visible: each shows as a band
+    around the next one; the middle subgroup is dashed."""
+    for g in reversed(range(g_n)):
+        ax.plot(
+            t,
+            series(g),
+            color=GROUP_COLORS[g % 6],
+            lw=1.6 + 1.4 * g,
+            ls="--" if g == 1 else "-",
+            label=f"{_group_name(g)} subgroup",
+            zorder=3 + g_n - g,
+        )
+
+
+def _shared_legend(fig, axes, bottom: float) -> None:
+    """One legend for the whole figure, below the panels (over them it would hide curves)."""
+    seen: dict[str, Any] = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            seen.setdefault(lab, h)
+    order = sorted(seen, key=lambda lab: (not lab.endswith("subgroup"), lab))
+    fig.legend([seen[k] for k in order], order, loc="lower center", ncol=min(len(order), 4), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, bottom, 1, 1))
 
 
 def _events(ax, trace) -> None:
@@ -93,16 +120,13 @@ def plot_altitude(runs: Mapping[str, dict], path: str | Path) -> Path:
     fig, axes = plt.subplots(1, len(runs), figsize=(7 * len(runs), 4.2), sharey=True, squeeze=False)
     for ax, (label, tr) in zip(axes[0], runs.items()):
         g_n, m = _groups(tr)
-        for g in range(g_n):
-            z = tr["drones"][:, g * m : (g + 1) * m, 2].mean(axis=1)
-            ax.plot(tr["t"], z, color=GROUP_COLORS[g % 6], lw=2, label=f"{_group_name(g)} subgroup")
+        _group_lines(ax, tr["t"], lambda g: tr["drones"][:, g * m : (g + 1) * m, 2].mean(axis=1), g_n)
         _events(ax, tr)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("altitude z (m)")
         ax.set_title(f"{label}: altitude per subgroup")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
+    _shared_legend(fig, axes[0], 0.14)
     return _save(fig, path)
 
 
@@ -155,19 +179,16 @@ def plot_shifts(runs: Mapping[str, dict], path: str | Path) -> Path:
         g_n, _ = _groups(tr)
         for row, (c, name) in enumerate(((1, "Δc_y (m)"), (2, "Δc_z (m)"))):
             ax = axes[row][col]
-            for g in range(g_n):
-                ax.plot(
-                    tr["t"], tr["shift"][:, g, c], color=GROUP_COLORS[g % 6], lw=1.8, label=f"{_group_name(g)} subgroup"
-                )
+            _group_lines(ax, tr["t"], lambda g, c=c: tr["shift"][:, g, c], g_n)
             _events(ax, tr)
             ax.set_ylabel(name)
             ax.grid(alpha=0.3)
             if row == 0:
-                ax.set_title(f"{label}: commanded subgroup shifts (reference offset at the horizon end)")
-                ax.legend(fontsize=8, loc="upper right")
+                # Two lines: at 7 in per panel a one-line title is cut off.
+                ax.set_title(f"{label}: commanded subgroup shifts\n(reference offset at the horizon end)")
             else:
                 ax.set_xlabel("time (s)")
-    fig.tight_layout()
+    _shared_legend(fig, axes.ravel(), 0.08)
     return _save(fig, path)
 
 
