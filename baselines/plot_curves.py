@@ -1,23 +1,43 @@
 #!/usr/bin/env python3
-"""One learning-curve figure from several training runs (their <name>_train.json files).
+"""The learning-curve figure of the README from training runs (their <name>_train.json files).
 
-python baselines/plot_curves.py docs/learning_curves.png PPO=runs/ppo/ppo_train.json BC→PPO=runs/bc_ppo/bc_ppo_train.json
+    python baselines/plot_curves.py docs/learning_curves.png \\
+        "PPO=runs/protocol/ppo_s*/ppo_train.json" "MAPPO=runs/protocol/mappo_s*/mappo_train.json" \\
+        --dagger "DAgger=runs/protocol/dagger_s*/dagger_train.json"
+
+Top row: return per drone and share of episodes with a crash over agent-steps for the RL runs
+(mean over the training seeds matching each glob, moving average; the band spans the seeds'
+min–max). Bottom row: DAgger's validation loss and validation crash rate per round.
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 from pathlib import Path
 
 import numpy as np
 
 
+def _load(pattern: str) -> list[dict]:
+    paths = sorted(glob.glob(pattern))
+    if not paths:
+        raise SystemExit(f"no file matches {pattern!r}")
+    return [json.loads(Path(p).read_text()) for p in paths]
+
+
+def _smooth(y: np.ndarray, k: int) -> np.ndarray:
+    k = max(1, min(k, len(y)))
+    return np.convolve(y, np.ones(k) / k, mode="valid")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("out", help="PNG to write")
-    p.add_argument("runs", nargs="+", help="LABEL=PATH_train.json")
-    p.add_argument("--smooth", type=int, default=25, help="moving-average window (points)")
+    p.add_argument("runs", nargs="*", help="LABEL=GLOB of RL runs' <name>_train.json")
+    p.add_argument("--dagger", nargs="*", default=[], help="LABEL=GLOB of DAgger runs' dagger_train.json")
+    p.add_argument("--smooth", type=int, default=5, help="moving-average window (points)")
     args = p.parse_args(argv)
 
     import matplotlib
@@ -25,20 +45,49 @@ def main(argv=None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    rows = 2 if args.dagger else 1
+    fig, axes = plt.subplots(rows, 2, figsize=(10, 3.4 * rows), squeeze=False)
     for item in args.runs:
-        label, _, path = item.partition("=")
-        pts = np.array([(x, y) for x, y, _ in json.loads(Path(path).read_text())["curve"]])
-        if len(pts) == 0:
+        label, _, pattern = item.partition("=")
+        curves = [np.array([c[:4] for c in r["curve"]], float) for r in _load(pattern) if r.get("curve")]
+        curves = [c for c in curves if len(c)]
+        if not curves:
             continue
-        k = max(1, min(args.smooth, len(pts)))
-        y = np.convolve(pts[:, 1], np.ones(k) / k, mode="valid")
-        ax.plot(pts[k - 1 :, 0] / 1e6, y, lw=1.6, label=label)
-    ax.set_xlabel("training agent-steps (millions)")
-    ax.set_ylabel("episode return per drone")
-    ax.set_title("Parameter-shared PPO on random scenarios (moving average)")
-    ax.grid(alpha=0.3)
-    ax.legend()
+        n = min(len(c) for c in curves)
+        x = curves[0][:n, 0] / 1e6
+        for col, idx in ((0, 1), (1, 3)):
+            ys = np.array([_smooth(c[:n, idx], args.smooth) for c in curves])
+            xs = x[len(x) - ys.shape[1] :]
+            line = axes[0][col].plot(xs, ys.mean(0), lw=1.6, label=f"{label} ({len(curves)} seeds)")[0]
+            if len(curves) > 1:
+                axes[0][col].fill_between(xs, ys.min(0), ys.max(0), color=line.get_color(), alpha=0.15)
+    axes[0][0].set_ylabel("episode return per drone")
+    axes[0][1].set_ylabel("episodes with a crash (training)")
+    axes[0][1].set_ylim(0, 1)
+    for ax in axes[0]:
+        ax.set_xlabel("training agent-steps (millions)")
+        ax.grid(alpha=0.3)
+    if args.runs:
+        axes[0][0].legend(fontsize=8)
+    for item in args.dagger:
+        label, _, pattern = item.partition("=")
+        runs = [r["curve_rounds"] for r in _load(pattern)]
+        n = min(len(r) for r in runs)
+        x = np.arange(n)
+        for col, key in ((0, "val_loss"), (1, "val_crash_rate")):
+            ys = np.array([[c[key] for c in r[:n]] for r in runs], float)
+            line = axes[1][col].plot(x, np.nanmean(ys, 0), lw=1.6, marker="o", ms=3, label=f"{label} ({len(runs)} seeds)")[0]
+            if len(runs) > 1:
+                axes[1][col].fill_between(x, np.nanmin(ys, 0), np.nanmax(ys, 0), color=line.get_color(), alpha=0.15)
+    if args.dagger:
+        axes[1][0].set_ylabel("validation loss (MSE to the expert)")
+        axes[1][1].set_ylabel("validation episodes with a crash")
+        axes[1][1].set_ylim(0, 1)
+        for ax in axes[1]:
+            ax.set_xlabel("DAgger round (0 = behaviour cloning)")
+            ax.grid(alpha=0.3)
+        axes[1][0].legend(fontsize=8)
+    fig.suptitle("Learned policies on random scenarios (band: min–max over training seeds)")
     fig.tight_layout()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=80)

@@ -1,5 +1,7 @@
 """Type stubs of the native module ``swarm_env._core`` (Rust, PyO3)."""
 
+from typing import Any
+
 import numpy as np
 import numpy.typing as npt
 
@@ -119,6 +121,8 @@ class BatchEnv:
     def final_state(self, e: int) -> npt.NDArray[np.float32]:
         """World e's global state (S,) at the end of the episode that ended in the last step."""
     def episode_end(self, e: int) -> dict[str, float]: ...
+    def final_metrics(self, e: int) -> dict[str, Any]: ...
+    def final_causes(self, e: int) -> list[int]: ...
     def world_metrics(self, e: int) -> dict[str, object]: ...
     def render(self, e: int = 0, width: int = 800, height: int = 400) -> npt.NDArray[np.uint8]: ...
 
