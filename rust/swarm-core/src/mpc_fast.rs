@@ -31,8 +31,10 @@
 //!    into the limits step by step (a change of at most that size), so the limits hold to
 //!    machine precision.
 //! 3. **Warm start**: the multipliers of the previous solve, shifted by one step (the MPC
-//!    recedes by one step per call), start the Newton method; it typically needs 1–3
-//!    iterations instead of 3–6. [`FastMpc::reset_warm_start`] forgets them (the expert calls
+//!    recedes by one step per call), start the Newton method. Measured on the paper
+//!    scenario's recorded problems: ≈ 5–6 Newton iterations per constrained solve (both
+//!    groups together), at most 31 on 2 000 random saturating problems whose warm starts come
+//!    from unrelated problems. [`FastMpc::reset_warm_start`] forgets them (the expert calls
 //!    it at each new episode, so an episode does not depend on the one before).
 //! 4. An iteration cap ([`FAST_MAX_ITERATIONS`] Newton iterations per group) or any numerical
 //!    failure maps to [`MpcStatus::Failed`] and `u0 = 0`, exactly like a Clarabel failure
@@ -49,8 +51,9 @@ use std::sync::Arc;
 
 use crate::mpc::{MpcError, MpcParams, MpcSolution, MpcStatus};
 
-/// Newton iterations per group (xy, z) before the solve counts as failed. The dual Newton
-/// method needs ≤ 10 on every instance we recorded (see `tests/mpc_equivalence.rs`).
+/// Newton iterations per group (xy, z) before the solve counts as failed. The recorded
+/// closed-loop problems need ≤ 21 (both groups), random saturating ones ≤ 31
+/// (`tests/mpc_equivalence.rs`).
 pub const FAST_MAX_ITERATIONS: u32 = 50;
 
 /// Stopping tolerance on the natural KKT residual, relative to `c²` (see the module docs).
