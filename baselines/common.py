@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -169,6 +170,7 @@ def finish(
         "train_world_seeds": protocol.seed_ranges(train_seeds),
         "eval_seeds_first": args.eval_seed,
         "scenario": args.scenario,
+        "command": "python3 baselines/" + Path(sys.argv[0]).name + " " + " ".join(sys.argv[1:]),
         "observation": {"conflict_features": bool(getattr(args, "conflict_features", False))},
         **info,
     }

@@ -76,7 +76,9 @@ def main(argv=None) -> int:
         x = np.arange(n)
         for col, key in ((0, "val_loss"), (1, "val_crash_rate")):
             ys = np.array([[c[key] for c in r[:n]] for r in runs], float)
-            line = axes[1][col].plot(x, np.nanmean(ys, 0), lw=1.6, marker="o", ms=3, label=f"{label} ({len(runs)} seeds)")[0]
+            line = axes[1][col].plot(
+                x, np.nanmean(ys, 0), lw=1.6, marker="o", ms=3, label=f"{label} ({len(runs)} seeds)"
+            )[0]
             if len(runs) > 1:
                 axes[1][col].fill_between(x, np.nanmin(ys, 0), np.nanmax(ys, 0), color=line.get_color(), alpha=0.15)
     if args.dagger:

@@ -28,7 +28,9 @@ def test_layout_off_is_unchanged_and_on_adds_four_per_obstacle():
     for a in off.agents:
         np.testing.assert_array_equal(o_on[a][:base], o_off[a][:base])
         for s in range(3):  # the v0 entries of each obstacle slot are unchanged
-            np.testing.assert_array_equal(o_on[a][base + 14 * s : base + 14 * s + 10], o_off[a][base + 10 * s : base + 10 * s + 10])
+            np.testing.assert_array_equal(
+                o_on[a][base + 14 * s : base + 14 * s + 10], o_off[a][base + 10 * s : base + 10 * s + 10]
+            )
 
 
 def test_time_to_closest_approach_and_miss_vector_by_value():

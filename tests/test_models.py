@@ -1,0 +1,43 @@
+"""The committed models (models/*.zip) reproduce their committed held-out evaluations.
+
+Each model's sidecar names its training worlds (disjoint from the evaluation seeds), and its
+per-episode evaluation CSV (docs/results/learned/<name>/eval_*.csv) is what the README's
+table aggregates; re-running the first episodes must give the same outcomes."""
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from _support import require
+
+require("stable_baselines3")
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = sorted((ROOT / "models").glob("*.zip"))
+
+
+def test_models_are_committed_with_sidecars_and_evaluations():
+    assert len(MODELS) >= 3, "models/ holds the learned policies behind the README's table"
+    for m in MODELS:
+        assert m.stat().st_size <= 5 * 2**20, f"{m.name} exceeds 5 MB"
+        meta = json.loads(m.with_name(m.name.removesuffix(".zip") + ".swarm.json").read_text())
+        assert meta["train_world_seeds"], m.name
+        assert all(hi < 1_000_000 for _, hi in meta["train_world_seeds"]), "training worlds below the held-out seeds"
+        assert (ROOT / "docs" / "results" / "learned" / m.stem).is_dir(), m.name
+
+
+@pytest.mark.parametrize("model", MODELS, ids=[m.stem for m in MODELS])
+def test_model_reproduces_its_first_evaluation_episodes(model):
+    from swarm_env import evaluate
+
+    name = model.stem.rsplit("_s", 1)[0]  # ppo_s0 → ppo
+    table = ROOT / "docs" / "results" / "learned" / model.stem / f"eval_{name}.csv"
+    rows = list(csv.DictReader(table.open()))
+    assert len(rows) == 100 and int(rows[0]["seed"]) == 1_000_000
+    got = evaluate.evaluate(f"sb3:{model}", "random", episodes=2, seed=1_000_000, progress=False)
+    for want, have in zip(rows[:2], got):
+        assert int(want["collisions"]) == have["collisions"]
+        assert int(want["survivors"]) == have["survivors"]
+        assert float(want["formation_rms_m"]) == pytest.approx(have["formation_rms_m"], rel=1e-3, abs=1e-3)
