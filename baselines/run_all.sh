@@ -4,7 +4,7 @@
 # 100 held-out random scenarios (seeds 1,000,000–1,000,099, the default of `swarm-env
 # evaluate`), unshielded and shielded, and aggregated as mean ± 95 % t-interval over the seeds.
 #
-#   bash baselines/run_all.sh                 # all methods, seeds 0 1 2 (hours on 2 cores)
+#   bash baselines/run_all.sh                 # all methods, seeds 0 1 2 (≈ 2 h on 2 cores)
 #   SEEDS="0" METHODS="dagger" bash baselines/run_all.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,12 +19,11 @@ for s in $SEEDS; do
              --eval-shield --out "$OUT/ppo_s$s" --no-progress ;;
       mappo) python3 baselines/train_ppo.py --critic state --conflict-features --timesteps 1500000 --worlds 16 \
              --seed "$s" --eval-shield --out "$OUT/mappo_s$s" --no-progress ;;
-      dagger) python3 baselines/train_dagger.py --conflict-features --rounds 8 --round-steps 200 --val-steps 200 \
-             --worlds 8 --val-worlds 4 --fit-steps 500 --net 128 128 --batch-size 2048 --seed "$s" --eval-shield \
+      dagger) python3 baselines/train_dagger.py --conflict-features --rounds 10 --round-steps 240 --val-steps 240 \
+             --worlds 16 --val-worlds 4 --fit-steps 500 --net 256 256 --batch-size 2048 --seed "$s" --eval-shield \
              --out "$OUT/dagger_s$s" --no-progress ;;
       residual) python3 baselines/train_ppo.py --residual pso-mpc --residual-scale 0.3 --conflict-features \
-             --timesteps 300000 --worlds 8 --n-steps 128 --batch-size 2048 --seed "$s" --eval-shield \
-             --out "$OUT/residual_s$s" --no-progress ;;
+             --timesteps 500000 --worlds 16 --seed "$s" --eval-shield --out "$OUT/residual_s$s" --no-progress ;;
       *) echo "unknown method $m" >&2; exit 2 ;;
     esac
   done
@@ -34,4 +33,5 @@ python3 baselines/aggregate.py \
   "DAgger=$OUT/dagger_s*/eval_dagger.json" "residual PPO=$OUT/residual_s*/eval_residual_ppo.json" \
   "PPO + shield=$OUT/ppo_s*/eval_ppo_shielded.json" "MAPPO + shield=$OUT/mappo_s*/eval_mappo_shielded.json" \
   "DAgger + shield=$OUT/dagger_s*/eval_dagger_shielded.json" \
+  "residual PPO + shield=$OUT/residual_s*/eval_residual_ppo_shielded.json" \
   --json "$OUT/learned_summary.json"

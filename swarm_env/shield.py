@@ -162,6 +162,8 @@ class SafetyShield(_Counting):
         except ImportError:  # pragma: no cover - without the rl extra
             VecEnv = ()
         if VecEnv and isinstance(env, VecEnv):
+            from swarm_env.vector import ShieldedVecEnv
+
             return ShieldedVecEnv(env, self.config)
         raise TypeError(f"cannot shield {type(env).__name__}: expected a ParallelEnv, a gymnasium Env or an SB3 VecEnv")
 
@@ -326,80 +328,14 @@ class ShieldedGymEnv(*_gym_wrapper_bases()):
     intervention_rate = property(lambda self: self.shield.intervention_rate)
 
 
-def _vec_wrapper_base():
-    try:
-        from stable_baselines3.common.vec_env.base_vec_env import VecEnvWrapper
-    except ImportError:  # pragma: no cover - without the rl extra
-        return object
-    return VecEnvWrapper
+def __getattr__(name: str) -> Any:
+    # ShieldedVecEnv lives in swarm_env.vector (it needs stable-baselines3, hence torch): importing
+    # swarm_env or this module must not pull the RL stack in.
+    if name == "ShieldedVecEnv":
+        from swarm_env.vector import ShieldedVecEnv
 
-
-class ShieldedVecEnv(_vec_wrapper_base()):
-    """An SB3 ``VecEnvWrapper`` over :class:`~swarm_env.vector.SwarmVecEnv` (possibly under
-    other wrappers that leave actions alone, e.g. ``VecMonitor``, ``VecNormalize``) that
-    filters every row's action through a ``_core.BatchShield`` (Rust, parallel over worlds)
-    before the batch steps. Works during training: the learner's stored actions are its own
-    proposals; the env executes the filtered ones.
-
-    ``infos[row]["shield"] = {"intervened": bool, "infeasible": bool}``; counters
-    ``interventions``, ``decisions``, ``intervention_rate`` (running, since construction or
-    :meth:`reset_stats`) and ``last_intervention_rate`` (the last step's fraction of rows)."""
-
-    def __init__(self, venv: Any, config: ShieldConfig | dict | None = None) -> None:
-        if _vec_wrapper_base() is object:  # pragma: no cover
-            raise ImportError("ShieldedVecEnv needs stable-baselines3: pip install 'swarm-env[rl]'")
-        super().__init__(venv)
-        self.config = _as_config(config)
-        base = getattr(venv, "unwrapped", venv)
-        batch = getattr(base, "batch", None)
-        if not isinstance(batch, _core.BatchEnv):
-            raise TypeError(f"expected a swarm_env.vector.SwarmVecEnv (with .batch), got {type(base).__name__}")
-        if batch.rows != self.num_envs:
-            raise TypeError("the wrapped VecEnv must have one row per drone of its batch")
-        self.batch = batch
-        self._shield = _core.BatchShield(self.config.to_json(), batch)
-        self._flags: tuple[np.ndarray, np.ndarray] | None = None
-        self.interventions = 0
-        self.decisions = 0
-        self.infeasible = 0
-        self.last_intervention_rate = 0.0
-
-    @property
-    def intervention_rate(self) -> float:
-        return self.interventions / self.decisions if self.decisions else 0.0
-
-    def reset_stats(self) -> None:
-        self.interventions = self.decisions = self.infeasible = 0
-
-    def reset(self) -> np.ndarray:
-        return self.venv.reset()
-
-    def step_async(self, actions: np.ndarray) -> None:
-        a = _actions_array(actions, self.num_envs)
-        bad = ~np.isfinite(a).all(axis=1)
-        if bad.any():
-            r = int(np.argmax(bad))
-            raise ValueError(f"actions: row {r} is not finite: {a[r]}")
-        out, intervened, infeasible = self._shield.filter(self.batch, a)
-        self._flags = (intervened, infeasible)
-        k = int(intervened.sum())
-        self.interventions += k
-        self.decisions += self.num_envs
-        self.infeasible += int(infeasible.sum())
-        self.last_intervention_rate = k / self.num_envs
-        self.venv.step_async(out)
-
-    def step_wait(self):
-        obs, rewards, dones, infos = self.venv.step_wait()
-        if self._flags is not None:
-            intervened, infeasible = self._flags
-            for r, info in enumerate(infos):
-                info["shield"] = {"intervened": bool(intervened[r]), "infeasible": bool(infeasible[r])}
-            self._flags = None
-        return obs, rewards, dones, infos
-
-    def __getstate__(self) -> dict:  # pragma: no cover - SB3 pickles the policy, not the env
-        raise TypeError("ShieldedVecEnv is not picklable (it holds the Rust batch shield)")
+        return ShieldedVecEnv
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # -- measurement ------------------------------------------------------------------------------

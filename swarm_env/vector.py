@@ -37,10 +37,11 @@ from gymnasium import spaces
 from swarm_env import _core
 from swarm_env._render import RENDER_MODES, HumanViewer
 from swarm_env.config import ScenarioConfig, make_config
+from swarm_env.shield import ShieldConfig, _actions_array, _as_config
 from swarm_env.parallel import _check_seed
 
 try:
-    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 except ImportError as e:  # pragma: no cover - exercised without the rl extra
     raise ImportError("swarm_env.vector needs stable-baselines3: pip install 'swarm-env[rl]'") from e
 
@@ -234,3 +235,69 @@ class SwarmVecEnv(VecEnv):
     def world_metrics(self, e: int = 0) -> dict[str, Any]:
         """Metrics of world e's current episode."""
         return self.batch.world_metrics(e)
+
+
+class ShieldedVecEnv(VecEnvWrapper):
+    """An SB3 ``VecEnvWrapper`` over :class:`~swarm_env.vector.SwarmVecEnv` (possibly under
+    other wrappers that leave actions alone, e.g. ``VecMonitor``, ``VecNormalize``) that
+    filters every row's action through a ``_core.BatchShield`` (Rust, parallel over worlds)
+    before the batch steps. Works during training: the learner's stored actions are its own
+    proposals; the env executes the filtered ones.
+
+    ``infos[row]["shield"] = {"intervened": bool, "infeasible": bool}``; counters
+    ``interventions``, ``decisions``, ``intervention_rate`` (running, since construction or
+    :meth:`reset_stats`) and ``last_intervention_rate`` (the last step's fraction of rows)."""
+
+    def __init__(self, venv: Any, config: ShieldConfig | dict | None = None) -> None:
+        super().__init__(venv)
+        self.config = _as_config(config)
+        base = getattr(venv, "unwrapped", venv)
+        batch = getattr(base, "batch", None)
+        if not isinstance(batch, _core.BatchEnv):
+            raise TypeError(f"expected a swarm_env.vector.SwarmVecEnv (with .batch), got {type(base).__name__}")
+        if batch.rows != self.num_envs:
+            raise TypeError("the wrapped VecEnv must have one row per drone of its batch")
+        self.batch = batch
+        self._shield = _core.BatchShield(self.config.to_json(), batch)
+        self._flags: tuple[np.ndarray, np.ndarray] | None = None
+        self.interventions = 0
+        self.decisions = 0
+        self.infeasible = 0
+        self.last_intervention_rate = 0.0
+
+    @property
+    def intervention_rate(self) -> float:
+        return self.interventions / self.decisions if self.decisions else 0.0
+
+    def reset_stats(self) -> None:
+        self.interventions = self.decisions = self.infeasible = 0
+
+    def reset(self) -> np.ndarray:
+        return self.venv.reset()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        a = _actions_array(actions, self.num_envs)
+        bad = ~np.isfinite(a).all(axis=1)
+        if bad.any():
+            r = int(np.argmax(bad))
+            raise ValueError(f"actions: row {r} is not finite: {a[r]}")
+        out, intervened, infeasible = self._shield.filter(self.batch, a)
+        self._flags = (intervened, infeasible)
+        k = int(intervened.sum())
+        self.interventions += k
+        self.decisions += self.num_envs
+        self.infeasible += int(infeasible.sum())
+        self.last_intervention_rate = k / self.num_envs
+        self.venv.step_async(out)
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        if self._flags is not None:
+            intervened, infeasible = self._flags
+            for r, info in enumerate(infos):
+                info["shield"] = {"intervened": bool(intervened[r]), "infeasible": bool(infeasible[r])}
+            self._flags = None
+        return obs, rewards, dones, infos
+
+    def __getstate__(self) -> dict:  # pragma: no cover - SB3 pickles the policy, not the env
+        raise TypeError("ShieldedVecEnv is not picklable (it holds the Rust batch shield)")
