@@ -90,6 +90,10 @@ def plot_trajectories_3d(runs: Mapping[str, dict], path: str | Path) -> Path:
         ax = fig.add_subplot(1, len(runs), p, projection="3d")
         g_n, m = _groups(tr)
         d = tr["drones"]
+        # The subgroups fly the same path 10 m apart, so their lines coincide: distinct dash
+        # styles keep every subgroup visible where they overlap, and a marker at each drone's
+        # final position shows the formation at the end.
+        styles = ("-", (0, (5, 3)), (0, (1, 2)), "-.")
         for i in range(d.shape[1]):
             g = i // m
             ax.plot(
@@ -97,9 +101,12 @@ def plot_trajectories_3d(runs: Mapping[str, dict], path: str | Path) -> Path:
                 d[:, i, 1],
                 d[:, i, 2],
                 color=GROUP_COLORS[g % 6],
-                lw=0.9,
+                lw=1.1,
+                ls=styles[g % len(styles)],
+                zorder=3 + g_n - g,
                 label=f"{_group_name(g)} subgroup" if i % m == 0 else None,
             )
+            ax.scatter(*d[-1, i], color=GROUP_COLORS[g % 6], s=10, depthshade=False)
         for j in range(tr["obstacles"].shape[1]):
             o = tr["obstacles"][:, j]
             ax.plot(o[:, 0], o[:, 1], o[:, 2], color="red", lw=2.0, ls="--", label="obstacles" if j == 0 else None)

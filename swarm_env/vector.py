@@ -35,7 +35,7 @@ import numpy as np
 from gymnasium import spaces
 
 from swarm_env import _core
-from swarm_env._render import RENDER_MODES, HumanViewer
+from swarm_env._render import RENDER_MODES, HumanViewer, check_render_size
 from swarm_env.config import ScenarioConfig, make_config
 from swarm_env.shield import ShieldConfig, _actions_array, _as_config
 from swarm_env.parallel import _check_seed
@@ -77,7 +77,7 @@ class SwarmVecEnv(VecEnv):
         self.config = make_config(scenario, **overrides)
         self.num_worlds = int(num_worlds)
         self.render_mode = render_mode
-        self._render_size = (int(render_size[0]), int(render_size[1]))
+        self._render_size = check_render_size(render_size)
         self._viewer: HumanViewer | None = None
         seed = _check_seed(seed, self.num_worlds)
         self._world_seeds = [seed + e for e in range(self.num_worlds)]

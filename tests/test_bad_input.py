@@ -178,3 +178,22 @@ def test_gym_bad_actions():
     a[3 * 4 + 2] = np.nan
     with pytest.raises(ValueError, match="drone_4"):
         env.step(a)
+
+
+@pytest.mark.parametrize("field,value", [("particles", 10**9), ("iterations", 10**7)])
+def test_expert_pso_sizes_are_bounded(field, value):
+    from swarm_env.expert import ExpertConfig, PsoConfig
+
+    with pytest.raises(ValueError, match=f"expert.pso.{field}"):
+        ExpertConfig(pso=PsoConfig(**{field: value}))
+
+
+def test_vector_env_render_size_is_checked():
+    from _support import require
+
+    require("stable_baselines3")
+    from swarm_env.vector import SwarmVecEnv
+
+    for bad in [(16, float("inf")), (8, 400), "big"]:
+        with pytest.raises(ValueError, match="render_size"):
+            SwarmVecEnv(num_worlds=1, render_size=bad)

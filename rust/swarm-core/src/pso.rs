@@ -130,13 +130,29 @@ impl Default for PsoParams {
     }
 }
 
+/// Upper bound of [`PsoParams::particles`].
+pub const MAX_PARTICLES: usize = 4096;
+/// Upper bound of [`PsoParams::iterations`].
+pub const MAX_ITERATIONS: usize = 10_000;
+
 impl PsoParams {
     /// Checks every field; the error names the first offending one.
     pub fn validate(&self) -> Result<(), PsoError> {
         let bad =
             |field: &'static str, reason: String| Err(PsoError::InvalidParam { field, reason });
-        if self.particles == 0 {
-            return bad("particles", "must be ≥ 1, got 0".into());
+        // Upper bounds keep a typo from allocating without limit (an abort) or running a
+        // control step for minutes: 4,096 particles × 10,000 iterations is far beyond use.
+        if self.particles == 0 || self.particles > MAX_PARTICLES {
+            return bad(
+                "particles",
+                format!("must be in 1..={MAX_PARTICLES}, got {}", self.particles),
+            );
+        }
+        if self.iterations > MAX_ITERATIONS {
+            return bad(
+                "iterations",
+                format!("must be ≤ {MAX_ITERATIONS}, got {}", self.iterations),
+            );
         }
         if !(self.inertia.is_finite() && (0.0..=1.0).contains(&self.inertia)) {
             return bad(
@@ -776,6 +792,20 @@ mod tests {
                 "particles",
                 PsoParams {
                     particles: 0,
+                    ..d.clone()
+                },
+            ),
+            (
+                "particles",
+                PsoParams {
+                    particles: MAX_PARTICLES + 1,
+                    ..d.clone()
+                },
+            ),
+            (
+                "iterations",
+                PsoParams {
+                    iterations: MAX_ITERATIONS + 1,
                     ..d.clone()
                 },
             ),
