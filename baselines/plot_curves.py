@@ -53,14 +53,26 @@ def main(argv=None) -> int:
         curves = [c for c in curves if len(c)]
         if not curves:
             continue
-        n = min(len(c) for c in curves)
-        x = curves[0][:n, 0] / 1e6
+        # Points come every 64 worlds' episodes, so seeds have different x: smooth each run,
+        # then interpolate all onto the x range they share.
+        lo = max(c[min(args.smooth, len(c)) - 1, 0] for c in curves)
+        hi = min(c[-1, 0] for c in curves)
+        xs = np.linspace(lo, hi, 60) if hi > lo else np.array([hi])
         for col, idx in ((0, 1), (1, 3)):
-            ys = np.array([_smooth(c[:n, idx], args.smooth) for c in curves])
-            xs = x[len(x) - ys.shape[1] :]
-            line = axes[0][col].plot(xs, ys.mean(0), lw=1.6, label=f"{label} ({len(curves)} seeds)")[0]
+            ys = []
+            for c in curves:
+                k = min(args.smooth, len(c))
+                ys.append(np.interp(xs, c[k - 1 :, 0], _smooth(c[:, idx], k)))
+            ys = np.array(ys)
+            line = axes[0][col].plot(
+                xs / 1e6,
+                ys.mean(0),
+                lw=1.6,
+                marker="o" if len(xs) == 1 else None,
+                label=f"{label} ({len(curves)} seeds)",
+            )[0]
             if len(curves) > 1:
-                axes[0][col].fill_between(xs, ys.min(0), ys.max(0), color=line.get_color(), alpha=0.15)
+                axes[0][col].fill_between(xs / 1e6, ys.min(0), ys.max(0), color=line.get_color(), alpha=0.15)
     axes[0][0].set_ylabel("episode return per drone")
     axes[0][1].set_ylabel("episodes with a crash (training)")
     axes[0][1].set_ylim(0, 1)
