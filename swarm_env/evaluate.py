@@ -76,10 +76,11 @@ def evaluate(
     The default seeds are the held-out evaluation scenarios of :mod:`swarm_env.protocol`; an
     SB3 model whose sidecar names training worlds among ``seeds`` is refused (``ValueError``).
     ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters an SB3 policy's actions."""
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ValueError(f"episodes must be an int ≥ 1, got {episodes!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be an int ≥ 0, got {seed!r}")
+    episodes, seed = int(episodes), int(seed)
     cfg = make_config(scenario, **overrides)
     seeds = list(range(seed, seed + episodes))
     if shield is not None and not policy.startswith("sb3:"):
