@@ -56,6 +56,11 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
     follow the scenario's order; an obstacle is visible within R = ``obstacle_range_m`` (60 m)
     horizontal distance of the drone's position; invisible/absent slots are zero.
 
+    With ``ObservationConfig(conflict_features=True)`` (off by default) every obstacle slot has
+    4 more entries after ``visible``: the time to closest approach of the drone (at its
+    velocity) and the estimate (at its estimated velocity), clamped to [0, 5 s] (scale 5 s),
+    and the estimate's position relative to the drone then (3, scale 10 m): D = 7 + G + 7·K + 14·O.
+
     ``state()`` (``state_space``: ``Box(-1, 1, (7N + 13·O + 1,))``) holds, relative to the
     swarm's nominal centre: every drone's position (/100 m), velocity − v_c (/20 m/s), alive
     flag; every obstacle slot's true position and velocity, estimated position and velocity,
