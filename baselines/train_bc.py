@@ -13,9 +13,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 import common
+import numpy as np
 
 
 def collect(world_seeds: list[int], steps: int, scenario, policy: str):
@@ -79,7 +78,6 @@ def main(argv=None) -> int:
     p.add_argument("--lr", type=float, default=1e-3)
     args = p.parse_args(argv)
 
-    import torch
     from stable_baselines3 import PPO
 
     from swarm_env.vector import SwarmVecEnv
@@ -117,7 +115,7 @@ def main(argv=None) -> int:
         args,
         {
             "expert": args.expert,
-            "demonstrations": int(len(obs)),
+            "demonstrations": len(obs),
             "collect_seconds": tc.seconds,
             "train_seconds": tt.seconds,
             "losses": losses,

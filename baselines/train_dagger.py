@@ -26,9 +26,8 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
-
 import common
+import numpy as np
 
 
 class Dataset:
@@ -172,7 +171,7 @@ def main(argv=None) -> int:
             beta = 1.0 if i == 0 else args.beta0 * args.beta_decay ** (i - 1)
             actor = NumpyActor(model.policy)
             t0 = time.perf_counter()
-            ended, crashed, ret, _ = rollout(batch, expert, actor, args.round_steps, beta, rng, data)
+            ended, crashed, _ret, _ = rollout(batch, expert, actor, args.round_steps, beta, rng, data)
             t1 = time.perf_counter()
             loss = fit(model, data, args.fit_steps, args.batch_size, args.lr, gen)
             t2 = time.perf_counter()

@@ -13,6 +13,11 @@ swarm_python
 # The project with its test, benchmark-reference and RL extras (torch comes with SB3).
 swarm_install "test,bench,rl"
 
+echo "== gates: rustfmt, ruff check, ruff format (rules in pyproject.toml) =="
+cargo fmt --all --check
+"$PY" -m ruff check .
+"$PY" -m ruff format --check .
+
 echo "== cargo test (swarm-core) =="
 cargo test --locked
 

@@ -27,7 +27,7 @@ class RenderMixin:
     render_mode: str | None
     _core: Any
     _render_size: tuple[int, int]
-    _viewer: "HumanViewer | None" = None
+    _viewer: HumanViewer | None = None
 
     def _init_render(self, render_mode: str | None, render_size: tuple[int, int]) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:

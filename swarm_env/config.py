@@ -15,7 +15,7 @@ import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
-from typing import Any, Union
+from typing import Any
 
 from swarm_env import _core
 
@@ -27,7 +27,7 @@ MOTION_MODELS = ("constant_velocity", "constant_turn", "random_accel")
 
 
 def _num(name: str, value: Any, kind: type) -> Any:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(value, "__float__"):
+    if isinstance(value, bool) or (not isinstance(value, (int, float)) and not hasattr(value, "__float__")):
         raise TypeError(f"{name} must be a number, got {type(value).__name__}: {value!r}")
     if kind is int:
         if isinstance(value, float) and not value.is_integer():
@@ -242,7 +242,7 @@ class ObservationConfig:
         _coerce(self, "observation.")
 
 
-Obstacles = Union[tuple[ObstacleSpec, ...], RandomObstacles]
+Obstacles = tuple[ObstacleSpec, ...] | RandomObstacles
 
 
 @dataclass(frozen=True)

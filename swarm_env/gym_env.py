@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -52,7 +52,7 @@ class SwarmGymEnv(RenderMixin, gym.Env):
     (``swarm_env/SwarmRandom-v0`` uses ``scenario="random"``).
     """
 
-    metadata = {"name": "swarm_v0", "render_modes": RENDER_MODES, "render_fps": 10}
+    metadata: ClassVar[dict[str, Any]] = {"name": "swarm_v0", "render_modes": RENDER_MODES, "render_fps": 10}
 
     def __init__(
         self,

@@ -13,7 +13,7 @@ in ``infos["final_obs"]`` / ``infos["final_info"]`` (masks ``infos["_final_obs"]
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -34,7 +34,7 @@ except ImportError:  # pragma: no cover - gymnasium < 1.1
 
 
 class SwarmVectorEnv(VectorEnv):
-    metadata = {"render_modes": RENDER_MODES, "render_fps": 10, "autoreset_mode": _SAME_STEP}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": RENDER_MODES, "render_fps": 10, "autoreset_mode": _SAME_STEP}
 
     def __init__(
         self,

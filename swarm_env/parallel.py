@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import secrets
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -98,7 +98,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
     agent or an unknown agent name raises ``ValueError``.
     """
 
-    metadata = {
+    metadata: ClassVar[dict[str, Any]] = {
         "name": "swarm_v0",
         "render_modes": RENDER_MODES,
         "render_fps": 10,

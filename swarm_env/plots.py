@@ -7,8 +7,9 @@ panel (or a curve) per run, and saves it as PNG.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -127,7 +128,7 @@ def plot_altitude(runs: Mapping[str, dict], path: str | Path) -> Path:
     fig, axes = plt.subplots(1, len(runs), figsize=(7 * len(runs), 4.2), sharey=True, squeeze=False)
     for ax, (label, tr) in zip(axes[0], runs.items()):
         g_n, m = _groups(tr)
-        _group_lines(ax, tr["t"], lambda g: tr["drones"][:, g * m : (g + 1) * m, 2].mean(axis=1), g_n)
+        _group_lines(ax, tr["t"], lambda g, tr=tr, m=m: tr["drones"][:, g * m : (g + 1) * m, 2].mean(axis=1), g_n)
         _events(ax, tr)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("altitude z (m)")
@@ -186,7 +187,7 @@ def plot_shifts(runs: Mapping[str, dict], path: str | Path) -> Path:
         g_n, _ = _groups(tr)
         for row, (c, name) in enumerate(((1, "Δc_y (m)"), (2, "Δc_z (m)"))):
             ax = axes[row][col]
-            _group_lines(ax, tr["t"], lambda g, c=c: tr["shift"][:, g, c], g_n)
+            _group_lines(ax, tr["t"], lambda g, c=c, tr=tr: tr["shift"][:, g, c], g_n)
             _events(ax, tr)
             ax.set_ylabel(name)
             ax.grid(alpha=0.3)

@@ -63,7 +63,7 @@ def eval_seeds(episodes: int, start: int = EVAL_SEED_BASE) -> list[int]:
 def seed_ranges(seeds: Sequence[int]) -> list[list[int]]:
     """Compact ``[[lo, hi], …]`` (inclusive) form of a seed list, for sidecars."""
     out: list[list[int]] = []
-    for s in sorted(set(int(x) for x in seeds)):
+    for s in sorted({int(x) for x in seeds}):
         if out and s == out[-1][1] + 1:
             out[-1][1] = s
         else:

@@ -29,7 +29,8 @@ observation, so an actor that reads only those is a decentralised policy):
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -37,8 +38,8 @@ from gymnasium import spaces
 from swarm_env import _core
 from swarm_env._render import RENDER_MODES, HumanViewer, check_render_size
 from swarm_env.config import ScenarioConfig, make_config
-from swarm_env.shield import ShieldConfig, _actions_array, _as_config
 from swarm_env.parallel import _check_seed
+from swarm_env.shield import ShieldConfig, _actions_array, _as_config
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
@@ -213,7 +214,7 @@ class SwarmVecEnv(VecEnv):
         if mode is None:
             import warnings
 
-            warnings.warn("render() called without a render_mode")
+            warnings.warn("render() called without a render_mode", stacklevel=2)
             return None
         frame = self.batch.render(0, *self._render_size)
         if mode == "rgb_array":

@@ -23,7 +23,7 @@ def test_batch_equals_single_envs_with_the_same_seeds():
         a = rng.uniform(-1, 1, (batch.rows, 3)).astype(np.float32)
         obs, rew, term, trunc, ended = batch.step(a)
         for e, core in enumerate(singles):
-            o, r, te, tr, acting, _ = core.step(a[12 * e : 12 * (e + 1)])
+            o, r, te, _tr, _acting, _ = core.step(a[12 * e : 12 * (e + 1)])
             rows = slice(12 * e, 12 * (e + 1))
             np.testing.assert_array_equal(rew[rows], np.float32(r))
             np.testing.assert_array_equal(term[rows], te)
@@ -66,7 +66,7 @@ def test_step_into_preallocated_buffers():
     a = np.full((batch.rows, 3), 0.1, np.float32)
     for _ in range(50):
         batch.step_into(a, obs, rew, term, trunc)
-        o2, r2, t2, tr2, _ = ref.step(a)
+        o2, r2, _t2, _tr2, _ = ref.step(a)
         np.testing.assert_array_equal(obs, o2)
         np.testing.assert_array_equal(rew, r2)
 

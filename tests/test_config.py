@@ -33,7 +33,7 @@ def test_explicit_obstacles_and_motion_models():
     cfg = ScenarioConfig(obstacles=obstacles)
     env = swarm_env.parallel_env(cfg)
     env.reset(seed=0)
-    true, est, vel, pred = env.core.obstacle_states()
+    true, _est, _vel, _pred = env.core.obstacle_states()
     assert true.shape == (3, 3)
     assert abs(true[0] - (60, -20, 10)).max() < 1e-12
     assert ScenarioConfig.from_core(json.loads(cfg.to_json())) == cfg

@@ -64,5 +64,5 @@ def test_time_to_closest_approach_and_miss_vector_by_value():
 def test_flag_is_type_checked():
     from swarm_env.config import ObservationConfig
 
-    with pytest.raises(TypeError, match="observation.conflict_features"):
+    with pytest.raises(TypeError, match=r"observation\.conflict_features"):
         ObservationConfig(conflict_features=1)

@@ -18,17 +18,14 @@ from swarm_env.expert import (
 )
 
 TIMING = {
-    k
-    for k in (
-        "control_step_us_median",
-        "control_step_us_p95",
-        "pso_us_median",
-        "pso_us_p95",
-        "mpc_solve_us_median",
-        "mpc_solve_us_p95",
-        "step_split_us_median",
-        "step_split_us_p95",
-    )
+    "control_step_us_median",
+    "control_step_us_p95",
+    "pso_us_median",
+    "pso_us_p95",
+    "mpc_solve_us_median",
+    "mpc_solve_us_p95",
+    "step_split_us_median",
+    "step_split_us_p95",
 }
 
 

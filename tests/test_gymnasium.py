@@ -5,10 +5,10 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from _support import require
 from gymnasium.utils.env_checker import check_env
 
-import swarm_env  # noqa: F401  (registers the ids)
-from _support import require
+import swarm_env
 
 IDS = ["swarm_env/Swarm-v0", "swarm_env/SwarmRandom-v0"]
 
@@ -58,7 +58,7 @@ def test_a_crash_terminates_the_centralised_episode():
     env = gym.make("swarm_env/Swarm-v0")
     env.reset(seed=0)
     while True:
-        _, r, term, trunc, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        _, _r, term, trunc, info = env.step(np.zeros(env.action_space.shape, np.float32))
         if term or trunc:
             break
     assert term and not trunc

@@ -95,21 +95,21 @@ def scenarios(draw):
     else:
         lo, hi = draw(count(0, 3)), draw(count(0, 4))
         obstacles = _build(RandomObstacles, count=(lo, hi), speed_mps=(draw(num(0, 5)), draw(num(5, 12))))
-    kw = dict(
-        swarm=swarm,
-        obstacles=obstacles,
-        sensor=_build(SensorConfig, noise_sigma_m=draw(num(0, 1))),
-        reward=_build(RewardConfig, formation=draw(num(0, 1)), collision=draw(num(0, 200))),
-        observation=_build(
+    kw = {
+        "swarm": swarm,
+        "obstacles": obstacles,
+        "sensor": _build(SensorConfig, noise_sigma_m=draw(num(0, 1))),
+        "reward": _build(RewardConfig, formation=draw(num(0, 1)), collision=draw(num(0, 200))),
+        "observation": _build(
             ObservationConfig,
             k_neighbors=draw(count(0, 6)),
             max_obstacles=draw(count(1, 5)),
             obstacle_range_m=draw(num(1, 100)),
         ),
-        ts=draw(num(0.01, 0.5)),
-        horizon=draw(count(1, 20)),
-        episode_steps=draw(count(1, 40)),
-    )
+        "ts": draw(num(0.01, 0.5)),
+        "horizon": draw(count(1, 20)),
+        "episode_steps": draw(count(1, 40)),
+    }
     return {k: v for k, v in kw.items() if v is not None}
 
 
@@ -135,7 +135,7 @@ def fresh(scenario="paper", seed=0):
     return env
 
 
-SETTINGS = dict(suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much], deadline=None)
+SETTINGS = {"suppress_health_check": [HealthCheck.too_slow, HealthCheck.filter_too_much], "deadline": None}
 
 # -- properties ---------------------------------------------------------------------------
 

@@ -100,7 +100,9 @@ def test_observations_rewards_and_dynamics_match_an_independent_computation(cfg)
         pos0, vel0, _ = core.drone_states()
         acting = alive.copy()
         actions = rng.uniform(-1.4, 1.4, (n, 3)).astype(np.float32)  # some outside [-1, 1]: clipped
-        obs, rew, term, trunc, infos = env.step({a: actions[i] for i, a in enumerate(env.possible_agents) if alive[i]})
+        obs, rew, term, _trunc, _infos = env.step(
+            {a: actions[i] for i, a in enumerate(env.possible_agents) if alive[i]}
+        )
         k += 1
         pos, vel, slots = core.drone_states()
         true_obs, *_ = core.obstacle_states()
@@ -142,7 +144,7 @@ def test_neighbour_features_skip_crashed_drones():
     env = swarm_env.parallel_env(cfg)
     env.reset(seed=0)
     while env.agents and len(env.agents) == 12:
-        obs, *_ = env.step({a: np.zeros(3, np.float32) for a in env.agents})
+        _obs, *_ = env.step({a: np.zeros(3, np.float32) for a in env.agents})
     assert 0 < len(env.agents) < 12, "zero actions in the paper scenario crash some drones"
     alive = np.array(env.core.alive())
     exp = expected_obs(cfg, env.core, alive, env.core.step_index)

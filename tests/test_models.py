@@ -9,7 +9,6 @@ import json
 from pathlib import Path
 
 import pytest
-
 from _support import require
 
 require("stable_baselines3")

@@ -41,7 +41,6 @@ def test_render_without_mode_warns_and_returns_none(recwarn):
 def test_record_video_end_to_end(tmp_path):
     """Gymnasium's RecordVideo writes a playable video of a whole episode at 1 / Ts fps."""
     import gymnasium as gym
-
     from _support import require
 
     require("moviepy")

@@ -1,5 +1,6 @@
 """The training scripts in baselines/: --help, tiny smoke runs, BC on expert data."""
 
+import itertools
 import json
 import subprocess
 import sys
@@ -7,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from _support import require
 
 require("stable_baselines3")
@@ -164,7 +164,7 @@ def test_bc_loss_decreases_on_expert_data():
     before = np.mean((mean_action() - act[busy]) ** 2)
     losses = train_bc.train_bc(model, obs, act, epochs=15, batch_size=1024, lr=1e-3, seed=0, progress=False)
     assert losses[-1] < losses[0] - 0.3, losses
-    assert all(b <= a + 1e-3 for a, b in zip(losses, losses[1:])), losses
+    assert all(b <= a + 1e-3 for a, b in itertools.pairwise(losses)), losses
     after = np.mean((mean_action() - act[busy]) ** 2)
     assert after < 0.7 * before, (before, after)
 
@@ -269,7 +269,7 @@ def test_dagger_labels_follow_the_learners_trajectory():
     bex = _core.BatchExpert(ex, b)
     data = train_dagger.Dataset(b.obs_dim, capacity=10)
     learner = lambda obs: np.full((len(obs), 3), 0.05, np.float32)  # noqa: E731  a poor learner: drifts
-    ended, *_ = train_dagger.rollout(b, bex, learner, 60, 0.0, np.random.default_rng(0), data)
+    _ended, *_ = train_dagger.rollout(b, bex, learner, 60, 0.0, np.random.default_rng(0), data)
     assert data.n == 60 * 24  # (world 1 may end; world 0 is replayed below)
     # Replay: a single env of world 0 driven by the same learner, with its own expert labelling.
     env = _core.CoreEnv(cfg, 5)

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from _support import require
 
 require("stable_baselines3")
@@ -46,7 +45,7 @@ def test_time_limit_auto_reset_and_truncation_flags():
     venv.reset()
     zero = np.zeros((24, 3), np.float32)
     for k in range(1, 161):
-        obs, r, dones, infos = venv.step(zero)
+        obs, _r, dones, infos = venv.step(zero)
         if k < 160:
             assert not dones.any()
     assert dones.all()
@@ -62,7 +61,7 @@ def test_a_crash_ends_the_world_for_every_row():
     venv.reset()
     zero = np.zeros((24, 3), np.float32)
     for _ in range(160):
-        obs, r, dones, infos = venv.step(zero)
+        _obs, r, dones, infos = venv.step(zero)
         if dones.any():
             break
     assert dones.all(), "both worlds fly the same paper crossing: both end on the front crash"

@@ -34,13 +34,13 @@ def test_config_defaults_match_rust_and_errors_name_the_field():
     ]:
         with pytest.raises(ValueError, match=f"shield.{field}"):
             ShieldConfig(**{field: value})
-    with pytest.raises(ValueError, match="shield.drone_margin_m"):
+    with pytest.raises(ValueError, match=r"shield\.drone_margin_m"):
         ShieldConfig(drone_margin_m=float("nan"))
-    with pytest.raises(TypeError, match="shield.neighbors"):
+    with pytest.raises(TypeError, match=r"shield\.neighbors"):
         ShieldConfig(neighbors="yes")
-    with pytest.raises(TypeError, match="shield.horizon_steps"):
+    with pytest.raises(TypeError, match=r"shield\.horizon_steps"):
         ShieldConfig(horizon_steps="10")
-    with pytest.raises(ValueError, match="shield.bogus|unknown field"):
+    with pytest.raises(ValueError, match=r"shield\.bogus|unknown field"):
         _core.validate_shield_config('{"bogus": 1}')
 
 
@@ -70,7 +70,7 @@ def test_bad_input_raises_value_error_naming_the_argument():
         sh.filter_core(core, "nope")
     bad = np.zeros((12, 3), np.float32)
     bad[4, 1] = np.nan
-    with pytest.raises(ValueError, match="actions.*drone_4"):
+    with pytest.raises(ValueError, match=r"actions.*drone_4"):
         sh.filter_core(core, bad)
     raw = _core.Shield(ShieldConfig().to_json(), core)
     with pytest.raises(ValueError, match="actions must have shape"):
