@@ -88,8 +88,9 @@ def fit(model, data: Dataset, steps: int, batch_size: int, lr: float, gen) -> fl
     import torch
 
     policy = model.policy
-    params = [p for n_, p in policy.named_parameters() if not n_.startswith(("value_net", "mlp_extractor.value_net"))]
-    opt = torch.optim.Adam([p for p in params if p is not policy.log_std], lr=lr)
+    # The actor only: the critic is untouched and the log-std is set in closed form below.
+    actor = [p for n_, p in policy.named_parameters() if n_.startswith(("mlp_extractor.policy_net", "action_net"))]
+    opt = torch.optim.Adam(actor, lr=lr)
     o = torch.from_numpy(data.obs[: data.n])
     a = torch.from_numpy(data.act[: data.n])
     tail: list[float] = []

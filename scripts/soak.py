@@ -26,24 +26,38 @@ def rss_mb() -> float:
     return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def soak_core(steps: int, seed: int) -> tuple[float, float, float]:
-    from swarm_env import _core
-    from swarm_env.config import make_config
-
-    env = _core.CoreEnv(make_config("random").to_json(), seed)
-    env.reset(seed)
-    rng = np.random.default_rng(seed)
-    acts = rng.uniform(-1, 1, (64, env.n_drones, 3)).astype(np.float32)
+def _soak(step, steps: int) -> tuple[float, float, float]:
+    """Calls ``step()`` ``steps`` times; (RSS after the 5 % warm-up, RSS at the end, seconds)."""
     warm = max(steps // 20, 1)
     before = 0.0
     t0 = time.perf_counter()
     for k in range(steps):
         if k == warm:
             before = rss_mb()
-        env.step(acts[k % 64])
+        step()
+    return before, rss_mb(), time.perf_counter() - t0
+
+
+def _core_env(seed: int):
+    from swarm_env import _core
+    from swarm_env.config import make_config
+
+    env = _core.CoreEnv(make_config("random").to_json(), seed)
+    env.reset(seed)
+    return env
+
+
+def soak_core(steps: int, seed: int) -> tuple[float, float, float]:
+    env = _core_env(seed)
+    acts = np.random.default_rng(seed).uniform(-1, 1, (64, env.n_drones, 3)).astype(np.float32)
+    k = iter(range(steps))
+
+    def step() -> None:
+        env.step(acts[next(k) % 64])
         if env.done:
             env.reset()
-    return before, rss_mb(), time.perf_counter() - t0
+
+    return _soak(step, steps)
 
 
 def soak_parallel(steps: int, seed: int) -> tuple[float, float, float]:
@@ -52,36 +66,28 @@ def soak_parallel(steps: int, seed: int) -> tuple[float, float, float]:
     env = swarm_env.parallel_env("random")
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
-    warm = max(steps // 20, 1)
-    before = 0.0
-    t0 = time.perf_counter()
-    for k in range(steps):
-        if k == warm:
-            before = rss_mb()
+
+    def step() -> None:
         env.step({a: rng.uniform(-1, 1, 3).astype(np.float32) for a in env.agents})
         if not env.agents:
             env.reset()
-    return before, rss_mb(), time.perf_counter() - t0
+
+    return _soak(step, steps)
 
 
 def soak_expert(steps: int, seed: int) -> tuple[float, float, float]:
     from swarm_env import _core
-    from swarm_env.config import make_config
     from swarm_env.expert import expert_config
 
-    env = _core.CoreEnv(make_config("random").to_json(), seed)
-    env.reset(seed)
+    env = _core_env(seed)
     ex = _core.Expert(expert_config("pso-mpc").to_json(), env)
-    warm = max(steps // 20, 1)
-    before = 0.0
-    t0 = time.perf_counter()
-    for k in range(steps):
-        if k == warm:
-            before = rss_mb()
+
+    def step() -> None:
         env.step(ex.act(env))
         if env.done:
             env.reset()
-    return before, rss_mb(), time.perf_counter() - t0
+
+    return _soak(step, steps)
 
 
 def main(argv: list[str] | None = None) -> int:

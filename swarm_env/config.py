@@ -17,6 +17,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from swarm_env import _core
 
 Vec3 = tuple[float, float, float]
@@ -69,7 +71,7 @@ _KINDS = {
 
 
 def _bool(name: str, value: Any) -> bool:
-    if isinstance(value, bool) or type(value).__name__ == "bool_":
+    if isinstance(value, (bool, np.bool_)):
         return bool(value)
     raise TypeError(f"{name} must be a bool, got {value!r}")
 

@@ -62,10 +62,7 @@ class ShieldConfig:
     """QP solves per drone and step at most (later rounds add pairs the solution violates)."""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.neighbors, (bool, np.bool_)):
-            raise TypeError(f"shield.neighbors must be a bool, got {self.neighbors!r}")
-        object.__setattr__(self, "neighbors", bool(self.neighbors))
-        _coerce(self, "shield.")
+        _coerce(self, "shield.")  # bool fields too (shield.neighbors)
         _core.validate_shield_config(self.to_json())
 
     def to_json(self) -> str:

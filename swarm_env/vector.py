@@ -98,7 +98,7 @@ class SwarmVecEnv(VecEnv):
             if not (0.0 < self.residual_scale <= 2.0):
                 raise ValueError(f"residual_scale must be in (0, 2], got {residual_scale!r}")
             self._expert = _core.BatchExpert(expert_config(residual).to_json(), self.batch)
-            self._expert_actions = self._expert.act(self.batch).copy()
+            self._expert_actions = self._expert.act(self.batch)  # a fresh array
         self.state_dim = self.batch.state_dim if self.observe_state else 0
         full = d + self.state_dim + (3 if residual is not None else 0)
         super().__init__(
@@ -117,7 +117,7 @@ class SwarmVecEnv(VecEnv):
         self._reset_seeds()
         self._reset_options()
         if self._expert is not None:
-            self._expert_actions = self._expert.act(self.batch).copy()
+            self._expert_actions = self._expert.act(self.batch)  # a fresh array
         return self._compose(obs)
 
     def _compose(self, obs: np.ndarray) -> np.ndarray:
@@ -164,7 +164,7 @@ class SwarmVecEnv(VecEnv):
         obs, rewards, terminated, truncated, ended = self.batch.step(applied)
         self._actions = None
         if self._expert is not None:
-            self._expert_actions = self._expert.act(self.batch).copy()
+            self._expert_actions = self._expert.act(self.batch)  # a fresh array
         obs = self._compose(obs)
         dones = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
