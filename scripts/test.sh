@@ -13,8 +13,10 @@ swarm_python
 # The project with its test, benchmark-reference and RL extras (torch comes with SB3).
 swarm_install "test,bench,rl"
 
-echo "== gates: rustfmt, ruff check, ruff format (rules in pyproject.toml) =="
+echo "== gates: rustfmt, clippy, ruff check, ruff format (rules in pyproject.toml) =="
 cargo fmt --all --check
+# Every target of both crates; each allowed lint in the source says why.
+cargo clippy --workspace --all-targets --locked -- -D warnings
 "$PY" -m ruff check .
 "$PY" -m ruff format --check .
 

@@ -423,7 +423,7 @@ impl ScenarioConfig {
             o.max_obstacles,
             o.conflict_features,
         );
-        let values = s.n_drones().checked_mul(d).unwrap_or(usize::MAX);
+        let values = s.n_drones().saturating_mul(d);
         if values > MAX_OBS_VALUES {
             return Err(ConfigError::new(
                 "observation.k_neighbors",

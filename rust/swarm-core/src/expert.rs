@@ -536,7 +536,7 @@ impl Expert {
         if self.last_k == Some(k) && self.last_seed == seed {
             return Ok(&self.actions);
         }
-        if k == 0 || self.last_k.map_or(true, |lk| lk + 1 != k) || self.last_seed != seed {
+        if k == 0 || self.last_k.is_none_or(|lk| lk + 1 != k) || self.last_seed != seed {
             self.reset_state();
         }
         self.last_k = Some(k);

@@ -69,7 +69,9 @@ pub fn time_backends(
 ) -> Result<Vec<SolveTiming>, ConfigError> {
     let n_drones = instances.iter().map(|m| m.drone + 1).max().unwrap_or(1);
     let kinds = [MpcSolverKind::Fast, MpcSolverKind::Clarabel];
-    let mut times: Vec<Vec<f64>> = vec![Vec::with_capacity(instances.len() * repeats); 2];
+    let mut times: Vec<Vec<f64>> = (0..2)
+        .map(|_| Vec::with_capacity(instances.len() * repeats))
+        .collect();
     let mut unc = [0usize; 2];
     let mut iters = [0u64; 2];
     let mut failed = [0usize; 2];

@@ -267,6 +267,10 @@ impl MpcSolver for crate::mpc_fast::FastMpc {
 
 /// One drone's MPC with the backend chosen by [`MpcSolverKind`] (static dispatch).
 #[derive(Debug)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "one Mpc per drone, in a Vec: the fast backend is the hot path and stays inline (no pointer chase per solve); the Clarabel reference is the boxed one"
+)]
 pub enum Mpc {
     Fast(crate::mpc_fast::FastMpc),
     Clarabel(Box<DroneMpc>),

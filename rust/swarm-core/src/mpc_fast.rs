@@ -83,7 +83,7 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
         for k in 0..j {
             d -= a[j * n + k] * a[j * n + k];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if !d.is_finite() || d <= 0.0 {
             return false;
         }
         let d = d.sqrt();
@@ -360,8 +360,8 @@ impl FastMpc {
         // (1) Unconstrained optimum per axis.
         for a in 0..3 {
             let u = &mut self.u[a * n..(a + 1) * n];
-            for j in 0..n {
-                u[j] = -self.q[a * n + j];
+            for (uj, qj) in u.iter_mut().zip(&self.q[a * n..(a + 1) * n]) {
+                *uj = -qj;
             }
             chol_solve(&m.h_chol, n, u);
         }
@@ -447,6 +447,14 @@ fn eval_dual(
 /// Projected Newton on the dual of one group (see the module docs). On success writes the
 /// primal solution into `u_out` (axis-major, `d × N`), leaves the multipliers in `mu` and
 /// returns the number of Newton iterations (≥ 1).
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the kernel takes one group's data (q, d, c) and its outputs (mu, u_out) explicitly, as the module docs' equations name them"
+)]
+#[allow(
+    clippy::needless_range_loop,
+    reason = "j runs through several per-step arrays at once (mu, grad, active, dir, mu_trial, U's columns)"
+)]
 fn dual_newton(
     m: &FastMpcModel,
     max_iterations: u32,

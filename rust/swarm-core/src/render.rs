@@ -1633,7 +1633,7 @@ mod tests {
         s.time_s = 12.4;
         assert_ne!(draw(&s, W, H), with_time, "another time, another label");
         // Scale bar: 40 m half width, at most a quarter of the panel → 20 m ≈ 100 px.
-        let y_bar = (l.top.y1 - 14 + 8) as i64;
+        let y_bar = l.top.y1 - 14 + 8;
         let dark = (l.top.x0..l.top.x0 + 120)
             .filter(|&x| px(&blank, W, x, y_bar)[0] < 100)
             .count() as f64;

@@ -79,6 +79,16 @@ use crate::dynamics::action_to_accel;
 use crate::env::{Status, SwarmEnv};
 use crate::error::{ConfigError, EnvError};
 
+/// One world's share of a batched filter: its index, its shield, its output actions and its
+/// intervention / infeasibility flags.
+type WorldJob<'a> = (
+    usize,
+    (
+        (&'a mut SafetyShield, &'a mut [f32]),
+        (&'a mut [bool], &'a mut [bool]),
+    ),
+);
+
 /// A change of any action component by more than this counts as an intervention.
 pub const INTERVENTION_TOL: f64 = 1e-6;
 /// A constraint violated by more than this at the solution (m) flags the drone infeasible.
@@ -652,7 +662,7 @@ impl SafetyShield {
         self.q
             .extend_from_slice(&[-2.0 * a_prop.x, -2.0 * a_prop.y, -2.0 * a_prop.z]);
         self.q
-            .extend(std::iter::repeat(self.cfg.slack_penalty).take(m));
+            .extend(std::iter::repeat_n(self.cfg.slack_penalty, m));
         // Rows: [0, m) barriers, [m, 2m) slacks ≥ 0, 2m and 2m+1 the z box (nonnegative cone
         // of size 2m+2), then the SOC (1, a_x, a_y) in rows 2m+2..2m+5.
         let rows = 2 * m + 5;
@@ -695,7 +705,7 @@ impl SafetyShield {
         }
         self.b.clear();
         self.b.extend(self.barriers.iter().map(|b| -b.h));
-        self.b.extend(std::iter::repeat(0.0).take(m));
+        self.b.extend(std::iter::repeat_n(0.0, m));
         self.b.extend_from_slice(&[1.0, 1.0, 1.0, 0.0, 0.0]);
         let cones = [
             SupportedConeT::NonnegativeConeT(2 * m + 2),
@@ -844,11 +854,7 @@ impl BatchShield {
             });
         }
         let n = batch.n_drones();
-        let run = |(e, ((sh, out), (iv, inf))): (
-            usize,
-            ((&mut SafetyShield, &mut [f32]), (&mut [bool], &mut [bool])),
-        )|
-         -> Result<(), EnvError> {
+        let run = |(e, ((sh, out), (iv, inf))): WorldJob<'_>| -> Result<(), EnvError> {
             let a = sh.filter(batch.world(e), &proposed[e * n3..(e + 1) * n3])?;
             out.copy_from_slice(a);
             iv.copy_from_slice(sh.intervened());

@@ -130,6 +130,10 @@ impl World {
     pub fn step(&mut self, accel: &[Vector3<f64>]) {
         let ts = self.cfg.ts;
         let (ma, mz) = (self.cfg.swarm.max_acc, self.cfg.swarm.max_acc_z);
+        #[allow(
+            clippy::needless_range_loop,
+            reason = "structure of arrays: i runs through six per-drone arrays at once"
+        )]
         for i in 0..self.n_drones() {
             self.prev_pos[i] = self.pos[i];
             if self.alive[i] {

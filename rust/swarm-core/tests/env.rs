@@ -143,7 +143,7 @@ fn bad_actions_are_errors_and_do_not_change_the_state() {
     assert!(err.to_string().contains("drone_7"), "{err}");
     assert_eq!(env.to_state_bytes(), before);
     // Large finite values are clipped, not errors.
-    env.step(&vec![1e30f32; 36]).unwrap();
+    env.step(&[1e30f32; 36]).unwrap();
 }
 
 #[test]
@@ -161,7 +161,7 @@ fn drone_collisions_terminate_both_drones() {
     let mut hit = false;
     for _ in 0..40 {
         let mut a = vec![0.0f32; 36];
-        a[3 * 1 + 1] = -1.0;
+        a[3 + 1] = -1.0;
         a[3 * 3 + 1] = 1.0;
         env.step(&a).unwrap();
         if env.terminated()[1] {

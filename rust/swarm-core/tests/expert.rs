@@ -82,7 +82,7 @@ fn pso_runs_exactly_when_the_schedule_says() {
         let mut env = SwarmEnv::new(ScenarioConfig::paper(), 3).unwrap();
         env.reset(Some(3));
         let mut expert = Expert::new(ex.clone(), &env).unwrap();
-        let mut was_in = vec![false; 2];
+        let mut was_in = [false; 2];
         let mut runs = 0;
         let mut actions = vec![0.0f32; 36];
         while env.status() == Status::Running {
