@@ -312,11 +312,12 @@ pub struct BatchExpert {
 
 impl BatchExpert {
     pub fn new(cfg: &ExpertConfig, batch: &BatchEnv) -> Result<Self, ConfigError> {
-        let experts = batch
-            .slots
-            .iter()
-            .map(|s| Expert::new(cfg.clone(), &s.env))
-            .collect::<Result<Vec<_>, _>>()?;
+        // One fast-MPC model for all worlds (same scenario), not one per world.
+        let mut experts: Vec<Expert> = Vec::with_capacity(batch.slots.len());
+        for s in &batch.slots {
+            let model = experts.first().and_then(|e| e.fast_model().cloned());
+            experts.push(Expert::new_sharing(cfg.clone(), &s.env, model.as_ref())?);
+        }
         Ok(Self {
             actions: vec![0.0; 3 * batch.rows()],
             experts,

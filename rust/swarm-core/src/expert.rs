@@ -18,6 +18,7 @@
 //! * `no_pso`: the MPC tracks the nominal slots; the climb rule and repulsion act.
 //! * `repulsion_only`: a formation PD law plus repulsion; no MPC, no PSO.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use nalgebra::Vector3;
@@ -26,10 +27,15 @@ use serde::{Deserialize, Serialize};
 use crate::dynamics::saturate;
 use crate::env::{Status, SwarmEnv};
 use crate::error::{ConfigError, EnvError};
+use crate::metrics::ControllerReport;
 use crate::mpc::{Mpc, MpcError, MpcParams, MpcSolver, MpcSolverKind, MpcStatus};
+use crate::mpc_fast::FastMpcModel;
 use crate::pso::{Pso, PsoError, PsoParams};
 use crate::repulsion;
 use crate::world::World;
+
+/// Swarm size from which the drone–drone repulsion uses a spatial hash instead of all pairs.
+const GRID_MIN_DRONES: usize = 48;
 
 /// Which reading of the controller.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -154,15 +160,30 @@ impl ExpertConfig {
         Self::default()
     }
 
+    /// Parses and validates a JSON config (missing fields take their defaults). A value of
+    /// the wrong type or an unknown name (e.g. `"mpc_solver": "osqp"`) is an error naming
+    /// the field, `expert.<field>` (`expert.pso.<field>` inside `pso`).
     pub fn from_json(json: &str) -> Result<Self, ConfigError> {
-        let c: Self = serde_json::from_str(json)
-            .map_err(|e| ConfigError::new("expert", format!("cannot parse: {e}")))?;
+        let c: Self = serde_json::from_str(json).map_err(|e| parse_error(json, &e))?;
         c.validate()?;
         Ok(c)
     }
 
     pub fn to_json(&self) -> String {
         serde_json::to_string(self).expect("ExpertConfig serialises")
+    }
+
+    /// The per-drone MPC's parameters (eq. 10–12) for scenario `sc`.
+    pub fn mpc_params(&self, sc: &crate::ScenarioConfig) -> MpcParams {
+        MpcParams {
+            ts: sc.ts,
+            horizon: sc.horizon,
+            q_pos: self.q_pos,
+            q_vel: self.q_vel,
+            r: self.r,
+            max_acc: sc.swarm.max_acc,
+            max_acc_z: sc.swarm.max_acc_z,
+        }
     }
 
     /// Checks every field; errors name it as `expert.<field>`.
@@ -223,6 +244,40 @@ impl ExpertConfig {
     }
 }
 
+/// The field a JSON config fails on: each top-level entry is put on its own into the default
+/// config and parsed; the first that fails is named (`pso` is searched one level down).
+fn parse_error(json: &str, e: &serde_json::Error) -> ConfigError {
+    use serde_json::{Map, Value};
+    fn first_bad<T: serde::de::DeserializeOwned + Serialize + Default>(
+        map: &Map<String, Value>,
+    ) -> Option<(String, String)> {
+        let Ok(Value::Object(defaults)) = serde_json::to_value(T::default()) else {
+            return None;
+        };
+        map.iter().find_map(|(k, v)| {
+            let mut one = defaults.clone();
+            one.insert(k.clone(), v.clone());
+            serde_json::from_value::<T>(Value::Object(one))
+                .err()
+                .map(|e| (k.clone(), e.to_string()))
+        })
+    }
+    if let Ok(Value::Object(map)) = serde_json::from_str::<Value>(json) {
+        if let Some((k, why)) = first_bad::<ExpertConfig>(&map) {
+            if let (true, Some(Value::Object(sub))) = (k == "pso", map.get("pso")) {
+                if let Some((k2, why2)) = first_bad::<PsoParams>(sub) {
+                    return ConfigError::new(
+                        format!("expert.pso.{k2}"),
+                        format!("cannot parse: {why2}"),
+                    );
+                }
+            }
+            return ConfigError::new(format!("expert.{k}"), format!("cannot parse: {why}"));
+        }
+    }
+    ConfigError::new("expert", format!("cannot parse: {e}"))
+}
+
 fn pso_err(e: &PsoError) -> ConfigError {
     match e {
         PsoError::InvalidParam { field, reason } => {
@@ -275,6 +330,58 @@ pub struct StepInfo {
     pub shift: Vec<[f64; 3]>,
 }
 
+/// The controller's figures of one control step: what [`Expert::decide`] returns instead of
+/// writing into the env. [`StepReport::record_into`] folds it into the env's per-episode
+/// [`ControllerReport`] (what [`Expert::act`] does). Times are wall-clock µs.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StepReport {
+    /// Control step k.
+    pub k: usize,
+    /// An obstacle estimate newly entered the trigger zone (starts an avoidance period).
+    pub onset: bool,
+    /// The return to formation completed (ends the avoidance period).
+    pub returned: bool,
+    /// A live front-subgroup drone commands u_z above the response threshold.
+    pub front_response: bool,
+    /// Duration of this step's PSO run (`None`: PSO did not run).
+    pub pso_us: Option<f64>,
+    /// Duration of each MPC solve of this step, in drone order (capacity N, reused).
+    pub mpc_us: Vec<f64>,
+    /// Solves that failed and fell back to u = 0.
+    pub mpc_fallbacks: usize,
+    /// The whole control step, and its split [PSO, MPC total, rest].
+    pub step_us: f64,
+    pub split_us: [f64; 3],
+}
+
+impl StepReport {
+    /// Adds this step to an episode's report (Ts in s, for the avoidance periods).
+    pub fn record_into(&self, rep: &mut ControllerReport, ts: f64) {
+        let k = self.k;
+        rep.active = true;
+        if self.onset {
+            rep.first_trigger_k.get_or_insert(k);
+            rep.period_start_k.get_or_insert(k);
+        }
+        if self.returned {
+            if let Some(s) = rep.period_start_k.take() {
+                rep.periods_s.push((k - s) as f64 * ts);
+            }
+        }
+        if let Some(us) = self.pso_us {
+            rep.pso_us.push(us);
+            rep.pso_runs += 1;
+        }
+        rep.mpc_us.extend_from_slice(&self.mpc_us);
+        rep.mpc_fallbacks += self.mpc_fallbacks;
+        if rep.first_trigger_k.is_some() && rep.response_k.is_none() && self.front_response {
+            rep.response_k = Some(k);
+        }
+        rep.step_us.push(self.step_us);
+        rep.step_split_us.push(self.split_us);
+    }
+}
+
 /// One recorded MPC problem (test and benchmark hook, [`Expert::record_mpc_instances`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct MpcInstance {
@@ -298,17 +405,87 @@ struct Terms {
     d0z: Vec<f64>,
     r: Vec<f64>,
     g: Vec<usize>,
+    /// Terms are pushed in drone order, and drones are numbered subgroup by subgroup, so the
+    /// terms of subgroup g are the contiguous range `group_start[g]..group_start[g + 1]`
+    /// (filled by [`Terms::finish`]; G + 1 entries).
+    group_start: Vec<usize>,
+    /// Blocks of at most [`CHUNK`] consecutive terms of one subgroup (`chunk_end[c]` is the
+    /// end of block c, its start the previous block's end) and, per block, a box in the space
+    /// of δ = Δc_g − base_g outside of which every term of the block is 0: term j is non-zero
+    /// only if ‖d0_j + r_j·δ‖ < d_min, i.e. δ in the ball of centre −d0_j/r_j and radius
+    /// d_min/r_j; the box bounds these balls (radius with a 1e-6 relative margin).
+    chunk_end: Vec<usize>,
+    chunk_lo: Vec<[f64; 3]>,
+    chunk_hi: Vec<[f64; 3]>,
+    /// Per subgroup, its first block (G + 1 entries).
+    group_chunk: Vec<usize>,
 }
 
+/// Terms per block of the blocked fitness.
+const CHUNK: usize = 8;
+
 impl Terms {
-    fn with_capacity(n: usize) -> Self {
+    fn with_capacity(n: usize, groups: usize) -> Self {
         Self {
             d0x: Vec::with_capacity(n),
             d0y: Vec::with_capacity(n),
             d0z: Vec::with_capacity(n),
             r: Vec::with_capacity(n),
             g: Vec::with_capacity(n),
+            group_start: vec![0; groups + 1],
+            chunk_end: Vec::with_capacity(n / CHUNK + groups + 1),
+            chunk_lo: Vec::with_capacity(n / CHUNK + groups + 1),
+            chunk_hi: Vec::with_capacity(n / CHUNK + groups + 1),
+            group_chunk: vec![0; groups + 1],
         }
+    }
+    /// Fills `group_start` (the terms' subgroups are non-decreasing, see the field) and the
+    /// blocks with their boxes for `d_min` (`dpg` = 2: δ_z is always 0, no z bound).
+    fn finish(&mut self, dmin: f64, dpg: usize) {
+        let groups = self.group_start.len() - 1;
+        self.chunk_end.clear();
+        self.chunk_lo.clear();
+        self.chunk_hi.clear();
+        let rho0 = dmin * (1.0 + 1e-6);
+        let mut j = 0;
+        for g in 0..groups {
+            self.group_start[g] = j;
+            self.group_chunk[g] = self.chunk_end.len();
+            let start = j;
+            while j < self.g.len() && self.g[j] == g {
+                j += 1;
+            }
+            let mut c0 = start;
+            while c0 < j {
+                let c1 = (c0 + CHUNK).min(j);
+                let mut lo = [f64::INFINITY; 3];
+                let mut hi = [f64::NEG_INFINITY; 3];
+                for t in c0..c1 {
+                    // r ≥ 1/N_h > 0 for every term.
+                    let r = self.r[t];
+                    let rho = rho0 / r + 1e-9;
+                    for (c, d0) in [self.d0x[t], self.d0y[t], self.d0z[t]]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        let centre = -d0 / r;
+                        lo[c] = lo[c].min(centre - rho);
+                        hi[c] = hi[c].max(centre + rho);
+                    }
+                }
+                if dpg == 2 {
+                    lo[2] = f64::NEG_INFINITY;
+                    hi[2] = f64::INFINITY;
+                }
+                self.chunk_end.push(c1);
+                self.chunk_lo.push(lo);
+                self.chunk_hi.push(hi);
+                c0 = c1;
+            }
+        }
+        self.group_start[groups] = j;
+        self.group_chunk[groups] = self.chunk_end.len();
+        debug_assert_eq!(j, self.g.len(), "terms out of subgroup order");
     }
     fn clear(&mut self) {
         self.d0x.clear();
@@ -362,6 +539,13 @@ pub struct Expert {
     accel: Vec<Vector3<f64>>,
     xref: Vec<[f64; 6]>,
     terms: Terms,
+    /// Spatial hash of the drones for the repulsion of large swarms.
+    grid: repulsion::NeighbourGrid,
+    /// Scratch of `build_terms`: obstacle estimates that may come within reach of a drone.
+    near: Vec<usize>,
+    /// Test hook: evaluate the fitness with the reference code (no culling beyond the
+    /// sphere test, array-of-terms loop) instead of the culled, subgroup-blocked one.
+    reference_fitness: bool,
     /// Scratch of the fitness: Δc_g − base_g per coordinate.
     delta: Vec<f64>,
     base: Vec<f64>,
@@ -370,6 +554,8 @@ pub struct Expert {
     lower: Vec<f64>,
     upper: Vec<f64>,
     pub info: StepInfo,
+    /// Figures of the last control step.
+    step: StepReport,
     /// Recorded MPC instances (only when [`Expert::record_mpc_instances`] is on).
     recorded: Option<Vec<MpcInstance>>,
 }
@@ -377,23 +563,26 @@ pub struct Expert {
 impl Expert {
     /// An expert for environments with the scenario of `env` (same N, G, Ts, N_h, limits).
     pub fn new(cfg: ExpertConfig, env: &SwarmEnv) -> Result<Self, ConfigError> {
+        Self::new_sharing(cfg, env, None)
+    }
+
+    /// [`Expert::new`] sharing the fast MPC backend's model `model` (from
+    /// [`Expert::fast_model`] of another expert) when it fits this scenario and config: a
+    /// batch or an evaluation then holds one model, not one per world.
+    pub fn new_sharing(
+        cfg: ExpertConfig,
+        env: &SwarmEnv,
+        model: Option<&Arc<FastMpcModel>>,
+    ) -> Result<Self, ConfigError> {
         cfg.validate()?;
         let sc = env.config();
         let n = sc.n_drones();
         let g = sc.swarm.n_groups;
-        let params = MpcParams {
-            ts: sc.ts,
-            horizon: sc.horizon,
-            q_pos: cfg.q_pos,
-            q_vel: cfg.q_vel,
-            r: cfg.r,
-            max_acc: sc.swarm.max_acc,
-            max_acc_z: sc.swarm.max_acc_z,
-        };
+        let params = cfg.mpc_params(sc);
         let mpcs = if cfg.ablation == Ablation::RepulsionOnly {
             Vec::new()
         } else {
-            Mpc::build(cfg.mpc_solver, &params, n).map_err(|e| mpc_err(&e))?
+            Mpc::build_sharing(cfg.mpc_solver, &params, n, model).map_err(|e| mpc_err(&e))?
         };
         let dpg = if cfg.variant == Variant::Paper { 2 } else { 3 };
         let dim = dpg * g;
@@ -435,7 +624,10 @@ impl Expert {
             actions: vec![0.0; 3 * n],
             accel: vec![Vector3::zeros(); n],
             xref: vec![[0.0; 6]; sc.horizon],
-            terms: Terms::with_capacity(n * np * n_obs.max(1)),
+            terms: Terms::with_capacity(n * np * n_obs.max(1), g),
+            near: Vec::with_capacity(n_obs),
+            grid: repulsion::NeighbourGrid::with_capacity(n),
+            reference_fitness: false,
             delta: vec![0.0; dim],
             base: vec![0.0; dim],
             zero: vec![0.0; dim],
@@ -451,12 +643,24 @@ impl Expert {
                 shift: vec![[0.0; 3]; g],
             },
             recorded: None,
+            step: StepReport {
+                mpc_us: Vec::with_capacity(n),
+                ..StepReport::default()
+            },
             cfg,
         })
     }
 
     pub fn config(&self) -> &ExpertConfig {
         &self.cfg
+    }
+
+    /// The fast MPC backend's shared model (`None` for Clarabel and `repulsion_only`).
+    pub fn fast_model(&self) -> Option<&Arc<FastMpcModel>> {
+        match self.mpcs.first() {
+            Some(Mpc::Fast(m)) => Some(m.model()),
+            _ => None,
+        }
     }
 
     fn compatible(&self, env: &SwarmEnv) -> bool {
@@ -519,8 +723,29 @@ impl Expert {
 
     /// The normalised actions (N × 3, drone-major, in the env's action space) for the env's
     /// current state; rows of crashed drones are 0. Calling it twice at the same step returns
-    /// the same actions without advancing the controller.
+    /// the same actions without advancing the controller. Records the step's figures in the
+    /// env's controller report ([`StepReport::record_into`]).
     pub fn act(&mut self, env: &mut SwarmEnv) -> Result<&[f32], EnvError> {
+        if self.decide_inner(env)? {
+            self.step.record_into(&mut env.report, self.ts);
+        }
+        Ok(&self.actions)
+    }
+
+    /// [`Expert::act`] without touching the env's report: the actions and this step's
+    /// figures, for a caller that keeps its own records. (The env is borrowed mutably only
+    /// for the expert's random stream, `world.rngs.expert`, which the PSO draws from.) A
+    /// repeated call at the same step returns the cached actions and `None`.
+    pub fn decide(
+        &mut self,
+        env: &mut SwarmEnv,
+    ) -> Result<(&[f32], Option<&StepReport>), EnvError> {
+        let fresh = self.decide_inner(env)?;
+        Ok((&self.actions, fresh.then_some(&self.step)))
+    }
+
+    /// One control step into `actions` and `step`; false when the step was already done.
+    fn decide_inner(&mut self, env: &mut SwarmEnv) -> Result<bool, EnvError> {
         if env.status() != Status::Running {
             return Err(EnvError::NeedsReset(
                 "the expert needs a running episode: call reset() first",
@@ -534,7 +759,7 @@ impl Expert {
         let k = env.world.k;
         let seed = env.episode_seed();
         if self.last_k == Some(k) && self.last_seed == seed {
-            return Ok(&self.actions);
+            return Ok(false);
         }
         if k == 0 || self.last_k.is_none_or(|lk| lk + 1 != k) || self.last_seed != seed {
             self.reset_state();
@@ -542,7 +767,8 @@ impl Expert {
         self.last_k = Some(k);
         self.last_seed = seed;
         let t0 = Instant::now();
-        env.report.active = true;
+        self.step.k = k;
+        self.step.mpc_us.clear();
         let (pso_us, mpc_us) = self.control(env);
         // Normalised actions (the env maps them back to exactly these accelerations up to
         // f32 rounding; the closed loop goes through the same path).
@@ -554,11 +780,9 @@ impl Expert {
             self.actions[3 * i + 2] = sx(u.z, self.max_acc_z);
         }
         let total = t0.elapsed().as_secs_f64() * 1e6;
-        env.report.step_us.push(total);
-        env.report
-            .step_split_us
-            .push([pso_us, mpc_us, (total - pso_us - mpc_us).max(0.0)]);
-        Ok(&self.actions)
+        self.step.step_us = total;
+        self.step.split_us = [pso_us, mpc_us, (total - pso_us - mpc_us).max(0.0)];
+        Ok(true)
     }
 
     /// Adaptive: starts a ramp at step `k` from the shift commanded now to `new_target`,
@@ -622,14 +846,9 @@ impl Expert {
             any_zone |= inside;
         }
         self.quiet_steps = if any_zone { 0 } else { self.quiet_steps + 1 };
-        let rep = &mut env.report;
+        self.step.onset = onset;
+        self.step.returned = false;
         if onset {
-            if rep.first_trigger_k.is_none() {
-                rep.first_trigger_k = Some(k);
-            }
-            if rep.period_start_k.is_none() {
-                rep.period_start_k = Some(k);
-            }
             self.phase = Phase::Avoiding;
         }
         if self.phase == Phase::Avoiding && self.quiet_steps >= self.cfg.return_threshold_steps {
@@ -649,9 +868,7 @@ impl Expert {
             });
             if home {
                 self.phase = Phase::Cruise;
-                if let Some(s) = rep.period_start_k.take() {
-                    rep.periods_s.push((k - s) as f64 * self.ts);
-                }
+                self.step.returned = true;
             }
         }
 
@@ -666,11 +883,13 @@ impl Expert {
 
         // (3) PSO, at most once per step, on onset or when the held plan is in conflict.
         let pso_enabled = !matches!(mode, Ablation::NoPso | Ablation::RepulsionOnly);
+        self.terms.clear();
         self.info.pso_ran = false;
         self.info.onset = onset;
         self.info.penalty_before = f64::NAN;
         self.info.penalty_after = f64::NAN;
         let mut pso_us = 0.0;
+        self.step.pso_us = None;
         let mut mpc_us = 0.0;
         if pso_enabled && any_zone && self.phase == Phase::Avoiding {
             let has_terms = self.build_terms(w, k, climb);
@@ -683,11 +902,9 @@ impl Expert {
             if onset || held > 0.0 {
                 let t0 = Instant::now();
                 self.run_pso(&mut env.world.rngs.expert, k);
-                let rep = &mut env.report;
                 pso_us = t0.elapsed().as_secs_f64() * 1e6;
-                rep.pso_us.push(pso_us);
-                rep.pso_runs += 1;
                 self.info.pso_ran = true;
+                self.step.pso_us = Some(pso_us);
                 self.info.penalty_after = self.target_penalty();
             }
         }
@@ -704,6 +921,13 @@ impl Expert {
         self.info.phase = self.phase as u8;
         let r_obs = w.cfg.safety_radius_m + self.cfg.obstacle_margin_m;
         let mut fallbacks = 0;
+        // Drone–drone repulsion: all pairs for small swarms, a spatial hash (same sums, bit for
+        // bit) from GRID_MIN_DRONES on, where all pairs would make the step O(N²).
+        let use_grid = self.n >= GRID_MIN_DRONES;
+        if use_grid {
+            self.grid
+                .rebuild(&w.pos, &w.alive, self.cfg.repulsion_distance_m);
+        }
         for i in 0..self.n {
             if !w.alive[i] {
                 self.accel[i] = Vector3::zeros();
@@ -734,7 +958,7 @@ impl Expert {
                 let sol = self.mpcs[i].solve(&x0, &self.xref);
                 let dt = t1.elapsed().as_secs_f64() * 1e6;
                 mpc_us += dt;
-                env.report.mpc_us.push(dt);
+                self.step.mpc_us.push(dt);
                 if sol.status == MpcStatus::Solved {
                     Vector3::from(sol.u0)
                 } else {
@@ -742,13 +966,18 @@ impl Expert {
                     Vector3::zeros()
                 }
             };
-            u += repulsion::from_drones(
-                i,
-                &w.pos,
-                &w.alive,
-                self.cfg.repulsion_distance_m,
-                self.cfg.k_rep,
-            );
+            u += if use_grid {
+                self.grid
+                    .from_drones(i, &w.pos, self.cfg.repulsion_distance_m, self.cfg.k_rep)
+            } else {
+                repulsion::from_drones(
+                    i,
+                    &w.pos,
+                    &w.alive,
+                    self.cfg.repulsion_distance_m,
+                    self.cfg.k_rep,
+                )
+            };
             for f in &w.filters {
                 u += repulsion::push(p, f.position(), r_obs, self.cfg.k_obs);
             }
@@ -767,14 +996,10 @@ impl Expert {
             }
             self.accel[i] = saturate(u, self.max_acc, self.max_acc_z);
         }
-        let rep = &mut env.report;
-        rep.mpc_fallbacks += fallbacks;
-        if rep.first_trigger_k.is_some() && rep.response_k.is_none() {
-            let thr = self.cfg.response_threshold_mps2;
-            if (0..self.per_group).any(|i| env.world.alive[i] && self.accel[i].z > thr) {
-                rep.response_k = Some(k);
-            }
-        }
+        self.step.mpc_fallbacks = fallbacks;
+        let thr = self.cfg.response_threshold_mps2;
+        self.step.front_response =
+            (0..self.per_group).any(|i| env.world.alive[i] && self.accel[i].z > thr);
         (pso_us, mpc_us)
     }
 
@@ -809,6 +1034,7 @@ impl Expert {
     /// Precomputes the fitness's penalty terms for the current state (pruning pairs that no
     /// admissible shift can bring within d_min). Returns false when there is nothing to
     /// penalise at all.
+    #[inline(never)]
     fn build_terms(&mut self, w: &World, k: usize, climb: f64) -> bool {
         self.terms.clear();
         let dmin = self.cfg.d_min_m;
@@ -857,11 +1083,14 @@ impl Expert {
                     let lt = l as f64 * self.ts;
                     let pt = Vector3::new(p.x + lt * v.x, p.y + lt * v.y, p.z + r * (z_ref - p.z));
                     let d0 = pt - self.predict(f, l);
-                    if d0.norm() < dmin + r * smax {
+                    if d0.norm() < dmin + r * smax
+                        && (self.reference_fitness || !self.always_zero(d0, r, 0))
+                    {
                         self.terms.push(d0, r, 0);
                     }
                 }
             }
+            self.terms.finish(self.cfg.d_min_m, self.dpg);
         } else {
             // Adaptive: every live drone against every obstacle over N_p steps, the reference
             // ramping from the commanded shift s(k) to the candidate within N_h steps.
@@ -886,20 +1115,95 @@ impl Expert {
                     (dx * dx + dy * dy + dz * dz).sqrt()
                 };
                 let err = w.pos[i] - w.formation.slot(i, t) - s;
+                let pt_at = |l: usize| {
+                    let decay = (1.0 - l as f64 / nh).max(0.0);
+                    w.formation.slot(i, t + l as f64 * self.ts) + s + err * decay
+                };
+                // Obstacle estimates that can contribute a term for this drone. d0(l) = pt(l) −
+                // prediction(l) is piecewise linear in l (slots move at the cruise velocity,
+                // the prediction is constant-velocity, the tracking error decays linearly to 0
+                // at l = N_h), so its distance from the origin over l ∈ [1, N_p] is bounded
+                // below by the distance of two segments. An estimate farther than the largest
+                // sphere radius d_min + smax (plus a margin far above rounding) adds no term.
+                self.near.clear();
+                if self.reference_fitness {
+                    self.near.extend(0..w.filters.len());
+                } else {
+                    let lk = (self.horizon).clamp(1, np);
+                    let (p1, pk, pn) = (pt_at(1), pt_at(lk), pt_at(np));
+                    let reach = (dmin + smax) * (1.0 + 1e-6) + 1e-6;
+                    for (j, f) in w.filters.iter().enumerate() {
+                        let a = p1 - self.predict(f, 1);
+                        let bk = pk - self.predict(f, lk);
+                        let c = pn - self.predict(f, np);
+                        if segment_dist2(a, bk).min(segment_dist2(bk, c)) < reach * reach {
+                            self.near.push(j);
+                        }
+                    }
+                }
+                if self.near.is_empty() {
+                    continue;
+                }
                 for l in 1..=np {
                     let r = (l as f64 / nh).min(1.0);
-                    let decay = (1.0 - l as f64 / nh).max(0.0);
-                    let pt = w.formation.slot(i, t + l as f64 * self.ts) + s + err * decay;
-                    for f in &w.filters {
-                        let d0 = pt - self.predict(f, l);
-                        if d0.norm() < dmin + r * smax {
+                    let pt = pt_at(l);
+                    for &j in &self.near {
+                        let d0 = pt - self.predict(&w.filters[j], l);
+                        if d0.norm() < dmin + r * smax
+                            && (self.reference_fitness || !self.always_zero(d0, r, g))
+                        {
                             self.terms.push(d0, r, g);
                         }
                     }
                 }
             }
         }
+        self.terms.finish(self.cfg.d_min_m, self.dpg);
         !self.terms.is_empty()
+    }
+
+    /// True when the term (d0, r, g) is 0 for every admissible shift: the box
+    /// {d0 + r·(Δc_g − base_g) : Δc_g ∈ [lower, upper]} stays farther than d_min (with a margin
+    /// of 1e-6 relative, far above the rounding of the fitness's own arithmetic) from the
+    /// origin. Such a term never adds to the sum, so dropping it changes no bit of the fitness.
+    #[inline]
+    fn always_zero(&self, d0: Vector3<f64>, r: f64, g: usize) -> bool {
+        let dpg = self.dpg;
+        let mut q2 = 0.0;
+        for c in 0..3 {
+            let (lo, hi) = if c < dpg {
+                let o = dpg * g + c;
+                (self.lower[o] - self.base[o], self.upper[o] - self.base[o])
+            } else {
+                (0.0, 0.0)
+            };
+            let (a, b) = (d0[c] + r * lo, d0[c] + r * hi);
+            let q = if a > 0.0 {
+                a
+            } else if b < 0.0 {
+                -b
+            } else {
+                0.0
+            };
+            q2 += q * q;
+        }
+        let far = self.cfg.d_min_m * (1.0 + 1e-6);
+        q2 > far * far
+    }
+
+    /// Number of penalty terms of the fitness built in the last control step (0 when none was
+    /// built; test/benchmark hook).
+    #[doc(hidden)]
+    pub fn fitness_terms(&self) -> usize {
+        self.terms.r.len()
+    }
+
+    /// Test hook: use the reference fitness (every term within the sphere bound, one loop over
+    /// all terms) instead of the culled, subgroup-blocked one. Both give bit-identical fitness
+    /// values, PSO runs and trajectories (tested); the reference is kept to prove it.
+    #[doc(hidden)]
+    pub fn use_reference_fitness(&mut self, on: bool) {
+        self.reference_fitness = on;
     }
 
     /// W·Σ max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)² over the precomputed terms, for the
@@ -912,10 +1216,12 @@ impl Expert {
             dmin: self.cfg.d_min_m,
             w: self.cfg.penalty_weight,
             wz: self.cfg.vertical_cost_weight,
+            reference: self.reference_fitness,
         };
         f.penalty(&self.target, &mut self.delta, 0.0, f64::INFINITY)
     }
 
+    #[inline(never)]
     fn run_pso(&mut self, rng: &mut rand_chacha::ChaCha8Rng, k: usize) {
         let dpg = self.dpg;
         let f = Fitness {
@@ -925,6 +1231,7 @@ impl Expert {
             dmin: self.cfg.d_min_m,
             w: self.cfg.penalty_weight,
             wz: self.cfg.vertical_cost_weight,
+            reference: self.reference_fitness,
         };
         let delta = &mut self.delta;
         let fitness = |x: &[f64], bound: f64| -> f64 { f.value(x, delta, bound) };
@@ -946,6 +1253,19 @@ impl Expert {
     }
 }
 
+/// Squared distance from the origin to the segment [a, b].
+#[inline]
+fn segment_dist2(a: Vector3<f64>, b: Vector3<f64>) -> f64 {
+    let ab = b - a;
+    let l2 = ab.norm_squared();
+    let t = if l2 > 0.0 {
+        (-a.dot(&ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + ab * t).norm_squared()
+}
+
 /// The PSO fitness: Σ_g (Δc_x² + Δc_y² [+ w_z·Δc_z²]) + W·Σ_terms max(d_min − ‖…‖, 0)²
 /// (eq. 7 and its adaptive reading).
 struct Fitness<'a> {
@@ -955,6 +1275,9 @@ struct Fitness<'a> {
     dmin: f64,
     w: f64,
     wz: f64,
+    /// Evaluate with [`Fitness::penalty_reference`] (the pre-blocking code) instead of
+    /// [`Fitness::penalty_blocked`].
+    reference: bool,
 }
 
 impl Fitness<'_> {
@@ -981,6 +1304,75 @@ impl Fitness<'_> {
     /// `W·Σ` of the penalty terms; stops early once `c + W·partial ≥ bound`.
     #[inline]
     fn penalty(&self, x: &[f64], delta: &mut [f64], c: f64, bound: f64) -> f64 {
+        if self.reference {
+            self.penalty_reference(x, delta, c, bound)
+        } else {
+            self.penalty_blocked(x, c, bound)
+        }
+    }
+
+    /// [`Fitness::penalty_reference`] one subgroup at a time: the subgroup's terms are
+    /// contiguous, so its shift Δc_g − base_g is loaded once and the inner loop reads four
+    /// contiguous arrays. The terms are summed in the same order with the same operations, so
+    /// the value is bit-identical.
+    #[inline]
+    fn penalty_blocked(&self, x: &[f64], c: f64, bound: f64) -> f64 {
+        let dpg = self.dpg;
+        let dmin = self.dmin;
+        let far2 = dmin * dmin * (1.0 + 1e-9);
+        let t = self.terms;
+        let mut pen = 0.0;
+        for g in 0..t.group_start.len() - 1 {
+            let (c_first, c_end) = (t.group_chunk[g], t.group_chunk[g + 1]);
+            if c_first == c_end {
+                continue;
+            }
+            let o = dpg * g;
+            let sx = x[o] - self.base[o];
+            let sy = x[o + 1] - self.base[o + 1];
+            let sz = if dpg == 3 {
+                x[o + 2] - self.base[o + 2]
+            } else {
+                0.0
+            };
+            for ci in c_first..c_end {
+                let (lo, hi) = (&t.chunk_lo[ci], &t.chunk_hi[ci]);
+                // δ outside the block's box: every term of the block is 0.
+                if sx < lo[0] || sx > hi[0] || sy < lo[1] || sy > hi[1] || sz < lo[2] || sz > hi[2]
+                {
+                    continue;
+                }
+                let first = if ci == c_first {
+                    t.group_start[g]
+                } else {
+                    t.chunk_end[ci - 1]
+                };
+                for j in first..t.chunk_end[ci] {
+                    let r = t.r[j];
+                    let dx = t.d0x[j] + r * sx;
+                    let dy = t.d0y[j] + r * sy;
+                    let dz = t.d0z[j] + r * sz;
+                    // Same evaluation order as nalgebra's Vector3::norm: (x² + y²) + z².
+                    let n2 = dx * dx + dy * dy + dz * dz;
+                    if n2 > far2 {
+                        continue;
+                    }
+                    let e = dmin - n2.sqrt();
+                    if e > 0.0 {
+                        pen += e * e;
+                    }
+                }
+                if c + self.w * pen >= bound {
+                    return self.w * pen;
+                }
+            }
+        }
+        self.w * pen
+    }
+
+    /// The reference penalty (the code before subgroup blocking, kept to test against).
+    #[inline]
+    fn penalty_reference(&self, x: &[f64], delta: &mut [f64], c: f64, bound: f64) -> f64 {
         let dpg = self.dpg;
         for (d, (xi, bi)) in delta.iter_mut().zip(x.iter().zip(self.base)) {
             *d = xi - bi;
@@ -1108,12 +1500,19 @@ pub fn evaluate_seeds(
     use rayon::prelude::*;
     scenario.validate()?;
     expert.validate()?;
+    // One fast-MPC model for every episode (same scenario, same weights).
+    let model = match (expert.mpc_solver, expert.ablation) {
+        (MpcSolverKind::Fast, a) if a != Ablation::RepulsionOnly => {
+            Some(FastMpcModel::new(&expert.mpc_params(scenario)).map_err(|e| mpc_err(&e))?)
+        }
+        _ => None,
+    };
     seeds
         .par_iter()
         .map(|&seed| {
             let mut env = SwarmEnv::new(scenario.clone(), seed)?;
             env.reset(Some(seed));
-            let mut ex = Expert::new(expert.clone(), &env)?;
+            let mut ex = Expert::new_sharing(expert.clone(), &env, model.as_ref())?;
             run_episode(&mut env, &mut ex, None)
                 .map_err(|e| ConfigError::new("expert", e.to_string()))?;
             Ok(env.metrics())

@@ -284,9 +284,24 @@ impl Mpc {
         params: &MpcParams,
         count: usize,
     ) -> Result<Vec<Mpc>, MpcError> {
+        Self::build_sharing(kind, params, count, None)
+    }
+
+    /// [`Mpc::build`] reusing `model` for the fast backend when it was built for the same
+    /// `params` (one model for every world of a batch or every episode of an evaluation);
+    /// otherwise, or for Clarabel, as [`Mpc::build`].
+    pub fn build_sharing(
+        kind: MpcSolverKind,
+        params: &MpcParams,
+        count: usize,
+        model: Option<&std::sync::Arc<crate::mpc_fast::FastMpcModel>>,
+    ) -> Result<Vec<Mpc>, MpcError> {
         match kind {
             MpcSolverKind::Fast => {
-                let model = crate::mpc_fast::FastMpcModel::new(params)?;
+                let model = match model {
+                    Some(m) if m.params() == params => m.clone(),
+                    _ => crate::mpc_fast::FastMpcModel::new(params)?,
+                };
                 Ok((0..count)
                     .map(|_| Mpc::Fast(crate::mpc_fast::FastMpc::new(model.clone())))
                     .collect())

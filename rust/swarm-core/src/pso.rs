@@ -202,6 +202,16 @@ pub struct Pso {
     pbest_val: Vec<f64>,
     /// Global best position.
     gbest_pos: Vec<f64>,
+    /// One iteration's random words, `particles × dim × 2` (r1, r2 per coordinate, in draw
+    /// order), drawn with one `fill` instead of one call per number.
+    rand_words: Vec<u64>,
+}
+
+/// `rand`'s `StandardUniform` f64 from one 64-bit word: the top 53 bits × 2⁻⁵³, in [0, 1).
+#[inline]
+fn unit_f64(w: u64) -> f64 {
+    const SCALE: f64 = 1.0 / (1u64 << 53) as f64;
+    SCALE * (w >> 11) as f64
 }
 
 /// NaN never compares as an improvement: map it to +∞.
@@ -243,6 +253,7 @@ impl Pso {
             pbest_pos: vec![0.0; n],
             pbest_val: vec![f64::INFINITY; params.particles],
             gbest_pos: vec![0.0; dim],
+            rand_words: vec![0; 2 * n],
         })
     }
 
@@ -280,6 +291,32 @@ impl Pso {
     /// replaced on `value < bound`, so the run — positions, random draws, result — is
     /// bit-identical to [`Pso::minimize`] with the exact fitness.
     pub fn minimize_bounded<F: FnMut(&[f64], f64) -> f64>(
+        &mut self,
+        f: F,
+        lower: &[f64],
+        upper: &[f64],
+        seeds: &[&[f64]],
+        rng: &mut ChaCha8Rng,
+    ) -> Result<PsoResult<'_>, PsoError> {
+        self.run::<false, F>(f, lower, upper, seeds, rng)
+    }
+
+    /// [`Pso::minimize_bounded`] drawing every random number with its own `rng.random()` call
+    /// (the code before the batched draws, kept to test against: same stream, same run).
+    #[doc(hidden)]
+    pub fn minimize_bounded_reference<F: FnMut(&[f64], f64) -> f64>(
+        &mut self,
+        f: F,
+        lower: &[f64],
+        upper: &[f64],
+        seeds: &[&[f64]],
+        rng: &mut ChaCha8Rng,
+    ) -> Result<PsoResult<'_>, PsoError> {
+        self.run::<true, F>(f, lower, upper, seeds, rng)
+    }
+
+    /// The run; `PER_CALL_DRAWS` selects the reference's one `rng.random()` per number.
+    fn run<const PER_CALL_DRAWS: bool, F: FnMut(&[f64], f64) -> f64>(
         &mut self,
         mut f: F,
         lower: &[f64],
@@ -332,14 +369,23 @@ impl Pso {
             .copy_from_slice(&self.pbest_pos[gbest_idx * d..(gbest_idx + 1) * d]);
 
         for _ in 0..self.params.iterations {
+            if !PER_CALL_DRAWS {
+                // The words `rng.random::<f64>()` would consume, in the same order: a block
+                // RNG's `fill` yields exactly the stream of successive `next_u64` calls.
+                rng.fill(&mut self.rand_words[..]);
+            }
             for i in 0..np {
                 let row = i * d..(i + 1) * d;
                 let x = &mut self.pos[row.clone()];
                 let v = &mut self.vel[row.clone()];
                 let pb = &self.pbest_pos[row.clone()];
+                let words = &self.rand_words[2 * i * d..2 * (i + 1) * d];
                 for k in 0..d {
-                    let r1: f64 = rng.random();
-                    let r2: f64 = rng.random();
+                    let (r1, r2): (f64, f64) = if PER_CALL_DRAWS {
+                        (rng.random(), rng.random())
+                    } else {
+                        (unit_f64(words[2 * k]), unit_f64(words[2 * k + 1]))
+                    };
                     let vk =
                         w * v[k] + c1 * r1 * (pb[k] - x[k]) + c2 * r2 * (self.gbest_pos[k] - x[k]);
                     v[k] = vk.clamp(-vmax, vmax);
@@ -579,6 +625,55 @@ mod tests {
             .minimize(sphere(&c), &[-8.0; 2], &[8.0; 2], &[&seed], &mut rng(6))
             .unwrap();
         assert!(r.best_value < f0 * 1e-4);
+    }
+
+    #[test]
+    fn unit_f64_is_rands_standard_uniform() {
+        let (mut a, mut b) = (rng(77), rng(77));
+        for _ in 0..10_000 {
+            let x: f64 = a.random();
+            let w: u64 = b.random();
+            assert_eq!(x.to_bits(), unit_f64(w).to_bits());
+        }
+    }
+
+    #[test]
+    fn batched_draws_give_the_per_call_run_bit_for_bit() {
+        // Every evaluated point, the final state and the RNG position afterwards, for several
+        // dimensions (odd ones put r1/r2 pairs across ChaCha block boundaries) and seeds.
+        for (dim, particles) in [(1, 1), (3, 7), (6, 30), (9, 30), (13, 5)] {
+            let p = PsoParams {
+                particles,
+                iterations: 25,
+                ..PsoParams::default()
+            };
+            let (lo, hi) = (vec![-5.0; dim], vec![5.0; dim]);
+            let seed0 = vec![1.0; dim];
+            for seed in 0..6 {
+                let mut seen = [Vec::new(), Vec::new()];
+                let mut rngs = [rng(seed), rng(seed)];
+                let mut psos = [Pso::new(dim, &p).unwrap(), Pso::new(dim, &p).unwrap()];
+                for (m, (pso, r)) in psos.iter_mut().zip(rngs.iter_mut()).enumerate() {
+                    let s = &mut seen[m];
+                    let f = |x: &[f64], _: f64| {
+                        s.extend(x.iter().map(|v| v.to_bits()));
+                        rastrigin(x)
+                    };
+                    let seeds: [&[f64]; 1] = [&seed0];
+                    if m == 0 {
+                        pso.minimize_bounded(f, &lo, &hi, &seeds, r).unwrap();
+                    } else {
+                        pso.minimize_bounded_reference(f, &lo, &hi, &seeds, r)
+                            .unwrap();
+                    }
+                }
+                assert_eq!(seen[0], seen[1], "dim {dim} seed {seed}");
+                assert_eq!(psos[0].gbest_pos, psos[1].gbest_pos);
+                assert_eq!(psos[0].vel, psos[1].vel);
+                let (a, b): (u64, u64) = (rngs[0].random(), rngs[1].random());
+                assert_eq!(a, b, "RNG streams diverged afterwards");
+            }
+        }
     }
 
     fn trajectory(seed: u64) -> (Vec<f64>, Vec<f64>, f64) {

@@ -300,3 +300,53 @@ fn bad_expert_configs_name_the_field() {
         "swarm.max_acc"
     );
 }
+
+#[test]
+fn unparsable_expert_json_names_the_field() {
+    for (json, field) in [
+        (r#"{"mpc_solver": "osqp"}"#, "expert.mpc_solver"),
+        (r#"{"mpc_solver": 3}"#, "expert.mpc_solver"),
+        (r#"{"variant": "papr", "d_min_m": 2.0}"#, "expert.variant"),
+        (r#"{"d_min_m": "two"}"#, "expert.d_min_m"),
+        (r#"{"not_a_field": 1}"#, "expert.not_a_field"),
+        (r#"{"pso": {"particles": -3}}"#, "expert.pso.particles"),
+        (r#"{"pso": 5}"#, "expert.pso"),
+        ("[1, 2]", "expert"),
+        ("{", "expert"),
+    ] {
+        let e = ExpertConfig::from_json(json).expect_err(json);
+        assert_eq!(e.field, field, "{json}: {e:?}");
+    }
+    // Valid JSON still parses (missing fields take their defaults).
+    let ok = ExpertConfig::from_json(r#"{"mpc_solver": "clarabel"}"#).unwrap();
+    assert_eq!(ok.mpc_solver, swarm_core::mpc::MpcSolverKind::Clarabel);
+}
+
+#[test]
+fn experts_share_one_fast_mpc_model_when_it_fits() {
+    use std::sync::Arc;
+    let env = SwarmEnv::new(ScenarioConfig::paper(), 0).unwrap();
+    let a = Expert::new(ExpertConfig::adaptive(), &env).unwrap();
+    let m = a.fast_model().expect("fast backend has a model").clone();
+    // 12 drones of `a` plus the clone above.
+    assert_eq!(Arc::strong_count(&m), 13);
+    let b = Expert::new_sharing(ExpertConfig::paper(), &env, Some(&m)).unwrap();
+    assert!(Arc::ptr_eq(b.fast_model().unwrap(), &m));
+    assert_eq!(Arc::strong_count(&m), 25);
+    // Different MPC weights: the model does not fit, a new one is built.
+    let other = ExpertConfig {
+        r: 0.2,
+        ..ExpertConfig::adaptive()
+    };
+    let c = Expert::new_sharing(other, &env, Some(&m)).unwrap();
+    assert!(!Arc::ptr_eq(c.fast_model().unwrap(), &m));
+    // Clarabel has none.
+    let cl = ExpertConfig {
+        mpc_solver: swarm_core::mpc::MpcSolverKind::Clarabel,
+        ..ExpertConfig::adaptive()
+    };
+    assert!(Expert::new_sharing(cl, &env, Some(&m))
+        .unwrap()
+        .fast_model()
+        .is_none());
+}

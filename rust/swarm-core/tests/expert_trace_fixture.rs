@@ -1,20 +1,29 @@
-//! Bit-identity of the expert's closed loop with the Clarabel backend across refactors.
+//! Bit-identity of the expert's closed loop with either MPC backend across refactors.
 //!
 //! `fixtures/expert_traces_clarabel.txt` was recorded with the code of main at commit
 //! `da9f1d3` (before the solver interface, the PSO fitness rewrite and the `Planner`
-//! refactor) by running this test with `SWARM_RECORD_EXPERT_FIXTURE=1`. Each line is one
+//! refactor) by running this test with `SWARM_RECORD_EXPERT_FIXTURE=1` (now `=clarabel`). Each line is one
 //! episode: a name, then an FNV-1a hash over the bit patterns of every traced f64 (drone
 //! positions, applied accelerations, commanded shifts, obstacle estimates, min distances) and
 //! of the phase / PSO flags, then the controller-independent metrics and the PSO/fallback
 //! counts. Any change of a single bit in any step of any of these episodes fails the test.
 //! Timing figures are excluded (they are wall-clock).
+//!
+//! `fixtures/expert_traces_fast.txt` is the same set of episodes with the fast backend,
+//! recorded at main `68a55e1` (before the PSO culling, the `Planner` refactor and the per-step
+//! report) with `SWARM_RECORD_EXPERT_FIXTURE=fast`.
 
 use swarm_core::expert::{run_episode, Ablation, Expert, ExpertConfig, Trace};
+use swarm_core::mpc::MpcSolverKind;
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 const FIXTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/tests/fixtures/expert_traces_clarabel.txt"
+);
+const FIXTURE_FAST: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/fixtures/expert_traces_fast.txt"
 );
 
 struct Fnv(u64);
@@ -35,10 +44,10 @@ impl Fnv {
     }
 }
 
-/// The Clarabel reference backend (the field only exists after the solver interface was
-/// added; the recording at `da9f1d3` used the only solver there was).
-fn clarabel(mut ex: ExpertConfig) -> ExpertConfig {
-    ex.mpc_solver = swarm_core::mpc::MpcSolverKind::Clarabel;
+/// `ex` with the MPC backend `kind` (the field only exists after the solver interface was
+/// added; the Clarabel recording at `da9f1d3` used the only solver there was).
+fn with_backend(mut ex: ExpertConfig, kind: MpcSolverKind) -> ExpertConfig {
+    ex.mpc_solver = kind;
     ex
 }
 
@@ -86,10 +95,16 @@ fn cases() -> Vec<(String, ScenarioConfig, ExpertConfig, u64)> {
     out
 }
 
-fn line(name: &str, sc: ScenarioConfig, ex: ExpertConfig, seed: u64) -> String {
+fn line(
+    name: &str,
+    sc: ScenarioConfig,
+    ex: ExpertConfig,
+    seed: u64,
+    kind: MpcSolverKind,
+) -> String {
     let mut env = SwarmEnv::new(sc, seed).unwrap();
     env.reset(Some(seed));
-    let mut expert = Expert::new(clarabel(ex), &env).unwrap();
+    let mut expert = Expert::new(with_backend(ex, kind), &env).unwrap();
     let mut tr = Trace::default();
     run_episode(&mut env, &mut expert, Some(&mut tr)).unwrap();
     let mut h = Fnv::new();
@@ -118,20 +133,29 @@ fn line(name: &str, sc: ScenarioConfig, ex: ExpertConfig, seed: u64) -> String {
     )
 }
 
-#[test]
-fn clarabel_backend_traces_are_bit_identical_to_the_recording() {
+fn check_against(fixture: &str, kind: MpcSolverKind) {
     let lines: Vec<String> = cases()
         .into_iter()
-        .map(|(n, sc, ex, s)| line(&n, sc, ex, s))
+        .map(|(n, sc, ex, s)| line(&n, sc, ex, s, kind))
         .collect();
-    if std::env::var_os("SWARM_RECORD_EXPERT_FIXTURE").is_some() {
-        std::fs::write(FIXTURE, lines.join("\n") + "\n").unwrap();
+    if std::env::var("SWARM_RECORD_EXPERT_FIXTURE").is_ok_and(|v| v == kind.name()) {
+        std::fs::write(fixture, lines.join("\n") + "\n").unwrap();
         return;
     }
-    let want = std::fs::read_to_string(FIXTURE).expect("fixture present");
+    let want = std::fs::read_to_string(fixture).expect("fixture present");
     let want: Vec<&str> = want.lines().collect();
     assert_eq!(want.len(), lines.len(), "number of recorded episodes");
     for (w, got) in want.iter().zip(&lines) {
         assert_eq!(*w, got.as_str());
     }
+}
+
+#[test]
+fn clarabel_backend_traces_are_bit_identical_to_the_recording() {
+    check_against(FIXTURE, MpcSolverKind::Clarabel);
+}
+
+#[test]
+fn fast_backend_traces_are_bit_identical_to_the_recording() {
+    check_against(FIXTURE_FAST, MpcSolverKind::Fast);
 }

@@ -1,0 +1,51 @@
+//! Closed-loop expert timing for profiling (also the run used under callgrind): per-run PSO,
+//! per-step control time, medians over all episodes, one thread.
+//! `cargo run --release --example expert_profile -- [paper|random] [paper|adaptive] [episodes] [groups]`
+//! (`groups` > 0 replaces the scenario's number of subgroups, 4 drones each: 3 → 12 drones,
+//! 30 → 120, 300 → 1,200). `SWARM_REFERENCE_FITNESS=1` uses the reference PSO fitness.
+use swarm_core::expert::{run_episode, Expert, ExpertConfig};
+use swarm_core::metrics::percentiles;
+use swarm_core::{ScenarioConfig, SwarmEnv};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let mut sc = match args.get(1).map(String::as_str) {
+        Some("random") => ScenarioConfig::random(),
+        _ => ScenarioConfig::paper(),
+    };
+    let ex = match args.get(2).map(String::as_str) {
+        Some("paper") => ExpertConfig::paper(),
+        _ => ExpertConfig::adaptive(),
+    };
+    let episodes: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(5);
+    if let Some(g) = args.get(4).and_then(|s| s.parse::<usize>().ok()) {
+        if g > 0 {
+            sc.swarm.n_groups = g;
+        }
+    }
+    let (mut pso, mut step, mut mpc) = (Vec::new(), Vec::new(), Vec::new());
+    let mut steps = 0usize;
+    let t0 = std::time::Instant::now();
+    for seed in 0..episodes {
+        let mut env = SwarmEnv::new(sc.clone(), seed).unwrap();
+        env.reset(Some(seed));
+        let mut expert = Expert::new(ex.clone(), &env).unwrap();
+        expert.use_reference_fitness(std::env::var_os("SWARM_REFERENCE_FITNESS").is_some());
+        run_episode(&mut env, &mut expert, None).unwrap();
+        pso.extend_from_slice(&env.report.pso_us);
+        step.extend_from_slice(&env.report.step_us);
+        mpc.extend_from_slice(&env.report.mpc_us);
+        steps += env.world.k;
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let (pm, pp) = percentiles(&pso);
+    let (sm, sp) = percentiles(&step);
+    let (mm, _) = percentiles(&mpc);
+    println!(
+        "drones={} episodes={episodes} steps={steps} pso_runs={} pso_us median={pm:.1} p95={pp:.1} \
+         step_us median={sm:.1} p95={sp:.1} mpc_us median={mm:.2} decisions/s={:.0}",
+        sc.n_drones(),
+        pso.len(),
+        steps as f64 * sc.n_drones() as f64 / wall
+    );
+}

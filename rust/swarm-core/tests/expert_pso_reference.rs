@@ -1,0 +1,119 @@
+//! The culled, subgroup-blocked PSO fitness against the reference fitness (the code before it,
+//! kept behind `Expert::use_reference_fitness`): closed-loop episodes must be bit-identical —
+//! every drone position, applied acceleration, commanded shift and PSO decision of every step —
+//! while the culled version evaluates fewer penalty terms.
+
+use swarm_core::expert::{run_episode, Expert, ExpertConfig, Trace};
+use swarm_core::{ScenarioConfig, SwarmEnv};
+
+struct Run {
+    trace: Trace,
+    pso_runs: usize,
+    terms: usize,
+}
+
+fn run(sc: &ScenarioConfig, ex: &ExpertConfig, seed: u64, reference: bool) -> Run {
+    let mut env = SwarmEnv::new(sc.clone(), seed).unwrap();
+    env.reset(Some(seed));
+    let mut expert = Expert::new(ex.clone(), &env).unwrap();
+    expert.use_reference_fitness(reference);
+    let mut trace = Trace::default();
+    let mut terms = 0;
+    let mut actions = vec![0.0f32; 3 * env.n_drones()];
+    while env.status() == swarm_core::env::Status::Running {
+        actions.copy_from_slice(expert.act(&mut env).unwrap());
+        terms += expert.fitness_terms();
+        env.step(&actions).unwrap();
+    }
+    // A second, traced run of the same episode (run_episode is the closed loop users call).
+    let mut env2 = SwarmEnv::new(sc.clone(), seed).unwrap();
+    env2.reset(Some(seed));
+    let mut expert2 = Expert::new(ex.clone(), &env2).unwrap();
+    expert2.use_reference_fitness(reference);
+    run_episode(&mut env2, &mut expert2, Some(&mut trace)).unwrap();
+    Run {
+        trace,
+        pso_runs: env.report.pso_runs,
+        terms,
+    }
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+fn compare(
+    sc: &ScenarioConfig,
+    ex: &ExpertConfig,
+    seeds: std::ops::Range<u64>,
+) -> (usize, usize, usize) {
+    let (mut runs, mut terms_fast, mut terms_ref) = (0, 0, 0);
+    for seed in seeds {
+        let a = run(sc, ex, seed, false);
+        let b = run(sc, ex, seed, true);
+        let ctx = format!("{:?} seed {seed}", ex.variant);
+        assert_eq!(a.pso_runs, b.pso_runs, "{ctx}: PSO runs");
+        assert_eq!(a.trace.steps, b.trace.steps, "{ctx}: steps");
+        assert_eq!(
+            bits(&a.trace.drones),
+            bits(&b.trace.drones),
+            "{ctx}: positions"
+        );
+        assert_eq!(
+            bits(&a.trace.accel),
+            bits(&b.trace.accel),
+            "{ctx}: accelerations"
+        );
+        assert_eq!(bits(&a.trace.shift), bits(&b.trace.shift), "{ctx}: shifts");
+        assert_eq!(a.trace.pso_ran, b.trace.pso_ran, "{ctx}: PSO schedule");
+        assert_eq!(a.trace.phase, b.trace.phase, "{ctx}: phases");
+        assert!(a.terms <= b.terms, "{ctx}: culling added terms");
+        runs += a.pso_runs;
+        terms_fast += a.terms;
+        terms_ref += b.terms;
+    }
+    (runs, terms_fast, terms_ref)
+}
+
+#[test]
+fn culled_fitness_is_bit_identical_on_the_paper_scenario() {
+    for ex in [ExpertConfig::paper(), ExpertConfig::adaptive()] {
+        let (runs, fast, reference) = compare(&ScenarioConfig::paper(), &ex, 0..4);
+        assert!(runs > 10, "{:?}: PSO barely ran ({runs})", ex.variant);
+        assert!(
+            fast < reference,
+            "{:?}: nothing culled ({fast} vs {reference})",
+            ex.variant
+        );
+    }
+}
+
+#[test]
+fn culled_fitness_is_bit_identical_on_random_scenarios() {
+    for ex in [ExpertConfig::paper(), ExpertConfig::adaptive()] {
+        let (runs, fast, reference) = compare(&ScenarioConfig::random(), &ex, 0..24);
+        assert!(runs > 50, "{:?}: PSO barely ran ({runs})", ex.variant);
+        assert!(
+            fast < reference,
+            "{:?}: nothing culled ({fast} vs {reference})",
+            ex.variant
+        );
+    }
+}
+
+#[test]
+fn culled_fitness_is_bit_identical_for_a_larger_swarm_and_no_prediction() {
+    // 10 subgroups (40 drones): more groups, more pairs to cull; and the static-obstacle
+    // ablation, where the prediction is constant in l.
+    let mut sc = ScenarioConfig::random();
+    sc.swarm.n_groups = 10;
+    let (runs, fast, reference) = compare(&sc, &ExpertConfig::adaptive(), 0..4);
+    assert!(runs > 5, "PSO barely ran ({runs})");
+    assert!(fast < reference);
+    let ex = ExpertConfig {
+        ablation: swarm_core::expert::Ablation::NoPrediction,
+        ..ExpertConfig::adaptive()
+    };
+    let (runs, _, _) = compare(&ScenarioConfig::random(), &ex, 0..8);
+    assert!(runs > 10, "PSO barely ran ({runs})");
+}
