@@ -13,10 +13,15 @@ swarm_python
 # The project with its test, benchmark-reference and RL extras (torch comes with SB3).
 swarm_install "test,bench,rl"
 
-echo "== gates: rustfmt, ruff check, ruff format (rules in pyproject.toml) =="
+# The gates (CONTRIBUTING.md, "Gates"); .pre-commit-config.yaml runs the same commands.
+echo "== gates: rustfmt, clippy, ruff check, ruff format, mypy --strict (rules in Cargo/pyproject.toml) =="
+gate_start=$SECONDS
 cargo fmt --all --check
+cargo clippy --workspace --all-targets --locked -- -D warnings
 "$PY" -m ruff check .
 "$PY" -m ruff format --check .
+"$PY" -m mypy # [tool.mypy]: strict, the whole swarm_env package
+echo "gates passed in $((SECONDS - gate_start)) s"
 
 echo "== cargo test (swarm-core) =="
 cargo test --locked

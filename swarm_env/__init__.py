@@ -77,12 +77,11 @@ def _register() -> None:
             )
     if hasattr(pettingzoo, "register"):  # the registry is new in PettingZoo 1.28
         for env_id, scenario in ids:
-            for kind, entry in (("parallel", "parallel_env"), ("aec", "env")):
-                registry = pettingzoo.parallel_registry if kind == "parallel" else pettingzoo.aec_registry
-                if env_id not in registry:
-                    pettingzoo.register(
-                        kind, env_id, entry_point=f"swarm_env.swarm_v0:{entry}", kwargs={"scenario": scenario}
-                    )
+            kwargs = {"scenario": scenario}
+            if env_id not in pettingzoo.parallel_registry:
+                pettingzoo.register("parallel", env_id, entry_point="swarm_env.swarm_v0:parallel_env", kwargs=kwargs)
+            if env_id not in pettingzoo.aec_registry:
+                pettingzoo.register("aec", env_id, entry_point="swarm_env.swarm_v0:env", kwargs=kwargs)
 
 
 _register()

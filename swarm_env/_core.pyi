@@ -36,12 +36,17 @@ class CoreEnv:
         """Starts an episode; returns observations of shape (N, D)."""
     def step(
         self, actions: npt.NDArray[np.float32]
-    ) -> tuple[npt.NDArray[np.float32], list[float], list[bool], list[bool], list[bool], list[int]]:
-        """actions (N, 3) float32 → (obs (N, D), rewards, terminated, truncated, acting, causes)."""
+    ) -> tuple[npt.NDArray[np.float32], list[float], list[bool], list[bool], list[bool], bytes]:
+        """actions (N, 3) float32 → (obs (N, D), rewards, terminated, truncated, acting, causes);
+        ``causes`` holds one code per drone (0 none, 1 obstacle, 2 drone, 3 out of bounds,
+        4 ground): PyO3 turns the Rust ``Vec<u8>`` into ``bytes``, indexable as ints."""
     def observations(self) -> npt.NDArray[np.float32]: ...
     def alive(self) -> list[bool]: ...
     def state(self) -> npt.NDArray[np.float32]: ...
-    def metrics(self) -> dict[str, float]: ...
+    def metrics(self) -> dict[str, Any]:
+        """The episode's metrics so far (SPEC §5): int counts, float figures (``inf`` for a
+        minimum distance with nothing to measure), ``None`` for absent figures, lists
+        (``avoidance_periods_s``), bools (``avoidance_unfinished``)."""
     def drone_states(
         self,
     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
@@ -62,7 +67,7 @@ def validate_expert_config(config_json: str) -> None:
 def expert_preset_json(name: str) -> str:
     """The ``"paper"`` or ``"adaptive"`` expert preset as JSON."""
 
-def evaluate_expert(scenario_json: str, expert_json: str, seeds: list[int]) -> list[dict[str, object]]:
+def evaluate_expert(scenario_json: str, expert_json: str, seeds: list[int]) -> list[dict[str, Any]]:
     """One closed-loop expert episode per seed (GIL released, parallel); metrics in seed order."""
 
 def bench_mpc_backends(scenario_json: str, expert_json: str, seeds: list[int], repeats: int = 3) -> str:
@@ -79,7 +84,7 @@ class Expert:
     def config_json(self) -> str: ...
     def act(self, env: CoreEnv) -> npt.NDArray[np.float32]:
         """Normalised actions (N, 3) for the env's current state; advances once per env step."""
-    def run_episode(self, env: CoreEnv, record: bool = False) -> dict[str, np.ndarray] | None:
+    def run_episode(self, env: CoreEnv, record: bool = False) -> dict[str, npt.NDArray[Any]] | None:
         """Runs the env's episode to its end in Rust; with ``record`` the per-step trace."""
     def _force_mpc_failure(self, on: bool) -> None: ...
 
@@ -122,8 +127,9 @@ class BatchEnv:
         """World e's global state (S,) at the end of the episode that ended in the last step."""
     def episode_end(self, e: int) -> dict[str, float]: ...
     def final_metrics(self, e: int) -> dict[str, Any]: ...
-    def final_causes(self, e: int) -> list[int]: ...
-    def world_metrics(self, e: int) -> dict[str, object]: ...
+    def final_causes(self, e: int) -> bytes:
+        """World e's cause code per drone (as ``CoreEnv.step``'s ``causes``) in its last step."""
+    def world_metrics(self, e: int) -> dict[str, Any]: ...
     def render(self, e: int = 0, width: int = 800, height: int = 400) -> npt.NDArray[np.uint8]: ...
 
 class BatchExpert:

@@ -3,9 +3,16 @@ Rust renderer, and a window for ``render_mode="human"``."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+    from matplotlib.image import AxesImage
+
+    from swarm_env._core import CoreEnv
 
 RENDER_MODES = ["rgb_array", "human"]
 
@@ -25,7 +32,7 @@ class RenderMixin:
     """``render()``/``close()`` over ``self._core`` (a ``CoreEnv``)."""
 
     render_mode: str | None
-    _core: Any
+    _core: CoreEnv
     _render_size: tuple[int, int]
     _viewer: HumanViewer | None = None
 
@@ -36,7 +43,7 @@ class RenderMixin:
         self._render_size = check_render_size(render_size)
         self._viewer = None
 
-    def render(self) -> np.ndarray | None:
+    def render(self) -> npt.NDArray[np.uint8] | None:
         """``rgb_array``: an (H, W, 3) uint8 frame (top view left, side view right);
         ``human``: shows it in a window and returns None."""
         if self.render_mode is None:
@@ -64,14 +71,14 @@ class HumanViewer:
 
     def __init__(self, fps: float) -> None:
         self._fps = fps
-        self._fig = None
-        self._img = None
+        self._fig: Figure | None = None
+        self._img: AxesImage | None = None
 
-    def show(self, frame: np.ndarray) -> None:
+    def show(self, frame: npt.NDArray[np.uint8]) -> None:
         import matplotlib
         import matplotlib.pyplot as plt
 
-        if self._fig is None:
+        if self._fig is None or self._img is None:
             self._fig, ax = plt.subplots(figsize=(frame.shape[1] / 100, frame.shape[0] / 100), dpi=100)
             ax.set_axis_off()
             self._fig.subplots_adjust(0, 0, 1, 1)

@@ -194,7 +194,10 @@ def bench_expert(policy: str, episodes: int = 5, mpc_solver: str = "fast") -> di
     cfg = expert_config(policy, mpc_solver=mpc_solver)
     run_expert_episode("paper", cfg, seed=0)  # warm-up
     ms = [run_expert_episode("paper", cfg, seed=s)[0] for s in range(episodes)]
-    med = lambda key: float(np.median([m[key] for m in ms]))  # noqa: E731
+
+    def med(key: str) -> float:
+        return float(np.median([m[key] for m in ms]))
+
     split_med = np.median([m["step_split_us_median"] for m in ms], axis=0)
     split_p95 = np.median([m["step_split_us_p95"] for m in ms], axis=0)
     return {
@@ -221,7 +224,9 @@ def bench_mpc_solves(policy: str, seeds: tuple[int, ...] = (0, 1), repeats: int 
     from swarm_env.expert import expert_config
 
     cfg = expert_config(policy, mpc_solver="clarabel")
-    rows = json.loads(_core.bench_mpc_backends(ScenarioConfig.paper().to_json(), cfg.to_json(), list(seeds), repeats))
+    rows: list[dict[str, Any]] = json.loads(
+        _core.bench_mpc_backends(ScenarioConfig.paper().to_json(), cfg.to_json(), list(seeds), repeats)
+    )
     for r in rows:
         r["policy"] = policy
     return rows

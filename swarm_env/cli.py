@@ -7,7 +7,10 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from swarm_env.plots import Trace
 
 # The paper's reported outcome (Sineglazov & Taranov, §IV): targets to compare against.
 PAPER_FIGURES = {
@@ -72,8 +75,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     except OSError as e:
         raise UsageError(f"cannot create the output directory {str(out)!r}: {e}") from e
     runs = {"paper variant": "pso-mpc-paper", "adaptive variant": "pso-mpc"}
-    metrics: dict[str, dict] = {}
-    traces: dict[str, dict] = {}
+    metrics: dict[str, dict[str, Any]] = {}
+    traces: dict[str, Trace] = {}
     for label, policy in runs.items():
         m, tr = run_expert_episode("paper", policy, seed=args.seed, record=True)
         metrics[label], traces[label] = m, tr
@@ -215,7 +218,8 @@ def main(argv: list[str] | None = None) -> int:
     b.set_defaults(func=cmd_bench)
     args = p.parse_args(argv)
     try:
-        return args.func(args)
+        status: int = args.func(args)
+        return status
     except UsageError as e:
         return _fail(args.command, str(e))
 

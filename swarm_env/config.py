@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -51,7 +52,7 @@ def _num(name: str, value: Any, kind: type) -> Any:
     return v
 
 
-def _seq(name: str, value: Any, n: int, kind: type) -> tuple:
+def _seq(name: str, value: Any, n: int, kind: type) -> tuple[Any, ...]:
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
         raise TypeError(f"{name} must be a sequence of {n} numbers, got {value!r}")
     if len(value) != n:
@@ -59,7 +60,7 @@ def _seq(name: str, value: Any, n: int, kind: type) -> tuple:
     return tuple(_num(f"{name}[{i}]", v, kind) for i, v in enumerate(value))
 
 
-_KINDS = {
+_KINDS: dict[str, Callable[[str, Any], Any]] = {
     "int": lambda n, v: _num(n, v, int),
     "float": lambda n, v: _num(n, v, float),
     "Vec3": lambda n, v: _seq(n, v, 3, float),
@@ -133,7 +134,7 @@ class ObstacleSpec:
         if self.motion not in MOTION_MODELS:
             raise ValueError(f"obstacle.motion must be one of {MOTION_MODELS}, got {self.motion!r}")
 
-    def to_core(self) -> dict:
+    def to_core(self) -> dict[str, Any]:
         motion: dict[str, Any] = {"model": self.motion}
         if self.motion == "constant_turn":
             motion["turn_rate_rad_s"] = self.turn_rate_rad_s
@@ -142,7 +143,7 @@ class ObstacleSpec:
         return {"position_m": list(self.position_m), "velocity_mps": list(self.velocity_mps), "motion": motion}
 
     @classmethod
-    def from_core(cls, d: dict) -> ObstacleSpec:
+    def from_core(cls, d: dict[str, Any]) -> ObstacleSpec:
         m = dict(d.get("motion", {"model": "constant_velocity"}))
         return cls(tuple(d["position_m"]), tuple(d["velocity_mps"]), m.pop("model"), **m)
 
@@ -174,7 +175,7 @@ class RandomObstacles:
     def __post_init__(self) -> None:
         _coerce(self, "obstacles.")
 
-    def to_core(self) -> dict:
+    def to_core(self) -> dict[str, Any]:
         d = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
         d["kind"] = "random"
         return d
@@ -318,7 +319,7 @@ class ScenarioConfig:
     def n_drones(self) -> int:
         return self.swarm.n_drones
 
-    def to_core(self) -> dict:
+    def to_core(self) -> dict[str, Any]:
         d: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
@@ -338,7 +339,7 @@ class ScenarioConfig:
         return json.dumps(self.to_core())
 
     @classmethod
-    def from_core(cls, d: dict) -> ScenarioConfig:
+    def from_core(cls, d: dict[str, Any]) -> ScenarioConfig:
         """Builds a config from the Rust core's JSON layout (e.g. ``_core.preset_config_json``)."""
         subs = {
             "swarm": SwarmConfig,

@@ -7,7 +7,7 @@ import json
 import math
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -15,6 +15,9 @@ import swarm_env
 from swarm_env.config import ScenarioConfig, make_config
 from swarm_env.expert import EXPERT_POLICIES, evaluate_expert
 from swarm_env.protocol import EVAL_SEED_BASE, check_disjoint, wilson
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
 
 POLICIES = (*EXPERT_POLICIES, "random")
 
@@ -43,7 +46,7 @@ SUMMARY_KEYS = (
 )
 
 
-def _progress(total: int, desc: str, enabled: bool):
+def _progress(total: int, desc: str, enabled: bool) -> tqdm[Any]:
     from tqdm.auto import tqdm
 
     return tqdm(total=total, desc=desc, unit="ep", disable=not enabled)
@@ -117,7 +120,7 @@ def evaluate(
     return out
 
 
-def _finite_values(rows: Iterable[dict], key: str) -> list[float]:
+def _finite_values(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
     vals = []
     for r in rows:
         v = r.get(key)
@@ -140,15 +143,15 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "collision_rate_wilson95": list(wilson(k, n)),
         "crash_rate": sum(1 for r in rows if r.get("survivors", 0) < _n_drones(r)) / n if n else math.nan,
     }
-    for k in SUMMARY_KEYS:
-        vals = _finite_values(rows, k)
+    for key in SUMMARY_KEYS:
+        vals = _finite_values(rows, key)
         if vals:
-            summary[k] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "n": len(vals)}
+            summary[key] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "n": len(vals)}
     return summary
 
 
-def _n_drones(r: dict) -> int:
-    return (
+def _n_drones(r: dict[str, Any]) -> int:
+    return int(
         r.get("survivors", 0)
         + r.get("obstacle_collisions", 0)
         + r.get("drone_collisions", 0)

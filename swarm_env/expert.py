@@ -20,7 +20,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -196,6 +196,31 @@ class PsoMpcExpert:
         return self._core.metrics()
 
 
+@overload
+def run_expert_episode(
+    scenario: str | ScenarioConfig = ...,
+    policy: str | ExpertConfig = ...,
+    seed: int = ...,
+    *,
+    record: Literal[True],
+    **overrides: Any,
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]: ...
+@overload
+def run_expert_episode(
+    scenario: str | ScenarioConfig = ...,
+    policy: str | ExpertConfig = ...,
+    seed: int = ...,
+    record: Literal[False] = ...,
+    **overrides: Any,
+) -> tuple[dict[str, Any], None]: ...
+@overload
+def run_expert_episode(
+    scenario: str | ScenarioConfig = ...,
+    policy: str | ExpertConfig = ...,
+    seed: int = ...,
+    record: bool = ...,
+    **overrides: Any,
+) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]: ...
 def run_expert_episode(
     scenario: str | ScenarioConfig = "paper",
     policy: str | ExpertConfig = "pso-mpc",

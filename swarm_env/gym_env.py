@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import numpy.typing as npt
 from gymnasium import spaces
 
 from swarm_env import _core
@@ -14,7 +15,7 @@ from swarm_env.config import ScenarioConfig, make_config
 from swarm_env.parallel import CAUSES, _check_seed, _initial_seed
 
 
-class SwarmGymEnv(RenderMixin, gym.Env):
+class SwarmGymEnv(RenderMixin, gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
     """The swarm as one centralised agent (Gymnasium API).
 
     ## Description
@@ -52,7 +53,9 @@ class SwarmGymEnv(RenderMixin, gym.Env):
     (``swarm_env/SwarmRandom-v0`` uses ``scenario="random"``).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"name": "swarm_v0", "render_modes": RENDER_MODES, "render_fps": 10}
+    # An instance attribute of gymnasium.Env (each instance sets its own, render_fps = 1 / Ts);
+    # this class value is what gym.make reads before construction.
+    metadata: dict[str, Any] = {"name": "swarm_v0", "render_modes": RENDER_MODES, "render_fps": 10}  # noqa: RUF012
 
     def __init__(
         self,
@@ -74,7 +77,9 @@ class SwarmGymEnv(RenderMixin, gym.Env):
         self.observation_space = spaces.Box(-1.0, 1.0, (self.n_drones * d,), np.float32)
         self._ended = True
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
         seed = None if seed is None else _check_seed(seed)  # TypeError / ValueError before Gymnasium's own check
         super().reset(seed=seed)
         obs = self._core.reset(seed)
@@ -83,7 +88,7 @@ class SwarmGymEnv(RenderMixin, gym.Env):
             self.render()
         return obs.reshape(-1), {}
 
-    def step(self, action: Any):
+    def step(self, action: Any) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self._ended:
             raise RuntimeError("step() called before reset() or after the episode ended; call reset()")
         try:
@@ -109,7 +114,7 @@ class SwarmGymEnv(RenderMixin, gym.Env):
             self.render()
         return obs.reshape(-1), reward, terminated, truncated, info
 
-    def state(self) -> np.ndarray:
+    def state(self) -> npt.NDArray[np.float32]:
         """The global state (see the ParallelEnv docstring)."""
         return self._core.state()
 

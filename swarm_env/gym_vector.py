@@ -13,9 +13,10 @@ in ``infos["final_obs"]`` / ``infos["final_info"]`` (masks ``infos["_final_obs"]
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from gymnasium import spaces
 from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -33,8 +34,17 @@ except ImportError:  # pragma: no cover - gymnasium < 1.1
     _SAME_STEP = "SameStep"
 
 
-class SwarmVectorEnv(VectorEnv):
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": RENDER_MODES, "render_fps": 10, "autoreset_mode": _SAME_STEP}
+Array = npt.NDArray[Any]
+
+
+class SwarmVectorEnv(VectorEnv[Array, Array, Array]):
+    # An instance attribute of VectorEnv (each instance sets its own, render_fps = 1 / Ts);
+    # this class value is what gym.make_vec reads before construction.
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "render_modes": RENDER_MODES,
+        "render_fps": 10,
+        "autoreset_mode": _SAME_STEP,
+    }
 
     def __init__(
         self,
@@ -66,14 +76,16 @@ class SwarmVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
-    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+    def reset(
+        self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Array, dict[str, Any]]:
         if seed is None:
             seeds = None
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             first = _check_seed(seed, self.num_envs)
             seeds = [first + e for e in range(self.num_envs)]
         else:
-            if isinstance(seed, (str, bytes)) or not hasattr(seed, "__len__"):
+            if isinstance(seed, (bool, str, bytes)) or not hasattr(seed, "__len__"):
                 raise TypeError(f"seed must be an int or a list of {self.num_envs} ints, got {seed!r}")
             seeds = [_check_seed(s, name=f"seed[{i}]") for i, s in enumerate(seed)]
             if len(seeds) != self.num_envs:
@@ -82,7 +94,7 @@ class SwarmVectorEnv(VectorEnv):
         obs = self._batch.reset(seeds)
         return obs.reshape(self.num_envs, -1), {}
 
-    def step(self, actions: Any):
+    def step(self, actions: Any) -> tuple[Array, Array, Array, Array, dict[str, Any]]:
         a = np.asarray(actions, dtype=np.float32)
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
@@ -92,8 +104,8 @@ class SwarmVectorEnv(VectorEnv):
         obs, rew, term, trunc, ended = self._batch.step(a.reshape(-1, 3))
         n = self.n_drones
         rewards = rew.reshape(self.num_envs, n).mean(axis=1).astype(np.float64)
-        terminated = term.reshape(self.num_envs, n).any(axis=1)
-        truncated = trunc.reshape(self.num_envs, n).all(axis=1) & ~terminated
+        terminated = np.asarray(term.reshape(self.num_envs, n).any(axis=1))
+        truncated = np.asarray(trunc.reshape(self.num_envs, n).all(axis=1) & ~terminated)
         infos: dict[str, Any] = {}
         if ended:
             final_obs = np.empty(self.num_envs, dtype=object)
@@ -113,7 +125,9 @@ class SwarmVectorEnv(VectorEnv):
             infos = {"final_obs": final_obs, "_final_obs": mask, "final_info": final_info, "_final_info": mask.copy()}
         return obs.reshape(self.num_envs, -1), rewards, terminated, truncated, infos
 
-    def render(self):
+    def render(self) -> tuple[npt.NDArray[np.uint8], ...] | None:
+        """One (H, W, 3) uint8 frame per sub-env (Gymnasium's ``VectorEnv.render`` contract, as
+        ``SyncVectorEnv``), or None without a render mode."""
         if self.render_mode is None:
             return None
-        return self._batch.render(0, *self._render_size)
+        return tuple(self._batch.render(e, *self._render_size) for e in range(self.num_envs))

@@ -61,10 +61,12 @@ class SplitMlpExtractor(nn.Module):
         return self.forward_actor(features), self.forward_critic(features)
 
     def forward_actor(self, features: th.Tensor) -> th.Tensor:
-        return self.policy_net(features[..., : self.local_dim])
+        latent: th.Tensor = self.policy_net(features[..., : self.local_dim])
+        return latent
 
     def forward_critic(self, features: th.Tensor) -> th.Tensor:
-        return self.value_net(features)
+        latent: th.Tensor = self.value_net(features)
+        return latent
 
 
 class CentralCriticPolicy(ActorCriticPolicy):
@@ -79,7 +81,10 @@ class CentralCriticPolicy(ActorCriticPolicy):
         super().__init__(*args, **kwargs)
 
     def _build_mlp_extractor(self) -> None:
-        self.mlp_extractor = SplitMlpExtractor(
+        # SB3 annotates mlp_extractor as MlpExtractor but uses only its interface (forward,
+        # forward_actor, forward_critic, latent_dim_pi/vf), and its own custom-policy guide
+        # assigns a plain nn.Module here; SplitMlpExtractor provides that interface.
+        self.mlp_extractor = SplitMlpExtractor(  # type: ignore[assignment]
             self.features_dim, self.local_obs_dim, self.net_arch, self.activation_fn, self.device
         )
 

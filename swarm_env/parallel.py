@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import secrets
-from typing import Any, ClassVar
+from typing import Any, cast
 
 import numpy as np
+import numpy.typing as npt
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
@@ -15,8 +16,16 @@ from swarm_env.config import ScenarioConfig, make_config
 
 CAUSES = ("none", "obstacle_collision", "drone_collision", "out_of_bounds", "ground")
 
+Obs = npt.NDArray[np.float32]
+"""One agent's observation, (D,) float32."""
+Infos = dict[str, dict[str, Any]]
+"""Per-agent info dicts."""
+ParallelStep = tuple[dict[str, Obs], dict[str, float], dict[str, bool], dict[str, bool], Infos]
+"""What :meth:`SwarmParallelEnv.step` returns: observations, rewards, terminations,
+truncations, infos, each keyed by agent."""
 
-class SwarmParallelEnv(RenderMixin, ParallelEnv):
+
+class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     """A swarm of UAVs keeping formation while moving obstacles cross its path.
 
     ## Description
@@ -98,7 +107,9 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
     agent or an unknown agent name raises ``ValueError``.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {
+    # An instance attribute of ParallelEnv (each instance sets its own, render_fps = 1 / Ts);
+    # this class value is what registries read before construction.
+    metadata: dict[str, Any] = {  # noqa: RUF012
         "name": "swarm_v0",
         "render_modes": RENDER_MODES,
         "render_fps": 10,
@@ -124,6 +135,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
         d = self._core.obs_dim
+        # Typed as PettingZoo declares them (dict[agent, Space]); every value is a Box.
         self.observation_spaces = {a: spaces.Box(-1.0, 1.0, (d,), np.float32) for a in self.possible_agents}
         self.action_spaces = {a: spaces.Box(-1.0, 1.0, (3,), np.float32) for a in self.possible_agents}
         self.state_space = spaces.Box(-1.0, 1.0, (self._core.state_dim,), np.float32)
@@ -131,13 +143,13 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
 
     # -- spaces -----------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
-        return self.observation_spaces[agent]
+        return cast(spaces.Box, self.observation_spaces[agent])
 
     def action_space(self, agent: str) -> spaces.Box:
-        return self.action_spaces[agent]
+        return cast(spaces.Box, self.action_spaces[agent])
 
     # -- episode ----------------------------------------------------------------------------
-    def reset(self, seed: int | None = None, options: dict | None = None):
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, Obs], Infos]:
         if seed is not None:
             seed = _check_seed(seed)
             for i, a in enumerate(self.possible_agents):
@@ -149,7 +161,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
             self.render()
         return {a: obs[i] for i, a in enumerate(self.agents)}, {a: {} for a in self.agents}
 
-    def step(self, actions: dict[str, Any]):
+    def step(self, actions: dict[str, Any]) -> ParallelStep:
         if not self._core.started:
             raise RuntimeError("step() called before reset()")
         if not self.agents:
@@ -184,7 +196,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         rewards = {a: rew[index[a]] for a in agents}
         terminations = {a: term[index[a]] for a in agents}
         truncations = {a: trunc[index[a]] for a in agents}
-        infos: dict[str, dict] = {a: {} for a in agents}
+        infos: Infos = {a: {} for a in agents}
         for a in agents:
             c = causes[index[a]]
             if c:
@@ -198,7 +210,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
             self.render()
         return observations, rewards, terminations, truncations, infos
 
-    def state(self) -> np.ndarray:
+    def state(self) -> npt.NDArray[np.float32]:
         return self._core.state()
 
     def metrics(self) -> dict[str, float]:
@@ -222,8 +234,8 @@ def _check_seed(seed: Any, count: int = 1, name: str = "seed") -> int:
     (``[0, 2**64)``); TypeError / ValueError otherwise."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise TypeError(f"{name} must be an int, got {type(seed).__name__}")
-    seed = int(seed)
-    if not 0 <= seed <= 2**64 - count:
+    value = int(seed)
+    if not 0 <= value <= 2**64 - count:
         hi = "2**64" if count == 1 else f"2**64 - {count - 1}"
-        raise ValueError(f"{name} must be in [0, {hi}), got {seed}")
-    return seed
+        raise ValueError(f"{name} must be in [0, {hi}), got {value}")
+    return value

@@ -7,17 +7,26 @@ panel (or a curve) per run, and saves it as PNG.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+Trace = Mapping[str, npt.NDArray[Any]]
+"""A recorded episode: ``run_expert_episode(..., record=True)``'s per-step arrays by name."""
 
 GROUP_NAMES = ("front", "middle", "rear")
 GROUP_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:olive")
 
 
-def _plt():
+def _plt() -> ModuleType:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -30,19 +39,20 @@ def _group_name(g: int) -> str:
     return GROUP_NAMES[g] if g < len(GROUP_NAMES) else f"group {g}"
 
 
-def _groups(trace) -> tuple[int, int]:
+def _groups(trace: Trace) -> tuple[int, int]:
     g = trace["shift"].shape[1]
     return g, trace["drones"].shape[1] // g
 
 
-def _group_lines(ax, t, series, g_n: int) -> None:
+def _group_lines(ax: Axes, t: npt.NDArray[Any], series: npt.NDArray[Any], g_n: int) -> None:
     """One line per subgroup, drawn rear first and wider so that coinciding curves (e.g. the
     middle and rear subgroups both at cruise altitude) stay visible: each shows as a band
-    around the next one; the middle subgroup is dashed."""
+    around the next one; the middle subgroup is dashed. ``series`` is (T, G): column g is
+    subgroup g's curve."""
     for g in reversed(range(g_n)):
         ax.plot(
             t,
-            series(g),
+            series[:, g],
             color=GROUP_COLORS[g % 6],
             lw=1.6 + 1.4 * g,
             ls="--" if g == 1 else "-",
@@ -51,7 +61,7 @@ def _group_lines(ax, t, series, g_n: int) -> None:
         )
 
 
-def _shared_legend(fig, axes, bottom: float) -> None:
+def _shared_legend(fig: Figure, axes: Iterable[Axes], bottom: float) -> None:
     """One legend for the whole figure, below the panels (over them it would hide curves)."""
     seen: dict[str, Any] = {}
     for ax in axes:
@@ -62,13 +72,13 @@ def _shared_legend(fig, axes, bottom: float) -> None:
     fig.tight_layout(rect=(0, bottom, 1, 1))
 
 
-def _events(ax, trace) -> None:
+def _events(ax: Axes, trace: Trace) -> None:
     """Trigger onsets, PSO runs, return start/end as vertical marks."""
     t, phase, pso = trace["t"], trace["phase"], trace["pso_ran"]
     prev = np.concatenate([[0], phase[:-1]])
-    labels = set()
+    labels: set[str] = set()
 
-    def mark(x, **kw):
+    def mark(x: float, **kw: Any) -> None:
         lab = kw.pop("label")
         ax.axvline(x, label=None if lab in labels else lab, **kw)
         labels.add(lab)
@@ -83,7 +93,7 @@ def _events(ax, trace) -> None:
         mark(t[k], color="grey", ls="-", lw=0.5, alpha=0.5, label="PSO run")
 
 
-def plot_trajectories_3d(runs: Mapping[str, dict], path: str | Path) -> Path:
+def plot_trajectories_3d(runs: Mapping[str, Trace], path: str | Path) -> Path:
     """3-D trajectories of all drones (by subgroup) and obstacles (true paths)."""
     plt = _plt()
     fig = plt.figure(figsize=(7 * len(runs), 6))
@@ -122,13 +132,14 @@ def plot_trajectories_3d(runs: Mapping[str, dict], path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def plot_altitude(runs: Mapping[str, dict], path: str | Path) -> Path:
+def plot_altitude(runs: Mapping[str, Trace], path: str | Path) -> Path:
     """Mean altitude of each subgroup over time, with trigger, PSO and return events."""
     plt = _plt()
     fig, axes = plt.subplots(1, len(runs), figsize=(7 * len(runs), 4.2), sharey=True, squeeze=False)
     for ax, (label, tr) in zip(axes[0], runs.items()):
         g_n, m = _groups(tr)
-        _group_lines(ax, tr["t"], lambda g, tr=tr, m=m: tr["drones"][:, g * m : (g + 1) * m, 2].mean(axis=1), g_n)
+        z = tr["drones"][:, :, 2]
+        _group_lines(ax, tr["t"], z.reshape(len(z), g_n, m).mean(axis=2), g_n)
         _events(ax, tr)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("altitude z (m)")
@@ -139,7 +150,7 @@ def plot_altitude(runs: Mapping[str, dict], path: str | Path) -> Path:
 
 
 def plot_min_distance(
-    runs: Mapping[str, dict],
+    runs: Mapping[str, Trace],
     path: str | Path,
     safety_radius: float = 1.0,
     d_min: float | Mapping[str, float] = 2.0,
@@ -179,7 +190,7 @@ def plot_min_distance(
     return _save(fig, path)
 
 
-def plot_shifts(runs: Mapping[str, dict], path: str | Path) -> Path:
+def plot_shifts(runs: Mapping[str, Trace], path: str | Path) -> Path:
     """Each subgroup's commanded shift Δc (y and z components) over time."""
     plt = _plt()
     fig, axes = plt.subplots(2, len(runs), figsize=(7 * len(runs), 6), sharex=True, squeeze=False)
@@ -187,7 +198,7 @@ def plot_shifts(runs: Mapping[str, dict], path: str | Path) -> Path:
         g_n, _ = _groups(tr)
         for row, (c, name) in enumerate(((1, "Δc_y (m)"), (2, "Δc_z (m)"))):
             ax = axes[row][col]
-            _group_lines(ax, tr["t"], lambda g, c=c, tr=tr: tr["shift"][:, g, c], g_n)
+            _group_lines(ax, tr["t"], tr["shift"][:, :, c], g_n)
             _events(ax, tr)
             ax.set_ylabel(name)
             ax.grid(alpha=0.3)
@@ -200,7 +211,7 @@ def plot_shifts(runs: Mapping[str, dict], path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def _save(fig, path: str | Path) -> Path:
+def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

@@ -102,7 +102,8 @@ class NumpyActor:
                 x = np.tanh(x)
             else:
                 x = np.maximum(x, 0.0)
-        return np.clip(x, self.low, self.high)
+        out: np.ndarray = np.clip(x, self.low, self.high)
+        return out
 
 
 class SB3Policy:
@@ -120,10 +121,10 @@ class SB3Policy:
         self.obs_mode = self.meta.get("obs", "local")
         if self.obs_mode not in ("local", "local+state", "local+expert"):
             raise ValueError(f"unknown observation mode {self.obs_mode!r} in {sidecar_path(model_path)}")
-        self.residual = self.meta.get("residual")
+        self.residual: dict[str, Any] | None = self.meta.get("residual")
         self.shield = shield
         try:
-            self.actor: Any = NumpyActor(self.model.policy)
+            self.actor: NumpyActor | None = NumpyActor(self.model.policy)
         except (TypeError, AttributeError):
             self.actor = None
 
@@ -170,7 +171,7 @@ class SB3Policy:
                     base = expert.act(core)
                     obs = np.concatenate([obs, base], axis=1)
                 act = self._act(obs)
-                if base is not None:
+                if base is not None and self.residual is not None:
                     act = np.clip(base + float(self.residual["scale"]) * act, -1.0, 1.0)
             else:
                 a, _ = self.model.predict(obs.reshape(-1), deterministic=True)

@@ -27,9 +27,11 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, SupportsFloat
 
+import gymnasium as gym
 import numpy as np
+import numpy.typing as npt
 from pettingzoo import ParallelEnv
 
 from swarm_env import _core
@@ -69,7 +71,7 @@ class ShieldConfig:
         return json.dumps(dataclasses.asdict(self))
 
 
-def _as_config(config: ShieldConfig | dict | None) -> ShieldConfig:
+def _as_config(config: ShieldConfig | dict[str, Any] | None) -> ShieldConfig:
     if config is None:
         return ShieldConfig()
     if isinstance(config, ShieldConfig):
@@ -130,7 +132,7 @@ class SafetyShield(_Counting):
     live drone decisions since construction (or :meth:`reset_stats`).
     """
 
-    def __init__(self, config: ShieldConfig | dict | None = None) -> None:
+    def __init__(self, config: ShieldConfig | dict[str, Any] | None = None) -> None:
         self.config = _as_config(config)
         self._shield: _core.Shield | None = None
         self._init_counts()
@@ -150,21 +152,20 @@ class SafetyShield(_Counting):
         swarm env, or an SB3 VecEnv over :class:`~swarm_env.vector.SwarmVecEnv`."""
         if isinstance(env, ParallelEnv):
             return ShieldedParallelEnv(env, self)
-        import gymnasium as gym
-
         if isinstance(env, gym.Env):
             return ShieldedGymEnv(env, self)
         try:
             from stable_baselines3.common.vec_env.base_vec_env import VecEnv
-        except ImportError:  # pragma: no cover - without the rl extra
-            VecEnv = ()
-        if VecEnv and isinstance(env, VecEnv):
-            from swarm_env.vector import ShieldedVecEnv
+        except ImportError:  # pragma: no cover - without the rl extra nothing is an SB3 VecEnv
+            pass
+        else:
+            if isinstance(env, VecEnv):
+                from swarm_env.vector import ShieldedVecEnv
 
-            return ShieldedVecEnv(env, self.config)
+                return ShieldedVecEnv(env, self.config)
         raise TypeError(f"cannot shield {type(env).__name__}: expected a ParallelEnv, a gymnasium Env or an SB3 VecEnv")
 
-    def __getstate__(self) -> dict:
+    def __getstate__(self) -> dict[str, Any]:
         d = self.__dict__.copy()
         d["_shield"] = None  # rebuilt on first use (it holds only scratch buffers)
         return d
@@ -178,14 +179,18 @@ def _core_of(env: Any) -> _core.CoreEnv:
     raise TypeError(f"expected a swarm_env env with a .core (CoreEnv), got {type(env).__name__}")
 
 
-class ShieldedParallelEnv(ParallelEnv):
+AnyParallelEnv = ParallelEnv[str, npt.NDArray[Any], Any]
+"""A PettingZoo ParallelEnv of the swarm (agents by name, array observations)."""
+
+
+class ShieldedParallelEnv(AnyParallelEnv):
     """A PettingZoo ``ParallelEnv`` whose actions pass through a :class:`SafetyShield`.
 
     Same spaces, agents, observations, rewards and ends as the wrapped env; every step's
     ``infos[agent]["shield"]`` is ``{"intervened": bool, "infeasible": bool}``. Counters:
     ``interventions``, ``decisions``, ``intervention_rate`` (those of the shield)."""
 
-    def __init__(self, env: ParallelEnv, shield: SafetyShield | ShieldConfig | dict | None = None) -> None:
+    def __init__(self, env: AnyParallelEnv, shield: SafetyShield | ShieldConfig | dict[str, Any] | None = None) -> None:
         self.env = env
         self.shield = shield if isinstance(shield, SafetyShield) else SafetyShield(shield)
         self._core = _core_of(env)
@@ -206,23 +211,41 @@ class ShieldedParallelEnv(ParallelEnv):
         self.env.agents = value
 
     @property
-    def observation_spaces(self) -> dict:
+    def observation_spaces(self) -> dict[str, gym.spaces.Space[npt.NDArray[Any]]]:
         return self.env.observation_spaces
 
+    @observation_spaces.setter
+    def observation_spaces(self, value: dict[str, gym.spaces.Space[npt.NDArray[Any]]]) -> None:
+        self.env.observation_spaces = value
+
     @property
-    def action_spaces(self) -> dict:
+    def action_spaces(self) -> dict[str, gym.spaces.Space[Any]]:
         return self.env.action_spaces
 
-    def observation_space(self, agent: str):
+    @action_spaces.setter
+    def action_spaces(self, value: dict[str, gym.spaces.Space[Any]]) -> None:
+        self.env.action_spaces = value
+
+    def observation_space(self, agent: str) -> gym.spaces.Space[npt.NDArray[Any]]:
         return self.env.observation_space(agent)
 
-    def action_space(self, agent: str):
+    def action_space(self, agent: str) -> gym.spaces.Space[Any]:
         return self.env.action_space(agent)
 
-    def reset(self, seed: int | None = None, options: dict | None = None):
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, npt.NDArray[Any]], dict[str, dict[str, Any]]]:
         return self.env.reset(seed=seed, options=options)
 
-    def step(self, actions: dict[str, Any]):
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, npt.NDArray[Any]],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
         if not self._core.started or not self.env.agents:
@@ -261,35 +284,41 @@ class ShieldedParallelEnv(ParallelEnv):
     def state(self) -> np.ndarray:
         return self.env.state()
 
-    def render(self):
+    def render(self) -> np.ndarray | str | list[Any] | None:
         return self.env.render()
 
     def close(self) -> None:
         self.env.close()
 
     def metrics(self) -> dict[str, Any]:
-        return self.env.metrics()
+        """The episode's metrics so far (those of the wrapped env's core)."""
+        return self._core.metrics()
 
     @property
     def core(self) -> _core.CoreEnv:
         return self._core
 
     @property
-    def unwrapped(self) -> ParallelEnv:
+    def unwrapped(self) -> AnyParallelEnv:
         return self.env.unwrapped
 
-    interventions = property(lambda self: self.shield.interventions)
-    decisions = property(lambda self: self.shield.decisions)
-    intervention_rate = property(lambda self: self.shield.intervention_rate)
+    @property
+    def interventions(self) -> int:
+        return self.shield.interventions
+
+    @property
+    def decisions(self) -> int:
+        return self.shield.decisions
+
+    @property
+    def intervention_rate(self) -> float:
+        return self.shield.intervention_rate
 
 
-def _gym_wrapper_bases() -> tuple[type, ...]:
-    import gymnasium as gym
-
-    return gym.Wrapper, gym.utils.RecordConstructorArgs
+Array = npt.NDArray[Any]
 
 
-class ShieldedGymEnv(*_gym_wrapper_bases()):
+class ShieldedGymEnv(gym.Wrapper[Array, Array, Array, Array], gym.utils.RecordConstructorArgs):
     """A Gymnasium wrapper of the centralised swarm env (``SwarmGymEnv``, or ``gym.make`` of a
     swarm id) whose flat ``(3N,)`` action passes through a :class:`SafetyShield`.
 
@@ -297,15 +326,15 @@ class ShieldedGymEnv(*_gym_wrapper_bases()):
     and ``interventions`` (int, this step). Counters: ``interventions``, ``decisions``,
     ``intervention_rate``."""
 
-    def __init__(self, env: Any, shield: SafetyShield | ShieldConfig | dict | None = None) -> None:
+    def __init__(self, env: Any, shield: SafetyShield | ShieldConfig | dict[str, Any] | None = None) -> None:
         shield = shield if isinstance(shield, SafetyShield) else SafetyShield(shield)
         # Recorded so that gym.make / check_env can recreate the wrapper (a fresh shield).
-        _gym_wrapper_bases()[1].__init__(self, shield=shield.config)
-        _gym_wrapper_bases()[0].__init__(self, env)
+        gym.utils.RecordConstructorArgs.__init__(self, shield=shield.config)
+        gym.Wrapper.__init__(self, env)
         self.shield = shield
         self._core = _core_of(env)
 
-    def step(self, action: Any):
+    def step(self, action: Any) -> tuple[Array, SupportsFloat, bool, bool, dict[str, Any]]:
         a = _actions_array(action, self._core.n_drones, "action")
         if not np.isfinite(a).all():
             raise ValueError(f"action is not finite: {a.reshape(-1)}")
@@ -320,9 +349,17 @@ class ShieldedGymEnv(*_gym_wrapper_bases()):
         }
         return obs, reward, terminated, truncated, info
 
-    interventions = property(lambda self: self.shield.interventions)
-    decisions = property(lambda self: self.shield.decisions)
-    intervention_rate = property(lambda self: self.shield.intervention_rate)
+    @property
+    def interventions(self) -> int:
+        return self.shield.interventions
+
+    @property
+    def decisions(self) -> int:
+        return self.shield.decisions
+
+    @property
+    def intervention_rate(self) -> float:
+        return self.shield.intervention_rate
 
 
 def __getattr__(name: str) -> Any:
@@ -356,7 +393,7 @@ repulsion)."""
 
 def evaluate_shield(
     policy: str = "random",
-    shield: ShieldConfig | dict | None = None,
+    shield: ShieldConfig | dict[str, Any] | None = None,
     *,
     shielded: bool = True,
     scenario: str | ScenarioConfig = "random",

@@ -13,10 +13,13 @@ The same constructors are registered in PettingZoo's registry on ``import swarm_
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from swarm_env.config import ScenarioConfig
 from swarm_env.parallel import SwarmParallelEnv
+
+if TYPE_CHECKING:
+    from pettingzoo import AECEnv
 
 __all__ = ["env", "parallel_env", "raw_env"]
 
@@ -28,14 +31,18 @@ def parallel_env(
     return SwarmParallelEnv(scenario, render_mode, **kwargs)
 
 
-def raw_env(scenario: str | ScenarioConfig = "paper", render_mode: str | None = None, **kwargs: Any):
+def raw_env(
+    scenario: str | ScenarioConfig = "paper", render_mode: str | None = None, **kwargs: Any
+) -> AECEnv[str, Any, Any]:
     """The AEC form without wrappers (PettingZoo's ``parallel_to_aec_wrapper``)."""
     from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
     return parallel_to_aec_wrapper(parallel_env(scenario, render_mode, **kwargs))
 
 
-def env(scenario: str | ScenarioConfig = "paper", render_mode: str | None = None, **kwargs: Any):
+def env(
+    scenario: str | ScenarioConfig = "paper", render_mode: str | None = None, **kwargs: Any
+) -> AECEnv[str, Any, Any]:
     """The AEC form (``parallel_to_aec`` of :func:`parallel_env`: order-enforcing wrapper)."""
     from pettingzoo.utils.conversions import parallel_to_aec
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
@@ -42,7 +43,13 @@ from swarm_env.parallel import _check_seed
 from swarm_env.shield import ShieldConfig, _actions_array, _as_config
 
 try:
-    from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
+    from stable_baselines3.common.vec_env.base_vec_env import (
+        VecEnv,
+        VecEnvIndices,
+        VecEnvObs,
+        VecEnvStepReturn,
+        VecEnvWrapper,
+    )
 except ImportError as e:  # pragma: no cover - exercised without the rl extra
     raise ImportError("swarm_env.vector needs stable-baselines3: pip install 'swarm-env[rl]'") from e
 
@@ -88,7 +95,7 @@ class SwarmVecEnv(VecEnv):
         self.observe_state = bool(observe_state)
         self.residual = residual
         self.residual_scale = float(residual_scale)
-        self._expert = None
+        self._expert: _core.BatchExpert | None = None
         self._expert_actions: np.ndarray | None = None
         if residual is not None:
             from swarm_env.expert import EXPERT_POLICIES, expert_config
@@ -110,9 +117,9 @@ class SwarmVecEnv(VecEnv):
 
     # -- VecEnv API -------------------------------------------------------------------------
     def reset(self) -> np.ndarray:
-        seeds = None
-        if self._seeds[0] is not None:
-            seeds = [int(self._seeds[e * self.n_drones]) for e in range(self.num_worlds)]
+        # seed() sets every row's seed (world e's on each of its rows) or none of them.
+        world_seeds = [self._seeds[e * self.n_drones] for e in range(self.num_worlds)]
+        seeds = None if world_seeds[0] is None else [int(s) for s in world_seeds if s is not None]
         obs = self.batch.reset(seeds)
         self._reset_seeds()
         self._reset_options()
@@ -153,7 +160,7 @@ class SwarmVecEnv(VecEnv):
             )
         self._actions = a
 
-    def step_wait(self):
+    def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async()")
         applied = self._actions
@@ -191,18 +198,22 @@ class SwarmVecEnv(VecEnv):
             self._viewer.close()
             self._viewer = None
 
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return [getattr(self, attr_name) for _ in self._get_indices(indices)]
 
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         setattr(self, attr_name, value)
 
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
         idx = list(self._get_indices(indices))
         result = getattr(self, method_name)(*method_args, **method_kwargs)
         return [result for _ in idx]
 
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper[Any, Any, Any, Any]], indices: VecEnvIndices = None
+    ) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
@@ -249,7 +260,7 @@ class ShieldedVecEnv(VecEnvWrapper):
     ``interventions``, ``decisions``, ``intervention_rate`` (running, since construction or
     :meth:`reset_stats`) and ``last_intervention_rate`` (the last step's fraction of rows)."""
 
-    def __init__(self, venv: Any, config: ShieldConfig | dict | None = None) -> None:
+    def __init__(self, venv: Any, config: ShieldConfig | dict[str, Any] | None = None) -> None:
         super().__init__(venv)
         self.config = _as_config(config)
         base = getattr(venv, "unwrapped", venv)
@@ -273,7 +284,7 @@ class ShieldedVecEnv(VecEnvWrapper):
     def reset_stats(self) -> None:
         self.interventions = self.decisions = self.infeasible = 0
 
-    def reset(self) -> np.ndarray:
+    def reset(self) -> VecEnvObs:
         return self.venv.reset()
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -291,7 +302,7 @@ class ShieldedVecEnv(VecEnvWrapper):
         self.last_intervention_rate = k / self.num_envs
         self.venv.step_async(out)
 
-    def step_wait(self):
+    def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()
         if self._flags is not None:
             intervened, infeasible = self._flags
@@ -300,5 +311,5 @@ class ShieldedVecEnv(VecEnvWrapper):
             self._flags = None
         return obs, rewards, dones, infos
 
-    def __getstate__(self) -> dict:  # pragma: no cover - SB3 pickles the policy, not the env
+    def __getstate__(self) -> dict[str, Any]:  # pragma: no cover - SB3 pickles the policy, not the env
         raise TypeError("ShieldedVecEnv is not picklable (it holds the Rust batch shield)")

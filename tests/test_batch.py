@@ -105,6 +105,26 @@ def test_gymnasium_make_vec_same_step_autoreset():
     venv.close()
 
 
+def test_gymnasium_vector_env_renders_one_frame_per_sub_env():
+    """VectorEnv.render's contract (as SyncVectorEnv): a tuple with every sub-env's frame."""
+    venv = gym.make_vec("swarm_env/SwarmRandom-v0", num_envs=2, render_mode="rgb_array", render_size=(96, 48))
+    venv.reset(seed=[3, 4])
+    act = np.full(venv.action_space.shape, 0.2, np.float32)
+    for _ in range(40):
+        venv.step(act)
+    frames = venv.render()
+    assert isinstance(frames, tuple) and len(frames) == 2
+    for e, seed in enumerate((3, 4)):
+        single = swarm_env.SwarmGymEnv("random", render_mode="rgb_array", render_size=(96, 48))
+        single.reset(seed=seed)
+        for _ in range(40):
+            single.step(act[e])
+        assert frames[e].shape == (48, 96, 3) and frames[e].dtype == np.uint8
+        np.testing.assert_array_equal(frames[e], single.render())  # world e, not world 0 twice
+    assert not np.array_equal(frames[0], frames[1])
+    assert gym.make_vec("swarm_env/Swarm-v0", num_envs=2).render() is None
+
+
 def test_gymnasium_vector_env_is_seeded():
     a = gym.make_vec("swarm_env/SwarmRandom-v0", num_envs=2)
     b = gym.make_vec("swarm_env/SwarmRandom-v0", num_envs=2)
