@@ -10,7 +10,7 @@
 //! Timing figures are excluded (they are wall-clock).
 //!
 //! `fixtures/expert_traces_fast.txt` is the same set of episodes with the fast backend,
-//! recorded at main `68a55e1` (before the PSO culling, the `Planner` refactor and the per-step
+//! recorded at main `68a55e1` (before the PSO culling, the batched PSO draws and the per-step
 //! report) with `SWARM_RECORD_EXPERT_FIXTURE=fast`.
 
 use swarm_core::expert::{run_episode, Ablation, Expert, ExpertConfig, Trace};
