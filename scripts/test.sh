@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Installs everything the test suite needs and runs all of it: the Rust core's tests
-# (cargo test), the Python tests (pytest), including the RL extras (torch, SB3), and a
-# packaging check (the wheel built by maturin, installed into a clean venv, run from there).
+# Installs everything the test suite needs and runs all of it: the gates (rustfmt, clippy,
+# ruff, mypy), the documentation build, the Rust core's tests (cargo test), the Python tests
+# (pytest), including the RL extras (torch, SB3), and a packaging check (the wheel built by
+# maturin, installed into a clean venv, run from there).
 # Installs into the active virtual environment, else into the project venv ./.venv (created
 # here). The first run downloads ≈ 5.8 GB (torch with its CUDA wheels) and takes ≈ 10 min
 # to install and build, plus ≈ 15 min of tests on 2 cores.
@@ -10,8 +11,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/_install.sh
 swarm_python
-# The project with its test, benchmark-reference and RL extras (torch comes with SB3).
-swarm_install "test,bench,rl"
+# The project with its test, benchmark-reference, RL (torch comes with SB3) and docs extras.
+swarm_install "test,bench,rl,docs"
 
 # The gates (CONTRIBUTING.md, "Gates"); .pre-commit-config.yaml runs the same commands.
 echo "== gates: rustfmt, clippy, ruff check, ruff format, mypy --strict (rules in Cargo/pyproject.toml) =="
@@ -22,6 +23,9 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 "$PY" -m ruff format --check .
 "$PY" -m mypy # [tool.mypy]: strict, the whole swarm_env package
 echo "gates passed in $((SECONDS - gate_start)) s"
+
+# The documentation site, warnings as errors (docs/_build/html).
+bash scripts/docs.sh --no-install
 
 echo "== cargo test (swarm-core) =="
 cargo test --locked

@@ -104,7 +104,7 @@ class SwarmConfig:
     max_acc: float = 6.0
     """Limit of ‖u_xy‖₂, m/s²."""
     max_acc_z: float = 3.0
-    """Limit of |u_z|, m/s²."""
+    """Limit of ``|u_z|``, m/s²."""
 
     def __post_init__(self) -> None:
         _coerce(self, "swarm.")
@@ -124,10 +124,15 @@ class ObstacleSpec:
     """
 
     position_m: Vec3
+    """Start position, m."""
     velocity_mps: Vec3
+    """Start velocity, m/s."""
     motion: str = "constant_velocity"
+    """Motion model (above)."""
     turn_rate_rad_s: float = 0.0
+    """Turn rate of ``constant_turn``, rad/s (positive counter-clockwise)."""
     accel_sigma_mps2: float = 0.0
+    """σ of ``random_accel``, m/s² per axis per step."""
 
     def __post_init__(self) -> None:
         _coerce(self, "obstacle.")
@@ -165,12 +170,15 @@ class RandomObstacles:
     crossing_angle_deg: Range = (45.0, 135.0)
     """Angle between the obstacle's velocity and +x (side drawn at random), degrees."""
     speed_mps: Range = (3.0, 10.0)
+    """Obstacle speed, m/s."""
     altitude_offset_m: Range = (-1.0, 1.0)
+    """Obstacle altitude relative to the swarm's cruise altitude, m."""
     motion_weights: tuple[float, float, float] = (0.6, 0.2, 0.2)
     """Relative weights of constant velocity, constant turn, random acceleration."""
     turn_rate_rad_s: Range = (0.05, 0.2)
     """Magnitude range of the turn rate (sign drawn at random), rad/s."""
     accel_sigma_mps2: float = 0.5
+    """σ per axis of the random-acceleration model's acceleration, m/s²."""
 
     def __post_init__(self) -> None:
         _coerce(self, "obstacles.")
@@ -207,21 +215,30 @@ class FilterConfig:
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Per-agent reward weights. Each step, for drone i::
+    """Per-agent reward weights.
 
-    r = −formation·‖p − slot‖
-        − proximity·Σ_obs max(0, r_safe + obstacle_margin − d)²
-        − separation·Σ_j max(0, separation_distance − d_ij)²
-        − effort·‖a‖²  −  collision·[crashed this step]
+    Each step, for drone i (d: true 3-D distances, r_safe: ``safety_radius_m``)::
+
+        r = −formation·‖p − slot‖
+            − proximity·Σ_obs max(0, r_safe + obstacle_margin − d)²
+            − separation·Σ_j max(0, separation_distance − d_ij)²
+            − effort·‖a‖²  −  collision·[crashed this step]
     """
 
     formation: float = 0.05
+    """Weight of the distance to the own nominal slot, per m."""
     proximity: float = 1.0
+    """Weight of the squared intrusion into an obstacle's margin, per m²."""
     obstacle_margin_m: float = 2.0
+    """Margin beyond the safety radius where the proximity term starts, m."""
     separation: float = 1.0
+    """Weight of the squared intrusion into another drone's separation distance, per m²."""
     separation_distance_m: float = 1.5
+    """Drone–drone distance below which the separation term starts, m."""
     effort: float = 0.01
+    """Weight of the squared normalised action ‖a‖²."""
     collision: float = 100.0
+    """Penalty on the step the drone crashes (obstacle, drone, ground, out of bounds)."""
 
     def __post_init__(self) -> None:
         _coerce(self, "reward.")

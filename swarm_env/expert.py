@@ -37,10 +37,15 @@ class PsoConfig:
     """PSO settings (SPEC §4.1)."""
 
     particles: int = 30
+    """Swarm size (particle 0 starts at the held Δc, particle 1 at Δc = 0)."""
     iterations: int = 40
+    """Iterations per run."""
     inertia: float = 0.7
+    """Inertia weight w of the velocity update."""
     c1: float = 1.5
+    """Cognitive coefficient (pull to the particle's best)."""
     c2: float = 1.5
+    """Social coefficient (pull to the swarm's best)."""
     v_clamp: float = 2.0
     """Velocity clamp per coordinate per iteration, m."""
 
@@ -58,34 +63,51 @@ class ExpertConfig:
     ablation: str = "none"
     """``"none"``, ``"no_prediction"``, ``"no_pso"`` or ``"repulsion_only"`` (§4.4)."""
     trigger_distance_m: float = 22.0
+    """d_trig: horizontal distance of any drone to an obstacle estimate that triggers, m."""
     pso: PsoConfig = field(default_factory=PsoConfig)
+    """The PSO's settings."""
     shift_bound_xy_m: float = 8.0
+    """b: every horizontal shift component stays within [−b, b], m."""
     shift_bounds_z_m: tuple[float, float] = (0.0, 6.0)
     """Bounds of the adaptive variant's vertical shift, m."""
     vertical_cost_weight: float = 1.0
+    """Weight of Δc_z² relative to the horizontal terms in the adaptive fitness."""
     d_min_m: float = 2.5
     """d_min of the fitness: 2 m in the paper variant, 2.5 m in the adaptive one."""
     penalty_weight: float = 1000.0
+    """W, the penalty weight of eq. 7."""
     climb_height_m: float = 4.0
     """H_clear of the paper's climb rule."""
     prediction_steps: int = 25
     """N_p of the adaptive fitness, steps."""
     return_threshold_steps: int = 15
+    """Steps without any obstacle in the trigger zone before the return (eq. 13) starts."""
     return_gain: float = 0.5
     """β of eq. 13."""
     return_shift_rate_mps: float = 3.0
     """Adaptive: top speed of the return ramp of the commanded shift back to 0, m/s."""
     return_tolerance_m: float = 0.5
+    """The return ends when every drone is within this distance of its nominal slot, m."""
     k_rep: float = 8.0
+    """Drone–drone repulsion gain, m/s² per m of intrusion."""
     repulsion_distance_m: float = 1.5
+    """Drone–drone distance below which the repulsion acts, m."""
     k_obs: float = 15.0
+    """Drone–obstacle (estimate) repulsion gain, m/s² per m of intrusion."""
     obstacle_margin_m: float = 2.0
+    """The obstacle repulsion acts within the safety radius plus this margin, m."""
     q_pos: float = 10.0
+    """MPC state weight of the position error: Q = diag(q_pos·I₃, q_vel·I₃)."""
     q_vel: float = 1.0
+    """MPC state weight of the velocity error."""
     r: float = 0.1
+    """MPC input weight: R = r·I₃."""
     pd_kp: float = 1.0
+    """Formation PD gain of ``repulsion_only``: u = kp·(slot − p) + kd·(v_c − v)."""
     pd_kd: float = 2.0
+    """Formation PD damping of ``repulsion_only``."""
     response_threshold_mps2: float = 0.5
+    """Commanded u_z above which the front subgroup counts as responding (``response_delay_s``), m/s²."""
     mpc_solver: str = "fast"
     """MPC backend: ``"fast"`` (exact, structure-exploiting: closed form when the limits are
     inactive, else a projected dual Newton method; ≈ 2 µs per solve) or ``"clarabel"`` (the

@@ -80,6 +80,8 @@ class SwarmGymEnv(RenderMixin, gym.Env[npt.NDArray[np.float32], npt.NDArray[np.f
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
+        """Starts an episode: ``(observation (N·D,) float32, {})``. ``seed`` reseeds every
+        stream of the world (Gymnasium's rule); without it the episode continues the sequence."""
         seed = None if seed is None else _check_seed(seed)  # TypeError / ValueError before Gymnasium's own check
         super().reset(seed=seed)
         obs = self._core.reset(seed)
@@ -89,6 +91,8 @@ class SwarmGymEnv(RenderMixin, gym.Env[npt.NDArray[np.float32], npt.NDArray[np.f
         return obs.reshape(-1), {}
 
     def step(self, action: Any) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """Applies the flat ``(3N,)`` action: ``(observation, reward, terminated, truncated,
+        info)`` as described in the class docstring (``info["metrics"]`` at the end)."""
         if self._ended:
             raise RuntimeError("step() called before reset() or after the episode ended; call reset()")
         try:

@@ -105,6 +105,22 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
 
     Actions for agents that already left the episode are ignored; a missing action for a live
     agent or an unknown agent name raises ``ValueError``.
+
+    ## Version History
+    The ids (``swarm_env/Swarm-v0``, ``swarm_env/SwarmRandom-v0``, module ``swarm_v0``) carry
+    a version that is bumped (``-v1``, ``swarm_v1``) by any change of the default observation
+    (content, layout, scaling), the reward, or the dynamics (motion, sensing, filtering,
+    collision and termination rules, the presets' scenarios), so that results reported
+    against an id stay comparable; ``tests/test_versioning.py`` holds a fingerprint of v0
+    episodes that fails on such a change. Options that are off by default (such as
+    ``ObservationConfig(conflict_features=True)``) and new APIs do not bump the id.
+
+    * **v0** (swarm-env 0.1.0): the paper scenario (SPEC §1) and the ``random`` preset;
+      double-integrator dynamics with the eq. 12 limits; noisy sensing and constant-velocity
+      Kalman filters; the per-agent observation above (D = 7 + G + 7·K + 10·O, 68 for the
+      paper scenario); the reward above with −100 on a crash; termination on obstacle
+      contact (continuous check, r = 1 m), drone contact (0.5 m), the ground or a 30 m slot
+      deviation; truncation of every agent at 160 steps.
     """
 
     # An instance attribute of ParallelEnv (each instance sets its own, render_fps = 1 / Ts);
@@ -150,6 +166,9 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
 
     # -- episode ----------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, Obs], Infos]:
+        """Starts an episode: ``(observations, infos)`` keyed by agent. ``seed`` reseeds every
+        stream of the world and the agents' spaces; without it the episode continues the
+        sequence. ``options`` is accepted and unused."""
         if seed is not None:
             seed = _check_seed(seed)
             for i, a in enumerate(self.possible_agents):
@@ -162,6 +181,8 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
         return {a: obs[i] for i, a in enumerate(self.agents)}, {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, Any]) -> ParallelStep:
+        """Applies one action per live agent: ``(observations, rewards, terminations,
+        truncations, infos)`` keyed by the agents that acted (see the class docstring)."""
         if not self._core.started:
             raise RuntimeError("step() called before reset()")
         if not self.agents:
