@@ -67,3 +67,18 @@ def test_every_readme_figure_is_in_the_docs_and_exists():
             assert start is not None
             if "](" in _blocks()[start[1]]:
                 assert ":relative-images:" in block, f"{name}: include of {start[1]} needs :relative-images:"
+
+
+def test_every_config_dataclass_has_a_reference_table():
+    import dataclasses
+    import inspect
+
+    import swarm_env.config
+    import swarm_env.expert
+    import swarm_env.shield
+
+    markers = set(re.findall(r"^<!-- swarm:config ([\w.]+) -->$", "".join(PAGES.values()), re.M))
+    for module in (swarm_env.config, swarm_env.expert, swarm_env.shield):
+        for name, obj in inspect.getmembers(module, inspect.isclass):
+            if dataclasses.is_dataclass(obj) and obj.__module__ == module.__name__ and not name.startswith("_"):
+                assert f"{module.__name__}.{name}" in markers, f"{module.__name__}.{name} has no table in docs/"

@@ -193,7 +193,16 @@ def _api_docstring(app: Sphinx, what: str, name: str, obj: Any, options: Any, li
     ]
 
 
+def _api_skip(app: Sphinx, what: str, name: str, obj: Any, skip: bool, options: Any) -> bool | None:
+    """The native module is private by name (``_core``) but public by use (``env.core`` is a
+    ``_core.CoreEnv``): document it, from its stubs."""
+    if name == "swarm_env._core":
+        return False
+    return None
+
+
 def setup(app: Sphinx) -> dict[str, Any]:
+    app.connect("autoapi-skip-member", _api_skip)
     app.connect("source-read", _source_read)
     app.connect("autodoc-process-docstring", _api_docstring)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
