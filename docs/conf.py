@@ -29,6 +29,7 @@ extensions = [
     "myst_parser",
     "autoapi.extension",
     "sphinx.ext.mathjax",
+    "sphinx-mathjax-offline",  # MathJax served from _static: the equations render offline
     # Methods that override Gymnasium's, PettingZoo's or SB3's without a docstring of their
     # own show the base class's, which are Google style (Args:, Returns:).
     "sphinx.ext.napoleon",
