@@ -81,14 +81,27 @@ def _field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
+def _short(value: Any) -> str:
+    """``repr`` with dataclass instances showing only their non-default fields."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        parts = []
+        for f in dataclasses.fields(value):
+            v = getattr(value, f.name)
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                parts.append(_short(v))
+            elif f.default is not dataclasses.MISSING and v != f.default:
+                parts.append(f"{f.name}={_short(v)}")
+        return f"{type(value).__name__}({', '.join(parts)})"
+    if isinstance(value, tuple) and value and dataclasses.is_dataclass(value[0]):
+        return "(" + ", ".join(_short(v) for v in value) + ")"
+    return repr(value)
+
+
 def _default(f: dataclasses.Field[Any]) -> str:
     if f.default is not dataclasses.MISSING:
-        return f"`{f.default!r}`"
+        return f"`{_short(f.default)}`"
     if f.default_factory is not dataclasses.MISSING:
-        value = f.default_factory()
-        if dataclasses.is_dataclass(value):
-            return f"`{type(value).__name__}()`"
-        return f"`{value!r}`"
+        return f"`{_short(f.default_factory())}`"
     return "required"
 
 
