@@ -130,17 +130,22 @@ def _check_seed(seed: int, count: int = 1) -> None:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from swarm_env import evaluate as ev
 
-    if args.policy not in ev.POLICIES and not args.policy.startswith("sb3:"):
-        raise UsageError(f"unknown policy {args.policy!r}; expected one of {', '.join(ev.POLICIES)} or sb3:PATH.zip")
+    learned = args.policy.startswith(("sb3:", "rllib:"))
+    if args.policy not in ev.POLICIES and not learned:
+        raise UsageError(
+            f"unknown policy {args.policy!r}; expected one of {', '.join(ev.POLICIES)}, sb3:PATH.zip or rllib:CHECKPOINT"
+        )
     if args.policy.startswith("sb3:") and not Path(args.policy[4:]).is_file():
         raise UsageError(f"no such model file: {args.policy[4:]!r} (from --policy {args.policy})")
+    if args.policy.startswith("rllib:") and not Path(args.policy[6:]).is_dir():
+        raise UsageError(f"no such checkpoint directory: {args.policy[6:]!r} (from --policy {args.policy})")
     if args.episodes < 1:
         raise UsageError(f"--episodes must be ≥ 1, got {args.episodes}")
     _check_seed(args.seed, args.episodes)
     shield = None
     if args.shield:
-        if not args.policy.startswith("sb3:"):
-            raise UsageError("--shield applies to sb3:PATH.zip policies")
+        if not learned:
+            raise UsageError("--shield applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
         from swarm_env.shield import SafetyShield
 
         shield = SafetyShield()
@@ -149,12 +154,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             args.policy, args.scenario, episodes=args.episodes, seed=args.seed, progress=not args.quiet, shield=shield
         )
     except ImportError as e:
-        raise UsageError(f"{args.policy} needs an optional dependency: {e} (pip install 'swarm-env[rl]')") from e
+        extra = "rllib" if args.policy.startswith("rllib:") else "rl"
+        raise UsageError(f"{args.policy} needs an optional dependency: {e} (pip install 'swarm-env[{extra}]')") from e
     except (ValueError, OSError) as e:  # e.g. a model for another scenario, an unreadable zip, training seeds
         raise UsageError(f"cannot evaluate {args.policy}: {e}") from e
     s = ev.summarize(rows)
     print(ev.format_summary(args.policy, s))
-    tag = Path(args.policy[4:]).stem if args.policy.startswith("sb3:") else args.policy
+    tag = Path(args.policy.split(":", 1)[1]).stem if learned else args.policy
+    if args.policy.startswith("rllib:"):
+        tag = "rllib_" + Path(args.policy[6:]).resolve().parent.name
     if shield is not None:
         tag += "_shielded"
     name = f"eval_{tag}_{args.scenario}_{args.episodes}ep_seed{args.seed}"
@@ -194,7 +202,8 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument(
         "--policy",
         default="pso-mpc",
-        help=f"one of {', '.join(POLICIES)}, or sb3:PATH.zip (a model trained by baselines/)",
+        help=f"one of {', '.join(POLICIES)}, sb3:PATH.zip (a model trained by baselines/), or rllib:CHECKPOINT "
+        "(an RLlib checkpoint directory from baselines/train_rllib.py)",
     )
     e.add_argument("--scenario", choices=["paper", "random"], default="random", help="scenario preset")
     e.add_argument("--episodes", type=int, default=100, help="number of episodes (≥ 1)")
@@ -205,7 +214,9 @@ def main(argv: list[str] | None = None) -> int:
         help="first seed (episodes use seed, seed+1, …); the default starts the held-out evaluation scenarios, "
         "disjoint from every training world of baselines/ (swarm_env.protocol)",
     )
-    e.add_argument("--shield", action="store_true", help="filter an sb3: policy's actions with the safety shield")
+    e.add_argument(
+        "--shield", action="store_true", help="filter an sb3:/rllib: policy's actions with the safety shield"
+    )
     e.add_argument("--out", default="out", help="directory for the CSV (per episode) and JSON (summary)")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=cmd_evaluate)

@@ -73,7 +73,7 @@ def evaluate(
     """Per-episode metrics of ``policy`` over seeds ``seed … seed+episodes−1``.
 
     ``policy`` is an expert name (:data:`swarm_env.expert.EXPERT_POLICIES`), ``"random"``,
-    ``"sb3:PATH.zip"``, or anything else together with ``episode_fn(cfg, seed) -> metrics``.
+    ``"sb3:PATH.zip"``, ``"rllib:CHECKPOINT"`` (:mod:`swarm_env.rllib_policy`), or anything else together with ``episode_fn(cfg, seed) -> metrics``.
     The default seeds are the held-out evaluation scenarios of :mod:`swarm_env.protocol`; an
     SB3 model whose sidecar names training worlds among ``seeds`` is refused (``ValueError``).
     ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters an SB3 policy's actions."""
@@ -84,8 +84,8 @@ def evaluate(
     episodes, seed = int(episodes), int(seed)
     cfg = make_config(scenario, **overrides)
     seeds = list(range(seed, seed + episodes))
-    if shield is not None and not policy.startswith("sb3:"):
-        raise ValueError("shield applies to sb3:PATH.zip policies")
+    if shield is not None and not policy.startswith(("sb3:", "rllib:")):
+        raise ValueError("shield applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
     bar = _progress(episodes, policy, progress)
     out: list[dict[str, Any]] = []
     try:
@@ -105,8 +105,16 @@ def evaluate(
                 pol = SB3Policy(policy[4:], shield=shield)
                 check_disjoint(pol.meta, seeds, f"model {policy[4:]}")
                 fn = pol
+            elif fn is None and policy.startswith("rllib:"):
+                from swarm_env.rllib_policy import RllibPolicy
+
+                rpol = RllibPolicy(policy[6:], shield=shield)
+                check_disjoint(rpol.meta, seeds, f"checkpoint {policy[6:]}")
+                fn = rpol
             if fn is None:
-                raise ValueError(f"unknown policy {policy!r}; expected one of {POLICIES} or sb3:PATH.zip")
+                raise ValueError(
+                    f"unknown policy {policy!r}; expected one of {POLICIES}, sb3:PATH.zip or rllib:CHECKPOINT"
+                )
             for s in seeds:
                 out.append(fn(cfg, s))
                 bar.update(1)

@@ -47,7 +47,7 @@ import gymnasium as gym
 import numpy as np
 
 try:
-    import ray  # noqa: F401  (the import error below names the extra)
+    import ray
     import torch
     from ray.rllib.core import COMPONENT_RL_MODULE
     from ray.rllib.core.columns import Columns
@@ -237,8 +237,8 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
 
     # -- construction ----------------------------------------------------------------------
     def _spaces(self) -> dict[str, tuple[gym.Space, gym.Space]]:
-        obs = gym.spaces.Dict({a: self.obs_space for a in self.agent_ids})
-        act = gym.spaces.Dict({a: self.act_space for a in self.agent_ids})
+        obs = gym.spaces.Dict(dict.fromkeys(self.agent_ids, self.obs_space))
+        act = gym.spaces.Dict(dict.fromkeys(self.agent_ids, self.act_space))
         return {
             INPUT_ENV_SPACES: (obs, act),
             INPUT_ENV_SINGLE_SPACES: (obs, act),

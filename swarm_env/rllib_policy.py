@@ -1,0 +1,174 @@
+"""RLlib checkpoints as swarm-env policies (``swarm-env evaluate --policy rllib:CHECKPOINT``).
+
+``CHECKPOINT`` is a directory written by ``Algorithm.save_to_path`` (``baselines/train_rllib.py``
+writes ``<out>/checkpoint``) or the shared RLModule's own directory inside it
+(``…/learner_group/learner/rl_module/shared``). Its sidecar ``CHECKPOINT/swarm.json`` (written
+by the training script) names the training worlds (:mod:`swarm_env.protocol` refuses
+evaluation seeds among them) and the observation options, applied at evaluation.
+
+The action is deterministic: the mean of the module's Gaussian (``forward_inference``),
+clipped to [-1, 1]. Ray and torch are imported only when a policy is loaded.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import swarm_env
+from swarm_env.config import ScenarioConfig
+
+SIDECAR = "swarm.json"
+MODULE_SUBDIR = ("learner_group", "learner", "rl_module")
+
+
+def write_sidecar(checkpoint: str | Path, **meta: Any) -> Path:
+    path = Path(checkpoint) / SIDECAR
+    path.write_text(json.dumps(meta, indent=2, default=lambda o: None))
+    return path
+
+
+def read_sidecar(checkpoint: str | Path) -> dict[str, Any]:
+    """The sidecar of a checkpoint (looked up in the checkpoint and, for a module directory,
+    in the algorithm checkpoint four levels up); defaults without one."""
+    meta: dict[str, Any] = {"mode": "shared", "obs": "local", "module_id": "shared"}
+    p = Path(checkpoint)
+    for d in (p, *list(p.parents)[:4]):
+        if (d / SIDECAR).is_file():
+            meta.update(json.loads((d / SIDECAR).read_text()))
+            break
+    return meta
+
+
+def module_dir(checkpoint: str | Path, module_id: str = "shared") -> Path:
+    """The RLModule directory of ``module_id`` in an algorithm checkpoint (or ``checkpoint``
+    itself when it is a module directory). FileNotFoundError when neither."""
+    p = Path(checkpoint)
+    if not p.is_dir():
+        raise FileNotFoundError(f"no RLlib checkpoint directory at {p}")
+    cand = p.joinpath(*MODULE_SUBDIR, module_id)
+    if cand.is_dir():
+        return cand
+    if (p / "module_state.pkl").is_file() or any(p.glob("module_state*")):
+        return p
+    raise FileNotFoundError(
+        f"{p} is neither an RLlib algorithm checkpoint with module {module_id!r} "
+        f"({'/'.join(MODULE_SUBDIR)}/{module_id}) nor an RLModule checkpoint"
+    )
+
+
+class NumpyModuleActor:
+    """The deterministic action of RLlib's default PPO module (MLP actor encoder + ``pi`` head,
+    diagonal Gaussian whose first half of ``action_dist_inputs`` is the mean) evaluated with
+    numpy: what ``forward_inference`` + the deterministic distribution give, without torch's
+    per-call overhead. Raises ``TypeError`` for other module layouts."""
+
+    def __init__(self, module: Any) -> None:
+        from torch import nn
+
+        try:
+            enc = module.encoder.actor_encoder.net.mlp
+            head = module.pi.net.mlp
+        except AttributeError as e:
+            raise TypeError(f"not RLlib's default PPO MLP module: {type(module).__name__}") from e
+        self.layers: list[tuple[str, Any, Any]] = []
+        for m in [*enc, *head]:
+            if isinstance(m, nn.Linear):
+                self.layers.append(("linear", m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()))
+            elif isinstance(m, nn.Tanh):
+                self.layers.append(("tanh", None, None))
+            elif isinstance(m, nn.ReLU):
+                self.layers.append(("relu", None, None))
+            else:
+                raise TypeError(f"NumpyModuleActor: unsupported layer {m!r}")
+        out = self.layers[-1][1].shape[1]
+        self.act_dim = int(np.prod(module.action_space.shape))
+        if out != 2 * self.act_dim:
+            raise TypeError(f"expected a diagonal Gaussian head (2 × {self.act_dim} outputs), got {out}")
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, np.float32)
+        for kind, w, b in self.layers:
+            if kind == "linear":
+                x = x @ w + b
+            elif kind == "tanh":
+                x = np.tanh(x)
+            else:
+                x = np.maximum(x, 0.0)
+        return np.clip(x[..., : self.act_dim], -1.0, 1.0).astype(np.float32)
+
+
+class RllibPolicy:
+    """Callable episode runner for :func:`swarm_env.evaluate.evaluate` (``episode_fn``), the
+    RLlib counterpart of :class:`swarm_env.sb3_policy.SB3Policy`: one ParallelEnv episode, a
+    crash ends that drone, the others fly on; ``shield`` filters the actions when given."""
+
+    def __init__(self, checkpoint: str | Path, shield: Any = None) -> None:
+        import torch
+        from ray.rllib.core.rl_module.rl_module import RLModule
+
+        self.meta = read_sidecar(checkpoint)
+        if self.meta.get("mode", "shared") != "shared" or self.meta.get("obs", "local") != "local":
+            raise ValueError(f"unsupported RLlib policy (mode {self.meta.get('mode')!r}, obs {self.meta.get('obs')!r})")
+        self.module = RLModule.from_checkpoint(str(module_dir(checkpoint, self.meta.get("module_id", "shared"))))
+        self.module.eval()
+        self._torch = torch
+        self.shield = shield
+        try:
+            self.actor: NumpyModuleActor | None = NumpyModuleActor(self.module)
+        except TypeError:
+            self.actor = None
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic actions (n, 3) for observations (n, D): the numpy copy of the actor
+        when the module has the default layout, else the module's own torch forward pass."""
+        if self.actor is not None:
+            return self.actor(obs)
+        return self.act_torch(obs)
+
+    def act_torch(self, obs: np.ndarray) -> np.ndarray:
+        """The same through the RLModule's ``forward_inference`` (torch)."""
+        torch = self._torch
+        with torch.no_grad():
+            out = self.module.forward_inference({"obs": torch.from_numpy(np.asarray(obs, np.float32))})
+            dist = self.module.get_inference_action_dist_cls().from_logits(out["action_dist_inputs"])
+            a = dist.to_deterministic().sample().numpy()
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+    def scenario(self, cfg: ScenarioConfig) -> ScenarioConfig:
+        """``cfg`` with the observation options the policy was trained with (sidecar)."""
+        want = bool(self.meta.get("observation", {}).get("conflict_features", False))
+        if cfg.observation.conflict_features == want:
+            return cfg
+        return dataclasses.replace(cfg, observation=dataclasses.replace(cfg.observation, conflict_features=want))
+
+    def __call__(self, cfg: ScenarioConfig, seed: int) -> dict[str, Any]:
+        env = swarm_env.parallel_env(self.scenario(cfg))
+        env.reset(seed=seed)
+        core = env.core
+        names = env.possible_agents
+        spent = 0.0
+        steps = interventions = decisions = 0
+        while env.agents:
+            obs = core.observations()
+            t0 = time.perf_counter()
+            act = self.act(obs)
+            if self.shield is not None:
+                act, intervened, _ = self.shield.filter_core(core, act)
+                alive = np.asarray(core.alive())
+                interventions += int(np.count_nonzero(np.asarray(intervened) & alive))
+                decisions += int(np.count_nonzero(alive))
+            spent += time.perf_counter() - t0
+            steps += 1
+            env.step({a: np.asarray(act[i], np.float32) for i, a in enumerate(names) if a in env.agents})
+        m = env.metrics()
+        m["inference_us_per_step"] = 1e6 * spent / max(steps, 1)
+        if self.shield is not None:
+            m["shield_interventions"] = interventions
+            m["shield_intervention_rate"] = interventions / max(decisions, 1)
+        return m
