@@ -129,8 +129,9 @@ class SwarmRllibParallelEnv(ParallelPettingZooEnv):
 
     Build it from an RLlib ``EnvContext`` / dict made by :func:`env_config`: copy ``k`` (in
     creation order) of env runner ``w`` seeds its first reset with the protocol key
-    ``runner_world_seeds(seed, w, num_envs)[k]``, later resets continue its stream. RLlib's
-    ``config.debugging(seed=…)`` is ignored in favour of those keys."""
+    ``runner_world_seeds(seed, w, num_envs)[k]`` (a seed RLlib passes to that first reset, from
+    ``config.debugging(seed=…)``, is ignored in favour of the key); later resets without a seed
+    continue its stream, an explicit seed reseeds."""
 
     _copies: dict[int, itertools.count] = {}  # noqa: RUF012 - per-process creation counter per runner
 
@@ -147,10 +148,8 @@ class SwarmRllibParallelEnv(ParallelPettingZooEnv):
         self.possible_agents = list(self.par_env.possible_agents)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        if self._first_seed is not None:
+        if self._first_seed is not None:  # the first reset: the protocol's key, whatever RLlib passes
             seed, self._first_seed = self._first_seed, None
-        else:
-            seed = None
         obs, infos = self.par_env.reset(seed=seed, options=options)
         self.agents = list(self.par_env.agents)
         return obs, infos or {}
@@ -386,7 +385,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
                 stop = total if end is None else end + 1
                 if stop <= start:
                     continue
-                ma_id = uuid.uuid4().hex
+                ma_id = f"{uuid.uuid4().hex}-w{e}"  # one id per world-episode chunk; names the world
                 for i in range(n):
                     r = e * n + i
                     if end is None:
@@ -525,6 +524,7 @@ def ppo_config(
     runner_resources: dict[str, float] | None = None,
     restart_failed_env_runners: bool = True,
     sample_timeout_s: float = 120.0,
+    health_probe_timeout_s: float = 10.0,
 ) -> Any:
     """RLlib's PPO (new API stack) with one module ``"shared"`` for every drone.
 
@@ -532,7 +532,10 @@ def ppo_config(
     (:class:`SwarmRllibParallelEnv` in RLlib's ``MultiAgentEnvRunner``). ``envs_per_runner``:
     worlds per env runner. ``train_batch``: agent-steps per iteration (default: 128 steps of
     every row of every runner). ``runner_resources``: custom Ray resources each env runner
-    requests (pins runners to nodes that offer them). Steps are counted in agent-steps."""
+    requests (pins runners to nodes that offer them). Steps are counted in agent-steps.
+    ``restart_failed_env_runners``: a lost env runner (its node died) is dropped from
+    sampling and restarted when resources allow; training goes on with the healthy ones
+    (health probes time out after ``health_probe_timeout_s``). Off: the first failure raises."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
@@ -581,7 +584,11 @@ def ppo_config(
             entropy_coeff=0.0,
             use_kl_loss=False,
         )
-        .fault_tolerance(restart_failed_env_runners=restart_failed_env_runners)
+        .fault_tolerance(
+            restart_failed_env_runners=restart_failed_env_runners,
+            env_runner_health_probe_timeout_s=float(health_probe_timeout_s),
+            delay_between_env_runner_restarts_s=5.0,
+        )
         .debugging(seed=int(training_seed))
     )
     if adapter == "pettingzoo":
