@@ -6,6 +6,9 @@
 #   Python (Debian/Ubuntu, PEP 668 "externally managed") is never installed into. When
 #   `python3 -m venv` is unavailable (Debian's python3-venv missing) and we are root with
 #   apt-get, python3-venv is installed first.
+# swarm_rllib_python: sets PY to the second environment's Python, ./.venv-rllib (created on
+#   first use; override with SWARM_ENV_RLLIB_VENV): Ray RLlib pins gymnasium 1.2.2, so it cannot
+#   share the main environment (gymnasium 1.4); the suite runs in both.
 # swarm_install EXTRAS: installs the project's dependencies (with EXTRAS, e.g. "test,rl"),
 #   then builds the Rust extension and installs the project in editable mode, printing
 #   cargo's progress.
@@ -28,13 +31,13 @@ swarm_base_python() {
 }
 
 swarm_make_venv() {
-  local base
+  local base dir="${1:-.venv}"
   base=$(swarm_base_python)
-  echo "== creating the project venv .venv with $(command -v "$base") ($("$base" --version 2>&1)) =="
-  if "$base" -m venv .venv 2>/tmp/swarm-env-venv.err; then
+  echo "== creating the venv $dir with $(command -v "$base") ($("$base" --version 2>&1)) =="
+  if "$base" -m venv "$dir" 2>/tmp/swarm-env-venv.err; then
     return 0
   fi
-  rm -rf .venv
+  rm -rf "$dir"
   if grep -qi "ensurepip\|venv" /tmp/swarm-env-venv.err && command -v apt-get >/dev/null 2>&1 &&
     [ "$(id -u)" -eq 0 ]; then
     local ver
@@ -43,7 +46,7 @@ swarm_make_venv() {
     apt-get update
     DEBIAN_FRONTEND=noninteractive apt-get install -y "python${ver}-venv" ||
       DEBIAN_FRONTEND=noninteractive apt-get install -y python3-venv
-    "$base" -m venv .venv || swarm_die "cannot create .venv even after installing python3-venv"
+    "$base" -m venv "$dir" || swarm_die "cannot create $dir even after installing python3-venv"
   else
     cat /tmp/swarm-env-venv.err >&2
     swarm_die "cannot create a virtual environment with '$base -m venv' (on Debian/Ubuntu: apt-get install python3-venv)"
@@ -64,6 +67,17 @@ swarm_python() {
   fi
   command -v cargo >/dev/null 2>&1 ||
     swarm_die "swarm-env builds a Rust extension: install Rust (cargo ≥ 1.85) first, e.g. with rustup"
+  export PY
+}
+
+swarm_rllib_python() {
+  local dir="${SWARM_ENV_RLLIB_VENV:-.venv-rllib}"
+  if [ ! -x "$dir/bin/python" ]; then
+    swarm_make_venv "$dir"
+  else
+    echo "== using the RLlib venv $dir =="
+  fi
+  PY="$(cd "$dir" && pwd)/bin/python"
   export PY
 }
 

@@ -5,6 +5,11 @@
 # Installs into the active virtual environment, else into the project venv ./.venv (created
 # here). The first run downloads ≈ 5.8 GB (torch with its CUDA wheels) and takes ≈ 10 min
 # to install and build, plus ≈ 15 min of tests on 2 cores.
+# Then the whole pytest suite again in a second environment, ./.venv-rllib, with Ray RLlib
+# (ray[rllib] 2.61 pins gymnasium 1.2.2, the oldest gymnasium the package supports; the first
+# environment resolves the newest, 1.4): there tests/test_rllib.py (a real 2-node Ray cluster)
+# is required, in the first it is skipped with that reason. Torch comes from pip's cache;
+# the Rust extension is reused (abi3). Set SWARM_ENV_SKIP_RLLIB_ENV=1 to skip this part.
 # Any failure fails the script; pytest's "no tests collected" (exit 5) is a failure too.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,17 +32,33 @@ export SWARM_ENV_REQUIRE_ALL=1
 export MPLBACKEND=Agg
 # Property-based tests run their CI profile (≥ 1,000 examples per strategy).
 export HYPOTHESIS_PROFILE=ci
-set +e
-"$PY" -m pytest tests -q
-status=$?
-set -e
-if [ "$status" -eq 5 ]; then
-  echo "pytest collected no tests: failing" >&2
-  exit 1
-fi
-if [ "$status" -ne 0 ]; then
-  exit "$status"
-fi
+run_pytest() {
+  "$PY" -c 'import gymnasium, sys; print(f"== pytest with gymnasium {gymnasium.__version__} ({sys.prefix}) ==")'
+  set +e
+  "$PY" -m pytest tests -q
+  local status=$?
+  set -e
+  if [ "$status" -eq 5 ]; then
+    echo "pytest collected no tests: failing" >&2
+    exit 1
+  fi
+  if [ "$status" -ne 0 ]; then
+    exit "$status"
+  fi
+}
+run_pytest
 
 echo "== packaging: the wheel, installed into a clean venv =="
 bash scripts/check_wheel.sh "$PY"
+
+if [ "${SWARM_ENV_SKIP_RLLIB_ENV:-0}" != "1" ]; then
+  echo "== second environment: gymnasium 1.2.2 with Ray RLlib (.venv-rllib) =="
+  swarm_rllib_python
+  swarm_install "test,bench,rl,rllib"
+  "$PY" -c 'import gymnasium; v = gymnasium.__version__; assert v.startswith("1.2."), f"expected gymnasium 1.2.x, got {v}"'
+  # The RLlib tests (a real 2-node cluster) must run here: a missing ray fails them. The
+  # property-based tests run their dev profile (100 examples) here: they test the Rust core,
+  # which the first environment already gave ≥ 1,000 examples per strategy.
+  export SWARM_ENV_REQUIRE_RLLIB=1 HYPOTHESIS_PROFILE=dev
+  run_pytest
+fi

@@ -202,8 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument(
         "--policy",
         default="pso-mpc",
-        help=f"one of {', '.join(POLICIES)}, sb3:PATH.zip (a model trained by baselines/), or rllib:CHECKPOINT "
-        "(an RLlib checkpoint directory from baselines/train_rllib.py)",
+        help=f"one of {', '.join(POLICIES)}, sb3:PATH.zip or rllib:DIR (baselines/)",
     )
     e.add_argument("--scenario", choices=["paper", "random"], default="random", help="scenario preset")
     e.add_argument("--episodes", type=int, default=100, help="number of episodes (≥ 1)")
