@@ -161,8 +161,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     s = ev.summarize(rows)
     print(ev.format_summary(args.policy, s))
     tag = Path(args.policy.split(":", 1)[1]).stem if learned else args.policy
-    if args.policy.startswith("rllib:"):
-        tag = "rllib_" + Path(args.policy[6:]).resolve().parent.name
+    if args.policy.startswith("rllib:"):  # …/NAME or …/NAME/checkpoint → rllib_NAME
+        d = Path(args.policy[6:]).resolve()
+        tag = "rllib_" + (d.parent.name if d.name == "checkpoint" else d.name).removeprefix("rllib_")
     if shield is not None:
         tag += "_shielded"
     name = f"eval_{tag}_{args.scenario}_{args.episodes}ep_seed{args.seed}"
