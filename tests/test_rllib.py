@@ -204,6 +204,27 @@ def test_config_rejects_bad_values():
         rllib_env.env_config(training_seed=100)
 
 
+def test_committed_rllib_model_reproduces_its_first_held_out_episodes():
+    """models/rllib_s0 (the README's RLlib result) re-flies its committed evaluation."""
+    import csv
+
+    from swarm_env import evaluate as ev
+
+    model = ROOT / "models" / "rllib_s0"
+    assert sum(f.stat().st_size for f in model.rglob("*") if f.is_file()) <= 5 * 2**20
+    meta = json.loads((model / "swarm.json").read_text())
+    assert all(hi < 1_000_000 for _, hi in meta["train_world_seeds"])
+    rows = list(csv.DictReader((ROOT / "docs/results/learned/rllib_s0/eval_rllib.csv").open()))
+    assert len(rows) == 100 and int(rows[0]["seed"]) == 1_000_000
+    got = ev.evaluate(f"rllib:{model}", "random", episodes=3, seed=1_000_000, progress=False)
+    for want, have in zip(rows[:3], got):
+        assert int(want["collisions"]) == have["collisions"]
+        assert int(want["survivors"]) == have["survivors"]
+        assert float(want["formation_rms_m"]) == pytest.approx(have["formation_rms_m"], rel=1e-3, abs=1e-3)
+    summary = json.loads((ROOT / "docs/results/learned/rllib_s0/eval_rllib.json").read_text())
+    assert summary["collision_rate"] == sum(int(r["collisions"]) > 0 for r in rows) / 100
+
+
 # -- bad input to the script and the CLI -------------------------------------------------------
 
 
