@@ -193,6 +193,24 @@ def test_batch_runner_logp_matches_the_module_distribution(local_ray):
     np.testing.assert_allclose(e.get_extra_model_outputs("action_dist_inputs"), inputs.numpy(), rtol=1e-6)
 
 
+def test_ppo_trains_through_the_pettingzoo_adapter(local_ray):
+    """RLlib's own MultiAgentEnvRunner over SwarmRllibParallelEnv: a PPO iteration with the
+    shared module (random-action-like early policies end episodes with mixed last steps)."""
+    cfg = rllib_env.ppo_config(
+        "pettingzoo", num_env_runners=0, envs_per_runner=1, train_batch=2048, minibatch=512, epochs=1
+    )
+    algo = cfg.build_algo()
+    try:
+        r = algo.train()
+        learned = r["learners"][rllib_env.SHARED]
+        assert learned["num_module_steps_trained"] >= 2048
+        assert np.isfinite(learned["policy_loss"]) and np.isfinite(learned["vf_loss"])
+        assert set(r["env_runners"]["num_agent_steps_sampled"]) <= {f"drone_{i}" for i in range(12)}
+        assert r["env_runners"]["num_episodes"] >= 1
+    finally:
+        algo.stop()
+
+
 def test_config_rejects_bad_values():
     with pytest.raises(ValueError, match="adapter"):
         rllib_env.ppo_config("vector")
