@@ -2,7 +2,8 @@
 
     python -m swarm_env.rllib_bench --worlds 16 --seconds 5 [--json out.json]
 
-One process, one env runner (RLlib's local runner, no Ray actors): agent-steps per second
+One process, one env runner (RLlib's local runner, no Ray actors; each ``sample()`` collects
+what one training iteration's does, 128 steps of every row): agent-steps per second
 (one drone's step is one agent-step) over ``--worlds`` worlds of the ``random`` preset, keyed
 by the protocol's training seeds, for
 
@@ -59,7 +60,8 @@ def run(worlds: int = 16, seconds: float = 5.0, repeats: int = 3, pettingzoo: bo
     runner = SwarmBatchEnvRunner(config=cfg)
     rows = runner.rows
     res["rows"] = rows
-    steps_per_sample = 32
+    steps_per_sample = runner._fragment()  # what one training sample() collects (128 steps by default)
+    res["steps_per_sample"] = steps_per_sample
 
     venv = SwarmVecEnv(worlds, scenario="random", seed=runner.world_seeds[0])
     venv.reset()
