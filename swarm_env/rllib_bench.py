@@ -23,13 +23,14 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 
-def _best_rate(fn, seconds: float, repeats: int) -> float:
+def _best_rate(fn: Callable[[], int], seconds: float, repeats: int) -> float:
     """Agent-steps/s: ``fn()`` returns the agent-steps it did; best of ``repeats`` windows."""
     fn()  # warm-up
     best = 0.0
@@ -74,14 +75,15 @@ def run(worlds: int = 16, seconds: float = 5.0, repeats: int = 3, pettingzoo: bo
     res["swarmvecenv_random"] = _best_rate(vec_random, seconds, repeats)
 
     module = runner.module[SHARED]
-    obs = venv.reset()
+    obs = np.asarray(venv.reset())
 
     def vec_policy() -> int:
         nonlocal obs
         with torch.no_grad():
             out = module.forward_exploration({"obs": torch.from_numpy(obs)})
             a = module.get_exploration_action_dist_cls().from_logits(out["action_dist_inputs"]).sample().numpy()
-        obs, _, _, _ = venv.step(np.clip(a, -1, 1).astype(np.float32))
+        next_obs, _, _, _ = venv.step(np.clip(a, -1, 1).astype(np.float32))
+        obs = np.asarray(next_obs)
         return rows
 
     res["swarmvecenv_policy"] = _best_rate(vec_policy, seconds, repeats)

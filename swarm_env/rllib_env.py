@@ -102,7 +102,7 @@ def env_config(
     return {"scenario_json": cfg.to_json(), "training_seed": int(training_seed), "reward_scale": float(reward_scale)}
 
 
-def _scenario(config: dict) -> ScenarioConfig:
+def _scenario(config: dict[str, Any]) -> ScenarioConfig:
     js = config.get("scenario_json")
     if js is not None:
         return ScenarioConfig.from_core(json.loads(js))
@@ -133,9 +133,9 @@ class SwarmRllibParallelEnv(ParallelPettingZooEnv):
     ``config.debugging(seed=…)``, is ignored in favour of the key); later resets without a seed
     continue its stream, an explicit seed reseeds."""
 
-    _copies: dict[int, itertools.count] = {}  # noqa: RUF012 - per-process creation counter per runner
+    _copies: dict[int, itertools.count[int]] = {}  # noqa: RUF012 - per-process creation counter per runner
 
-    def __init__(self, config: dict | None = None) -> None:
+    def __init__(self, config: dict[str, Any] | None = None) -> None:
         config = dict(config or {})
         cfg = _scenario(config)
         worker = int(getattr(config, "worker_index", 0) or config.get("worker_index", 0) or 0)
@@ -147,14 +147,18 @@ class SwarmRllibParallelEnv(ParallelPettingZooEnv):
         self.agents = list(self.par_env.agents)
         self.possible_agents = list(self.par_env.possible_agents)
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
         if self._first_seed is not None:  # the first reset: the protocol's key, whatever RLlib passes
             seed, self._first_seed = self._first_seed, None
         obs, infos = self.par_env.reset(seed=seed, options=options)
         self.agents = list(self.par_env.agents)
         return obs, infos or {}
 
-    def step(self, action_dict: dict):
+    def step(
+        self, action_dict: dict[str, Any]
+    ) -> tuple[dict[str, Any], dict[str, Any], dict[str, bool], dict[str, bool], dict[str, Any]]:
         obs, rew, term, trunc, infos = self.par_env.step(action_dict)
         # Fresh dicts (RLlib writes "__all__" into them).
         obs, term, trunc, infos = dict(obs), dict(term), dict(trunc), dict(infos)
@@ -170,7 +174,7 @@ class SwarmRllibParallelEnv(ParallelPettingZooEnv):
         return obs, rew, term, trunc, infos
 
 
-def make_parallel_env(config: dict | None = None) -> SwarmRllibParallelEnv:
+def make_parallel_env(config: dict[str, Any] | None = None) -> SwarmRllibParallelEnv:
     """Env creator for ``tune.register_env`` / ``PPOConfig().environment(env=…)``."""
     return SwarmRllibParallelEnv(config)
 
@@ -235,7 +239,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         self._crash_window: deque[bool] = deque(maxlen=max(int(self.config.metrics_num_episodes_for_smoothing), 1))
 
     # -- construction ----------------------------------------------------------------------
-    def _spaces(self) -> dict[str, tuple[gym.Space, gym.Space]]:
+    def _spaces(self) -> dict[str, tuple[gym.Space[Any], gym.Space[Any]]]:
         obs = gym.spaces.Dict(dict.fromkeys(self.agent_ids, self.obs_space))
         act = gym.spaces.Dict(dict.fromkeys(self.agent_ids, self.act_space))
         return {
@@ -244,7 +248,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
             SHARED: (self.obs_space, self.act_space),
         }
 
-    def get_spaces(self) -> dict[str, tuple[gym.Space, gym.Space]]:
+    def get_spaces(self) -> dict[str, tuple[gym.Space[Any], gym.Space[Any]]]:
         return self.spaces
 
     def make_env(self) -> None:
@@ -269,7 +273,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         rfl = self.config.rollout_fragment_length
         if rfl != "auto":
             return max(int(rfl), 1)
-        per_runner = self.config.total_train_batch_size / max(int(self.config.num_env_runners or 0), 1)
+        per_runner = float(self.config.total_train_batch_size) / max(int(self.config.num_env_runners or 0), 1)
         return max(math.ceil(per_runner / self.rows), 1)
 
     def _act(self, obs: np.ndarray, explore: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -326,7 +330,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         assert obs is not None
         t = 0
         episodes_done = 0
-        while (t < steps) if steps is not None else (episodes_done < num_episodes):
+        while (t < steps) if steps is not None else (episodes_done < (num_episodes or 0)):
             if t == cap:  # grow (num_episodes mode)
                 cap *= 2
                 obs_buf = np.concatenate([obs_buf, np.empty_like(obs_buf[: cap - t])])
@@ -366,13 +370,27 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         self._obs = obs
         obs_buf[t] = obs
         total = t
-        episodes = self._episodes(total, obs_buf, act_buf, logp_buf, din_buf, rew_buf, term_buf, trunc_buf, finals)
+        episodes: list[Any] = self._episodes(
+            total, obs_buf, act_buf, logp_buf, din_buf, rew_buf, term_buf, trunc_buf, finals
+        )
         self._log_sampled(total)
         return episodes
 
-    def _episodes(self, total, obs_buf, act_buf, logp_buf, din_buf, rew_buf, term_buf, trunc_buf, finals):
+    def _episodes(
+        self,
+        total: int,
+        obs_buf: np.ndarray,
+        act_buf: np.ndarray,
+        logp_buf: np.ndarray,
+        din_buf: np.ndarray | None,
+        rew_buf: np.ndarray,
+        term_buf: np.ndarray,
+        trunc_buf: np.ndarray,
+        finals: dict[tuple[int, int], np.ndarray],
+    ) -> list[Any]:
         """One SingleAgentEpisode per row and episode chunk, from the rollout arrays."""
         n = self.n_drones
+        assert din_buf is not None, "the rollout filled the action-distribution inputs"
         out: list[SingleAgentEpisode] = []
         ends_by_world: dict[int, list[int]] = {}
         for t, e in finals:
@@ -434,7 +452,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         m.log_value((NUM_MODULE_STEPS_SAMPLED, SHARED), steps * self.rows, reduce="sum")
         m.log_value((NUM_MODULE_STEPS_SAMPLED_LIFETIME, SHARED), steps * self.rows, reduce="lifetime_sum")
 
-    def get_metrics(self) -> dict:
+    def get_metrics(self) -> dict[str, Any]:
         m = self.metrics
         win = max(1, math.ceil(self.config.metrics_num_episodes_for_smoothing / (self.config.num_env_runners or 1)))
         for length, ret, sec, crashed in self._done_eps:
@@ -447,7 +465,8 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
             m.log_dict({EPISODE_LEN_MAX: length, EPISODE_RETURN_MAX: ret}, reduce="max", window=win)
             del sec
         self._done_eps.clear()
-        return m.reduce()
+        reduced: dict[str, Any] = m.reduce()
+        return reduced
 
     # -- state (weights sync, checkpoints) -------------------------------------------------
     def get_state(
@@ -456,7 +475,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         *,
         not_components: str | Collection[str] | None = None,
         **kwargs: Any,
-    ) -> dict:
+    ) -> dict[str, Any]:
         from ray.rllib.core import COMPONENT_ENV_TO_MODULE_CONNECTOR, COMPONENT_MODULE_TO_ENV_CONNECTOR
 
         state: dict[str, Any] = {NUM_ENV_STEPS_SAMPLED_LIFETIME: self.num_env_steps_sampled_lifetime}
@@ -473,7 +492,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
             state[COMPONENT_MODULE_TO_ENV_CONNECTOR] = self._module_to_env.get_state()
         return state
 
-    def set_state(self, state: dict) -> None:
+    def set_state(self, state: dict[str, Any]) -> None:
         from ray.rllib.core import COMPONENT_ENV_TO_MODULE_CONNECTOR, COMPONENT_MODULE_TO_ENV_CONNECTOR
 
         if COMPONENT_ENV_TO_MODULE_CONNECTOR in state:
@@ -492,16 +511,16 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         if NUM_ENV_STEPS_SAMPLED_LIFETIME in state:
             self.num_env_steps_sampled_lifetime = state[NUM_ENV_STEPS_SAMPLED_LIFETIME]
 
-    def get_ctor_args_and_kwargs(self):
+    def get_ctor_args_and_kwargs(self) -> tuple[tuple[Any, ...], dict[str, Any]]:
         return ((), {"config": self.config})
 
-    def get_checkpointable_components(self):
+    def get_checkpointable_components(self) -> list[tuple[str, Any]]:
         return [(COMPONENT_RL_MODULE, self.module)]
 
     # -- diagnostics -----------------------------------------------------------------------
     def node_id(self) -> str:
         """The Ray node this runner lives on (tests check placement)."""
-        return ray.get_runtime_context().get_node_id()
+        return str(ray.get_runtime_context().get_node_id())
 
 
 # -- the PPO config ---------------------------------------------------------------------------

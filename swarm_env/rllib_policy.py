@@ -138,7 +138,8 @@ class RllibPolicy:
             out = self.module.forward_inference({"obs": torch.from_numpy(np.asarray(obs, np.float32))})
             dist = self.module.get_inference_action_dist_cls().from_logits(out["action_dist_inputs"])
             a = dist.to_deterministic().sample().numpy()
-        return np.clip(a, -1.0, 1.0).astype(np.float32)
+        clipped: np.ndarray = np.clip(a, -1.0, 1.0).astype(np.float32)
+        return clipped
 
     def scenario(self, cfg: ScenarioConfig) -> ScenarioConfig:
         """``cfg`` with the observation options the policy was trained with (sidecar)."""
