@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -391,6 +392,7 @@ def cluster():
             ray.shutdown()
         for node in reversed(nodes):
             node.stop()
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def test_cluster_has_two_nodes_with_a_runner_slot_each(cluster):
