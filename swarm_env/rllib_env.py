@@ -102,7 +102,7 @@ def env_config(
     return {"scenario_json": cfg.to_json(), "training_seed": int(training_seed), "reward_scale": float(reward_scale)}
 
 
-def _scenario(config: dict) -> ScenarioConfig:
+def _scenario(config: dict[str, Any]) -> ScenarioConfig:
     js = config.get("scenario_json")
     if js is not None:
         return ScenarioConfig.from_core(json.loads(js))
@@ -124,7 +124,7 @@ def runner_world_seeds(training_seed: int, worker_index: int | None, num_worlds:
 # -- the PettingZoo path ----------------------------------------------------------------------
 
 
-class SwarmRllibParallelEnv(ParallelPettingZooEnv):
+class SwarmRllibParallelEnv(ParallelPettingZooEnv):  # type: ignore[misc]  # ray is untyped
     """RLlib ``MultiAgentEnv`` over :class:`swarm_env.SwarmParallelEnv` (see the module doc).
 
     Build it from an RLlib ``EnvContext`` / dict made by :func:`env_config`: copy ``k`` (in
@@ -133,9 +133,9 @@ class SwarmRllibParallelEnv(ParallelPettingZooEnv):
     ``config.debugging(seed=…)``, is ignored in favour of the key); later resets without a seed
     continue its stream, an explicit seed reseeds."""
 
-    _copies: dict[int, itertools.count] = {}  # noqa: RUF012 - per-process creation counter per runner
+    _copies: dict[int, itertools.count[int]] = {}  # noqa: RUF012 - per-process creation counter per runner
 
-    def __init__(self, config: dict | None = None) -> None:
+    def __init__(self, config: dict[str, Any] | None = None) -> None:
         config = dict(config or {})
         cfg = _scenario(config)
         worker = int(getattr(config, "worker_index", 0) or config.get("worker_index", 0) or 0)
@@ -147,14 +147,14 @@ class SwarmRllibParallelEnv(ParallelPettingZooEnv):
         self.agents = list(self.par_env.agents)
         self.possible_agents = list(self.par_env.possible_agents)
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, Any]:
         if self._first_seed is not None:  # the first reset: the protocol's key, whatever RLlib passes
             seed, self._first_seed = self._first_seed, None
         obs, infos = self.par_env.reset(seed=seed, options=options)
         self.agents = list(self.par_env.agents)
         return obs, infos or {}
 
-    def step(self, action_dict: dict):
+    def step(self, action_dict: dict[str, Any]) -> tuple[Any, Any, Any, Any, Any]:
         obs, rew, term, trunc, infos = self.par_env.step(action_dict)
         # Fresh dicts (RLlib writes "__all__" into them).
         obs, term, trunc, infos = dict(obs), dict(term), dict(trunc), dict(infos)
@@ -170,7 +170,7 @@ class SwarmRllibParallelEnv(ParallelPettingZooEnv):
         return obs, rew, term, trunc, infos
 
 
-def make_parallel_env(config: dict | None = None) -> SwarmRllibParallelEnv:
+def make_parallel_env(config: dict[str, Any] | None = None) -> SwarmRllibParallelEnv:
     """Env creator for ``tune.register_env`` / ``PPOConfig().environment(env=…)``."""
     return SwarmRllibParallelEnv(config)
 
@@ -178,7 +178,7 @@ def make_parallel_env(config: dict | None = None) -> SwarmRllibParallelEnv:
 # -- the Rust-batch path ----------------------------------------------------------------------
 
 
-class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
+class SwarmBatchEnvRunner(EnvRunner, Checkpointable):  # type: ignore[misc]  # ray is untyped
     """An RLlib ``EnvRunner`` stepping ``num_envs_per_env_runner`` worlds of the Rust batch
     with the shared RLModule (see the module doc). Use it with
     ``config.env_runners(env_runner_cls=SwarmBatchEnvRunner)``, a multi-agent config whose
@@ -235,7 +235,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         self._crash_window: deque[bool] = deque(maxlen=max(int(self.config.metrics_num_episodes_for_smoothing), 1))
 
     # -- construction ----------------------------------------------------------------------
-    def _spaces(self) -> dict[str, tuple[gym.Space, gym.Space]]:
+    def _spaces(self) -> dict[str, tuple[gym.Space[Any], gym.Space[Any]]]:
         obs = gym.spaces.Dict(dict.fromkeys(self.agent_ids, self.obs_space))
         act = gym.spaces.Dict(dict.fromkeys(self.agent_ids, self.act_space))
         return {
@@ -244,7 +244,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
             SHARED: (self.obs_space, self.act_space),
         }
 
-    def get_spaces(self) -> dict[str, tuple[gym.Space, gym.Space]]:
+    def get_spaces(self) -> dict[str, tuple[gym.Space[Any], gym.Space[Any]]]:
         return self.spaces
 
     def make_env(self) -> None:
@@ -270,7 +270,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         if rfl != "auto":
             return max(int(rfl), 1)
         per_runner = self.config.total_train_batch_size / max(int(self.config.num_env_runners or 0), 1)
-        return max(math.ceil(per_runner / self.rows), 1)
+        return max(math.ceil(per_runner / self.rows), 1)  # type: ignore[no-any-return]
 
     def _act(self, obs: np.ndarray, explore: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Actions (unclipped), their log-probabilities and the distribution inputs."""
@@ -326,7 +326,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         assert obs is not None
         t = 0
         episodes_done = 0
-        while (t < steps) if steps is not None else (episodes_done < num_episodes):
+        while (t < steps) if steps is not None else (episodes_done < (num_episodes or 0)):
             if t == cap:  # grow (num_episodes mode)
                 cap *= 2
                 obs_buf = np.concatenate([obs_buf, np.empty_like(obs_buf[: cap - t])])
@@ -370,7 +370,18 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         self._log_sampled(total)
         return episodes
 
-    def _episodes(self, total, obs_buf, act_buf, logp_buf, din_buf, rew_buf, term_buf, trunc_buf, finals):
+    def _episodes(
+        self,
+        total: int,
+        obs_buf: np.ndarray,
+        act_buf: np.ndarray,
+        logp_buf: np.ndarray,
+        din_buf: Any,
+        rew_buf: np.ndarray,
+        term_buf: np.ndarray,
+        trunc_buf: np.ndarray,
+        finals: dict[tuple[int, int], np.ndarray],
+    ) -> list[Any]:
         """One SingleAgentEpisode per row and episode chunk, from the rollout arrays."""
         n = self.n_drones
         out: list[SingleAgentEpisode] = []
@@ -434,7 +445,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         m.log_value((NUM_MODULE_STEPS_SAMPLED, SHARED), steps * self.rows, reduce="sum")
         m.log_value((NUM_MODULE_STEPS_SAMPLED_LIFETIME, SHARED), steps * self.rows, reduce="lifetime_sum")
 
-    def get_metrics(self) -> dict:
+    def get_metrics(self) -> dict[str, Any]:
         m = self.metrics
         win = max(1, math.ceil(self.config.metrics_num_episodes_for_smoothing / (self.config.num_env_runners or 1)))
         for length, ret, sec, crashed in self._done_eps:
@@ -447,7 +458,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
             m.log_dict({EPISODE_LEN_MAX: length, EPISODE_RETURN_MAX: ret}, reduce="max", window=win)
             del sec
         self._done_eps.clear()
-        return m.reduce()
+        return m.reduce()  # type: ignore[no-any-return]
 
     # -- state (weights sync, checkpoints) -------------------------------------------------
     def get_state(
@@ -456,7 +467,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         *,
         not_components: str | Collection[str] | None = None,
         **kwargs: Any,
-    ) -> dict:
+    ) -> dict[str, Any]:
         from ray.rllib.core import COMPONENT_ENV_TO_MODULE_CONNECTOR, COMPONENT_MODULE_TO_ENV_CONNECTOR
 
         state: dict[str, Any] = {NUM_ENV_STEPS_SAMPLED_LIFETIME: self.num_env_steps_sampled_lifetime}
@@ -473,7 +484,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
             state[COMPONENT_MODULE_TO_ENV_CONNECTOR] = self._module_to_env.get_state()
         return state
 
-    def set_state(self, state: dict) -> None:
+    def set_state(self, state: dict[str, Any]) -> None:
         from ray.rllib.core import COMPONENT_ENV_TO_MODULE_CONNECTOR, COMPONENT_MODULE_TO_ENV_CONNECTOR
 
         if COMPONENT_ENV_TO_MODULE_CONNECTOR in state:
@@ -492,16 +503,16 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         if NUM_ENV_STEPS_SAMPLED_LIFETIME in state:
             self.num_env_steps_sampled_lifetime = state[NUM_ENV_STEPS_SAMPLED_LIFETIME]
 
-    def get_ctor_args_and_kwargs(self):
+    def get_ctor_args_and_kwargs(self) -> tuple[tuple[()], dict[str, Any]]:
         return ((), {"config": self.config})
 
-    def get_checkpointable_components(self):
+    def get_checkpointable_components(self) -> list[tuple[str, Any]]:
         return [(COMPONENT_RL_MODULE, self.module)]
 
     # -- diagnostics -----------------------------------------------------------------------
     def node_id(self) -> str:
         """The Ray node this runner lives on (tests check placement)."""
-        return ray.get_runtime_context().get_node_id()
+        return str(ray.get_runtime_context().get_node_id())
 
 
 # -- the PPO config ---------------------------------------------------------------------------
