@@ -9,8 +9,10 @@
 # Then the whole pytest suite again in a second environment, ./.venv-rllib, with Ray RLlib
 # (ray[rllib] 2.61 pins gymnasium 1.2.2, the oldest gymnasium the package supports; the first
 # environment resolves the newest, 1.4): there tests/test_rllib.py (a real 2-node Ray cluster)
-# is required, in the first it is skipped with that reason. Torch comes from pip's cache;
-# the Rust extension is reused (abi3). Set SWARM_ENV_SKIP_RLLIB_ENV=1 to skip this part.
+# is required, in the first it is skipped with that reason. Torch comes from pip's cache (if
+# pip caches), the extension's build reuses cargo's target/. Measured: 8.7 min to install and
+# build without a pip cache, ≈ 16 min of tests on the loaded 2-core machine.
+# Set SWARM_ENV_SKIP_RLLIB_ENV=1 to skip this part.
 # Any failure fails the script; pytest's "no tests collected" (exit 5) is a failure too.
 set -euo pipefail
 cd "$(dirname "$0")/.."
