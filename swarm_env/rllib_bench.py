@@ -75,15 +75,15 @@ def run(worlds: int = 16, seconds: float = 5.0, repeats: int = 3, pettingzoo: bo
     res["swarmvecenv_random"] = _best_rate(vec_random, seconds, repeats)
 
     module = runner.module[SHARED]
-    obs = np.asarray(venv.reset())
+    obs = venv.reset()
 
     def vec_policy() -> int:
         nonlocal obs
         with torch.no_grad():
             out = module.forward_exploration({"obs": torch.from_numpy(obs)})
             a = module.get_exploration_action_dist_cls().from_logits(out["action_dist_inputs"]).sample().numpy()
-        next_obs, _, _, _ = venv.step(np.clip(a, -1, 1).astype(np.float32))
-        obs = np.asarray(next_obs)
+        step = venv.step(np.clip(a, -1, 1).astype(np.float32))
+        obs = np.asarray(step[0])
         return rows
 
     res["swarmvecenv_policy"] = _best_rate(vec_policy, seconds, repeats)

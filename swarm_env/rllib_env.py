@@ -124,7 +124,7 @@ def runner_world_seeds(training_seed: int, worker_index: int | None, num_worlds:
 # -- the PettingZoo path ----------------------------------------------------------------------
 
 
-class SwarmRllibParallelEnv(ParallelPettingZooEnv):
+class SwarmRllibParallelEnv(ParallelPettingZooEnv):  # type: ignore[misc]  # ray is untyped
     """RLlib ``MultiAgentEnv`` over :class:`swarm_env.SwarmParallelEnv` (see the module doc).
 
     Build it from an RLlib ``EnvContext`` / dict made by :func:`env_config`: copy ``k`` (in
@@ -147,18 +147,14 @@ class SwarmRllibParallelEnv(ParallelPettingZooEnv):
         self.agents = list(self.par_env.agents)
         self.possible_agents = list(self.par_env.possible_agents)
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, Any], dict[str, Any]]:
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, Any]:
         if self._first_seed is not None:  # the first reset: the protocol's key, whatever RLlib passes
             seed, self._first_seed = self._first_seed, None
         obs, infos = self.par_env.reset(seed=seed, options=options)
         self.agents = list(self.par_env.agents)
         return obs, infos or {}
 
-    def step(
-        self, action_dict: dict[str, Any]
-    ) -> tuple[dict[str, Any], dict[str, Any], dict[str, bool], dict[str, bool], dict[str, Any]]:
+    def step(self, action_dict: dict[str, Any]) -> tuple[Any, Any, Any, Any, Any]:
         obs, rew, term, trunc, infos = self.par_env.step(action_dict)
         # Fresh dicts (RLlib writes "__all__" into them).
         obs, term, trunc, infos = dict(obs), dict(term), dict(trunc), dict(infos)
@@ -182,7 +178,7 @@ def make_parallel_env(config: dict[str, Any] | None = None) -> SwarmRllibParalle
 # -- the Rust-batch path ----------------------------------------------------------------------
 
 
-class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
+class SwarmBatchEnvRunner(EnvRunner, Checkpointable):  # type: ignore[misc]  # ray is untyped
     """An RLlib ``EnvRunner`` stepping ``num_envs_per_env_runner`` worlds of the Rust batch
     with the shared RLModule (see the module doc). Use it with
     ``config.env_runners(env_runner_cls=SwarmBatchEnvRunner)``, a multi-agent config whose
@@ -273,8 +269,8 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         rfl = self.config.rollout_fragment_length
         if rfl != "auto":
             return max(int(rfl), 1)
-        per_runner = float(self.config.total_train_batch_size) / max(int(self.config.num_env_runners or 0), 1)
-        return max(math.ceil(per_runner / self.rows), 1)
+        per_runner = self.config.total_train_batch_size / max(int(self.config.num_env_runners or 0), 1)
+        return max(math.ceil(per_runner / self.rows), 1)  # type: ignore[no-any-return]
 
     def _act(self, obs: np.ndarray, explore: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Actions (unclipped), their log-probabilities and the distribution inputs."""
@@ -370,9 +366,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         self._obs = obs
         obs_buf[t] = obs
         total = t
-        episodes: list[Any] = self._episodes(
-            total, obs_buf, act_buf, logp_buf, din_buf, rew_buf, term_buf, trunc_buf, finals
-        )
+        episodes = self._episodes(total, obs_buf, act_buf, logp_buf, din_buf, rew_buf, term_buf, trunc_buf, finals)
         self._log_sampled(total)
         return episodes
 
@@ -382,7 +376,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         obs_buf: np.ndarray,
         act_buf: np.ndarray,
         logp_buf: np.ndarray,
-        din_buf: np.ndarray | None,
+        din_buf: Any,
         rew_buf: np.ndarray,
         term_buf: np.ndarray,
         trunc_buf: np.ndarray,
@@ -390,7 +384,6 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
     ) -> list[Any]:
         """One SingleAgentEpisode per row and episode chunk, from the rollout arrays."""
         n = self.n_drones
-        assert din_buf is not None, "the rollout filled the action-distribution inputs"
         out: list[SingleAgentEpisode] = []
         ends_by_world: dict[int, list[int]] = {}
         for t, e in finals:
@@ -465,8 +458,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
             m.log_dict({EPISODE_LEN_MAX: length, EPISODE_RETURN_MAX: ret}, reduce="max", window=win)
             del sec
         self._done_eps.clear()
-        reduced: dict[str, Any] = m.reduce()
-        return reduced
+        return m.reduce()  # type: ignore[no-any-return]
 
     # -- state (weights sync, checkpoints) -------------------------------------------------
     def get_state(
@@ -511,7 +503,7 @@ class SwarmBatchEnvRunner(EnvRunner, Checkpointable):
         if NUM_ENV_STEPS_SAMPLED_LIFETIME in state:
             self.num_env_steps_sampled_lifetime = state[NUM_ENV_STEPS_SAMPLED_LIFETIME]
 
-    def get_ctor_args_and_kwargs(self) -> tuple[tuple[Any, ...], dict[str, Any]]:
+    def get_ctor_args_and_kwargs(self) -> tuple[tuple[()], dict[str, Any]]:
         return ((), {"config": self.config})
 
     def get_checkpointable_components(self) -> list[tuple[str, Any]]:
