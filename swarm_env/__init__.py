@@ -26,6 +26,7 @@ from swarm_env.config import (
     ScenarioConfig,
     SensorConfig,
     SwarmConfig,
+    WindConfig,
     make_config,
 )
 from swarm_env.expert import ExpertConfig, PsoMpcExpert
@@ -51,6 +52,7 @@ __all__ = [
     "SwarmConfig",
     "SwarmGymEnv",
     "SwarmParallelEnv",
+    "WindConfig",
     "env",
     "make_config",
     "parallel_env",
@@ -66,7 +68,11 @@ def _register() -> None:
     import gymnasium
     import pettingzoo
 
-    ids = (("swarm_env/Swarm-v0", "paper"), ("swarm_env/SwarmRandom-v0", "random"))
+    ids = (
+        ("swarm_env/Swarm-v0", "paper"),
+        ("swarm_env/SwarmRandom-v0", "random"),
+        ("swarm_env/SwarmHard-v0", "hard"),
+    )
     for env_id, scenario in ids:
         if env_id not in gymnasium.registry:
             gymnasium.register(

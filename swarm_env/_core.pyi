@@ -11,7 +11,7 @@ def validate_config(config_json: str) -> None:
     """Raises ``ValueError`` naming the first invalid field (dotted path)."""
 
 def preset_config_json(name: str) -> str:
-    """The ``"paper"`` or ``"random"`` preset as JSON."""
+    """The ``"paper"``, ``"random"`` or ``"hard"`` preset as JSON."""
 
 class CoreEnv:
     """One world of N drones; see ``swarm_env.SwarmParallelEnv`` for the semantics."""

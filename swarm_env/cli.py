@@ -15,6 +15,9 @@ PAPER_FIGURES = {
     "avoidance_time_s": 2.70,
     "response_delay_s": 0.0,
     "pso_runs": 11,
+    # The paper's figures are per encounter (one obstacle, trigger to clear).
+    "mean_encounter_time_s": 2.70,
+    "mean_encounter_pso_runs": 11,
 }
 
 # The expert preset behind each demo run (for its d_min in the figures).
@@ -28,6 +31,11 @@ DEMO_KEYS = (
     "pso_runs",
     "avoidance_time_s",
     "avoidance_periods_s",
+    "mean_encounter_time_s",
+    "encounter_time_s",
+    "mean_encounter_pso_runs",
+    "encounter_pso_runs",
+    "obstacle_min_distance_continuous_m",
     "response_delay_s",
     "formation_rms_m",
     "final_formation_rms_m",
@@ -55,7 +63,7 @@ def _fmt(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:.3f}" if math.isfinite(v) else "∞"
     if isinstance(v, list):
-        return "[" + ", ".join(f"{x:.1f}" for x in v) + "]"
+        return "[" + ", ".join("–" if x is None else str(x) if isinstance(x, int) else f"{x:.1f}" for x in v) + "]"
     return str(v)
 
 
@@ -176,6 +184,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from swarm_env.config import PRESETS as SCENARIO_PRESETS
     from swarm_env.evaluate import POLICIES
     from swarm_env.protocol import EVAL_SEED_BASE
 
@@ -196,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         default="pso-mpc",
         help=f"one of {', '.join(POLICIES)}, or sb3:PATH.zip (a model trained by baselines/)",
     )
-    e.add_argument("--scenario", choices=["paper", "random"], default="random", help="scenario preset")
+    e.add_argument("--scenario", choices=list(SCENARIO_PRESETS), default="random", help="scenario preset")
     e.add_argument("--episodes", type=int, default=100, help="number of episodes (≥ 1)")
     e.add_argument(
         "--seed",

@@ -170,9 +170,40 @@ class RandomObstacles:
     turn_rate_rad_s: Range = (0.05, 0.2)
     """Magnitude range of the turn rate (sign drawn at random), rad/s."""
     accel_sigma_mps2: float = 0.5
+    converge_probability: float = 0.0
+    """Probability that an obstacle after the first converges on the previous one: it crosses
+    at the previous crossing point (± ``converge_point_jitter_m`` in x and y, moved with the
+    formation) and time (± ``converge_time_jitter_s``) with its own angle, side, speed and
+    motion model, so several obstacles reach the same part of the formation at once. 0 (the
+    ``random`` preset) draws nothing extra: its episodes are unchanged."""
+    converge_time_jitter_s: float = 0.5
+    """Half-width of the uniform jitter of a converging crossing's time, s."""
+    converge_point_jitter_m: float = 2.0
+    """Half-width of the uniform jitter of a converging crossing's point (x and y), m."""
+    min_start_distance_m: float = 0.0
+    """An obstacle drawn closer than this to any nominal slot at t = 0 is drawn again (up to
+    50 times), m; 0 = off (no extra draws). A constant-turn obstacle rewound over a long
+    crossing time can otherwise start curled up next to the swarm."""
 
     def __post_init__(self) -> None:
         _coerce(self, "obstacles.")
+
+    @classmethod
+    def hard(cls) -> RandomObstacles:
+        """The ``hard`` generator: 1–5 obstacles at 3–15 m/s crossing at 30–150° anywhere
+        along the formation, the three motion models in equal shares (turn rates 0.05–0.25
+        rad/s, random acceleration σ = 0.8 m/s²), converging with probability 0.3, no obstacle
+        starting within 25 m of a drone."""
+        return cls(
+            count=(1, 5),
+            crossing_angle_deg=(30.0, 150.0),
+            speed_mps=(3.0, 15.0),
+            motion_weights=(1.0, 1.0, 1.0),
+            turn_rate_rad_s=(0.05, 0.25),
+            accel_sigma_mps2=0.8,
+            converge_probability=0.3,
+            min_start_distance_m=25.0,
+        )
 
     def to_core(self) -> dict:
         d = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
@@ -182,13 +213,58 @@ class RandomObstacles:
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """Obstacle sensing: additive Gaussian noise on each measured coordinate."""
+    """Obstacle sensing: additive Gaussian noise on each measured coordinate, and optional
+    dropouts and delay of the measurements the Kalman filters receive (off by default).
+
+    Dropouts: a two-state Markov chain per obstacle drawn from the episode's own ``Tracker``
+    stream (nothing is drawn when off, so other streams are unchanged). After a received
+    measurement the next one is lost with ``dropout_probability``; a dropout goes on with
+    probability 1 − 1/``dropout_mean_steps`` (geometric bursts of that mean length; lost
+    fraction p·L/(1 + p·L)). A lost step: the filter only predicts. The first measurement is
+    always received.
+
+    Delay: the measurement of step k is the true position at step k − ``delay_steps`` (plus
+    noise), taken by the filter as current, so a constant-velocity target's estimate lags by
+    ``delay_steps``·Ts·v. Before the episode the path is extrapolated straight back.
+    """
 
     noise_sigma_m: float = 0.1
     """σ per axis, m (0 allowed)."""
+    dropout_probability: float = 0.0
+    """Probability that a dropout starts after a received measurement, in [0, 1]."""
+    dropout_mean_steps: float = 1.0
+    """Mean dropout burst length, steps (≥ 1)."""
+    delay_steps: int = 0
+    """d, age of every delivered measurement, steps (0 = current)."""
 
     def __post_init__(self) -> None:
         _coerce(self, "sensor.")
+
+
+@dataclass(frozen=True)
+class WindConfig:
+    """Wind on every drone: an external acceleration added to the saturated control (not
+    limited by eq. 12), world frame, m/s². Off by default.
+
+    a_wind(k) = ``constant_mps2`` + c_ep + g(k), where c_ep is a horizontal constant drawn per
+    episode (magnitude uniform in ``random_horizontal_mps2``, uniform heading) and g an
+    Ornstein–Uhlenbeck gust per axis with stationary σ = ``gust_sigma_mps2`` and correlation
+    time τ = ``gust_time_constant_s``, sampled exactly: g(k+1) = φ·g(k) + σ·√(1 − φ²)·ξ,
+    φ = exp(−Ts/τ), g(0) ~ N(0, σ²). One gust for the whole swarm. Drawn from the episode's
+    own ``Wind`` stream: with wind off every episode is bit-identical to one without it.
+    """
+
+    constant_mps2: Vec3 = (0.0, 0.0, 0.0)
+    """Constant acceleration, m/s²."""
+    random_horizontal_mps2: Range = (0.0, 0.0)
+    """(low, high) of the per-episode horizontal constant's magnitude, m/s²."""
+    gust_sigma_mps2: Vec3 = (0.0, 0.0, 0.0)
+    """Stationary σ of the gust per axis (x, y, z), m/s²."""
+    gust_time_constant_s: float = 2.0
+    """τ, the gust's correlation time, s."""
+
+    def __post_init__(self) -> None:
+        _coerce(self, "wind.")
 
 
 @dataclass(frozen=True)
@@ -267,6 +343,13 @@ class ScenarioConfig:
     filter: FilterConfig = field(default_factory=FilterConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
+    wind: WindConfig = field(default_factory=WindConfig)
+    """Wind on the drones (off by default)."""
+    encounter_radius_m: float = 22.0
+    """Radius of the per-encounter conflict zone, m: an obstacle's encounter runs from the first
+    step a live drone is within this horizontal distance of its filter estimate to the step it
+    is clear after the last such step (the expert's trigger test with its default 22 m;
+    metrics ``encounter_time_s``, ``encounter_pso_runs``, ``obstacle_min_distance_continuous_m``)."""
     ts: float = 0.1
     """Ts, sampling period, s."""
     horizon: int = 10
@@ -289,6 +372,7 @@ class ScenarioConfig:
             ("filter", FilterConfig),
             ("reward", RewardConfig),
             ("observation", ObservationConfig),
+            ("wind", WindConfig),
         ]:
             if not isinstance(getattr(self, name), kind):
                 raise TypeError(f"{name} must be a {kind.__name__}, got {getattr(self, name)!r}")
@@ -313,6 +397,20 @@ class ScenarioConfig:
     def random(cls) -> ScenarioConfig:
         """The paper's swarm with 1–3 random crossing obstacles per episode."""
         return cls(obstacles=RandomObstacles())
+
+    @classmethod
+    def hard(cls) -> ScenarioConfig:
+        """The ``hard`` preset: the paper's swarm, :meth:`RandomObstacles.hard` (1–5 obstacles
+        up to 15 m/s, 30–150°, converging crossings; 5 observation slots) and moderate
+        disturbances: wind (per-episode horizontal constant 0–0.5 m/s², gust σ = 0.3 m/s²
+        horizontal and 0.15 m/s² vertical, τ = 2 s), measurement dropouts (p = 0.05, bursts of
+        3 steps on average, ≈ 13 % lost) and a one-step (0.1 s) measurement delay."""
+        return cls(
+            obstacles=RandomObstacles.hard(),
+            sensor=SensorConfig(dropout_probability=0.05, dropout_mean_steps=3.0, delay_steps=1),
+            observation=ObservationConfig(max_obstacles=5),
+            wind=WindConfig(random_horizontal_mps2=(0.0, 0.5), gust_sigma_mps2=(0.3, 0.3, 0.15)),
+        )
 
     @property
     def n_drones(self) -> int:
@@ -346,6 +444,7 @@ class ScenarioConfig:
             "filter": FilterConfig,
             "reward": RewardConfig,
             "observation": ObservationConfig,
+            "wind": WindConfig,
         }
         kw: dict[str, Any] = {}
         for k, v in d.items():
@@ -368,7 +467,7 @@ def _plain(v: Any) -> Any:
     return list(v) if isinstance(v, tuple) else v
 
 
-PRESETS = ("paper", "random")
+PRESETS = ("paper", "random", "hard")
 
 
 def make_config(scenario: str | ScenarioConfig = "paper", **overrides: Any) -> ScenarioConfig:
@@ -382,6 +481,8 @@ def make_config(scenario: str | ScenarioConfig = "paper", **overrides: Any) -> S
         base = ScenarioConfig.paper()
     elif scenario == "random":
         base = ScenarioConfig.random()
+    elif scenario == "hard":
+        base = ScenarioConfig.hard()
     else:
         raise ValueError(f"scenario must be one of {PRESETS} or a ScenarioConfig, got {scenario!r}")
     if "max_cycles" in overrides:

@@ -32,6 +32,8 @@ SUMMARY_KEYS = (
     "survivors",
     "pso_runs",
     "avoidance_time_s",
+    "mean_encounter_time_s",
+    "mean_encounter_pso_runs",
     "response_delay_s",
     "mpc_fallbacks",
     "control_step_us_median",
@@ -41,6 +43,10 @@ SUMMARY_KEYS = (
     "inference_us_per_step",
     "shield_intervention_rate",
 )
+
+
+#: Per-obstacle lists pooled over episodes into ``per_encounter.*`` summaries.
+PER_ENCOUNTER_KEYS = ("encounter_time_s", "encounter_pso_runs", "obstacle_min_distance_continuous_m")
 
 
 def _progress(total: int, desc: str, enabled: bool):
@@ -144,6 +150,11 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         vals = _finite_values(rows, k)
         if vals:
             summary[k] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "n": len(vals)}
+    # Per encounter (one obstacle, conflict-zone entry to clear), pooled over the episodes.
+    for k in PER_ENCOUNTER_KEYS:
+        vals = [float(v) for r in rows for v in r.get(k) or [] if v is not None and math.isfinite(v)]
+        if vals:
+            summary[f"per_encounter.{k}"] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "n": len(vals)}
     return summary
 
 
@@ -167,7 +178,7 @@ def format_summary(name: str, s: dict[str, Any]) -> str:
         ),
         f"  {'crash rate (any drone lost)':<38} {s['crash_rate']:.3f}",
     ]
-    for k in SUMMARY_KEYS:
+    for k in (*SUMMARY_KEYS, *(f"per_encounter.{e}" for e in PER_ENCOUNTER_KEYS)):
         if k in s:
             v = s[k]
             lines.append(

@@ -23,7 +23,8 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
     N = G·M drones (paper: 3 subgroups × 4 in diamonds, 12 drones) cruise along +x at
     v_c = 15 m/s, each assigned a slot in its subgroup's formation. Obstacles cross the
     swarm's path (paper: two, constant velocity; ``scenario="random"``: 1–3 drawn per episode,
-    some manoeuvring). Every step each obstacle's position is measured with Gaussian noise and
+    some manoeuvring; ``scenario="hard"``: 1–5 up to 15 m/s, converging, with wind and sensor
+    dropouts and delay). Every step each obstacle's position is measured with Gaussian noise and
     tracked by a constant-velocity Kalman filter; agents observe the filters' estimates and
     predictions, never the true obstacle states. Dynamics are the double integrator of
     Sineglazov & Taranov (eq. 2–6): p ← p + Ts·v, v ← v + Ts·u, with Ts = 0.1 s. Simulation,
@@ -86,7 +87,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
     ## Arguments
     ``SwarmParallelEnv(scenario="paper", render_mode=None, *, seed=None, render_size=(800, 400), **overrides)``
 
-    * ``scenario``: ``"paper"``, ``"random"`` or a :class:`~swarm_env.config.ScenarioConfig`.
+    * ``scenario``: ``"paper"``, ``"random"``, ``"hard"`` or a :class:`~swarm_env.config.ScenarioConfig`.
     * ``render_mode``: ``None``, ``"rgb_array"`` (H×W×3 uint8: top view left, side view right)
       or ``"human"`` (the same frames in a matplotlib window).
     * ``seed``: seed used if the first ``reset()`` has none (default: random).

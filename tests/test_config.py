@@ -10,7 +10,9 @@ from swarm_env import _core
 from swarm_env.config import ObstacleSpec, RandomObstacles, ScenarioConfig, make_config
 
 
-@pytest.mark.parametrize("name, make", [("paper", ScenarioConfig.paper), ("random", ScenarioConfig.random)])
+@pytest.mark.parametrize(
+    "name, make", [("paper", ScenarioConfig.paper), ("random", ScenarioConfig.random), ("hard", ScenarioConfig.hard)]
+)
 def test_python_defaults_match_the_rust_presets(name, make):
     assert json.loads(make().to_json()) == json.loads(_core.preset_config_json(name))
     assert ScenarioConfig.from_core(json.loads(_core.preset_config_json(name))) == make()

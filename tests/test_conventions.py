@@ -38,7 +38,7 @@ def test_render_fps_is_one_frame_per_control_step(ts, fps):
 
 
 def test_gymnasium_ids_have_no_time_limit_and_run_the_configured_length():
-    for env_id in ("swarm_env/Swarm-v0", "swarm_env/SwarmRandom-v0"):
+    for env_id in ("swarm_env/Swarm-v0", "swarm_env/SwarmRandom-v0", "swarm_env/SwarmHard-v0"):
         assert gym.spec(env_id).max_episode_steps is None
     for env in (
         gym.make("swarm_env/Swarm-v0", scenario=CFG_200),
@@ -91,7 +91,7 @@ def test_make_vec_final_info_names_the_causes_of_a_crash():
 @pytest.mark.skipif(not hasattr(pettingzoo, "register"), reason="PettingZoo < 1.28 has no registry")
 def test_pettingzoo_registry_parallel_and_aec():
     for kind in ("parallel", "aec"):
-        for env_id in ("swarm_env/Swarm-v0", "swarm_env/SwarmRandom-v0"):
+        for env_id in ("swarm_env/Swarm-v0", "swarm_env/SwarmRandom-v0", "swarm_env/SwarmHard-v0"):
             assert pettingzoo.spec(kind, env_id).entry_point.startswith("swarm_env.swarm_v0:")
     par = pettingzoo.make("parallel", "swarm_env/Swarm-v0", scenario=CFG_200)
     assert isinstance(par, swarm_env.SwarmParallelEnv)
@@ -102,6 +102,7 @@ def test_pettingzoo_registry_parallel_and_aec():
         steps += 1
     assert steps == 200 and all(trunc.values()) and not any(term.values()) and len(trunc) == 12
     assert pettingzoo.make("parallel", "swarm_env/SwarmRandom-v0").config.obstacles == swarm_env.RandomObstacles()
+    assert pettingzoo.make("parallel", "swarm_env/SwarmHard-v0").config == swarm_env.ScenarioConfig.hard()
     # PettingZoo's max_cycles is the alias of episode_steps.
     aec = pettingzoo.make("aec", "swarm_env/Swarm-v0", scenario=CFG_200, max_cycles=200)
     aec.reset(seed=0)

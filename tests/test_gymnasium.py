@@ -10,7 +10,7 @@ from gymnasium.utils.env_checker import check_env
 
 import swarm_env
 
-IDS = ["swarm_env/Swarm-v0", "swarm_env/SwarmRandom-v0"]
+IDS = ["swarm_env/Swarm-v0", "swarm_env/SwarmRandom-v0", "swarm_env/SwarmHard-v0"]
 
 
 @pytest.mark.parametrize("env_id", IDS)

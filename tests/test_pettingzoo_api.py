@@ -1,4 +1,4 @@
-"""PettingZoo's own test battery on our envs (paper and random scenarios, with deaths)."""
+"""PettingZoo's own test battery on our envs (paper, random and hard scenarios, with deaths)."""
 
 import dataclasses
 import sys
@@ -17,7 +17,7 @@ from pettingzoo.test import (
 
 import swarm_env
 
-SCENARIOS = ["paper", "random"]
+SCENARIOS = ["paper", "random", "hard"]
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)

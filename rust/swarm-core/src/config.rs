@@ -113,6 +113,23 @@ pub struct RandomObstaclesConfig {
     pub turn_rate_rad_s: [f64; 2],
     /// σ of random-acceleration obstacles, m/s².
     pub accel_sigma_mps2: f64,
+    /// Probability that an obstacle after the first converges on the previous one: it
+    /// crosses the nominal path at the previous obstacle's crossing point and time (each
+    /// shifted by the jitters below) with its own angle, side, speed and motion model, so two
+    /// or more obstacles reach the same part of the formation at once. 0 = independent
+    /// crossings (the `random` preset; no extra draws, so its episodes are unchanged).
+    pub converge_probability: f64,
+    /// Half-width of the uniform jitter of a converging obstacle's crossing time, s.
+    pub converge_time_jitter_s: f64,
+    /// Half-width of the uniform jitter of a converging obstacle's crossing point along x
+    /// and y, m.
+    pub converge_point_jitter_m: f64,
+    /// An obstacle drawn closer than this to any nominal slot at t = 0 is drawn again (up to
+    /// [`crate::obstacles::MAX_REDRAWS`] times), m. A constant-turn obstacle rewound over a
+    /// long crossing time can otherwise start curled up next to the swarm (8.5 m from a drone
+    /// in one of 400 `hard` episodes before this option), with no approach to detect.
+    /// 0 = off (the `random` preset; no extra draws).
+    pub min_start_distance_m: f64,
 }
 
 impl Default for RandomObstaclesConfig {
@@ -128,6 +145,37 @@ impl Default for RandomObstaclesConfig {
             motion_weights: [0.6, 0.2, 0.2],
             turn_rate_rad_s: [0.05, 0.2],
             accel_sigma_mps2: 0.5,
+            converge_probability: 0.0,
+            converge_time_jitter_s: 0.5,
+            converge_point_jitter_m: 2.0,
+            min_start_distance_m: 0.0,
+        }
+    }
+}
+
+impl RandomObstaclesConfig {
+    /// The generator of the `hard` preset: 1–5 obstacles at 3–15 m/s crossing at 30–150°
+    /// anywhere along the formation (front, middle and rear subgroups: offsets −4…24 m), all
+    /// three motion models in equal shares (turn rates 0.05–0.25 rad/s, random acceleration
+    /// σ = 0.8 m/s²), and each obstacle after the first converging on the previous one with
+    /// probability 0.3 (same crossing point ± 2 m and time ± 0.5 s); no obstacle starts
+    /// within 25 m of a drone (beyond the 22 m trigger zone: every encounter is an approach).
+    pub fn hard() -> Self {
+        Self {
+            count: [1, 5],
+            crossing_time_s: [3.0, 12.0],
+            crossing_offset_m: [-4.0, 24.0],
+            lateral_offset_m: [-1.5, 1.5],
+            crossing_angle_deg: [30.0, 150.0],
+            speed_mps: [3.0, 15.0],
+            altitude_offset_m: [-1.0, 1.0],
+            motion_weights: [1.0, 1.0, 1.0],
+            turn_rate_rad_s: [0.05, 0.25],
+            accel_sigma_mps2: 0.8,
+            converge_probability: 0.3,
+            converge_time_jitter_s: 0.5,
+            converge_point_jitter_m: 2.0,
+            min_start_distance_m: 25.0,
         }
     }
 }
@@ -142,17 +190,95 @@ pub enum ObstaclesConfig {
     Random(RandomObstaclesConfig),
 }
 
-/// Obstacle sensing (SPEC §1, §3).
+/// Obstacle sensing (SPEC §1, §3), with optional dropouts and measurement delay of the
+/// tracker's input (disturbances; off by default).
+///
+/// Dropouts are a two-state Markov chain per obstacle, one uniform draw per obstacle and step
+/// from the episode's own `Tracker` stream (no draws when off): after a received measurement
+/// the next one is lost with `dropout_probability`; a dropout continues with probability
+/// 1 − 1/`dropout_mean_steps`, so bursts are geometric with mean `dropout_mean_steps` steps
+/// and the long-run lost fraction is p·L / (1 + p·L). A lost measurement means the filter
+/// only predicts that step. The first measurement (at reset) is always received.
+///
+/// Delay: the measurement delivered at step k is the obstacle's true position at step
+/// k − `delay_steps` (plus noise); the filter takes it as current (it does not know the
+/// delay), so on a constant-velocity target its estimate lags by `delay_steps`·Ts·v. Before
+/// the episode (k − d < 0) the history is the straight-line extrapolation p(0) + (k − d)·Ts·v(0).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorConfig {
     /// σ of the additive Gaussian noise on each measured obstacle coordinate, m (0 allowed).
     pub noise_sigma_m: f64,
+    /// Probability that a dropout starts at a step after a received measurement, in [0, 1].
+    pub dropout_probability: f64,
+    /// Mean length of a dropout burst, steps (≥ 1; 1 = isolated single-step losses).
+    pub dropout_mean_steps: f64,
+    /// d, age of every delivered measurement, steps (0 = current).
+    pub delay_steps: usize,
 }
 
 impl Default for SensorConfig {
     fn default() -> Self {
-        Self { noise_sigma_m: 0.1 }
+        Self {
+            noise_sigma_m: 0.1,
+            dropout_probability: 0.0,
+            dropout_mean_steps: 1.0,
+            delay_steps: 0,
+        }
+    }
+}
+
+impl SensorConfig {
+    /// True when measurements can be lost.
+    pub fn dropouts_on(&self) -> bool {
+        self.dropout_probability > 0.0
+    }
+}
+
+/// Wind acting on every drone: an external acceleration added to the saturated control input
+/// (it is not limited by eq. 12), world frame, m/s². Off by default.
+///
+/// a_wind(k) = c + c_ep + g(k): `constant_mps2` c; a horizontal constant c_ep drawn once per
+/// episode with magnitude uniform in `random_horizontal_mps2` and a uniform heading; and a
+/// gust g, an Ornstein–Uhlenbeck process per axis with stationary standard deviation
+/// `gust_sigma_mps2` and correlation time τ = `gust_time_constant_s`, sampled exactly:
+/// g(k+1) = φ·g(k) + σ·√(1 − φ²)·ξ, φ = exp(−Ts/τ), ξ ~ N(0, 1), g(0) ~ N(0, σ²). The same
+/// gust acts on the whole swarm (a spatially coherent gust; the formation spans ≈ 30 m).
+/// Drawn from the episode's own `Wind` stream, so enabling wind shifts no other stream.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct WindConfig {
+    /// c, constant acceleration, m/s².
+    pub constant_mps2: [f64; 3],
+    /// [low, high] of the per-episode horizontal constant's magnitude, m/s² ([0, 0] = none).
+    pub random_horizontal_mps2: [f64; 2],
+    /// σ per axis (x, y, z) of the stationary gust, m/s² (0 = no gust on that axis).
+    pub gust_sigma_mps2: [f64; 3],
+    /// τ, correlation time of the gust, s.
+    pub gust_time_constant_s: f64,
+}
+
+impl Default for WindConfig {
+    fn default() -> Self {
+        Self {
+            constant_mps2: [0.0; 3],
+            random_horizontal_mps2: [0.0, 0.0],
+            gust_sigma_mps2: [0.0; 3],
+            gust_time_constant_s: 2.0,
+        }
+    }
+}
+
+impl WindConfig {
+    /// True when the gust process runs (draws from the wind stream every step).
+    pub fn gust_on(&self) -> bool {
+        self.gust_sigma_mps2.iter().any(|&s| s > 0.0)
+    }
+    /// True when any wind acts.
+    pub fn on(&self) -> bool {
+        self.gust_on()
+            || self.constant_mps2.iter().any(|&c| c != 0.0)
+            || self.random_horizontal_mps2[1] > 0.0
     }
 }
 
@@ -247,6 +373,13 @@ pub struct ScenarioConfig {
     pub filter: FilterConfig,
     pub reward: RewardConfig,
     pub observation: ObservationConfig,
+    /// Wind on the drones (off by default).
+    pub wind: WindConfig,
+    /// Radius of the per-encounter "conflict zone", m: an obstacle's encounter runs from the
+    /// first step any live drone is within this horizontal distance of the obstacle's
+    /// estimate to the last step one is (the expert's trigger zone with its default
+    /// d_trig = 22 m; see [`crate::metrics::EpisodeMetrics::encounter_time_s`]).
+    pub encounter_radius_m: f64,
     /// Ts, sampling period, s.
     pub ts: f64,
     /// N_h, prediction horizon in steps (filter predictions, observation, metrics, MPC).
@@ -292,6 +425,8 @@ impl ScenarioConfig {
             filter: FilterConfig::default(),
             reward: RewardConfig::default(),
             observation: ObservationConfig::default(),
+            wind: WindConfig::default(),
+            encounter_radius_m: 22.0,
             ts: 0.1,
             horizon: 10,
             episode_steps: 160,
@@ -307,6 +442,40 @@ impl ScenarioConfig {
         Self {
             obstacles: ObstaclesConfig::Random(RandomObstaclesConfig::default()),
             ..Self::paper()
+        }
+    }
+
+    /// The `hard` preset: the paper's swarm, the [`RandomObstaclesConfig::hard`] generator
+    /// (1–5 obstacles up to 15 m/s, 30–150°, converging crossings; 5 observation slots) and
+    /// moderate disturbances: wind (a per-episode horizontal constant of 0–0.5 m/s² plus a
+    /// gust of σ = 0.3 m/s² horizontal, 0.15 m/s² vertical, τ = 2 s), measurement dropouts
+    /// (p = 0.05 per step, bursts of 3 steps on average: ≈ 13 % of the measurements lost) and
+    /// a one-step (0.1 s) measurement delay.
+    pub fn hard() -> Self {
+        let mut c = Self {
+            obstacles: ObstaclesConfig::Random(RandomObstaclesConfig::hard()),
+            ..Self::paper()
+        };
+        c.observation.max_obstacles = 5;
+        c.sensor.dropout_probability = 0.05;
+        c.sensor.dropout_mean_steps = 3.0;
+        c.sensor.delay_steps = 1;
+        c.wind = WindConfig {
+            constant_mps2: [0.0; 3],
+            random_horizontal_mps2: [0.0, 0.5],
+            gust_sigma_mps2: [0.3, 0.3, 0.15],
+            gust_time_constant_s: 2.0,
+        };
+        c
+    }
+
+    /// A preset by name: `"paper"`, `"random"` or `"hard"`.
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "paper" => Some(Self::paper()),
+            "random" => Some(Self::random()),
+            "hard" => Some(Self::hard()),
+            _ => None,
         }
     }
 
@@ -382,6 +551,35 @@ impl ScenarioConfig {
         }
 
         non_negative("sensor.noise_sigma_m", self.sensor.noise_sigma_m)?;
+        let se = &self.sensor;
+        unit_interval("sensor.dropout_probability", se.dropout_probability)?;
+        finite("sensor.dropout_mean_steps", se.dropout_mean_steps)?;
+        if se.dropout_mean_steps < 1.0 {
+            return Err(ConfigError::new(
+                "sensor.dropout_mean_steps",
+                format!("must be ≥ 1 step, got {}", se.dropout_mean_steps),
+            ));
+        }
+        at_most("sensor.delay_steps", se.delay_steps, MAX_DELAY_STEPS)?;
+        let wd = &self.wind;
+        finite3("wind.constant_mps2", &wd.constant_mps2)?;
+        for (c, v) in wd.constant_mps2.iter().enumerate() {
+            at_most_f(&format!("wind.constant_mps2[{c}]"), v.abs(), MAX_WIND_MPS2)?;
+        }
+        range("wind.random_horizontal_mps2", wd.random_horizontal_mps2)?;
+        non_negative("wind.random_horizontal_mps2", wd.random_horizontal_mps2[0])?;
+        at_most_f(
+            "wind.random_horizontal_mps2",
+            wd.random_horizontal_mps2[1],
+            MAX_WIND_MPS2,
+        )?;
+        for (c, v) in wd.gust_sigma_mps2.iter().enumerate() {
+            let f = format!("wind.gust_sigma_mps2[{c}]");
+            non_negative(&f, *v)?;
+            at_most_f(&f, *v, MAX_WIND_MPS2)?;
+        }
+        positive("wind.gust_time_constant_s", wd.gust_time_constant_s)?;
+        positive("encounter_radius_m", self.encounter_radius_m)?;
         non_negative("filter.process_noise", self.filter.process_noise)?;
         positive(
             "filter.initial_velocity_std_mps",
@@ -483,6 +681,13 @@ impl ScenarioConfig {
                     ));
                 }
                 non_negative("obstacles.accel_sigma_mps2", g.accel_sigma_mps2)?;
+                unit_interval("obstacles.converge_probability", g.converge_probability)?;
+                non_negative("obstacles.converge_time_jitter_s", g.converge_time_jitter_s)?;
+                non_negative(
+                    "obstacles.converge_point_jitter_m",
+                    g.converge_point_jitter_m,
+                )?;
+                non_negative("obstacles.min_start_distance_m", g.min_start_distance_m)?;
             }
         }
         if self.max_obstacle_count() > o.max_obstacles {
@@ -525,6 +730,10 @@ pub const MAX_OBSTACLES: usize = 64;
 pub const MAX_HORIZON: usize = 100;
 /// Longest episode, steps (10⁶ steps = 27.8 h at Ts = 0.1 s; a recorded trace grows with it).
 pub const MAX_EPISODE_STEPS: usize = 1_000_000;
+/// Longest measurement delay, steps.
+pub const MAX_DELAY_STEPS: usize = 1000;
+/// Largest wind acceleration component (constant, per-episode magnitude, gust σ), m/s².
+pub const MAX_WIND_MPS2: f64 = 100.0;
 /// Largest observation buffer of one world, N × D values (2²⁴ f32 = 64 MiB).
 pub const MAX_OBS_VALUES: usize = 1 << 24;
 
@@ -577,6 +786,26 @@ fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
     }
 }
 
+fn unit_interval(field: &str, v: f64) -> Result<(), ConfigError> {
+    finite(field, v)?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(ConfigError::new(
+            field,
+            format!("must be in [0, 1], got {v}"),
+        ))
+    }
+}
+
+fn at_most_f(field: &str, v: f64, max: f64) -> Result<(), ConfigError> {
+    if v <= max {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, format!("must be ≤ {max}, got {v}")))
+    }
+}
+
 fn pos_int(field: &str, v: usize) -> Result<(), ConfigError> {
     if v > 0 {
         Ok(())
@@ -612,7 +841,11 @@ mod tests {
 
     #[test]
     fn presets_validate_and_roundtrip() {
-        for cfg in [ScenarioConfig::paper(), ScenarioConfig::random()] {
+        for cfg in [
+            ScenarioConfig::paper(),
+            ScenarioConfig::random(),
+            ScenarioConfig::hard(),
+        ] {
             cfg.validate().unwrap();
             let back = ScenarioConfig::from_json(&cfg.to_json()).unwrap();
             assert_eq!(back, cfg);
@@ -646,6 +879,96 @@ mod tests {
         assert_eq!(
             c.validate().unwrap_err().field,
             "obstacles.obstacles[1].velocity_mps"
+        );
+    }
+
+    #[test]
+    fn disturbance_fields_are_validated_by_name() {
+        let cases: Vec<(&str, Box<dyn Fn(&mut ScenarioConfig)>)> = vec![
+            (
+                "wind.gust_sigma_mps2[1]",
+                Box::new(|c| c.wind.gust_sigma_mps2[1] = -0.1),
+            ),
+            (
+                "wind.gust_sigma_mps2[2]",
+                Box::new(|c| c.wind.gust_sigma_mps2[2] = f64::NAN),
+            ),
+            (
+                "wind.gust_sigma_mps2[0]",
+                Box::new(|c| c.wind.gust_sigma_mps2[0] = 1e9),
+            ),
+            (
+                "wind.gust_time_constant_s",
+                Box::new(|c| c.wind.gust_time_constant_s = 0.0),
+            ),
+            (
+                "wind.constant_mps2",
+                Box::new(|c| c.wind.constant_mps2[0] = f64::INFINITY),
+            ),
+            (
+                "wind.constant_mps2[2]",
+                Box::new(|c| c.wind.constant_mps2[2] = -1e3),
+            ),
+            (
+                "wind.random_horizontal_mps2",
+                Box::new(|c| c.wind.random_horizontal_mps2 = [1.0, 0.5]),
+            ),
+            (
+                "wind.random_horizontal_mps2",
+                Box::new(|c| c.wind.random_horizontal_mps2 = [-1.0, 0.5]),
+            ),
+            (
+                "sensor.dropout_probability",
+                Box::new(|c| c.sensor.dropout_probability = 1.5),
+            ),
+            (
+                "sensor.dropout_probability",
+                Box::new(|c| c.sensor.dropout_probability = f64::NAN),
+            ),
+            (
+                "sensor.dropout_mean_steps",
+                Box::new(|c| c.sensor.dropout_mean_steps = 0.5),
+            ),
+            (
+                "sensor.delay_steps",
+                Box::new(|c| c.sensor.delay_steps = MAX_DELAY_STEPS + 1),
+            ),
+            (
+                "encounter_radius_m",
+                Box::new(|c| c.encounter_radius_m = 0.0),
+            ),
+        ];
+        for (field, set) in cases {
+            let mut c = ScenarioConfig::hard();
+            set(&mut c);
+            assert_eq!(c.validate().unwrap_err().field, field);
+        }
+        let mut c = ScenarioConfig::hard();
+        if let ObstaclesConfig::Random(g) = &mut c.obstacles {
+            g.converge_probability = -0.1;
+        }
+        assert_eq!(
+            c.validate().unwrap_err().field,
+            "obstacles.converge_probability"
+        );
+        // The hard preset needs its five observation slots.
+        let mut c = ScenarioConfig::hard();
+        c.observation.max_obstacles = 3;
+        assert_eq!(c.validate().unwrap_err().field, "observation.max_obstacles");
+    }
+
+    #[test]
+    fn defaults_leave_disturbances_off_and_old_json_parses() {
+        for c in [ScenarioConfig::paper(), ScenarioConfig::random()] {
+            assert!(!c.wind.on() && !c.sensor.dropouts_on() && c.sensor.delay_steps == 0);
+        }
+        let h = ScenarioConfig::hard();
+        assert!(h.wind.on() && h.wind.gust_on() && h.sensor.dropouts_on());
+        // A config written before these fields existed still parses, to the same defaults.
+        let old = r#"{"sensor": {"noise_sigma_m": 0.1}}"#;
+        assert_eq!(
+            ScenarioConfig::from_json(old).unwrap(),
+            ScenarioConfig::paper()
         );
     }
 

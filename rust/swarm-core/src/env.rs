@@ -139,7 +139,7 @@ impl SwarmEnv {
         self.truncated.fill(false);
         self.causes.fill(Cause::None);
         self.acting.fill(true);
-        self.metrics = MetricsAccumulator::new();
+        self.metrics = MetricsAccumulator::with_obstacles(self.world.obstacles.len());
         self.report.clear();
         self.record_step_metrics();
         self.write_observations();
@@ -194,6 +194,8 @@ impl SwarmEnv {
 
     fn advance(&mut self) {
         let n = self.n_drones();
+        self.metrics
+            .pso_runs_seen(self.world.k, self.report.pso_runs);
         self.acting.copy_from_slice(&self.world.alive);
         self.world.step(&self.accel);
         let cfg = &self.world.cfg;
@@ -215,7 +217,7 @@ impl SwarmEnv {
             for (j, ob) in w.obstacles.iter().enumerate() {
                 let d = (a1 - ob.pos).norm();
                 let dc = segment_min_distance(a0, a1, w.prev_obstacle_pos[j], ob.pos);
-                self.metrics.obstacle_distance(d, dc);
+                self.metrics.obstacle_distance(j, d, dc);
                 if dc < r_safe && self.causes[i] == Cause::None {
                     self.causes[i] = Cause::ObstacleCollision;
                 }
@@ -304,6 +306,13 @@ impl SwarmEnv {
             0.0
         };
         self.metrics.m.survivors = w.alive.iter().filter(|&&a| a).count();
+        let r_zone = w.cfg.encounter_radius_m;
+        for (j, f) in w.filters.iter().enumerate() {
+            let est = f.position();
+            let inside =
+                (0..w.n_drones()).any(|i| w.alive[i] && (w.pos[i] - est).xy().norm() < r_zone);
+            self.metrics.conflict_zone(j, w.k, inside);
+        }
         self.metrics.m.steps = w.k;
         // Horizon-end prediction vs truth.
         let h = w.cfg.horizon;
@@ -369,7 +378,7 @@ impl SwarmEnv {
     }
     /// The episode's metrics so far.
     pub fn metrics(&self) -> EpisodeMetrics {
-        let mut m = self.metrics.snapshot();
+        let mut m = self.metrics.snapshot(self.world.cfg.ts, self.report.active);
         if self.report.active {
             m.controller = Some(self.report.snapshot(self.world.k, self.world.cfg.ts));
         }
@@ -463,6 +472,12 @@ impl SwarmEnv {
         len("world.prev_obstacle_pos", w.prev_obstacle_pos.len(), m)?;
         len("world.measurements", w.measurements.len(), m)?;
         len("world.filters", w.filters.len(), m)?;
+        let dist = &w.disturbance;
+        let dropped = if cfg.sensor.dropouts_on() { m } else { 0 };
+        len("world.disturbance.dropped", dist.dropped.len(), dropped)?;
+        let d = cfg.sensor.delay_steps;
+        let history = if d > 0 { (d + 1) * m } else { 0 };
+        len("world.disturbance.history", dist.history.len(), history)?;
         if w.k > cfg.episode_steps {
             return Err(bad(
                 "world.k",
@@ -482,6 +497,8 @@ impl SwarmEnv {
             .chain(&w.prev_obstacle_pos)
             .chain(&w.measurements)
             .chain(&self.accel)
+            .chain(&dist.history)
+            .chain([&dist.wind_constant, &dist.gust])
             .chain(w.obstacles.iter().flat_map(|o| [&o.pos, &o.vel]));
         if !kinematics.into_iter().all(finite) {
             return Err(bad(

@@ -35,6 +35,37 @@ pub struct EpisodeMetrics {
     pub survivors: usize,
     /// Sum over the episode of every drone's reward, divided by N (the mean agent return).
     pub mean_agent_return: f64,
+    /// Per obstacle (spawn order): min over the episode of the continuous closest approach
+    /// to any live drone, m.
+    #[serde(default)]
+    pub obstacle_min_distance_continuous_m: Vec<f64>,
+    /// Per obstacle: start of its encounter, s (`None`: it never entered the conflict zone).
+    /// The conflict zone of an obstacle is the set of steps at which some live drone is
+    /// within `encounter_radius_m` (horizontal) of the obstacle's filter estimate — the
+    /// expert's trigger test with its default d_trig = 22 m, evaluated whoever flies.
+    #[serde(default)]
+    pub encounter_start_s: Vec<Option<f64>>,
+    /// Per obstacle: encounter time, s, from the first step in the conflict zone to the
+    /// first step it is clear after its last step in the zone (an obstacle leaving and
+    /// re-entering is one encounter; `None`: never in the zone). The paper's 2.70 s
+    /// "avoidance time" is of this kind; an encounter still open at the end is measured to
+    /// the end ([`encounter_unfinished`](Self::encounter_unfinished)).
+    #[serde(default)]
+    pub encounter_time_s: Vec<Option<f64>>,
+    /// Per obstacle: the encounter was still open at the last step.
+    #[serde(default)]
+    pub encounter_unfinished: Vec<bool>,
+    /// Per obstacle: PSO runs of the controller at the steps of its encounter (`None`: no
+    /// controller reported, or no encounter). Runs are attributed by time: a run during two
+    /// overlapping encounters counts for both. Paper: 11.
+    #[serde(default)]
+    pub encounter_pso_runs: Vec<Option<usize>>,
+    /// Mean of the encounter times over the obstacles that had one, s.
+    #[serde(default)]
+    pub mean_encounter_time_s: Option<f64>,
+    /// Mean of the encounter PSO runs over the obstacles that had an encounter.
+    #[serde(default)]
+    pub mean_encounter_pso_runs: Option<f64>,
     /// The controller's figures, when a controller (the expert) drove the episode.
     #[serde(flatten, default, skip_serializing_if = "Option::is_none")]
     pub controller: Option<ControllerMetrics>,
@@ -174,6 +205,16 @@ pub fn percentiles(v: &[f64]) -> (f64, f64) {
     (at(0.5), at(0.95))
 }
 
+/// Per-obstacle running figures of its encounter.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct EncounterAcc {
+    /// Min continuous distance to any live drone so far, m.
+    pub min_continuous_m: f64,
+    /// First and last step in the conflict zone.
+    pub first_k: Option<usize>,
+    pub last_k: Option<usize>,
+}
+
 /// Running sums behind [`EpisodeMetrics`].
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct MetricsAccumulator {
@@ -182,6 +223,17 @@ pub struct MetricsAccumulator {
     form_n: usize,
     kf_sq: f64,
     kf_n: usize,
+    #[serde(default)]
+    encounters: Vec<EncounterAcc>,
+    /// (step, runs) of the controller's PSO runs, in step order.
+    #[serde(default)]
+    pso_events: Vec<(usize, usize)>,
+    /// The controller's PSO run counter as last seen.
+    #[serde(default)]
+    pso_seen: usize,
+    /// Last step recorded.
+    #[serde(default)]
+    k: usize,
 }
 
 impl MetricsAccumulator {
@@ -197,11 +249,87 @@ impl MetricsAccumulator {
         }
     }
 
+    /// An accumulator for an episode with `n_obstacles` obstacles (per-encounter figures).
+    pub fn with_obstacles(n_obstacles: usize) -> Self {
+        let mut a = Self::new();
+        a.encounters = vec![
+            EncounterAcc {
+                min_continuous_m: f64::INFINITY,
+                ..Default::default()
+            };
+            n_obstacles
+        ];
+        a
+    }
+
+    /// A drone's distance to obstacle `j`: sampled at the step and continuous over it, m.
     #[inline]
-    pub fn obstacle_distance(&mut self, sampled: f64, continuous: f64) {
+    pub fn obstacle_distance(&mut self, j: usize, sampled: f64, continuous: f64) {
         self.m.min_obstacle_distance_m = self.m.min_obstacle_distance_m.min(sampled);
         self.m.min_obstacle_distance_continuous_m =
             self.m.min_obstacle_distance_continuous_m.min(continuous);
+        if let Some(e) = self.encounters.get_mut(j) {
+            e.min_continuous_m = e.min_continuous_m.min(continuous);
+        }
+    }
+
+    /// Records at step `k` whether obstacle `j` is in the conflict zone.
+    #[inline]
+    pub fn conflict_zone(&mut self, j: usize, k: usize, inside: bool) {
+        self.k = k;
+        if let (true, Some(e)) = (inside, self.encounters.get_mut(j)) {
+            e.first_k.get_or_insert(k);
+            e.last_k = Some(k);
+        }
+    }
+
+    /// The controller's total PSO run count before the step from `k` is applied; the runs
+    /// since the last call are attributed to step `k`.
+    #[inline]
+    pub fn pso_runs_seen(&mut self, k: usize, total: usize) {
+        if total > self.pso_seen {
+            self.pso_events.push((k, total - self.pso_seen));
+        }
+        self.pso_seen = total;
+    }
+
+    /// Writes the per-encounter figures into `m` (`controller`: whether PSO counts apply).
+    fn encounter_figures(&self, m: &mut EpisodeMetrics, ts: f64, controller: bool) {
+        let n = self.encounters.len();
+        m.obstacle_min_distance_continuous_m =
+            self.encounters.iter().map(|e| e.min_continuous_m).collect();
+        m.encounter_start_s = Vec::with_capacity(n);
+        m.encounter_time_s = Vec::with_capacity(n);
+        m.encounter_unfinished = Vec::with_capacity(n);
+        m.encounter_pso_runs = Vec::with_capacity(n);
+        let (mut t_sum, mut r_sum, mut cnt) = (0.0, 0usize, 0usize);
+        for e in &self.encounters {
+            let (Some(a), Some(b)) = (e.first_k, e.last_k) else {
+                m.encounter_start_s.push(None);
+                m.encounter_time_s.push(None);
+                m.encounter_unfinished.push(false);
+                m.encounter_pso_runs.push(None);
+                continue;
+            };
+            let open = b == self.k;
+            let clear = if open { self.k } else { b + 1 };
+            let t = (clear - a) as f64 * ts;
+            let runs: usize = self
+                .pso_events
+                .iter()
+                .filter(|(k, _)| (a..clear.max(a + 1)).contains(k))
+                .map(|(_, r)| r)
+                .sum();
+            m.encounter_start_s.push(Some(a as f64 * ts));
+            m.encounter_time_s.push(Some(t));
+            m.encounter_unfinished.push(open);
+            m.encounter_pso_runs.push(controller.then_some(runs));
+            t_sum += t;
+            r_sum += runs;
+            cnt += 1;
+        }
+        m.mean_encounter_time_s = (cnt > 0).then(|| t_sum / cnt as f64);
+        m.mean_encounter_pso_runs = (cnt > 0 && controller).then(|| r_sum as f64 / cnt as f64);
     }
 
     #[inline]
@@ -222,9 +350,11 @@ impl MetricsAccumulator {
         self.kf_n += 1;
     }
 
-    /// The figures so far (without controller figures; see [`ControllerReport`]).
-    pub fn snapshot(&self) -> EpisodeMetrics {
+    /// The figures so far (without controller figures; see [`ControllerReport`]); `ts` is
+    /// the step (s) and `controller` says whether a controller reported PSO runs.
+    pub fn snapshot(&self, ts: f64, controller: bool) -> EpisodeMetrics {
         let mut m = self.m.clone();
+        self.encounter_figures(&mut m, ts, controller);
         m.collisions = m.obstacle_collisions + m.drone_collisions;
         m.formation_rms_m = rms(self.form_sq, self.form_n);
         m.kf_prediction_rmse_m = rms(self.kf_sq, self.kf_n);

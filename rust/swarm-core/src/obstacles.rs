@@ -77,8 +77,27 @@ pub fn spawn(
         ObstaclesConfig::Random(g) => {
             use rand::RngExt;
             let n = rng.random_range(g.count[0]..=g.count[1]);
+            let mut anchor: Option<Crossing> = None;
             for _ in 0..n {
-                out.push(draw_crossing(g, formation, ts, rng));
+                // Draws nothing extra when convergence is off (the `random` preset's streams).
+                let converge = g.converge_probability > 0.0
+                    && anchor.is_some()
+                    && rng.random_bool(g.converge_probability);
+                let mut tries = 0;
+                let (o, c) = loop {
+                    let oc = match (converge, anchor) {
+                        (true, Some(a)) => draw_converging(g, formation, &a, rng),
+                        _ => draw_crossing(g, formation, ts, rng),
+                    };
+                    tries += 1;
+                    if tries >= MAX_REDRAWS
+                        || starts_clear(&oc.0, formation, g.min_start_distance_m)
+                    {
+                        break oc;
+                    }
+                };
+                anchor = Some(c);
+                out.push(o);
             }
         }
     }
@@ -94,7 +113,7 @@ fn draw_crossing(
     f: &Formation,
     _ts: f64,
     rng: &mut ChaCha8Rng,
-) -> Obstacle {
+) -> (Obstacle, Crossing) {
     use rand::RngExt;
     let t_c = uniform(rng, g.crossing_time_s);
     let offset = uniform(rng, g.crossing_offset_m);
@@ -111,7 +130,33 @@ fn draw_crossing(
     let cross = Vector3::new(front.x - offset, front.y + lateral, front.z + dz);
     // side = +1: coming from the right (−y) moving left (+y).
     let vel = Vector3::new(speed * angle.cos(), side * speed * angle.sin(), 0.0);
-    let motion = if pick < g.motion_weights[0] {
+    let motion = pick_motion(g, pick, turn);
+    let c = Crossing {
+        point: cross,
+        time_s: t_c,
+    };
+    (aim(motion, vel, &c), c)
+}
+
+/// Draws per obstacle before a start closer than `min_start_distance_m` is accepted anyway.
+pub const MAX_REDRAWS: usize = 50;
+
+/// True when `o` starts at least `min_d` from every nominal slot (always for `min_d` ≤ 0,
+/// which makes no further draws: the `random` preset's episodes are unchanged).
+fn starts_clear(o: &Obstacle, f: &Formation, min_d: f64) -> bool {
+    min_d <= 0.0 || (0..f.n_drones()).all(|i| (o.pos - f.slot(i, 0.0)).norm() >= min_d)
+}
+
+/// Where and when an obstacle crosses the swarm's nominal path (m, world frame; s).
+#[derive(Clone, Copy, Debug)]
+struct Crossing {
+    point: Vector3<f64>,
+    time_s: f64,
+}
+
+/// The motion model for a uniform `pick` in [0, Σ weights).
+fn pick_motion(g: &RandomObstaclesConfig, pick: f64, turn: f64) -> MotionModel {
+    if pick < g.motion_weights[0] {
         MotionModel::ConstantVelocity
     } else if pick < g.motion_weights[0] + g.motion_weights[1] {
         MotionModel::ConstantTurn {
@@ -121,7 +166,14 @@ fn draw_crossing(
         MotionModel::RandomAccel {
             accel_sigma_mps2: g.accel_sigma_mps2,
         }
-    };
+    }
+}
+
+/// The obstacle with `motion` that passes `c.point` at `c.time_s` with velocity `vel` there
+/// (exactly for constant velocity and constant turn; random acceleration starts on the
+/// straight line and misses by its manoeuvre).
+fn aim(motion: MotionModel, vel: Vector3<f64>, c: &Crossing) -> Obstacle {
+    let (cross, t_c) = (c.point, c.time_s);
     let (pos, vel) = match motion {
         MotionModel::ConstantTurn { turn_rate_rad_s: w } if w.abs() > 1e-9 => {
             // Rewind the exact turn by t_c so that the crossing point is hit exactly.
@@ -137,6 +189,43 @@ fn draw_crossing(
         _ => (cross - vel * t_c, vel),
     };
     Obstacle { pos, vel, motion }
+}
+
+/// A converging obstacle (the `hard` generator): it crosses at the anchor's point and time,
+/// each jittered uniformly by ± `converge_point_jitter_m` (x, y) and ±
+/// `converge_time_jitter_s` (the time shifts the point with the formation, so the obstacle
+/// still meets the same part of it), with its own angle, side, speed, altitude offset and
+/// motion model drawn as for an independent crossing. The crossing time is kept ≥ the
+/// generator's lower bound so the obstacle never starts inside the formation.
+fn draw_converging(
+    g: &RandomObstaclesConfig,
+    f: &Formation,
+    anchor: &Crossing,
+    rng: &mut ChaCha8Rng,
+) -> (Obstacle, Crossing) {
+    use rand::RngExt;
+    let jt = g.converge_time_jitter_s;
+    let jp = g.converge_point_jitter_m;
+    let dt = uniform(rng, [-jt, jt]);
+    let t_c = (anchor.time_s + dt).max(g.crossing_time_s[0]);
+    let dx = uniform(rng, [-jp, jp]);
+    let dy = uniform(rng, [-jp, jp]);
+    let angle = uniform(rng, g.crossing_angle_deg).to_radians();
+    let side = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+    let speed = uniform(rng, g.speed_mps);
+    let dz = uniform(rng, g.altitude_offset_m);
+    let w_total: f64 = g.motion_weights.iter().sum();
+    let pick = uniform(rng, [0.0, w_total]);
+    let turn = uniform(rng, g.turn_rate_rad_s) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+    // The point moves with the formation over the time shift, so the part of the formation
+    // met is the same; the altitude offset is drawn afresh (relative to the swarm's).
+    let front = f.center(0, t_c);
+    let moved = front - f.center(0, anchor.time_s);
+    let mut point = anchor.point + moved + Vector3::new(dx, dy, 0.0);
+    point.z = front.z + dz;
+    let c = Crossing { point, time_s: t_c };
+    let vel = Vector3::new(speed * angle.cos(), side * speed * angle.sin(), 0.0);
+    (aim(pick_motion(g, pick, turn), vel, &c), c)
 }
 
 #[cfg(test)]

@@ -25,6 +25,10 @@ pub enum Stream {
     Sensor = 3,
     /// The expert's own randomness (PSO).
     Expert = 4,
+    /// Wind: the per-episode constant and the gust process (drawn only when wind is on).
+    Wind = 5,
+    /// Measurement dropouts of the obstacle tracker (drawn only when dropouts are on).
+    Tracker = 6,
 }
 
 /// A ChaCha8 generator for `stream` of `seed`.
@@ -41,6 +45,19 @@ pub struct EpisodeRngs {
     pub motion: ChaCha8Rng,
     pub sensor: ChaCha8Rng,
     pub expert: ChaCha8Rng,
+    /// (Absent in states saved before wind existed: such states had no wind.)
+    #[serde(default = "unused_wind_rng")]
+    pub wind: ChaCha8Rng,
+    #[serde(default = "unused_tracker_rng")]
+    pub tracker: ChaCha8Rng,
+}
+
+fn unused_wind_rng() -> ChaCha8Rng {
+    stream_rng(0, Stream::Wind)
+}
+
+fn unused_tracker_rng() -> ChaCha8Rng {
+    stream_rng(0, Stream::Tracker)
 }
 
 impl EpisodeRngs {
@@ -50,6 +67,8 @@ impl EpisodeRngs {
             motion: stream_rng(episode_seed, Stream::Motion),
             sensor: stream_rng(episode_seed, Stream::Sensor),
             expert: stream_rng(episode_seed, Stream::Expert),
+            wind: stream_rng(episode_seed, Stream::Wind),
+            tracker: stream_rng(episode_seed, Stream::Tracker),
         }
     }
 }

@@ -34,6 +34,33 @@ pub struct World {
     /// One constant-velocity Kalman filter per obstacle.
     pub filters: Vec<CvKalman>,
     pub rngs: EpisodeRngs,
+    /// Disturbances (wind, dropouts, delay; empty/zero when off). Absent in states saved
+    /// before they existed (such states had none).
+    #[serde(default)]
+    pub disturbance: Disturbances,
+}
+
+/// The state of the disturbances of [`crate::config::WindConfig`] and the sensor's dropouts
+/// and delay ([`crate::config::SensorConfig`]).
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Disturbances {
+    /// c + c_ep, the episode's constant wind acceleration, m/s².
+    pub wind_constant: Vector3<f64>,
+    /// g(k), the gust acceleration now, m/s².
+    pub gust: Vector3<f64>,
+    /// Per obstacle: was this step's measurement lost (the filter only predicted)?
+    pub dropped: Vec<bool>,
+    /// Ring of true obstacle positions for the delay: slot (k mod (d+1))·O + j holds
+    /// obstacle j at step k (empty when d = 0).
+    pub history: Vec<Vector3<f64>>,
+}
+
+impl Disturbances {
+    /// The wind acceleration acting on every drone during the next step, m/s².
+    #[inline]
+    pub fn wind(&self) -> Vector3<f64> {
+        self.wind_constant + self.gust
+    }
 }
 
 impl World {
@@ -54,6 +81,7 @@ impl World {
             measurements: Vec::with_capacity(cfg.max_obstacle_count()),
             filters: Vec::with_capacity(cfg.max_obstacle_count()),
             rngs: EpisodeRngs::new(episode_seed),
+            disturbance: Disturbances::default(),
             cfg,
         };
         w.reset(episode_seed);
@@ -80,6 +108,7 @@ impl World {
             &mut self.obstacles,
         );
         let m = self.obstacles.len();
+        self.reset_disturbances();
         self.prev_obstacle_pos.clear();
         self.prev_obstacle_pos
             .extend(self.obstacles.iter().map(|o| o.pos));
@@ -88,6 +117,10 @@ impl World {
         for j in 0..m {
             let z = self.measure(j);
             self.measurements.push(z);
+            // The first measurement (the detection) is always received.
+            if self.cfg.sensor.dropouts_on() {
+                self.disturbance.dropped.push(false);
+            }
             let f = &self.cfg.filter;
             self.filters.push(CvKalman::new(
                 z,
@@ -116,20 +149,104 @@ impl World {
         self.formation.slot(i, self.time())
     }
 
-    /// A noisy measurement of obstacle `j` (always draws three normals: stream position does
-    /// not depend on σ).
+    /// A noisy measurement of obstacle `j` at its position `delay_steps` ago (always draws
+    /// three normals: stream position depends neither on σ, nor on the delay, nor on
+    /// dropouts).
     fn measure(&mut self, j: usize) -> Vector3<f64> {
         let s = self.cfg.sensor.noise_sigma_m;
         let r = &mut self.rngs.sensor;
         let n = Vector3::new(normal(r), normal(r), normal(r));
-        self.obstacles[j].pos + n * s
+        self.sensed_position(j) + n * s
+    }
+
+    /// The true position the sensor sees for obstacle `j` now: the current one, or with a
+    /// delay d the one at step k − d (read from the history ring).
+    #[inline]
+    fn sensed_position(&self, j: usize) -> Vector3<f64> {
+        let d = self.cfg.sensor.delay_steps;
+        if d == 0 {
+            return self.obstacles[j].pos;
+        }
+        let m = self.obstacles.len();
+        let slot = ((self.k + 1) % (d + 1)) * m + j; // (k − d) mod (d + 1)
+        self.disturbance.history[slot]
+    }
+
+    /// Draws the episode's wind constant and initial gust, sizes the dropout flags and fills
+    /// the delay history with the straight-line past p(0) + t·Ts·v(0), t = −d … 0. Draws only
+    /// from the wind stream, and only when wind is on.
+    fn reset_disturbances(&mut self) {
+        let wc = &self.cfg.wind;
+        let dist = &mut self.disturbance;
+        dist.wind_constant = Vector3::from(wc.constant_mps2);
+        dist.gust = Vector3::zeros();
+        if wc.on() {
+            let r = &mut self.rngs.wind;
+            let [lo, hi] = wc.random_horizontal_mps2;
+            if hi > 0.0 {
+                let mag = crate::rng::uniform(r, [lo, hi]);
+                let heading = crate::rng::uniform(r, [0.0, 2.0 * std::f64::consts::PI]);
+                dist.wind_constant += Vector3::new(mag * heading.cos(), mag * heading.sin(), 0.0);
+            }
+            if wc.gust_on() {
+                let s = wc.gust_sigma_mps2;
+                dist.gust = Vector3::new(s[0] * normal(r), s[1] * normal(r), s[2] * normal(r));
+            }
+        }
+        dist.dropped.clear();
+        dist.history.clear();
+        let d = self.cfg.sensor.delay_steps;
+        if d > 0 {
+            let m = self.obstacles.len();
+            let ts = self.cfg.ts;
+            dist.history.resize((d + 1) * m, Vector3::zeros());
+            for back in 0..=d {
+                // Step t = −back sits in slot (−back mod (d+1)).
+                let slot = (d + 1 - back) % (d + 1);
+                for (j, o) in self.obstacles.iter().enumerate() {
+                    dist.history[slot * m + j] = o.pos - o.vel * (back as f64 * ts);
+                }
+            }
+        }
+    }
+
+    /// Advances the gust one step (exact OU transition, three normals from the wind stream).
+    fn step_gust(&mut self) {
+        let wc = &self.cfg.wind;
+        if !wc.gust_on() {
+            return;
+        }
+        let phi = (-self.cfg.ts / wc.gust_time_constant_s).exp();
+        let c = (1.0 - phi * phi).max(0.0).sqrt();
+        let r = &mut self.rngs.wind;
+        let g = &mut self.disturbance.gust;
+        for a in 0..3 {
+            let xi = normal(r);
+            g[a] = phi * g[a] + wc.gust_sigma_mps2[a] * c * xi;
+        }
+    }
+
+    /// One uniform per obstacle from the tracker stream: is this step's measurement lost?
+    fn draw_dropout(&mut self, j: usize) -> bool {
+        let se = &self.cfg.sensor;
+        let u: f64 = crate::rng::uniform(&mut self.rngs.tracker, [0.0, 1.0]);
+        let was = self.disturbance.dropped[j];
+        let lost = if was {
+            u >= 1.0 / se.dropout_mean_steps
+        } else {
+            u < se.dropout_probability
+        };
+        self.disturbance.dropped[j] = lost;
+        lost
     }
 
     /// Advances one step with the accelerations `accel` (m/s², one per drone; saturated here
-    /// whoever produced them, eq. 12). Crashed drones do not move.
+    /// whoever produced them, eq. 12), plus the wind's acceleration when wind is on (not
+    /// saturated: an external force). Crashed drones do not move.
     pub fn step(&mut self, accel: &[Vector3<f64>]) {
         let ts = self.cfg.ts;
         let (ma, mz) = (self.cfg.swarm.max_acc, self.cfg.swarm.max_acc_z);
+        let wind = self.cfg.wind.on().then(|| self.disturbance.wind());
         #[allow(
             clippy::needless_range_loop,
             reason = "structure of arrays: i runs through six per-drone arrays at once"
@@ -139,7 +256,10 @@ impl World {
             if self.alive[i] {
                 let u = dynamics::saturate(accel[i], ma, mz);
                 self.applied[i] = u;
-                dynamics::step(&mut self.pos[i], &mut self.vel[i], &u, ts);
+                match wind {
+                    None => dynamics::step(&mut self.pos[i], &mut self.vel[i], &u, ts),
+                    Some(w) => dynamics::step(&mut self.pos[i], &mut self.vel[i], &(u + w), ts),
+                }
             } else {
                 self.applied[i] = Vector3::zeros();
             }
@@ -148,9 +268,24 @@ impl World {
             self.prev_obstacle_pos[j] = self.obstacles[j].pos;
             self.obstacles[j].step(ts, &mut self.rngs.motion);
         }
+        self.step_gust();
+        let m = self.obstacles.len();
+        let d = self.cfg.sensor.delay_steps;
+        if d > 0 {
+            let slot = ((self.k + 1) % (d + 1)) * m;
+            for j in 0..m {
+                self.disturbance.history[slot + j] = self.obstacles[j].pos;
+            }
+        }
         self.k += 1;
-        for j in 0..self.obstacles.len() {
+        let dropouts = self.cfg.sensor.dropouts_on();
+        for j in 0..m {
             let z = self.measure(j);
+            if dropouts && self.draw_dropout(j) {
+                // Lost: the filter predicts only; the last delivered measurement stays.
+                self.filters[j].predict();
+                continue;
+            }
             self.measurements[j] = z;
             self.filters[j].step(z);
         }

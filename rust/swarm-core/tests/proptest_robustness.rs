@@ -82,6 +82,7 @@ fn obstacles() -> impl Strategy<Value = ObstaclesConfig> {
             count: [a.min(b), a.max(b)],
             crossing_time_s: [t, t + 2.0],
             speed_mps: [v, v + 1.0],
+            converge_probability: (t / 10.0 - 0.5).max(0.0),
             ..RandomObstaclesConfig::default()
         })
     });
@@ -95,6 +96,7 @@ prop_compose! {
         k in size(), max_obs in size(), obstacles in obstacles(),
         front in vec3(-50.0, 50.0), cruise in vec3(-20.0, 20.0),
         noise in real(0.0, 1.0), range in real(1.0, 100.0),
+        gust in real(0.0, 2.0), drop in real(0.0, 1.0), delay in 0usize..6,
     ) -> ScenarioConfig {
         let mut c = ScenarioConfig::paper();
         c.swarm.n_groups = groups;
@@ -110,6 +112,14 @@ prop_compose! {
         c.observation.obstacle_range_m = range;
         c.sensor.noise_sigma_m = noise;
         c.obstacles = obstacles;
+        // Disturbances (wind, dropouts, delay) in every combination, off about a third of
+        // the time each.
+        c.wind.gust_sigma_mps2 = [gust, gust * 0.5, 0.0];
+        c.wind.constant_mps2 = [gust - 1.0, 0.0, 0.0];
+        c.wind.random_horizontal_mps2 = [0.0, gust * 0.3];
+        c.sensor.dropout_probability = (drop * 1.5 - 0.5).max(0.0);
+        c.sensor.dropout_mean_steps = 1.0 + 4.0 * drop;
+        c.sensor.delay_steps = delay.saturating_sub(2);
         c
     }
 }

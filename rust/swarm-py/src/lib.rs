@@ -108,16 +108,17 @@ fn validate_config(config_json: &str) -> PyResult<()> {
         .map_err(config_err)
 }
 
-/// The built-in presets (`"paper"`, `"random"`) as JSON: the single source of the defaults.
+/// The built-in presets (`"paper"`, `"random"`, `"hard"`) as JSON: the single source of the
+/// defaults.
 #[pyfunction]
 fn preset_config_json(name: &str) -> PyResult<String> {
-    match name {
-        "paper" => Ok(ScenarioConfig::paper().to_json()),
-        "random" => Ok(ScenarioConfig::random().to_json()),
-        other => Err(PyValueError::new_err(format!(
-            "unknown scenario {other:?}: expected \"paper\" or \"random\""
-        ))),
-    }
+    ScenarioConfig::preset(name)
+        .map(|c| c.to_json())
+        .ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "unknown scenario {name:?}: expected \"paper\", \"random\" or \"hard\""
+            ))
+        })
 }
 
 /// The multi-agent environment core: one world, N drones. The Python classes in
