@@ -884,7 +884,8 @@ mod tests {
 
     #[test]
     fn disturbance_fields_are_validated_by_name() {
-        let cases: Vec<(&str, Box<dyn Fn(&mut ScenarioConfig)>)> = vec![
+        type Edit = Box<dyn Fn(&mut ScenarioConfig)>;
+        let cases: Vec<(&str, Edit)> = vec![
             (
                 "wind.gust_sigma_mps2[1]",
                 Box::new(|c| c.wind.gust_sigma_mps2[1] = -0.1),
