@@ -7,7 +7,7 @@ import json
 import math
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -15,6 +15,9 @@ import swarm_env
 from swarm_env.config import ScenarioConfig, make_config
 from swarm_env.expert import EXPERT_POLICIES, evaluate_expert
 from swarm_env.protocol import EVAL_SEED_BASE, check_disjoint, wilson
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
 
 POLICIES = (*EXPERT_POLICIES, "random")
 
@@ -49,7 +52,7 @@ SUMMARY_KEYS = (
 PER_ENCOUNTER_KEYS = ("encounter_time_s", "encounter_pso_runs", "obstacle_min_distance_continuous_m")
 
 
-def _progress(total: int, desc: str, enabled: bool):
+def _progress(total: int, desc: str, enabled: bool) -> tqdm[Any]:
     from tqdm.auto import tqdm
 
     return tqdm(total=total, desc=desc, unit="ep", disable=not enabled)
@@ -79,7 +82,7 @@ def evaluate(
     """Per-episode metrics of ``policy`` over seeds ``seed … seed+episodes−1``.
 
     ``policy`` is an expert name (:data:`swarm_env.expert.EXPERT_POLICIES`), ``"random"``,
-    ``"sb3:PATH.zip"``, or anything else together with ``episode_fn(cfg, seed) -> metrics``.
+    ``"sb3:PATH.zip"``, ``"rllib:CHECKPOINT"`` (:mod:`swarm_env.rllib_policy`), or anything else together with ``episode_fn(cfg, seed) -> metrics``.
     The default seeds are the held-out evaluation scenarios of :mod:`swarm_env.protocol`; an
     SB3 model whose sidecar names training worlds among ``seeds`` is refused (``ValueError``).
     ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters an SB3 policy's actions."""
@@ -90,8 +93,8 @@ def evaluate(
     episodes, seed = int(episodes), int(seed)
     cfg = make_config(scenario, **overrides)
     seeds = list(range(seed, seed + episodes))
-    if shield is not None and not policy.startswith("sb3:"):
-        raise ValueError("shield applies to sb3:PATH.zip policies")
+    if shield is not None and not policy.startswith(("sb3:", "rllib:")):
+        raise ValueError("shield applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
     bar = _progress(episodes, policy, progress)
     out: list[dict[str, Any]] = []
     try:
@@ -111,8 +114,16 @@ def evaluate(
                 pol = SB3Policy(policy[4:], shield=shield)
                 check_disjoint(pol.meta, seeds, f"model {policy[4:]}")
                 fn = pol
+            elif fn is None and policy.startswith("rllib:"):
+                from swarm_env.rllib_policy import RllibPolicy
+
+                rpol = RllibPolicy(policy[6:], shield=shield)
+                check_disjoint(rpol.meta, seeds, f"checkpoint {policy[6:]}")
+                fn = rpol
             if fn is None:
-                raise ValueError(f"unknown policy {policy!r}; expected one of {POLICIES} or sb3:PATH.zip")
+                raise ValueError(
+                    f"unknown policy {policy!r}; expected one of {POLICIES}, sb3:PATH.zip or rllib:CHECKPOINT"
+                )
             for s in seeds:
                 out.append(fn(cfg, s))
                 bar.update(1)
@@ -123,7 +134,7 @@ def evaluate(
     return out
 
 
-def _finite_values(rows: Iterable[dict], key: str) -> list[float]:
+def _finite_values(rows: Iterable[dict[str, Any]], key: str) -> list[float]:
     vals = []
     for r in rows:
         v = r.get(key)
@@ -146,20 +157,20 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "collision_rate_wilson95": list(wilson(k, n)),
         "crash_rate": sum(1 for r in rows if r.get("survivors", 0) < _n_drones(r)) / n if n else math.nan,
     }
-    for k in SUMMARY_KEYS:
-        vals = _finite_values(rows, k)
+    for key in SUMMARY_KEYS:
+        vals = _finite_values(rows, key)
         if vals:
-            summary[k] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "n": len(vals)}
+            summary[key] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "n": len(vals)}
     # Per encounter (one obstacle, conflict-zone entry to clear), pooled over the episodes.
-    for k in PER_ENCOUNTER_KEYS:
-        vals = [float(v) for r in rows for v in r.get(k) or [] if v is not None and math.isfinite(v)]
+    for key in PER_ENCOUNTER_KEYS:
+        vals = [float(v) for r in rows for v in r.get(key) or [] if v is not None and math.isfinite(v)]
         if vals:
-            summary[f"per_encounter.{k}"] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "n": len(vals)}
+            summary[f"per_encounter.{key}"] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "n": len(vals)}
     return summary
 
 
-def _n_drones(r: dict) -> int:
-    return (
+def _n_drones(r: dict[str, Any]) -> int:
+    return int(
         r.get("survivors", 0)
         + r.get("obstacle_collisions", 0)
         + r.get("drone_collisions", 0)
