@@ -108,7 +108,9 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     agent or an unknown agent name raises ``ValueError``.
 
     ## Version History
-    The ids (``swarm_env/Swarm-v0``, ``swarm_env/SwarmRandom-v0``, module ``swarm_v0``) carry
+    The ids (``swarm_env/Swarm-v0``, ``swarm_env/SwarmRandom-v0``, ``swarm_env/SwarmHard-v0``
+    — the last added after 0.1.0, with the disturbance options that are off by default elsewhere —,
+    module ``swarm_v0``) carry
     a version that is bumped (``-v1``, ``swarm_v1``) by any change of the default observation
     (content, layout, scaling), the reward, or the dynamics (motion, sensing, filtering,
     collision and termination rules, the presets' scenarios), so that results reported
