@@ -103,3 +103,15 @@ def test_hard_episodes_run_with_the_expert():
     rows = evaluate_expert("hard", "pso-mpc", [1_000_000, 1_000_001, 1_000_002])
     assert all(len(r["encounter_time_s"]) == len(r["obstacle_min_distance_continuous_m"]) for r in rows)
     assert json.loads(_core.preset_config_json("hard"))["sensor"]["delay_steps"] == 1
+
+
+def test_evaluate_pools_the_encounters():
+    from swarm_env.evaluate import evaluate, format_summary, summarize
+
+    rows = evaluate("pso-mpc-paper", "paper", episodes=2, seed=0, progress=False)
+    s = summarize(rows)
+    pooled = s["per_encounter.encounter_time_s"]
+    assert pooled["n"] == 4
+    assert pooled["mean"] == pytest.approx(np.mean([t for r in rows for t in r["encounter_time_s"]]))
+    assert s["per_encounter.encounter_pso_runs"]["n"] == 4
+    assert "per_encounter.encounter_time_s" in format_summary("x", s)
