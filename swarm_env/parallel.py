@@ -32,7 +32,8 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     N = G·M drones (paper: 3 subgroups × 4 in diamonds, 12 drones) cruise along +x at
     v_c = 15 m/s, each assigned a slot in its subgroup's formation. Obstacles cross the
     swarm's path (paper: two, constant velocity; ``scenario="random"``: 1–3 drawn per episode,
-    some manoeuvring). Every step each obstacle's position is measured with Gaussian noise and
+    some manoeuvring; ``scenario="hard"``: 1–5 up to 15 m/s, converging, with wind and sensor
+    dropouts and delay). Every step each obstacle's position is measured with Gaussian noise and
     tracked by a constant-velocity Kalman filter; agents observe the filters' estimates and
     predictions, never the true obstacle states. Dynamics are the double integrator of
     Sineglazov & Taranov (eq. 2–6): p ← p + Ts·v, v ← v + Ts·u, with Ts = 0.1 s. Simulation,
@@ -95,7 +96,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     ## Arguments
     ``SwarmParallelEnv(scenario="paper", render_mode=None, *, seed=None, render_size=(800, 400), **overrides)``
 
-    * ``scenario``: ``"paper"``, ``"random"`` or a :class:`~swarm_env.config.ScenarioConfig`.
+    * ``scenario``: ``"paper"``, ``"random"``, ``"hard"`` or a :class:`~swarm_env.config.ScenarioConfig`.
     * ``render_mode``: ``None``, ``"rgb_array"`` (H×W×3 uint8: top view left, side view right)
       or ``"human"`` (the same frames in a matplotlib window).
     * ``seed``: seed used if the first ``reset()`` has none (default: random).
@@ -107,7 +108,9 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     agent or an unknown agent name raises ``ValueError``.
 
     ## Version History
-    The ids (``swarm_env/Swarm-v0``, ``swarm_env/SwarmRandom-v0``, module ``swarm_v0``) carry
+    The ids (``swarm_env/Swarm-v0``, ``swarm_env/SwarmRandom-v0``, ``swarm_env/SwarmHard-v0``
+    — the last added after 0.1.0, with the disturbance options that are off by default elsewhere —,
+    module ``swarm_v0``) carry
     a version that is bumped (``-v1``, ``swarm_v1``) by any change of the default observation
     (content, layout, scaling), the reward, or the dynamics (motion, sensing, filtering,
     collision and termination rules, the presets' scenarios), so that results reported
