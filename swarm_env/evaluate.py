@@ -35,6 +35,8 @@ SUMMARY_KEYS = (
     "survivors",
     "pso_runs",
     "avoidance_time_s",
+    "mean_encounter_time_s",
+    "mean_encounter_pso_runs",
     "response_delay_s",
     "mpc_fallbacks",
     "control_step_us_median",
@@ -44,6 +46,10 @@ SUMMARY_KEYS = (
     "inference_us_per_step",
     "shield_intervention_rate",
 )
+
+
+#: Per-obstacle lists pooled over episodes into ``per_encounter.*`` summaries.
+PER_ENCOUNTER_KEYS = ("encounter_time_s", "encounter_pso_runs", "obstacle_min_distance_continuous_m")
 
 
 def _progress(total: int, desc: str, enabled: bool) -> tqdm[Any]:
@@ -76,7 +82,7 @@ def evaluate(
     """Per-episode metrics of ``policy`` over seeds ``seed … seed+episodes−1``.
 
     ``policy`` is an expert name (:data:`swarm_env.expert.EXPERT_POLICIES`), ``"random"``,
-    ``"sb3:PATH.zip"``, or anything else together with ``episode_fn(cfg, seed) -> metrics``.
+    ``"sb3:PATH.zip"``, ``"rllib:CHECKPOINT"`` (:mod:`swarm_env.rllib_policy`), or anything else together with ``episode_fn(cfg, seed) -> metrics``.
     The default seeds are the held-out evaluation scenarios of :mod:`swarm_env.protocol`; an
     SB3 model whose sidecar names training worlds among ``seeds`` is refused (``ValueError``).
     ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters an SB3 policy's actions."""
@@ -87,8 +93,8 @@ def evaluate(
     episodes, seed = int(episodes), int(seed)
     cfg = make_config(scenario, **overrides)
     seeds = list(range(seed, seed + episodes))
-    if shield is not None and not policy.startswith("sb3:"):
-        raise ValueError("shield applies to sb3:PATH.zip policies")
+    if shield is not None and not policy.startswith(("sb3:", "rllib:")):
+        raise ValueError("shield applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
     bar = _progress(episodes, policy, progress)
     out: list[dict[str, Any]] = []
     try:
@@ -108,8 +114,16 @@ def evaluate(
                 pol = SB3Policy(policy[4:], shield=shield)
                 check_disjoint(pol.meta, seeds, f"model {policy[4:]}")
                 fn = pol
+            elif fn is None and policy.startswith("rllib:"):
+                from swarm_env.rllib_policy import RllibPolicy
+
+                rpol = RllibPolicy(policy[6:], shield=shield)
+                check_disjoint(rpol.meta, seeds, f"checkpoint {policy[6:]}")
+                fn = rpol
             if fn is None:
-                raise ValueError(f"unknown policy {policy!r}; expected one of {POLICIES} or sb3:PATH.zip")
+                raise ValueError(
+                    f"unknown policy {policy!r}; expected one of {POLICIES}, sb3:PATH.zip or rllib:CHECKPOINT"
+                )
             for s in seeds:
                 out.append(fn(cfg, s))
                 bar.update(1)
@@ -147,6 +161,11 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         vals = _finite_values(rows, key)
         if vals:
             summary[key] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "n": len(vals)}
+    # Per encounter (one obstacle, conflict-zone entry to clear), pooled over the episodes.
+    for key in PER_ENCOUNTER_KEYS:
+        vals = [float(v) for r in rows for v in r.get(key) or [] if v is not None and math.isfinite(v)]
+        if vals:
+            summary[f"per_encounter.{key}"] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)), "n": len(vals)}
     return summary
 
 
@@ -170,7 +189,7 @@ def format_summary(name: str, s: dict[str, Any]) -> str:
         ),
         f"  {'crash rate (any drone lost)':<38} {s['crash_rate']:.3f}",
     ]
-    for k in SUMMARY_KEYS:
+    for k in (*SUMMARY_KEYS, *(f"per_encounter.{e}" for e in PER_ENCOUNTER_KEYS)):
         if k in s:
             v = s[k]
             lines.append(

@@ -32,7 +32,8 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     N = G·M drones (paper: 3 subgroups × 4 in diamonds, 12 drones) cruise along +x at
     v_c = 15 m/s, each assigned a slot in its subgroup's formation. Obstacles cross the
     swarm's path (paper: two, constant velocity; ``scenario="random"``: 1–3 drawn per episode,
-    some manoeuvring). Every step each obstacle's position is measured with Gaussian noise and
+    some manoeuvring; ``scenario="hard"``: 1–5 up to 15 m/s, converging, with wind and sensor
+    dropouts and delay). Every step each obstacle's position is measured with Gaussian noise and
     tracked by a constant-velocity Kalman filter; agents observe the filters' estimates and
     predictions, never the true obstacle states. Dynamics are the double integrator of
     Sineglazov & Taranov (eq. 2–6): p ← p + Ts·v, v ← v + Ts·u, with Ts = 0.1 s. Simulation,
@@ -95,7 +96,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     ## Arguments
     ``SwarmParallelEnv(scenario="paper", render_mode=None, *, seed=None, render_size=(800, 400), **overrides)``
 
-    * ``scenario``: ``"paper"``, ``"random"`` or a :class:`~swarm_env.config.ScenarioConfig`.
+    * ``scenario``: ``"paper"``, ``"random"``, ``"hard"`` or a :class:`~swarm_env.config.ScenarioConfig`.
     * ``render_mode``: ``None``, ``"rgb_array"`` (H×W×3 uint8: top view left, side view right)
       or ``"human"`` (the same frames in a matplotlib window).
     * ``seed``: seed used if the first ``reset()`` has none (default: random).
@@ -105,6 +106,24 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
 
     Actions for agents that already left the episode are ignored; a missing action for a live
     agent or an unknown agent name raises ``ValueError``.
+
+    ## Version History
+    The ids (``swarm_env/Swarm-v0``, ``swarm_env/SwarmRandom-v0``, ``swarm_env/SwarmHard-v0``
+    — the last added after 0.1.0, with the disturbance options that are off by default elsewhere —,
+    module ``swarm_v0``) carry
+    a version that is bumped (``-v1``, ``swarm_v1``) by any change of the default observation
+    (content, layout, scaling), the reward, or the dynamics (motion, sensing, filtering,
+    collision and termination rules, the presets' scenarios), so that results reported
+    against an id stay comparable; ``tests/test_versioning.py`` holds a fingerprint of v0
+    episodes that fails on such a change. Options that are off by default (such as
+    ``ObservationConfig(conflict_features=True)``) and new APIs do not bump the id.
+
+    * **v0** (swarm-env 0.1.0): the paper scenario (SPEC §1) and the ``random`` preset;
+      double-integrator dynamics with the eq. 12 limits; noisy sensing and constant-velocity
+      Kalman filters; the per-agent observation above (D = 7 + G + 7·K + 10·O, 68 for the
+      paper scenario); the reward above with −100 on a crash; termination on obstacle
+      contact (continuous check, r = 1 m), drone contact (0.5 m), the ground or a 30 m slot
+      deviation; truncation of every agent at 160 steps.
     """
 
     # An instance attribute of ParallelEnv (each instance sets its own, render_fps = 1 / Ts);
@@ -150,6 +169,9 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
 
     # -- episode ----------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, Obs], Infos]:
+        """Starts an episode: ``(observations, infos)`` keyed by agent. ``seed`` reseeds every
+        stream of the world and the agents' spaces; without it the episode continues the
+        sequence. ``options`` is accepted and unused."""
         if seed is not None:
             seed = _check_seed(seed)
             for i, a in enumerate(self.possible_agents):
@@ -162,6 +184,8 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
         return {a: obs[i] for i, a in enumerate(self.agents)}, {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, Any]) -> ParallelStep:
+        """Applies one action per live agent: ``(observations, rewards, terminations,
+        truncations, infos)`` keyed by the agents that acted (see the class docstring)."""
         if not self._core.started:
             raise RuntimeError("step() called before reset()")
         if not self.agents:
