@@ -5,6 +5,8 @@
     nice -n 10 python scripts/hard_study.py collisions                 # traces + analysis
     python scripts/hard_study.py table                                 # README table
 
+``collisions`` needs scipy (``pip install -e '.[analysis]'``).
+
 Outputs in ``docs/results/hard/``: ``{scenario}_{policy}.json`` (summary with 95 %
 intervals), ``{scenario}_{policy}.csv`` (per episode), ``collisions.json`` (one record per
 adaptive-expert collision: cause, warning time, avoidability) and ``traces/*.json`` (the
