@@ -1,0 +1,118 @@
+//! The spatial index behind the env's pairwise work (neighbours, separation, drone–drone and
+//! drone–obstacle collisions, the distance metrics) against the all-pairs reference, and
+//! whole-episode fingerprints recorded with the all-pairs code before the index existed.
+
+use swarm_core::config::{ObstaclesConfig, ScenarioConfig};
+use swarm_core::env::{Status, SwarmEnv};
+use swarm_core::rng::{stream_rng, uniform, Stream};
+
+/// FNV-1a, 64 bit: a hash that never changes between Rust releases.
+struct Fnv(u64);
+impl Fnv {
+    fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+    fn bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= x as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    fn u64(&mut self, v: u64) {
+        self.bytes(&v.to_le_bytes());
+    }
+}
+
+/// Every output of `episodes` episodes with uniformly random actions scaled by `gain`
+/// (drawn from a fixed stream): observations, rewards, flags, causes, positions, state and
+/// the metrics at each episode end.
+fn fingerprint(env: &mut SwarmEnv, episodes: usize, gain: f64) -> u64 {
+    let n = env.n_drones();
+    let mut r = stream_rng(77, Stream::Expert);
+    let mut h = Fnv::new();
+    let mut state = vec![0.0f32; env.state_dim()];
+    let mut a = vec![0.0f32; 3 * n];
+    for e in 0..episodes {
+        env.reset(if e == 0 { Some(3) } else { None });
+        loop {
+            for x in env.observations() {
+                h.u64(x.to_bits() as u64);
+            }
+            env.write_state(&mut state);
+            for x in &state {
+                h.u64(x.to_bits() as u64);
+            }
+            if env.status() != Status::Running {
+                break;
+            }
+            for v in a.iter_mut() {
+                *v = (gain * uniform(&mut r, [-1.0, 1.0])) as f32;
+            }
+            env.step(&a).unwrap();
+            for i in 0..n {
+                h.u64(env.rewards()[i].to_bits());
+                h.u64(env.terminated()[i] as u64 | (env.truncated()[i] as u64) << 1);
+                h.u64(env.causes()[i] as u64);
+                for c in 0..3 {
+                    h.u64(env.world.pos[i][c].to_bits());
+                }
+            }
+        }
+        h.bytes(serde_json::to_string(&env.metrics()).unwrap().as_bytes());
+    }
+    h.0
+}
+
+/// A tight, crowded swarm: drones collide with each other and feel the separation penalty.
+fn crowded() -> ScenarioConfig {
+    let mut c = ScenarioConfig::random();
+    c.swarm.n_groups = 6;
+    c.swarm.drones_per_group = 8;
+    c.swarm.slot_spacing_m = 1.4;
+    c.swarm.group_spacing_m = 4.0;
+    c.reward.separation_distance_m = 2.5;
+    c.observation.k_neighbors = 9;
+    c.observation.conflict_features = true;
+    if let ObstaclesConfig::Random(r) = &mut c.obstacles {
+        r.count = [3, 6];
+        r.crossing_offset_m = [-2.0, 15.0];
+    }
+    c.observation.max_obstacles = 6;
+    c
+}
+
+fn cases() -> Vec<(&'static str, ScenarioConfig, usize, f64)> {
+    let mut wide = ScenarioConfig::random();
+    wide.swarm.n_groups = 30;
+    vec![
+        ("paper", ScenarioConfig::paper(), 3, 1.0),
+        ("paper-coast", ScenarioConfig::paper(), 1, 0.0),
+        ("random", ScenarioConfig::random(), 6, 1.0),
+        ("random-120", wide, 2, 1.0),
+        ("crowded", crowded(), 6, 1.0),
+    ]
+}
+
+/// Recorded with the all-pairs code at commit 68a55e1 (before the spatial index).
+const FINGERPRINTS: [(&str, u64); 5] = [
+    ("paper", 0x2fe6_6afa_5a07_5856),
+    ("paper-coast", 0xc62d_3036_6239_5865),
+    ("random", 0x91b0_9d10_5b42_c109),
+    ("random-120", 0xc934_f5e1_2d9c_1cd6),
+    ("crowded", 0x47b3_8287_f2f2_e6ad),
+];
+
+#[test]
+fn episodes_are_bit_identical_to_the_all_pairs_code() {
+    let mut bad = Vec::new();
+    for ((name, cfg, eps, gain), (fname, want)) in cases().into_iter().zip(FINGERPRINTS) {
+        assert_eq!(name, fname);
+        let mut env = SwarmEnv::new(cfg, 0).unwrap();
+        let got = fingerprint(&mut env, eps, gain);
+        println!("(\"{name}\", 0x{got:016x}),");
+        if got != want {
+            bad.push(name);
+        }
+    }
+    assert!(bad.is_empty(), "fingerprints changed: {bad:?}");
+}
