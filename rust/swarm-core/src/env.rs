@@ -14,8 +14,9 @@ use crate::config::ScenarioConfig;
 use crate::dynamics::action_to_accel;
 use crate::error::{ConfigError, EnvError};
 use crate::metrics::{ControllerReport, EpisodeMetrics, MetricsAccumulator};
-use crate::observation::{obs_dim, state_dim, write_agent_obs, write_state};
+use crate::observation::{obs_dim, state_dim, write_agent_obs, write_agent_obs_with, write_state};
 use crate::rng::EpisodeSeeder;
+use crate::spatial::{slack, PairSearch, UniformGrid};
 use crate::world::World;
 
 /// Why a drone left the episode.
@@ -61,6 +62,52 @@ pub struct SwarmEnv {
     metrics: MetricsAccumulator,
     /// Figures written by a controller driving this episode (the expert); cleared at reset.
     pub report: ControllerReport,
+    /// How pairs of nearby drones are found (the grid by default; all pairs is the reference).
+    #[serde(default)]
+    search: PairSearch,
+    /// The spatial index and per-step buffers of the grid search (derived data: rebuilt from
+    /// the positions every step, not serialised).
+    #[serde(skip)]
+    pairs: PairScratch,
+}
+
+/// Per-step buffers of the grid pair search, sized N (allocated once; after a restore, at the
+/// first step).
+#[derive(Clone, Debug, Default)]
+struct PairScratch {
+    grid: UniformGrid,
+    /// Σ over obstacles of the proximity penalty terms, per drone.
+    pen: Vec<f64>,
+    /// Drone touched an obstacle in the last step (continuous check).
+    hit: Vec<bool>,
+    /// ‖(p_i − p_i,prev) − v_c·Ts‖: how far a drone's step deviates from the cruise step, m.
+    dev: Vec<f64>,
+    /// (j, separation term) of one drone's close neighbours.
+    sep: Vec<(usize, f64)>,
+    /// Mean distance to the K-th neighbour at the last observation, m: the next grid's
+    /// minimum cell size, so that most neighbour searches end within 3 × 3 cells (speed
+    /// only: results do not depend on the cell size).
+    knn_hint: f64,
+}
+
+impl PairScratch {
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            grid: UniformGrid::with_capacity(n),
+            pen: vec![0.0; n],
+            hit: vec![false; n],
+            dev: vec![0.0; n],
+            sep: Vec::with_capacity(n),
+            knn_hint: 0.0,
+        }
+    }
+}
+
+/// Derived data: two environments are equal when their simulation state is.
+impl PartialEq for PairScratch {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl SwarmEnv {
@@ -98,7 +145,18 @@ impl SwarmEnv {
             pred_ring: vec![Vector3::zeros(); ring],
             metrics: MetricsAccumulator::new(),
             report: ControllerReport::default(),
+            search: PairSearch::default(),
+            pairs: PairScratch::with_capacity(n),
         })
+    }
+
+    /// How pairs of nearby drones are found. Both give bit-identical episodes; the grid is
+    /// O(N) per step, all pairs O(N²) (kept as the reference).
+    pub fn pair_search(&self) -> PairSearch {
+        self.search
+    }
+    pub fn set_pair_search(&mut self, search: PairSearch) {
+        self.search = search;
     }
 
     pub fn config(&self) -> &ScenarioConfig {
@@ -142,6 +200,9 @@ impl SwarmEnv {
         self.metrics = MetricsAccumulator::new();
         self.report.clear();
         self.record_step_metrics();
+        if self.search == PairSearch::Grid {
+            self.build_grid(0.0);
+        }
         self.write_observations();
     }
 
@@ -196,16 +257,56 @@ impl SwarmEnv {
         let n = self.n_drones();
         self.acting.copy_from_slice(&self.world.alive);
         self.world.step(&self.accel);
-        let cfg = &self.world.cfg;
-        let rw = &cfg.reward;
-        let r_safe = cfg.safety_radius_m;
-        let w = &self.world;
         self.terminated.fill(false);
         self.truncated.fill(false);
         self.causes.fill(Cause::None);
         self.rewards.fill(0.0);
 
-        // Continuous collision checks and proximity penalties.
+        match self.search {
+            PairSearch::AllPairs => self.pairwise_all_pairs(),
+            PairSearch::Grid => self.pairwise_grid(),
+        }
+
+        // Terminations.
+        let rw = &self.world.cfg.reward;
+        for i in 0..n {
+            if !self.acting[i] || self.causes[i] == Cause::None {
+                continue;
+            }
+            self.terminated[i] = true;
+            self.rewards[i] -= rw.collision;
+            self.world.alive[i] = false;
+            match self.causes[i] {
+                Cause::ObstacleCollision => self.metrics.m.obstacle_collisions += 1,
+                Cause::DroneCollision => self.metrics.m.drone_collisions += 1,
+                _ => self.metrics.m.out_of_bounds += 1,
+            }
+        }
+        self.metrics.m.mean_agent_return += self.rewards.iter().sum::<f64>() / n as f64;
+        let any_alive = self.world.alive.iter().any(|&a| a);
+        if self.world.k >= self.world.cfg.episode_steps {
+            for i in 0..n {
+                if self.world.alive[i] {
+                    self.truncated[i] = true;
+                }
+            }
+            self.status = Status::Done;
+        } else if !any_alive {
+            self.status = Status::Done;
+        }
+        self.record_step_metrics();
+        self.write_observations();
+    }
+
+    /// Continuous collision checks, proximity and separation penalties, formation terms and
+    /// bounds, comparing every drone with every obstacle and every other drone (the reference
+    /// of [`pairwise_grid`](Self::pairwise_grid)).
+    fn pairwise_all_pairs(&mut self) {
+        let n = self.n_drones();
+        let cfg = &self.world.cfg;
+        let rw = &cfg.reward;
+        let r_safe = cfg.safety_radius_m;
+        let w = &self.world;
         for i in 0..n {
             if !self.acting[i] {
                 continue;
@@ -254,35 +355,160 @@ impl SwarmEnv {
                 }
             }
         }
+    }
 
-        // Terminations.
+    /// Rebuilds the grid over the acting drones' current positions; returns the largest
+    /// deviation of a step from the cruise step (see `PairScratch::dev`), m.
+    fn build_grid(&mut self, maxdev: f64) -> f64 {
+        let n = self.n_drones();
+        let cfg = &self.world.cfg;
+        if self.pairs.pen.len() != n {
+            self.pairs = PairScratch::with_capacity(n);
+        }
+        let min_cell = cfg
+            .reward
+            .separation_distance_m
+            .max(cfg.drone_collision_distance_m + 2.0 * maxdev)
+            .max(self.pairs.knn_hint);
+        self.pairs
+            .grid
+            .build(&self.world.pos, &self.acting, min_cell);
+        maxdev
+    }
+
+    /// [`pairwise_all_pairs`](Self::pairwise_all_pairs) with the grid proposing the
+    /// candidates: bit-identical results. Each query is a conservative superset of the pairs
+    /// that can matter: a term is non-zero, a contact possible or a running minimum of the
+    /// metrics lowered only within the query radius (motion within the step is bounded by the
+    /// deviation from the cruise step, so a segment can come closer than its end point by at
+    /// most the two deviations).
+    fn pairwise_grid(&mut self) {
+        let n = self.n_drones();
+        if self.pairs.pen.len() != n {
+            self.pairs = PairScratch::with_capacity(n);
+        }
+        let step0 = self.world.formation.cruise * self.world.cfg.ts;
+        let mut maxdev: f64 = 0.0;
         for i in 0..n {
-            if !self.acting[i] || self.causes[i] == Cause::None {
+            self.pairs.pen[i] = 0.0;
+            self.pairs.hit[i] = false;
+            self.pairs.dev[i] = if self.acting[i] {
+                let d = ((self.world.pos[i] - self.world.prev_pos[i]) - step0).norm();
+                maxdev = maxdev.max(d);
+                d
+            } else {
+                0.0
+            };
+        }
+        self.build_grid(maxdev);
+        let w = &self.world;
+        let cfg = &w.cfg;
+        let rw = &cfg.reward;
+        let r_safe = cfg.safety_radius_m;
+        let d_coll = cfg.drone_collision_distance_m;
+        let d_sep = rw.separation_distance_m;
+        let PairScratch {
+            grid,
+            pen,
+            hit,
+            dev,
+            sep,
+            ..
+        } = &mut self.pairs;
+        let metrics = &mut self.metrics;
+        let causes = &mut self.causes;
+
+        // Obstacles, in scenario order (so each drone's penalty sums in the reference order).
+        for (o, ob) in w.obstacles.iter().enumerate() {
+            let b0 = w.prev_obstacle_pos[o];
+            let dev_o = maxdev + (step0 - (ob.pos - b0)).norm();
+            let r = (r_safe + rw.obstacle_margin_m)
+                .max(r_safe + dev_o)
+                .max(metrics.m.min_obstacle_distance_m)
+                .max(metrics.m.min_obstacle_distance_continuous_m + dev_o);
+            grid.for_each_near(ob.pos, r, |j, _| {
+                let (a0, a1) = (w.prev_pos[j], w.pos[j]);
+                let d = (a1 - ob.pos).norm();
+                let dc = segment_min_distance(a0, a1, b0, ob.pos);
+                metrics.obstacle_distance(d, dc);
+                if dc < r_safe {
+                    hit[j] = true;
+                }
+                pen[j] += (r_safe + rw.obstacle_margin_m - d).max(0.0).powi(2);
+            });
+        }
+
+        let h = grid.cell_size();
+        for i in 0..n {
+            if !self.acting[i] {
                 continue;
             }
-            self.terminated[i] = true;
-            self.rewards[i] -= rw.collision;
-            self.world.alive[i] = false;
-            match self.causes[i] {
-                Cause::ObstacleCollision => self.metrics.m.obstacle_collisions += 1,
-                Cause::DroneCollision => self.metrics.m.drone_collisions += 1,
-                _ => self.metrics.m.out_of_bounds += 1,
+            if hit[i] && causes[i] == Cause::None {
+                causes[i] = Cause::ObstacleCollision;
             }
-        }
-        self.metrics.m.mean_agent_return += self.rewards.iter().sum::<f64>() / n as f64;
-        let any_alive = self.world.alive.iter().any(|&a| a);
-        if self.world.k >= self.world.cfg.episode_steps {
-            for i in 0..n {
-                if self.world.alive[i] {
-                    self.truncated[i] = true;
+            let (a0, a1) = (w.prev_pos[i], w.pos[i]);
+            self.rewards[i] -= rw.proximity * pen[i];
+            let md = metrics.m.min_interdrone_distance_m;
+            // The sampled minimum distance is found in the block when it is small, else by
+            // the nearest neighbour.
+            let metric_here = md <= 3.0 * h;
+            let mut r = d_sep.max(d_coll + dev[i] + maxdev);
+            if metric_here {
+                r = r.max(md);
+            }
+            let s = slack(a1.x.abs().max(a1.y.abs()).max(1.0));
+            sep.clear();
+            grid.for_each_near(a1, r, |j, q| {
+                if j == i {
+                    return;
+                }
+                let d = (a1 - q).norm();
+                if metric_here {
+                    metrics.interdrone_distance(d);
+                }
+                if d < d_sep {
+                    sep.push((j, (d_sep - d).max(0.0).powi(2)));
+                }
+                if j > i && d < d_coll + dev[i] + dev[j] + s {
+                    let dc = segment_min_distance(a0, a1, w.prev_pos[j], w.pos[j]);
+                    if dc < d_coll {
+                        for q in [i, j] {
+                            if causes[q] == Cause::None {
+                                causes[q] = Cause::DroneCollision;
+                            }
+                        }
+                    }
+                }
+            });
+            if !metric_here {
+                let mut nn = [(0.0, 0)];
+                if grid.knn(a1, i, 1, |_| true, &mut nn) == 1 {
+                    metrics.interdrone_distance((a1 - w.pos[nn[0].1]).norm());
                 }
             }
-            self.status = Status::Done;
-        } else if !any_alive {
-            self.status = Status::Done;
+            // The reference sums over j in index order (every other term is +0).
+            for a in 1..sep.len() {
+                let mut b = a;
+                while b > 0 && sep[b - 1].0 > sep[b].0 {
+                    sep.swap(b - 1, b);
+                    b -= 1;
+                }
+            }
+            let mut sum = 0.0;
+            for &(_, t) in sep.iter() {
+                sum += t;
+            }
+            self.rewards[i] -= rw.separation * sum;
+            let err = (a1 - w.slot(i)).norm();
+            self.rewards[i] -= rw.formation * err + rw.effort * self.effort[i];
+            if causes[i] == Cause::None {
+                if a1.z < cfg.min_altitude_m {
+                    causes[i] = Cause::Ground;
+                } else if err > cfg.max_slot_deviation_m {
+                    causes[i] = Cause::OutOfBounds;
+                }
+            }
         }
-        self.record_step_metrics();
-        self.write_observations();
     }
 
     /// Formation and prediction figures at the current step (also at reset, k = 0).
@@ -327,13 +553,34 @@ impl SwarmEnv {
     fn write_observations(&mut self) {
         let od = self.obs_dim;
         let progress = self.world.k as f64 / self.world.cfg.episode_steps as f64;
+        let (mut kth_sum, mut kth_n) = (0.0, 0usize);
         for i in 0..self.n_drones() {
             let out = &mut self.obs[i * od..(i + 1) * od];
-            if self.world.alive[i] || self.terminated[i] {
-                write_agent_obs(&self.world, i, progress, &mut self.scratch, out);
-            } else {
+            if !(self.world.alive[i] || self.terminated[i]) {
                 out.fill(0.0);
+                continue;
             }
+            let w = &self.world;
+            match self.search {
+                PairSearch::AllPairs => write_agent_obs(w, i, progress, &mut self.scratch, out),
+                PairSearch::Grid => {
+                    let k = self.pairs.grid.knn(
+                        w.pos[i],
+                        i,
+                        w.cfg.observation.k_neighbors,
+                        |j| w.alive[j],
+                        &mut self.scratch,
+                    );
+                    if k > 0 && k == w.cfg.observation.k_neighbors {
+                        kth_sum += self.scratch[k - 1].0.sqrt();
+                        kth_n += 1;
+                    }
+                    write_agent_obs_with(w, i, progress, &self.scratch[..k], out);
+                }
+            }
+        }
+        if kth_n > 0 {
+            self.pairs.knn_hint = kth_sum / kth_n as f64;
         }
     }
 
@@ -534,7 +781,10 @@ impl SwarmEnv {
             .flat_map(|f| (1..=h).map(move |l| a(&f.predict_position(l))))
             .collect();
         let half_width =
-            25.0 + 0.5 * (w.formation.n_groups as f64 - 1.0) * w.cfg.swarm.group_spacing_m;
+            25.0 + 0.5 * (w.formation.rows() as f64 - 1.0) * w.cfg.swarm.group_spacing_m;
+        let cols = w.formation.columns.min(w.formation.n_groups);
+        let half_width =
+            half_width.max(25.0 + 0.5 * (cols as f64 - 1.0) * w.cfg.swarm.column_spacing_m);
         let scene = crate::render::RenderScene {
             center: [c.x, c.y, c.z],
             half_width_m: half_width,

@@ -28,6 +28,7 @@ pub mod render;
 pub mod repulsion;
 pub mod rng;
 pub mod shield;
+pub mod spatial;
 pub mod world;
 
 pub use config::ScenarioConfig;

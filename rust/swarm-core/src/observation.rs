@@ -92,13 +92,34 @@ fn put3(out: &mut [f32], at: &mut usize, v: Vector3<f64>, scale: f64) {
     }
 }
 
-/// Writes drone `i`'s observation into `out` (length `obs_dim`). `scratch` holds at least
-/// N entries (reused for the neighbour search: no allocation).
+/// Writes drone `i`'s observation into `out` (length `obs_dim`), finding the neighbours by
+/// comparing every pair (the reference). `scratch` holds at least N entries (reused for the
+/// neighbour search: no allocation).
 pub fn write_agent_obs(
     w: &World,
     i: usize,
     progress: f64,
     scratch: &mut [(f64, usize)],
+    out: &mut [f32],
+) {
+    let k = crate::spatial::knn_all_pairs(
+        &w.pos,
+        w.pos[i],
+        i,
+        w.cfg.observation.k_neighbors,
+        |j| w.alive[j],
+        scratch,
+    );
+    write_agent_obs_with(w, i, progress, &scratch[..k], out);
+}
+
+/// Writes drone `i`'s observation into `out` given its neighbours: the K nearest live
+/// drones ≠ i as (squared distance, index), ascending by distance, ties by index.
+pub fn write_agent_obs_with(
+    w: &World,
+    i: usize,
+    progress: f64,
+    neighbors: &[(f64, usize)],
     out: &mut [f32],
 ) {
     let cfg = &w.cfg;
@@ -113,24 +134,7 @@ pub fn write_agent_obs(
     out[at + w.formation.group_of(i)] = 1.0;
     at += w.formation.n_groups;
 
-    // K nearest live neighbours (partial selection sort over a reused buffer).
-    let mut m = 0;
-    for j in 0..w.n_drones() {
-        if j != i && w.alive[j] {
-            scratch[m] = ((w.pos[j] - p).norm_squared(), j);
-            m += 1;
-        }
-    }
-    let k = oc.k_neighbors.min(m);
-    for a in 0..k {
-        let mut best = a;
-        for b in (a + 1)..m {
-            if scratch[b] < scratch[best] {
-                best = b;
-            }
-        }
-        scratch.swap(a, best);
-        let j = scratch[a].1;
+    for (a, &(_, j)) in neighbors.iter().enumerate().take(oc.k_neighbors) {
         let base = at + 7 * a;
         let mut q = base;
         put3(out, &mut q, w.pos[j] - p, NEIGHBOR_POS_SCALE);

@@ -5,6 +5,7 @@
 use swarm_core::config::{ObstaclesConfig, ScenarioConfig};
 use swarm_core::env::{Status, SwarmEnv};
 use swarm_core::rng::{stream_rng, uniform, Stream};
+use swarm_core::spatial::PairSearch;
 
 /// FNV-1a, 64 bit: a hash that never changes between Rust releases.
 struct Fnv(u64);
@@ -107,12 +108,103 @@ fn episodes_are_bit_identical_to_the_all_pairs_code() {
     let mut bad = Vec::new();
     for ((name, cfg, eps, gain), (fname, want)) in cases().into_iter().zip(FINGERPRINTS) {
         assert_eq!(name, fname);
-        let mut env = SwarmEnv::new(cfg, 0).unwrap();
-        let got = fingerprint(&mut env, eps, gain);
-        println!("(\"{name}\", 0x{got:016x}),");
-        if got != want {
-            bad.push(name);
+        for search in [PairSearch::AllPairs, PairSearch::Grid] {
+            let mut env = SwarmEnv::new(cfg.clone(), 0).unwrap();
+            env.set_pair_search(search);
+            let got = fingerprint(&mut env, eps, gain);
+            println!("{search:?} (\"{name}\", 0x{got:016x}),");
+            if got != want {
+                bad.push((name, search));
+            }
         }
     }
     assert!(bad.is_empty(), "fingerprints changed: {bad:?}");
+}
+
+/// The crowded scenario really exercises the pairwise paths.
+#[test]
+fn the_crowded_case_has_contacts_and_separation_penalties() {
+    let mut env = SwarmEnv::new(crowded(), 0).unwrap();
+    let (mut drone, mut obstacle, mut sep) = (0, 0, false);
+    let mut r = stream_rng(77, Stream::Expert);
+    for e in 0..6 {
+        env.reset(Some(e));
+        let mut a = vec![0.0f32; 3 * env.n_drones()];
+        while env.status() == Status::Running {
+            for v in a.iter_mut() {
+                *v = uniform(&mut r, [-1.0, 1.0]) as f32;
+            }
+            env.step(&a).unwrap();
+            sep |= env.metrics().min_interdrone_distance_m < 2.5;
+        }
+        drone += env.metrics().drone_collisions;
+        obstacle += env.metrics().obstacle_collisions;
+    }
+    assert!(drone > 0 && obstacle > 0 && sep, "{drone} {obstacle} {sep}");
+}
+
+/// Two envs, one per search, stepped in lockstep on large swarms: every output equal after
+/// every step (observations, rewards, flags, causes, metrics).
+fn lockstep(cfg: ScenarioConfig, steps: usize, gain: f64, seed: u64) {
+    let mut a = SwarmEnv::new(cfg.clone(), seed).unwrap();
+    let mut b = SwarmEnv::new(cfg, seed).unwrap();
+    a.set_pair_search(PairSearch::AllPairs);
+    b.set_pair_search(PairSearch::Grid);
+    a.reset(None);
+    b.reset(None);
+    let n = a.n_drones();
+    let mut r = stream_rng(seed, Stream::Expert);
+    let mut act = vec![0.0f32; 3 * n];
+    let mut crashed = 0;
+    for k in 0..steps {
+        assert!(
+            a.observations() == b.observations(),
+            "obs differ at step {k}"
+        );
+        if a.status() != Status::Running {
+            break;
+        }
+        for v in act.iter_mut() {
+            *v = (gain * uniform(&mut r, [-1.0, 1.0])) as f32;
+        }
+        a.step(&act).unwrap();
+        b.step(&act).unwrap();
+        let bits = |e: &SwarmEnv| e.rewards().iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&b), "rewards differ at step {k}");
+        assert_eq!(a.causes(), b.causes(), "causes differ at step {k}");
+        assert_eq!(a.terminated(), b.terminated());
+        assert_eq!(a.truncated(), b.truncated());
+        assert_eq!(
+            serde_json::to_string(&a.metrics()).unwrap(),
+            serde_json::to_string(&b.metrics()).unwrap(),
+            "metrics differ at step {k}"
+        );
+        crashed += a.terminated().iter().filter(|&&t| t).count();
+    }
+    println!("{n} drones: {crashed} crashed");
+}
+
+#[test]
+fn grid_equals_all_pairs_on_swarms_up_to_2000_drones() {
+    // A 500-diamond line (2,000 drones) coasting: the formation's exact distance ties.
+    let mut c = ScenarioConfig::random();
+    c.swarm.n_groups = 500;
+    c.observation.k_neighbors = 6;
+    lockstep(c.clone(), 12, 0.0, 1);
+    // The same under random actions.
+    lockstep(c, 12, 1.0, 2);
+    // 250 crowded octagons (2,000 drones) with obstacles among them: contacts of every kind.
+    let mut c = crowded();
+    c.swarm.n_groups = 250;
+    if let ObstaclesConfig::Random(r) = &mut c.obstacles {
+        r.count = [6, 6];
+        r.crossing_time_s = [0.2, 2.0];
+        r.crossing_offset_m = [0.0, 900.0];
+    }
+    lockstep(c.clone(), 25, 1.0, 3);
+    // Smaller crowded swarms over whole episodes.
+    c.swarm.n_groups = 20;
+    for seed in 4..8 {
+        lockstep(c.clone(), 200, 1.0, seed);
+    }
 }
