@@ -10,8 +10,9 @@ __version__: str
 def validate_config(config_json: str) -> None:
     """Raises ``ValueError`` naming the first invalid field (dotted path)."""
 
-def preset_config_json(name: str) -> str:
-    """The ``"paper"`` or ``"random"`` preset as JSON."""
+def preset_config_json(name: str, n_groups: int | None = None) -> str:
+    """The ``"paper"``, ``"random"`` or ``"large"`` preset as JSON; ``n_groups`` sizes the
+    ``large`` grid of diamonds (default 300 = 1,200 drones)."""
 
 class CoreEnv:
     """One world of N drones; see ``swarm_env.SwarmParallelEnv`` for the semantics."""
@@ -31,6 +32,11 @@ class CoreEnv:
     def started(self) -> bool: ...
     @property
     def episode_seed(self) -> int: ...
+    @property
+    def pair_search(self) -> str:
+        """``"grid"`` (default, O(N) per step) or ``"all_pairs"`` (the O(N²) reference; same results)."""
+    @pair_search.setter
+    def pair_search(self, v: str) -> None: ...
     def config_json(self) -> str: ...
     def reset(self, seed: int | None = None) -> npt.NDArray[np.float32]:
         """Starts an episode; returns observations of shape (N, D)."""

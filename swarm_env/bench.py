@@ -324,3 +324,153 @@ def print_report(res: dict[str, Any]) -> None:
             f"evaluate_expert ({e['policy']}, MPC {e['mpc_solver']}, {e['episodes']} random episodes, all cores): "
             f"{e['decisions_per_s']:,.0f} drone-decisions/s"
         )
+
+
+def _per_drone_us(seconds: float, n: int, step: Callable[[], int]) -> float:
+    """µs per drone-step of ``step`` (which does some env steps and returns how many),
+    timed for ``seconds`` after one warm-up call."""
+    dt, steps, _ = _timeit(step, seconds)
+    return dt / (steps * n) * 1e6
+
+
+def bench_scaling(
+    sizes: tuple[int, ...] = (12, 120, 1200), seconds: float = 1.0, expert: str = "pso-mpc"
+) -> list[dict[str, Any]]:
+    """Per-drone step cost vs swarm size N on the ``large`` family of scenarios
+    (``ScenarioConfig.large(N // 4)``: a grid of N/4 diamonds with obstacles scaled with its
+    extent; N = 12 is the ``random`` scenario), random actions: the Rust core with the
+    spatial grid and with the all-pairs reference, the PettingZoo ParallelEnv, the batch
+    engine (``BatchEnv.step_into``, ≈ 2,400 rows) and the batched expert (one world,
+    observation + expert action + env step per control step, from the episode start)."""
+    for n in sizes:
+        if n % 4 or not 4 <= n <= 4096:
+            raise ValueError(f"--drones: every size must be a multiple of 4 in [4, 4096] (diamonds), got {n}")
+    return [_scaling_row(n, seconds, expert) for n in sizes]
+
+
+def _scaling_row(n: int, seconds: float, expert: str) -> dict[str, Any]:
+    from swarm_env import _core
+    from swarm_env.config import ScenarioConfig
+    from swarm_env.expert import expert_config
+
+    cfg = ScenarioConfig.large(n // 4)
+    js = cfg.to_json()
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-1, 1, (8, n, 3)).astype(np.float32)
+    row: dict[str, Any] = {"drones": n, "obstacles_max": cfg.observation.max_obstacles}
+
+    for search in ("grid", "all_pairs"):
+        core = _core.CoreEnv(js, 0)
+        core.pair_search = search
+        core.reset(0)
+        k = [0]
+
+        def core_chunk(core=core, k=k) -> int:
+            for _ in range(8):
+                if core.done:
+                    core.reset(None)
+                core.step(acts[k[0] % 8])
+                k[0] += 1
+            return 8
+
+        budget = seconds if search == "grid" or n <= 120 else min(seconds, 0.5)
+        row[f"core_{search}_us"] = _per_drone_us(budget, n, core_chunk)
+
+    env = swarm_env.parallel_env(cfg)
+    env.reset(seed=0)
+    index = {ag: i for i, ag in enumerate(env.possible_agents)}
+
+    def par_chunk() -> int:
+        for t in range(4):
+            if not env.agents:
+                env.reset()
+            a = acts[t]
+            env.step({ag: a[index[ag]] for ag in env.agents})
+        return 4
+
+    row["parallel_env_us"] = _per_drone_us(seconds, n, par_chunk)
+
+    worlds = max(1, 2400 // n)
+    batch = _core.BatchEnv(js, list(range(worlds)))
+    r, d = batch.rows, batch.obs_dim
+    bacts = rng.uniform(-1, 1, (4, r, 3)).astype(np.float32)
+    obs = np.zeros((r, d), np.float32)
+    rew = np.zeros(r, np.float32)
+    term = np.zeros(r, bool)
+    trunc = np.zeros(r, bool)
+
+    def batch_chunk() -> int:
+        for t in range(4):
+            batch.step_into(bacts[t], obs, rew, term, trunc)
+        return 4
+
+    row["batch_worlds"] = worlds
+    row["batch_us"] = _per_drone_us(seconds, r, batch_chunk)
+
+    eb = _core.BatchEnv(js, [0])
+    ex = _core.BatchExpert(expert_config(expert).to_json(), eb)
+    t0 = time.perf_counter()
+    steps = 0
+    while steps < 3 or time.perf_counter() - t0 < seconds:
+        _ = eb.observations()
+        eb.step(ex.act(eb))
+        steps += 1
+        if steps >= 160:
+            break
+    row["expert"] = expert
+    row["expert_steps"] = steps
+    row["expert_us"] = (time.perf_counter() - t0) / (steps * n) * 1e6
+    return row
+
+
+SCALING_COLUMNS = (
+    ("core_grid_us", "core (grid)"),
+    ("core_all_pairs_us", "core (all pairs, reference)"),
+    ("parallel_env_us", "ParallelEnv"),
+    ("batch_us", "batch (step_into)"),
+    ("expert_us", "expert + env"),
+)
+
+
+def print_scaling(rows: list[dict[str, Any]]) -> None:
+    print("Per-drone step cost vs swarm size (large family: grid of diamonds, random actions), µs per drone-step:")
+    head = "".join(f"{label:>30}" for _, label in SCALING_COLUMNS)
+    print(f"  {'N':>6}{head}")
+    for r in rows:
+        print(f"  {r['drones']:>6}" + "".join(f"{r[key]:>30.3f}" for key, _ in SCALING_COLUMNS))
+    if len(rows) >= 2:
+        a, b = rows[-2], rows[-1]
+        print(
+            f"  core (grid) per-drone cost at N = {b['drones']} / N = {a['drones']}: "
+            f"{b['core_grid_us'] / a['core_grid_us']:.2f}×; all pairs: "
+            f"{b['core_all_pairs_us'] / a['core_all_pairs_us']:.2f}×"
+        )
+    for r in rows:
+        print(
+            f"  N = {r['drones']}: core {1e6 / r['core_grid_us']:,.0f} agent-steps/s single-threaded "
+            f"(all pairs {1e6 / r['core_all_pairs_us']:,.0f}); batch of {r['batch_worlds']} worlds "
+            f"{1e6 / r['batch_us']:,.0f}; expert over {r['expert_steps']} control steps"
+        )
+
+
+def plot_scaling(rows: list[dict[str, Any]], path: str) -> str:
+    """Per-drone cost vs N, log–log, one line per layer."""
+    from swarm_env.plots import _plt
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ns = [r["drones"] for r in rows]
+    for (key, label), style in zip(SCALING_COLUMNS, ("o-", "x--", "s-", "^-", "d-")):
+        ax.plot(ns, [r[key] for r in rows], style, label=label)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xticks(ns, [str(n) for n in ns])
+    ax.set_xlabel("drones N (grid of N/4 diamonds)")
+    ax.set_ylabel("µs per drone-step")
+    ax.set_title("Per-drone step cost vs swarm size (flat = linear total cost)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

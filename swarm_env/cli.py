@@ -168,8 +168,20 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
         raise UsageError(f"--seconds must be in (0, 3600], got {args.seconds}")
-    res = bench.run(seconds=args.seconds)
-    bench.print_report(res)
+    if args.drones is not None:
+        try:
+            sizes = tuple(int(x) for x in args.drones.split(","))
+        except ValueError:
+            raise UsageError(f"--drones must be comma-separated integers, got {args.drones!r}") from None
+        if not sizes or any(n % 4 or not 4 <= n <= 4096 for n in sizes):
+            raise UsageError(f"--drones: every size must be a multiple of 4 in [4, 4096], got {args.drones!r}")
+        res = {"scaling": bench.bench_scaling(sizes, seconds=args.seconds)}
+        bench.print_scaling(res["scaling"])
+        if args.plot:
+            print(f"wrote {bench.plot_scaling(res['scaling'], args.plot)}")
+    else:
+        res = bench.run(seconds=args.seconds)
+        bench.print_report(res)
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=2, default=lambda o: None))
     return 0
@@ -212,6 +224,13 @@ def main(argv: list[str] | None = None) -> int:
     b = sub.add_parser("bench", help="print throughput figures", formatter_class=fmt)
     b.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     b.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    b.add_argument(
+        "--drones",
+        default=None,
+        help="comma-separated swarm sizes (multiples of 4, e.g. 12,120,1200): only the per-drone step cost "
+        "vs N of the core, the ParallelEnv, the batch and the expert on the large scenario family",
+    )
+    b.add_argument("--plot", default=None, help="with --drones: write the per-drone cost vs N plot to this PNG")
     b.set_defaults(func=cmd_bench)
     args = p.parse_args(argv)
     try:

@@ -95,9 +95,14 @@ class SwarmConfig:
     slot_spacing_m: float = 3.0
     """a, slot distance from the subgroup centre, m."""
     group_spacing_m: float = 10.0
-    """Distance between consecutive subgroup centres along −x, m."""
+    """Distance between consecutive subgroup centres (rows of subgroups) along −x, m."""
+    columns: int = 1
+    """Subgroups side by side in each row: a grid filled row by row from the front, column 0 on
+    the left (+y). 1 (the paper) is a single file."""
+    column_spacing_m: float = 10.0
+    """Distance between neighbouring columns along y, m (unused with one column)."""
     front_center_m: Vec3 = (20.0, 0.0, 10.0)
-    """Initial centre of the front subgroup, m."""
+    """Initial centre of the front subgroup (the middle of the front row with several columns), m."""
     cruise_velocity_mps: Vec3 = (15.0, 0.0, 0.0)
     """v_c, cruise velocity of the nominal centres, m/s."""
     max_acc: float = 6.0
@@ -314,6 +319,20 @@ class ScenarioConfig:
         """The paper's swarm with 1–3 random crossing obstacles per episode."""
         return cls(obstacles=RandomObstacles())
 
+    @classmethod
+    def large(cls, n_groups: int = 300) -> ScenarioConfig:
+        """``n_groups`` paper diamonds in a grid (⌊√(0.75·G)⌋ columns and rows 10 m apart; the
+        default 300 = 15 columns × 20 rows = 1,200 drones) with random crossing obstacles
+        scaled with the grid's extent: the crossing point spans the grid's depth ± 4 m and
+        width ± 1.5 m, ⌈f⌉–⌈3f⌉ obstacles for f = √(G/3) (10–30 for 1,200 drones), each with an
+        observation slot. ``large(3)`` is :meth:`random`. Built by the Rust core
+        (``_core.preset_config_json("large", n_groups)``), the single source of the scaling."""
+        if isinstance(n_groups, bool) or not isinstance(n_groups, int | np.integer):
+            raise TypeError(f"n_groups must be an int, got {type(n_groups).__name__}")
+        if not 1 <= int(n_groups) <= 1024:
+            raise ValueError(f"n_groups must be in [1, 1024] diamonds (≤ 4096 drones), got {n_groups}")
+        return cls.from_core(json.loads(_core.preset_config_json("large", int(n_groups))))
+
     @property
     def n_drones(self) -> int:
         return self.swarm.n_drones
@@ -368,7 +387,7 @@ def _plain(v: Any) -> Any:
     return list(v) if isinstance(v, tuple) else v
 
 
-PRESETS = ("paper", "random")
+PRESETS = ("paper", "random", "large")
 
 
 def make_config(scenario: str | ScenarioConfig = "paper", **overrides: Any) -> ScenarioConfig:
@@ -382,6 +401,8 @@ def make_config(scenario: str | ScenarioConfig = "paper", **overrides: Any) -> S
         base = ScenarioConfig.paper()
     elif scenario == "random":
         base = ScenarioConfig.random()
+    elif scenario == "large":
+        base = ScenarioConfig.large()
     else:
         raise ValueError(f"scenario must be one of {PRESETS} or a ScenarioConfig, got {scenario!r}")
     if "max_cycles" in overrides:

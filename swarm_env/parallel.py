@@ -160,6 +160,60 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         buf.fill(0.0)
         index = self._index
         live = self.agents
+        if not self._fast_actions(actions, live, buf):
+            self._parse_actions(actions, live, buf)
+        obs, rew, term, trunc, acting, causes = self._core.step(buf)
+        names = self.possible_agents
+        # One pass over the rows; every agent of the common all-acting step without lookups.
+        if all(acting):
+            agents = names
+            observations = dict(zip(names, obs))
+            rewards = dict(zip(names, rew))
+            terminations = dict(zip(names, term))
+            truncations = dict(zip(names, trunc))
+        else:
+            idx = [i for i, a in enumerate(acting) if a]
+            agents = [names[i] for i in idx]
+            observations = {names[i]: obs[i] for i in idx}
+            rewards = {names[i]: rew[i] for i in idx}
+            terminations = {names[i]: term[i] for i in idx}
+            truncations = {names[i]: trunc[i] for i in idx}
+        infos: dict[str, dict] = {a: {} for a in agents}
+        if any(causes):
+            for a in agents:
+                c = causes[index[a]]
+                if c:
+                    infos[a]["cause"] = CAUSES[c]
+        self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
+        if not self.agents:
+            m = self._core.metrics()
+            for a in agents:
+                infos[a]["metrics"] = dict(m)
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _fast_actions(self, actions: dict[str, Any], live: list[str], buf: np.ndarray) -> bool:
+        """The common case in one numpy call: exactly the live agents, each a (3,) numeric
+        action. False when anything is off (then :meth:`_parse_actions` names the problem)."""
+        if len(actions) != len(live):
+            return False
+        try:
+            rows = np.asarray([actions[a] for a in live], dtype=np.float32)
+        except (KeyError, TypeError, ValueError):
+            return False
+        if rows.shape != (len(live), 3):
+            return False
+        if len(live) == len(buf):
+            buf[:] = rows
+        else:
+            index = self._index
+            buf[[index[a] for a in live]] = rows
+        return True
+
+    def _parse_actions(self, actions: dict[str, Any], live: list[str], buf: np.ndarray) -> None:
+        """Agent by agent, with an error naming the offending agent."""
+        index = self._index
         live_set = set(live)
         for agent, a in actions.items():
             i = index.get(agent) if isinstance(agent, str) else None
@@ -177,26 +231,6 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         missing = [a for a in live if a not in actions]
         if missing:
             raise ValueError(f"missing actions for live agents {missing}")
-        obs, rew, term, trunc, acting, causes = self._core.step(buf)
-        names = self.possible_agents
-        agents = [names[i] for i in range(len(names)) if acting[i]]
-        observations = {a: obs[index[a]] for a in agents}
-        rewards = {a: rew[index[a]] for a in agents}
-        terminations = {a: term[index[a]] for a in agents}
-        truncations = {a: trunc[index[a]] for a in agents}
-        infos: dict[str, dict] = {a: {} for a in agents}
-        for a in agents:
-            c = causes[index[a]]
-            if c:
-                infos[a]["cause"] = CAUSES[c]
-        self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
-        if not self.agents:
-            m = self._core.metrics()
-            for a in agents:
-                infos[a]["metrics"] = dict(m)
-        if self.render_mode == "human":
-            self.render()
-        return observations, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
         return self._core.state()

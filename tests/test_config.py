@@ -10,10 +10,31 @@ from swarm_env import _core
 from swarm_env.config import ObstacleSpec, RandomObstacles, ScenarioConfig, make_config
 
 
-@pytest.mark.parametrize("name, make", [("paper", ScenarioConfig.paper), ("random", ScenarioConfig.random)])
+@pytest.mark.parametrize(
+    "name, make", [("paper", ScenarioConfig.paper), ("random", ScenarioConfig.random), ("large", ScenarioConfig.large)]
+)
 def test_python_defaults_match_the_rust_presets(name, make):
     assert json.loads(make().to_json()) == json.loads(_core.preset_config_json(name))
     assert ScenarioConfig.from_core(json.loads(_core.preset_config_json(name))) == make()
+
+
+def test_large_preset_is_a_grid_of_diamonds_with_scaled_obstacles():
+    cfg = make_config("large")
+    assert cfg.n_drones == 1200 and (cfg.swarm.columns, cfg.swarm.drones_per_group) == (15, 4)
+    assert isinstance(cfg.obstacles, RandomObstacles)
+    assert tuple(cfg.obstacles.count) == (10, 30) and cfg.observation.max_obstacles == 30
+    assert tuple(cfg.obstacles.crossing_offset_m) == (-4.0, 194.0)
+    assert ScenarioConfig.large(3) == ScenarioConfig.random()
+    # The grid: the front row is centred on front_center_m, 15 columns 10 m apart.
+    core = _core.CoreEnv(cfg.to_json(), 0)
+    obs = core.reset(0)
+    assert obs.shape == (1200, 7 + 300 + 7 * 4 + 10 * 30)
+    with pytest.raises(ValueError, match="n_groups"):
+        ScenarioConfig.large(0)
+    with pytest.raises(TypeError, match="n_groups"):
+        ScenarioConfig.large(2.5)
+    with pytest.raises(ValueError, match="columns"):
+        dataclasses.replace(cfg, swarm=dataclasses.replace(cfg.swarm, columns=0))
 
 
 def test_overrides_and_aliases():

@@ -10,12 +10,19 @@ from gymnasium.utils.env_checker import check_env
 
 import swarm_env
 
-IDS = ["swarm_env/Swarm-v0", "swarm_env/SwarmRandom-v0"]
+# The registered ids, and a 120-drone grid of the large family (ScenarioConfig.large(30)).
+IDS = ["swarm_env/Swarm-v0", "swarm_env/SwarmRandom-v0", "large-120"]
+
+
+def _make(env_id, **kw):
+    if env_id == "large-120":
+        return gym.make("swarm_env/Swarm-v0", scenario=swarm_env.ScenarioConfig.large(30), **kw)
+    return gym.make(env_id, **kw)
 
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_gymnasium_check_env_without_warnings(env_id):
-    env = gym.make(env_id)
+    env = _make(env_id)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped)
@@ -30,7 +37,7 @@ def test_gymnasium_check_env_without_warnings(env_id):
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_gymnasium_check_env_with_rendering(env_id):
-    env = gym.make(env_id, render_mode="rgb_array")
+    env = _make(env_id, render_mode="rgb_array")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped)
@@ -72,7 +79,9 @@ def test_sb3_check_env(env_id):
     require("stable_baselines3")
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make(env_id)
+    env = _make(env_id)
+    if env_id == "large-120":
+        assert env.unwrapped.config.n_drones == 120
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sb3_check_env(env, warn=True)

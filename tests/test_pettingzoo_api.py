@@ -1,7 +1,10 @@
-"""PettingZoo's own test battery on our envs (paper and random scenarios, with deaths)."""
+"""PettingZoo's own test battery on our envs (paper, random and a 120-drone grid of the
+large family, with deaths)."""
 
 import dataclasses
+import functools
 import sys
+import types
 
 import numpy as np
 import pytest
@@ -17,31 +20,50 @@ from pettingzoo.test import (
 
 import swarm_env
 
-SCENARIOS = ["paper", "random"]
+# 30 diamonds in a 4-column grid with 4–10 scaled crossing obstacles (ScenarioConfig.large).
+LARGE_120 = swarm_env.ScenarioConfig.large(30)
+SCENARIOS = ["paper", "random", pytest.param(LARGE_120, id="large-120")]
+
+
+def _cycles(scenario, n: int = 1000) -> int:
+    """Fewer cycles for the 120-drone swarm (each cycle checks every agent): stays short."""
+    return n if isinstance(scenario, str) else n * 3 // 20
+
+
+def test_large_120_is_the_120_drone_grid():
+    assert LARGE_120.n_drones == 120 and LARGE_120.swarm.columns == 4
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_parallel_api(scenario):
-    parallel_api_test(swarm_env.parallel_env(scenario), num_cycles=1000)
+    parallel_api_test(swarm_env.parallel_env(scenario), num_cycles=_cycles(scenario))
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_parallel_seed(scenario):
-    parallel_seed_test(lambda: swarm_env.parallel_env(scenario), num_cycles=500)
+    parallel_seed_test(lambda: swarm_env.parallel_env(scenario), num_cycles=_cycles(scenario, 500))
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_aec_api(scenario):
-    api_test(swarm_env.env(scenario), num_cycles=1000)
+    api_test(swarm_env.env(scenario), num_cycles=_cycles(scenario))
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_aec_seed(scenario):
-    seed_test(lambda: swarm_env.env(scenario), num_cycles=500)
+    seed_test(lambda: swarm_env.env(scenario), num_cycles=_cycles(scenario, 500))
 
 
 def test_max_cycles():
     max_cycles_test(sys.modules["swarm_env"])
+
+
+def test_max_cycles_large_120():
+    mod = types.SimpleNamespace(
+        env=functools.partial(swarm_env.env, LARGE_120),
+        parallel_env=functools.partial(swarm_env.parallel_env, LARGE_120),
+    )
+    max_cycles_test(mod)
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
@@ -49,8 +71,9 @@ def test_state(scenario):
     state_test(swarm_env.env(scenario), swarm_env.parallel_env(scenario))
 
 
-def test_render():
-    render_test(lambda render_mode=None: swarm_env.env(render_mode=render_mode))
+@pytest.mark.parametrize("scenario", ["paper", pytest.param(LARGE_120, id="large-120")])
+def test_render(scenario):
+    render_test(lambda render_mode=None: swarm_env.env(scenario, render_mode=render_mode))
 
 
 def test_random_actions_kill_drones_and_they_leave_agents():

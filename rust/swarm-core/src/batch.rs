@@ -171,9 +171,12 @@ impl BatchEnv {
             })
             .collect::<Result<Vec<_>, ConfigError>>()?;
         let (n, obs_dim) = (slots[0].env.n_drones(), slots[0].env.obs_dim());
-        // On the 2-vCPU machines measured here rayon only pays from ~64 worlds on.
+        // On the 2-vCPU machines measured here rayon only pays from ~64 worlds of 12 drones
+        // on: parallel from 2 worlds once the batch holds ≥ 768 drones (a 1,200-drone world
+        // is ~1 ms of work per step, far above rayon's overhead).
+        let rows = seeds.len() * cfg.n_drones();
         Ok(Self {
-            parallel: seeds.len() >= 64,
+            parallel: seeds.len() >= 2 && rows >= 768,
             slots,
             n,
             obs_dim,

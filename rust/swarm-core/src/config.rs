@@ -21,9 +21,15 @@ pub struct SwarmConfig {
     pub drones_per_group: usize,
     /// a, slot distance from the subgroup centre, m.
     pub slot_spacing_m: f64,
-    /// Distance between consecutive subgroup centres along −x, m.
+    /// Distance between consecutive subgroup centres (rows of subgroups) along −x, m.
     pub group_spacing_m: f64,
-    /// Initial centre of the front subgroup, m (world frame).
+    /// Subgroups side by side in each row (a grid of subgroups, filled row by row from the
+    /// front, column 0 on the left, +y); 1 (the default, the paper) is a single file.
+    pub columns: usize,
+    /// Distance between neighbouring columns along y, m (unused with one column).
+    pub column_spacing_m: f64,
+    /// Initial centre of the front subgroup (of the front row, with several columns), m
+    /// (world frame).
     pub front_center_m: [f64; 3],
     /// v_c, cruise velocity of every nominal centre, m/s.
     pub cruise_velocity_mps: [f64; 3],
@@ -40,6 +46,8 @@ impl Default for SwarmConfig {
             drones_per_group: 4,
             slot_spacing_m: 3.0,
             group_spacing_m: 10.0,
+            columns: 1,
+            column_spacing_m: 10.0,
             front_center_m: [20.0, 0.0, 10.0],
             cruise_velocity_mps: [15.0, 0.0, 0.0],
             max_acc: 6.0,
@@ -128,6 +136,32 @@ impl Default for RandomObstaclesConfig {
             motion_weights: [0.6, 0.2, 0.2],
             turn_rate_rad_s: [0.05, 0.2],
             accel_sigma_mps2: 0.5,
+        }
+    }
+}
+
+impl RandomObstaclesConfig {
+    /// The default generator stretched over a swarm of any G × M layout: the crossing point
+    /// spans the formation's depth ± 4 m and its width ± 1.5 m, and the obstacle count grows
+    /// with the linear extent, `[⌈f⌉, ⌈3f⌉]` for f = √(G/3) (capped at [`MAX_OBSTACLES`]).
+    /// For the paper's swarm (G = 3, one column) it is the default exactly.
+    pub fn scaled_to(swarm: &SwarmConfig) -> Self {
+        let d = Self::default();
+        let cols = swarm.columns.max(1);
+        let rows = swarm.n_groups.div_ceil(cols).max(1);
+        let depth = (rows - 1) as f64 * swarm.group_spacing_m;
+        let half_width =
+            0.5 * (cols.min(swarm.n_groups.max(1)) - 1) as f64 * swarm.column_spacing_m;
+        let f = (swarm.n_groups.max(1) as f64 / 3.0).sqrt();
+        let hi = ((3.0 * f).ceil() as usize).clamp(1, MAX_OBSTACLES);
+        Self {
+            count: [(f.ceil() as usize).clamp(1, hi), hi],
+            crossing_offset_m: [d.crossing_offset_m[0], depth - d.crossing_offset_m[0]],
+            lateral_offset_m: [
+                d.lateral_offset_m[0] - half_width,
+                d.lateral_offset_m[1] + half_width,
+            ],
+            ..d
         }
     }
 }
@@ -310,6 +344,27 @@ impl ScenarioConfig {
         }
     }
 
+    /// The `large` scenario: 1,200 drones, 300 diamonds in a grid of 15 columns × 20 rows
+    /// (10 m apart both ways), 10–30 random crossing obstacles scaled with the grid's extent
+    /// ([`large_with`](Self::large_with)`(300)`).
+    pub fn large() -> Self {
+        Self::large_with(300)
+    }
+
+    /// A grid of `n_groups` paper diamonds (a = 3 m) with ⌊√(0.75·G)⌋ columns (10 m apart,
+    /// rows 10 m apart, the last row possibly short) and random obstacles scaled with its
+    /// extent ([`RandomObstaclesConfig::scaled_to`]); every obstacle has an observation slot.
+    /// `large_with(3)` is the `random` scenario.
+    pub fn large_with(n_groups: usize) -> Self {
+        let mut c = Self::random();
+        c.swarm.n_groups = n_groups;
+        c.swarm.columns = ((0.75 * n_groups as f64).sqrt().floor() as usize).max(1);
+        let r = RandomObstaclesConfig::scaled_to(&c.swarm);
+        c.observation.max_obstacles = r.count[1].max(c.observation.max_obstacles);
+        c.obstacles = ObstaclesConfig::Random(r);
+        c
+    }
+
     /// N, number of drones.
     pub fn n_drones(&self) -> usize {
         self.swarm.n_drones()
@@ -357,6 +412,8 @@ impl ScenarioConfig {
         }
         positive("swarm.slot_spacing_m", s.slot_spacing_m)?;
         positive("swarm.group_spacing_m", s.group_spacing_m)?;
+        pos_int("swarm.columns", s.columns)?;
+        positive("swarm.column_spacing_m", s.column_spacing_m)?;
         finite3("swarm.front_center_m", &s.front_center_m)?;
         finite3("swarm.cruise_velocity_mps", &s.cruise_velocity_mps)?;
         non_negative("swarm.max_acc", s.max_acc)?;
@@ -612,7 +669,11 @@ mod tests {
 
     #[test]
     fn presets_validate_and_roundtrip() {
-        for cfg in [ScenarioConfig::paper(), ScenarioConfig::random()] {
+        for cfg in [
+            ScenarioConfig::paper(),
+            ScenarioConfig::random(),
+            ScenarioConfig::large(),
+        ] {
             cfg.validate().unwrap();
             let back = ScenarioConfig::from_json(&cfg.to_json()).unwrap();
             assert_eq!(back, cfg);
@@ -647,6 +708,27 @@ mod tests {
             c.validate().unwrap_err().field,
             "obstacles.obstacles[1].velocity_mps"
         );
+    }
+
+    #[test]
+    fn large_is_a_grid_of_diamonds_with_scaled_obstacles() {
+        let c = ScenarioConfig::large();
+        assert_eq!(c.n_drones(), 1200);
+        assert_eq!((c.swarm.columns, c.swarm.drones_per_group), (15, 4));
+        let ObstaclesConfig::Random(r) = &c.obstacles else {
+            panic!("random obstacles")
+        };
+        // 20 rows 10 m apart, 15 columns 10 m apart.
+        assert_eq!(r.crossing_offset_m, [-4.0, 194.0]);
+        assert_eq!(r.lateral_offset_m, [-71.5, 71.5]);
+        assert_eq!(r.count, [10, 30]);
+        assert_eq!(c.observation.max_obstacles, 30);
+        // The paper's swarm gets the default generator: `large_with(3)` is `random`.
+        assert_eq!(ScenarioConfig::large_with(3), ScenarioConfig::random());
+        assert_eq!(ScenarioConfig::large_with(30).swarm.columns, 4);
+        let mut c = ScenarioConfig::paper();
+        c.swarm.columns = 0;
+        assert_eq!(c.validate().unwrap_err().field, "swarm.columns");
     }
 
     #[test]

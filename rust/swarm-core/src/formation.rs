@@ -21,8 +21,15 @@ pub struct Formation {
     pub offsets: Vec<Vector3<f64>>,
     /// Initial centre of each subgroup, m.
     pub centers0: Vec<Vector3<f64>>,
+    /// Subgroups per row (1: a single file, the paper).
+    #[serde(default = "one")]
+    pub columns: usize,
     /// Cruise velocity v_c, m/s.
     pub cruise: Vector3<f64>,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl Formation {
@@ -47,8 +54,18 @@ impl Formation {
             per_group: m,
             offsets: (0..g_n).flat_map(|_| base.iter().copied()).collect(),
             centers0: (0..g_n)
-                .map(|g| front - Vector3::new(g as f64 * cfg.group_spacing_m, 0.0, 0.0))
+                .map(|g| {
+                    let c = cfg.columns.max(1);
+                    if c == 1 {
+                        return front - Vector3::new(g as f64 * cfg.group_spacing_m, 0.0, 0.0);
+                    }
+                    // Row r = g / C behind the front, column g mod C from the left (+y).
+                    let (r, col) = (g / c, g % c);
+                    let y = (0.5 * (c - 1) as f64 - col as f64) * cfg.column_spacing_m;
+                    front + Vector3::new(-(r as f64) * cfg.group_spacing_m, y, 0.0)
+                })
                 .collect(),
+            columns: cfg.columns.max(1),
             cruise: Vector3::from(cfg.cruise_velocity_mps),
         }
     }
@@ -75,6 +92,22 @@ impl Formation {
     #[inline]
     pub fn slot(&self, i: usize, t: f64) -> Vector3<f64> {
         self.center(self.group_of(i), t) + self.offsets[i]
+    }
+
+    /// Number of rows of subgroups.
+    pub fn rows(&self) -> usize {
+        self.n_groups.div_ceil(self.columns.max(1))
+    }
+
+    /// Nominal centre of the front row at time `t` (s): the front subgroup's centre with one
+    /// column, the middle of the front row with several (front_center_m + v_c·t).
+    pub fn front_center(&self, t: f64) -> Vector3<f64> {
+        let c = self.columns.max(1).min(self.n_groups);
+        if c == 1 {
+            return self.center(0, t);
+        }
+        let s: Vector3<f64> = self.centers0[..c].iter().sum();
+        s / c as f64 + self.cruise * t
     }
 
     /// Mean of the subgroup centres at time `t` (the camera / state-frame origin).
@@ -117,6 +150,30 @@ mod tests {
         assert_eq!(f.group_of(5), 1);
         // Rear slot of one diamond to the front slot of the next: 10 − 2·3 = 4 m (< 3√2).
         assert!((f.min_slot_distance() - 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn grid_of_subgroups() {
+        let cfg = SwarmConfig {
+            n_groups: 7,
+            columns: 3,
+            column_spacing_m: 12.0,
+            ..Default::default()
+        };
+        let f = Formation::new(&cfg);
+        assert_eq!(f.rows(), 3);
+        // Front row: left (+y), middle, right; then the next row, 10 m behind.
+        assert_eq!(f.center(0, 0.0), Vector3::new(20.0, 12.0, 10.0));
+        assert_eq!(f.center(1, 0.0), Vector3::new(20.0, 0.0, 10.0));
+        assert_eq!(f.center(2, 0.0), Vector3::new(20.0, -12.0, 10.0));
+        assert_eq!(f.center(4, 0.0), Vector3::new(10.0, 0.0, 10.0));
+        assert_eq!(f.center(6, 0.0), Vector3::new(0.0, 12.0, 10.0));
+        assert!((f.front_center(2.0) - Vector3::new(50.0, 0.0, 10.0)).norm() < 1e-12);
+        let line = Formation::new(&SwarmConfig::default());
+        assert_eq!(
+            (line.rows(), line.front_center(1.0)),
+            (3, line.center(0, 1.0))
+        );
     }
 
     #[test]

@@ -107,7 +107,7 @@ fn draw_crossing(
     let pick = uniform(rng, [0.0, w_total]);
     let turn = uniform(rng, g.turn_rate_rad_s) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
 
-    let front = f.center(0, t_c);
+    let front = f.front_center(t_c);
     let cross = Vector3::new(front.x - offset, front.y + lateral, front.z + dz);
     // side = +1: coming from the right (−y) moving left (+y).
     let vel = Vector3::new(speed * angle.cos(), side * speed * angle.sin(), 0.0);

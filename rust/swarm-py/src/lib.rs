@@ -108,14 +108,27 @@ fn validate_config(config_json: &str) -> PyResult<()> {
         .map_err(config_err)
 }
 
-/// The built-in presets (`"paper"`, `"random"`) as JSON: the single source of the defaults.
+/// The built-in presets (`"paper"`, `"random"`, `"large"`) as JSON: the single source of the
+/// defaults. `n_groups` sizes the `large` grid (default 300 diamonds = 1,200 drones).
 #[pyfunction]
-fn preset_config_json(name: &str) -> PyResult<String> {
+#[pyo3(signature = (name, n_groups=None))]
+fn preset_config_json(name: &str, n_groups: Option<usize>) -> PyResult<String> {
+    if n_groups.is_some() && name != "large" {
+        return Err(PyValueError::new_err(
+            "n_groups: only the \"large\" preset is sized by n_groups",
+        ));
+    }
     match name {
         "paper" => Ok(ScenarioConfig::paper().to_json()),
         "random" => Ok(ScenarioConfig::random().to_json()),
+        "large" => {
+            let g = n_groups.unwrap_or(300);
+            let cfg = ScenarioConfig::large_with(g);
+            cfg.validate().map_err(config_err)?;
+            Ok(cfg.to_json())
+        }
         other => Err(PyValueError::new_err(format!(
-            "unknown scenario {other:?}: expected \"paper\" or \"random\""
+            "unknown scenario {other:?}: expected \"paper\", \"random\" or \"large\""
         ))),
     }
 }
@@ -185,6 +198,29 @@ impl CoreEnv {
     #[getter]
     fn episode_seed(&self) -> u64 {
         self.inner.episode_seed()
+    }
+    /// How pairs of nearby drones are found: `"grid"` (the default, O(N) per step) or
+    /// `"all_pairs"` (the O(N²) reference; bit-identical results).
+    #[getter]
+    fn pair_search(&self) -> &'static str {
+        match self.inner.pair_search() {
+            swarm_core::spatial::PairSearch::Grid => "grid",
+            swarm_core::spatial::PairSearch::AllPairs => "all_pairs",
+        }
+    }
+    #[setter]
+    fn set_pair_search(&mut self, v: &str) -> PyResult<()> {
+        let s = match v {
+            "grid" => swarm_core::spatial::PairSearch::Grid,
+            "all_pairs" => swarm_core::spatial::PairSearch::AllPairs,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "pair_search must be \"grid\" or \"all_pairs\", got {other:?}"
+                )))
+            }
+        };
+        self.inner.set_pair_search(s);
+        Ok(())
     }
     /// The validated configuration as JSON.
     fn config_json(&self) -> String {
