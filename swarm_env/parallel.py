@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import secrets
-from typing import Any, ClassVar
+from typing import Any, cast
 
 import numpy as np
+import numpy.typing as npt
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
@@ -15,8 +16,16 @@ from swarm_env.config import ScenarioConfig, make_config
 
 CAUSES = ("none", "obstacle_collision", "drone_collision", "out_of_bounds", "ground")
 
+Obs = npt.NDArray[np.float32]
+"""One agent's observation, (D,) float32."""
+Infos = dict[str, dict[str, Any]]
+"""Per-agent info dicts."""
+ParallelStep = tuple[dict[str, Obs], dict[str, float], dict[str, bool], dict[str, bool], Infos]
+"""What :meth:`SwarmParallelEnv.step` returns: observations, rewards, terminations,
+truncations, infos, each keyed by agent."""
 
-class SwarmParallelEnv(RenderMixin, ParallelEnv):
+
+class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     """A swarm of UAVs keeping formation while moving obstacles cross its path.
 
     ## Description
@@ -96,9 +105,27 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
 
     Actions for agents that already left the episode are ignored; a missing action for a live
     agent or an unknown agent name raises ``ValueError``.
+
+    ## Version History
+    The ids (``swarm_env/Swarm-v0``, ``swarm_env/SwarmRandom-v0``, module ``swarm_v0``) carry
+    a version that is bumped (``-v1``, ``swarm_v1``) by any change of the default observation
+    (content, layout, scaling), the reward, or the dynamics (motion, sensing, filtering,
+    collision and termination rules, the presets' scenarios), so that results reported
+    against an id stay comparable; ``tests/test_versioning.py`` holds a fingerprint of v0
+    episodes that fails on such a change. Options that are off by default (such as
+    ``ObservationConfig(conflict_features=True)``) and new APIs do not bump the id.
+
+    * **v0** (swarm-env 0.1.0): the paper scenario (SPEC §1) and the ``random`` preset;
+      double-integrator dynamics with the eq. 12 limits; noisy sensing and constant-velocity
+      Kalman filters; the per-agent observation above (D = 7 + G + 7·K + 10·O, 68 for the
+      paper scenario); the reward above with −100 on a crash; termination on obstacle
+      contact (continuous check, r = 1 m), drone contact (0.5 m), the ground or a 30 m slot
+      deviation; truncation of every agent at 160 steps.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {
+    # An instance attribute of ParallelEnv (each instance sets its own, render_fps = 1 / Ts);
+    # this class value is what registries read before construction.
+    metadata: dict[str, Any] = {  # noqa: RUF012
         "name": "swarm_v0",
         "render_modes": RENDER_MODES,
         "render_fps": 10,
@@ -124,6 +151,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
         d = self._core.obs_dim
+        # Typed as PettingZoo declares them (dict[agent, Space]); every value is a Box.
         self.observation_spaces = {a: spaces.Box(-1.0, 1.0, (d,), np.float32) for a in self.possible_agents}
         self.action_spaces = {a: spaces.Box(-1.0, 1.0, (3,), np.float32) for a in self.possible_agents}
         self.state_space = spaces.Box(-1.0, 1.0, (self._core.state_dim,), np.float32)
@@ -131,13 +159,16 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
 
     # -- spaces -----------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
-        return self.observation_spaces[agent]
+        return cast(spaces.Box, self.observation_spaces[agent])
 
     def action_space(self, agent: str) -> spaces.Box:
-        return self.action_spaces[agent]
+        return cast(spaces.Box, self.action_spaces[agent])
 
     # -- episode ----------------------------------------------------------------------------
-    def reset(self, seed: int | None = None, options: dict | None = None):
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, Obs], Infos]:
+        """Starts an episode: ``(observations, infos)`` keyed by agent. ``seed`` reseeds every
+        stream of the world and the agents' spaces; without it the episode continues the
+        sequence. ``options`` is accepted and unused."""
         if seed is not None:
             seed = _check_seed(seed)
             for i, a in enumerate(self.possible_agents):
@@ -149,7 +180,9 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
             self.render()
         return {a: obs[i] for i, a in enumerate(self.agents)}, {a: {} for a in self.agents}
 
-    def step(self, actions: dict[str, Any]):
+    def step(self, actions: dict[str, Any]) -> ParallelStep:
+        """Applies one action per live agent: ``(observations, rewards, terminations,
+        truncations, infos)`` keyed by the agents that acted (see the class docstring)."""
         if not self._core.started:
             raise RuntimeError("step() called before reset()")
         if not self.agents:
@@ -178,7 +211,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
             rewards = {names[i]: rew[i] for i in idx}
             terminations = {names[i]: term[i] for i in idx}
             truncations = {names[i]: trunc[i] for i in idx}
-        infos: dict[str, dict] = {a: {} for a in agents}
+        infos: Infos = {a: {} for a in agents}
         if any(causes):
             for a in agents:
                 c = causes[index[a]]
@@ -232,7 +265,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv):
         if missing:
             raise ValueError(f"missing actions for live agents {missing}")
 
-    def state(self) -> np.ndarray:
+    def state(self) -> npt.NDArray[np.float32]:
         return self._core.state()
 
     def metrics(self) -> dict[str, float]:
@@ -256,8 +289,8 @@ def _check_seed(seed: Any, count: int = 1, name: str = "seed") -> int:
     (``[0, 2**64)``); TypeError / ValueError otherwise."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise TypeError(f"{name} must be an int, got {type(seed).__name__}")
-    seed = int(seed)
-    if not 0 <= seed <= 2**64 - count:
+    value = int(seed)
+    if not 0 <= value <= 2**64 - count:
         hi = "2**64" if count == 1 else f"2**64 - {count - 1}"
-        raise ValueError(f"{name} must be in [0, {hi}), got {seed}")
-    return seed
+        raise ValueError(f"{name} must be in [0, {hi}), got {value}")
+    return value
