@@ -126,20 +126,33 @@ impl UniformGrid {
         } else {
             1.0
         };
-        // About two points per cell over the bounding box.
-        let area = wx.max(min_cell) * wy.max(min_cell);
-        let mut h = (2.0 * area / m as f64).sqrt().max(min_cell);
-        let cap = Self::max_cells(n);
-        let cells = |h: f64| ((wx / h) as usize + 1).saturating_mul((wy / h) as usize + 1);
-        while cells(h) > cap {
-            h *= 1.25;
-        }
-        self.h = h;
-        self.inv = 1.0 / h;
         self.x0 = lx;
         self.y0 = ly;
-        self.nx = (wx * self.inv) as usize + 1;
-        self.ny = (wy * self.inv) as usize + 1;
+        if !(wx <= 1e150 && wy <= 1e150) {
+            // Absurd extents (only a restored state can hold them): one cell, i.e. all pairs.
+            self.h = f64::INFINITY;
+            self.inv = 0.0;
+            self.nx = 1;
+            self.ny = 1;
+        } else {
+            // About two points per cell over the bounding box.
+            let area = wx.max(min_cell) * wy.max(min_cell);
+            let mut h = (2.0 * area / m as f64).sqrt().max(min_cell);
+            let cap = Self::max_cells(n);
+            let dims = |h: f64| {
+                let side = |w: f64| ((w * (1.0 / h)) as usize).saturating_add(1);
+                (side(wx), side(wy))
+            };
+            while {
+                let (a, b) = dims(h);
+                a.saturating_mul(b) > cap
+            } {
+                h *= 1.25;
+            }
+            self.h = h;
+            self.inv = 1.0 / h;
+            (self.nx, self.ny) = dims(h);
+        }
         let nc = self.nx * self.ny;
         self.start.resize(nc + 1, 0);
         for (i, p) in pos.iter().enumerate() {
@@ -431,6 +444,38 @@ mod tests {
                 let kb = knn_all_pairs(&pos, pos[i], i, k, |j| include[j] && keep(j), &mut b);
                 assert_eq!(&a[..ka], &b[..kb], "n = {n}, drone {i}");
             }
+        }
+    }
+
+    #[test]
+    fn absurd_extents_fall_back_to_one_cell() {
+        let mut pos = swarm(50, 3, false);
+        pos[7].x = 1.5e308;
+        pos[9].y = -1.7e308;
+        let mut wide = pos.clone();
+        wide[7].x = 1e140;
+        wide[9].y = -1e140;
+        let include = vec![true; pos.len()];
+        let mut g = UniformGrid::with_capacity(pos.len());
+        g.build(&pos, &include, 1.0);
+        assert_eq!((g.nx, g.ny), (1, 1));
+        let mut g2 = UniformGrid::with_capacity(wide.len());
+        g2.build(&wide, &include, 1.0);
+        assert!(g2.nx >= 1 && g2.ny >= 1 && g2.nx * g2.ny <= UniformGrid::max_cells(50));
+        let (mut a2, mut b2) = (vec![(0.0, 0); 50], vec![(0.0, 0); 50]);
+        for i in 0..wide.len() {
+            let ka = g2.knn(wide[i], i, 5, |_| true, &mut a2);
+            let kb = knn_all_pairs(&wide, wide[i], i, 5, |_| true, &mut b2);
+            assert_eq!(&a2[..ka], &b2[..kb]);
+        }
+        let (mut a, mut b) = (vec![(0.0, 0); 50], vec![(0.0, 0); 50]);
+        for i in 0..pos.len() {
+            let ka = g.knn(pos[i], i, 5, |_| true, &mut a);
+            let kb = knn_all_pairs(&pos, pos[i], i, 5, |_| true, &mut b);
+            assert_eq!(&a[..ka], &b[..kb]);
+            let mut seen = 0;
+            g.for_each_near(pos[i], 1.0, |_, _| seen += 1);
+            assert_eq!(seen, pos.len());
         }
     }
 
