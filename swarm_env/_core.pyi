@@ -35,8 +35,8 @@ class CoreEnv:
     @property
     def pair_search(self) -> str:
         """``"grid"`` (default, O(N) per step) or ``"all_pairs"`` (the O(N²) reference; same results)."""
-    @pair_search.setter
-    def pair_search(self, v: str) -> None: ...
+    def set_pair_search(self, v: str) -> None:
+        """Selects ``"grid"`` or ``"all_pairs"``; any other value raises ValueError."""
     def config_json(self) -> str: ...
     def reset(self, seed: int | None = None) -> npt.NDArray[np.float32]:
         """Starts an episode; returns observations of shape (N, D)."""

@@ -366,11 +366,11 @@ def _scaling_row(n: int, seconds: float, expert: str) -> dict[str, Any]:
 
     for search in ("grid", "all_pairs"):
         core = _core.CoreEnv(js, 0)
-        core.pair_search = search
+        core.set_pair_search(search)
         core.reset(0)
         k = [0]
 
-        def core_chunk(core=core, k=k) -> int:
+        def core_chunk(core: _core.CoreEnv = core, k: list[int] = k) -> int:
             for _ in range(8):
                 if core.done:
                     core.reset(None)

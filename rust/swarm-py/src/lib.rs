@@ -208,7 +208,7 @@ impl CoreEnv {
             swarm_core::spatial::PairSearch::AllPairs => "all_pairs",
         }
     }
-    #[setter]
+    /// Selects the pair search (`"grid"` or `"all_pairs"`).
     fn set_pair_search(&mut self, v: &str) -> PyResult<()> {
         let s = match v {
             "grid" => swarm_core::spatial::PairSearch::Grid,
