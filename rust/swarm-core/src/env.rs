@@ -427,12 +427,13 @@ impl SwarmEnv {
             let r = (r_safe + rw.obstacle_margin_m)
                 .max(r_safe + dev_o)
                 .max(metrics.m.min_obstacle_distance_m)
-                .max(metrics.m.min_obstacle_distance_continuous_m + dev_o);
+                // Per obstacle (≥ the all-obstacle minimum): its own minimum is a metric too.
+                .max(metrics.obstacle_min_continuous(o) + dev_o);
             grid.for_each_near(ob.pos, r, |j, _| {
                 let (a0, a1) = (w.prev_pos[j], w.pos[j]);
                 let d = (a1 - ob.pos).norm();
                 let dc = segment_min_distance(a0, a1, b0, ob.pos);
-                metrics.obstacle_distance(d, dc);
+                metrics.obstacle_distance(o, d, dc);
                 if dc < r_safe {
                     hit[j] = true;
                 }

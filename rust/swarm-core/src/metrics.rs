@@ -273,6 +273,15 @@ impl MetricsAccumulator {
         }
     }
 
+    /// The smallest continuous distance (m) of obstacle `j` to any drone so far (∞ before the
+    /// first step); the all-obstacle minimum when `j` has no per-obstacle record.
+    #[inline]
+    pub fn obstacle_min_continuous(&self, j: usize) -> f64 {
+        self.encounters
+            .get(j)
+            .map_or(self.m.min_obstacle_distance_continuous_m, |e| e.min_continuous_m)
+    }
+
     /// Records at step `k` whether obstacle `j` is in the conflict zone.
     #[inline]
     pub fn conflict_zone(&mut self, j: usize, k: usize, inside: bool) {
