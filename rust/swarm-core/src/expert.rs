@@ -7,7 +7,11 @@
 //! the input. The controller reads its own drones' states and the filters' estimates, never
 //! the true obstacle states.
 //!
-//! Two variants (`variant`) and ablations (`ablation`) are selected by configuration:
+//! What differs between the two variants (`variant`) is a `Planner`
+//! (`PaperPlanner`, `AdaptivePlanner`, in `expert/planner.rs`): the dimension and bounds of
+//! Δc, the PSO fitness, how the plan becomes references and where the return pulls to. The
+//! controller below runs the steps once for both, through the `AnyPlanner` enum (static
+//! dispatch). Variants and ablations (`ablation`) are selected by configuration:
 //! * `paper` (§4.2): Δc_g ∈ R² per subgroup, PSO per obstacle (the one nearest the front
 //!   subgroup has priority), eq. 7 fitness over the front subgroup only, the front climbs by
 //!   H_clear while it is within d_trig, references ramp from the unshifted slot (eq. 8).
@@ -32,7 +36,9 @@ use crate::mpc::{Mpc, MpcError, MpcParams, MpcSolver, MpcSolverKind, MpcStatus};
 use crate::mpc_fast::FastMpcModel;
 use crate::pso::{Pso, PsoError, PsoParams};
 use crate::repulsion;
-use crate::world::World;
+
+mod planner;
+use planner::{AnyPlanner, Dims, Search, Situation};
 
 /// Swarm size from which the drone–drone repulsion uses a spatial hash instead of all pairs.
 const GRID_MIN_DRONES: usize = 48;
@@ -395,117 +401,6 @@ pub struct MpcInstance {
     pub x_ref: Vec<[f64; 6]>,
 }
 
-/// The fitness's penalty terms `max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)²`, structure of
-/// arrays (one contiguous array per field, in insertion order, so the fitness sums them in
-/// exactly the order of the original array-of-structs code: bit-identical values).
-#[derive(Clone, Debug, Default)]
-struct Terms {
-    d0x: Vec<f64>,
-    d0y: Vec<f64>,
-    d0z: Vec<f64>,
-    r: Vec<f64>,
-    g: Vec<usize>,
-    /// Terms are pushed in drone order, and drones are numbered subgroup by subgroup, so the
-    /// terms of subgroup g are the contiguous range `group_start[g]..group_start[g + 1]`
-    /// (filled by [`Terms::finish`]; G + 1 entries).
-    group_start: Vec<usize>,
-    /// Blocks of at most [`CHUNK`] consecutive terms of one subgroup (`chunk_end[c]` is the
-    /// end of block c, its start the previous block's end) and, per block, a box in the space
-    /// of δ = Δc_g − base_g outside of which every term of the block is 0: term j is non-zero
-    /// only if ‖d0_j + r_j·δ‖ < d_min, i.e. δ in the ball of centre −d0_j/r_j and radius
-    /// d_min/r_j; the box bounds these balls (radius with a 1e-6 relative margin).
-    chunk_end: Vec<usize>,
-    chunk_lo: Vec<[f64; 3]>,
-    chunk_hi: Vec<[f64; 3]>,
-    /// Per subgroup, its first block (G + 1 entries).
-    group_chunk: Vec<usize>,
-}
-
-/// Terms per block of the blocked fitness.
-const CHUNK: usize = 8;
-
-impl Terms {
-    fn with_capacity(n: usize, groups: usize) -> Self {
-        Self {
-            d0x: Vec::with_capacity(n),
-            d0y: Vec::with_capacity(n),
-            d0z: Vec::with_capacity(n),
-            r: Vec::with_capacity(n),
-            g: Vec::with_capacity(n),
-            group_start: vec![0; groups + 1],
-            chunk_end: Vec::with_capacity(n / CHUNK + groups + 1),
-            chunk_lo: Vec::with_capacity(n / CHUNK + groups + 1),
-            chunk_hi: Vec::with_capacity(n / CHUNK + groups + 1),
-            group_chunk: vec![0; groups + 1],
-        }
-    }
-    /// Fills `group_start` (the terms' subgroups are non-decreasing, see the field) and the
-    /// blocks with their boxes for `d_min` (`dpg` = 2: δ_z is always 0, no z bound).
-    fn finish(&mut self, dmin: f64, dpg: usize) {
-        let groups = self.group_start.len() - 1;
-        self.chunk_end.clear();
-        self.chunk_lo.clear();
-        self.chunk_hi.clear();
-        let rho0 = dmin * (1.0 + 1e-6);
-        let mut j = 0;
-        for g in 0..groups {
-            self.group_start[g] = j;
-            self.group_chunk[g] = self.chunk_end.len();
-            let start = j;
-            while j < self.g.len() && self.g[j] == g {
-                j += 1;
-            }
-            let mut c0 = start;
-            while c0 < j {
-                let c1 = (c0 + CHUNK).min(j);
-                let mut lo = [f64::INFINITY; 3];
-                let mut hi = [f64::NEG_INFINITY; 3];
-                for t in c0..c1 {
-                    // r ≥ 1/N_h > 0 for every term.
-                    let r = self.r[t];
-                    let rho = rho0 / r + 1e-9;
-                    for (c, d0) in [self.d0x[t], self.d0y[t], self.d0z[t]]
-                        .into_iter()
-                        .enumerate()
-                    {
-                        let centre = -d0 / r;
-                        lo[c] = lo[c].min(centre - rho);
-                        hi[c] = hi[c].max(centre + rho);
-                    }
-                }
-                if dpg == 2 {
-                    lo[2] = f64::NEG_INFINITY;
-                    hi[2] = f64::INFINITY;
-                }
-                self.chunk_end.push(c1);
-                self.chunk_lo.push(lo);
-                self.chunk_hi.push(hi);
-                c0 = c1;
-            }
-        }
-        self.group_start[groups] = j;
-        self.group_chunk[groups] = self.chunk_end.len();
-        debug_assert_eq!(j, self.g.len(), "terms out of subgroup order");
-    }
-    fn clear(&mut self) {
-        self.d0x.clear();
-        self.d0y.clear();
-        self.d0z.clear();
-        self.r.clear();
-        self.g.clear();
-    }
-    fn push(&mut self, d0: Vector3<f64>, r: f64, g: usize) {
-        self.d0x.push(d0.x);
-        self.d0y.push(d0.y);
-        self.d0z.push(d0.z);
-        self.r.push(r);
-        self.g.push(g);
-    }
-    fn is_empty(&self) -> bool {
-        self.r.is_empty()
-    }
-}
-
 /// The controller. Build once per env configuration; it follows episodes by itself (it
 /// resets its state when it sees step 0).
 pub struct Expert {
@@ -517,42 +412,24 @@ pub struct Expert {
     ts: f64,
     max_acc: f64,
     max_acc_z: f64,
-    /// PSO dimensions per subgroup (2 for paper, 3 for adaptive).
-    dpg: usize,
     mpcs: Vec<Mpc>,
     pso: Pso,
+    /// The variant's planning layer (Δc, fitness, references; `expert/planner.rs`).
+    planner: AnyPlanner,
+    /// The PSO's problem of the current step and its scratch.
+    search: Search,
     // -- avoidance state (reset per episode) --
     phase: Phase,
     in_zone: Vec<bool>,
     quiet_steps: usize,
-    /// Paper: the held Δc. Adaptive: the target of the current ramp.
-    target: Vec<f64>,
-    /// Adaptive: shift at the start of the current ramp, and its step.
-    ramp_from: Vec<f64>,
-    ramp_k0: usize,
-    /// Adaptive: length of the current ramp, steps (N_h, or longer for the return).
-    ramp_len: usize,
     last_k: Option<usize>,
     last_seed: u64,
     // -- scratch (no per-step allocation) --
     actions: Vec<f32>,
     accel: Vec<Vector3<f64>>,
     xref: Vec<[f64; 6]>,
-    terms: Terms,
     /// Spatial hash of the drones for the repulsion of large swarms.
     grid: repulsion::NeighbourGrid,
-    /// Scratch of `build_terms`: obstacle estimates that may come within reach of a drone.
-    near: Vec<usize>,
-    /// Test hook: evaluate the fitness with the reference code (no culling beyond the
-    /// sphere test, array-of-terms loop) instead of the culled, subgroup-blocked one.
-    reference_fitness: bool,
-    /// Scratch of the fitness: Δc_g − base_g per coordinate.
-    delta: Vec<f64>,
-    base: Vec<f64>,
-    zero: Vec<f64>,
-    best: Vec<f64>,
-    lower: Vec<f64>,
-    upper: Vec<f64>,
     pub info: StepInfo,
     /// Figures of the last control step.
     step: StepReport,
@@ -584,23 +461,16 @@ impl Expert {
         } else {
             Mpc::build_sharing(cfg.mpc_solver, &params, n, model).map_err(|e| mpc_err(&e))?
         };
-        let dpg = if cfg.variant == Variant::Paper { 2 } else { 3 };
-        let dim = dpg * g;
-        let pso = Pso::new(dim, &cfg.pso).map_err(|e| pso_err(&e))?;
-        let mut lower = vec![-cfg.shift_bound_xy_m; dim];
-        let mut upper = vec![cfg.shift_bound_xy_m; dim];
-        if dpg == 3 {
-            for gi in 0..g {
-                lower[3 * gi + 2] = cfg.shift_bounds_z_m[0];
-                upper[3 * gi + 2] = cfg.shift_bounds_z_m[1];
-            }
-        }
         let n_obs = sc.max_obstacle_count();
-        let np = if dpg == 3 {
-            cfg.prediction_steps
-        } else {
-            sc.horizon
+        let dims = Dims {
+            n,
+            n_groups: g,
+            per_group: sc.swarm.drones_per_group,
+            horizon: sc.horizon,
+            ts: sc.ts,
         };
+        let (planner, search) = AnyPlanner::new(&cfg, dims, n_obs);
+        let pso = Pso::new(planner.dim() * g, &cfg.pso).map_err(|e| pso_err(&e))?;
         Ok(Self {
             n,
             n_groups: g,
@@ -609,31 +479,19 @@ impl Expert {
             ts: sc.ts,
             max_acc: sc.swarm.max_acc,
             max_acc_z: sc.swarm.max_acc_z,
-            dpg,
             mpcs,
             pso,
+            planner,
+            search,
             phase: Phase::Cruise,
             in_zone: vec![false; n_obs],
             quiet_steps: 0,
-            target: vec![0.0; dim],
-            ramp_from: vec![0.0; dim],
-            ramp_k0: 0,
-            ramp_len: sc.horizon,
             last_k: None,
             last_seed: 0,
             actions: vec![0.0; 3 * n],
             accel: vec![Vector3::zeros(); n],
             xref: vec![[0.0; 6]; sc.horizon],
-            terms: Terms::with_capacity(n * np * n_obs.max(1), g),
-            near: Vec::with_capacity(n_obs),
             grid: repulsion::NeighbourGrid::with_capacity(n),
-            reference_fitness: false,
-            delta: vec![0.0; dim],
-            base: vec![0.0; dim],
-            zero: vec![0.0; dim],
-            best: vec![0.0; dim],
-            lower,
-            upper,
             info: StepInfo {
                 pso_ran: false,
                 onset: false,
@@ -678,10 +536,7 @@ impl Expert {
         self.phase = Phase::Cruise;
         self.in_zone.fill(false);
         self.quiet_steps = 0;
-        self.target.fill(0.0);
-        self.ramp_from.fill(0.0);
-        self.ramp_k0 = 0;
-        self.ramp_len = self.horizon;
+        self.planner.reset();
         // A new episode must not depend on the previous one through warm starts.
         for m in &mut self.mpcs {
             m.reset_warm_start();
@@ -785,38 +640,7 @@ impl Expert {
         Ok(true)
     }
 
-    /// Adaptive: starts a ramp at step `k` from the shift commanded now to `new_target`,
-    /// lasting N_h steps, or with `rate` (m/s) at least ‖Δ‖/rate (the longest subgroup's).
-    fn start_ramp(&mut self, k: usize, new_target: Option<&[f64]>, rate: Option<f64>) {
-        for i in 0..self.target.len() {
-            // ramp() of index i reads only index i of ramp_from/target.
-            let now = self.ramp(i / 3, i % 3, k);
-            self.ramp_from[i] = now;
-            self.target[i] = new_target.map_or(0.0, |t| t[i]);
-        }
-        let mut longest: f64 = 0.0;
-        for g in 0..self.n_groups {
-            let d2: f64 = (0..3)
-                .map(|c| (self.target[3 * g + c] - self.ramp_from[3 * g + c]).powi(2))
-                .sum();
-            longest = longest.max(d2.sqrt());
-        }
-        self.ramp_k0 = k;
-        self.ramp_len = match rate {
-            Some(r) => self.horizon.max((longest / (r * self.ts)).ceil() as usize),
-            None => self.horizon,
-        };
-    }
-
-    /// The shift of subgroup `g` commanded at step `k` (adaptive ramp), component `c`.
-    #[inline]
-    fn ramp(&self, g: usize, c: usize, k: usize) -> f64 {
-        let i = 3 * g + c;
-        let frac = ((k - self.ramp_k0) as f64 / self.ramp_len as f64).min(1.0);
-        self.ramp_from[i] + frac * (self.target[i] - self.ramp_from[i])
-    }
-
-    /// One control step; returns the time spent in PSO and in the MPC solves, µs.
+    /// One control step (SPEC §4); returns the time spent in PSO and in the MPC solves, µs.
     fn control(&mut self, env: &mut SwarmEnv) -> (f64, f64) {
         let w = &env.world;
         let k = w.k;
@@ -853,12 +677,8 @@ impl Expert {
         }
         if self.phase == Phase::Avoiding && self.quiet_steps >= self.cfg.return_threshold_steps {
             self.phase = Phase::Returning;
-            // Δc back to 0 (adaptive: ramped from where it is, rate-limited).
-            if self.dpg == 3 {
-                self.start_ramp(k, None, Some(self.cfg.return_shift_rate_mps));
-            } else {
-                self.target.fill(0.0);
-            }
+            // Δc back to 0 (how: the planner's).
+            self.planner.start_return(&self.cfg, k);
         }
         if self.phase == Phase::Returning {
             let t = w.time();
@@ -874,16 +694,17 @@ impl Expert {
 
         // The paper's climb rule (also kept by `no_pso`): the front subgroup's reference
         // altitude is z0 + H_clear while a front drone is within d_trig of an obstacle.
-        let climb =
-            if front_threat && (self.cfg.variant == Variant::Paper || mode == Ablation::NoPso) {
-                self.cfg.climb_height_m
-            } else {
-                0.0
-            };
+        let climb = if front_threat && (self.planner.climbs() || mode == Ablation::NoPso) {
+            self.cfg.climb_height_m
+        } else {
+            0.0
+        };
 
-        // (3) PSO, at most once per step, on onset or when the held plan is in conflict.
+        // (3) PSO (§4.2 / §4.3), at most once per step, on onset or when the held plan is in
+        // conflict: the planner builds the fitness (eq. 7 or its adaptive reading), the held
+        // plan's penalty decides, the PSO's result becomes the plan.
         let pso_enabled = !matches!(mode, Ablation::NoPso | Ablation::RepulsionOnly);
-        self.terms.clear();
+        self.search.terms.clear();
         self.info.pso_ran = false;
         self.info.onset = onset;
         self.info.penalty_before = f64::NAN;
@@ -892,25 +713,39 @@ impl Expert {
         self.step.pso_us = None;
         let mut mpc_us = 0.0;
         if pso_enabled && any_zone && self.phase == Phase::Avoiding {
-            let has_terms = self.build_terms(w, k, climb);
+            let sit = Situation {
+                cfg: &self.cfg,
+                w,
+                k,
+                climb,
+                in_zone: &self.in_zone,
+            };
+            let has_terms = self.planner.build_terms(&sit, &mut self.search);
             let held = if has_terms {
-                self.target_penalty()
+                self.planner.plan_penalty(&self.cfg, &mut self.search)
             } else {
                 0.0
             };
             self.info.penalty_before = held;
             if onset || held > 0.0 {
                 let t0 = Instant::now();
-                self.run_pso(&mut env.world.rngs.expert, k);
+                self.planner.run_pso(
+                    &self.cfg,
+                    &mut self.pso,
+                    &mut self.search,
+                    &mut env.world.rngs.expert,
+                    k,
+                );
                 pso_us = t0.elapsed().as_secs_f64() * 1e6;
                 self.info.pso_ran = true;
                 self.step.pso_us = Some(pso_us);
-                self.info.penalty_after = self.target_penalty();
+                self.info.penalty_after = self.planner.plan_penalty(&self.cfg, &mut self.search);
             }
         }
         let w = &env.world;
 
-        // (4)–(6) References, MPC, repulsion, return, saturation.
+        // (4) References from the plan (eq. 8 / ramp), (5) MPC per drone (eq. 10–12),
+        // (6) repulsion, return (eq. 13) and saturation (eq. 12 limits).
         let returning = self.phase == Phase::Returning;
         let t = w.time();
         let vc = w.formation.cruise;
@@ -982,15 +817,11 @@ impl Expert {
                 u += repulsion::push(p, f.position(), r_obs, self.cfg.k_obs);
             }
             if returning {
-                // eq. 13: u_rigid = β·(slot − p). The adaptive variant pulls towards the
-                // ramped reference (slot + s(k)) so it does not fight the ramp.
-                let target = if self.dpg == 3
-                    && mode != Ablation::NoPso
-                    && mode != Ablation::RepulsionOnly
-                {
-                    slot_now + Vector3::from(self.ref_shift(g, k, 0, climb))
-                } else {
-                    slot_now
+                // eq. 13: u_rigid = β·(target − p), the target the slot or, by the planner,
+                // offset from it (adaptive: the ramped reference, not to fight the ramp).
+                let target = match self.planner.return_offset(g, k) {
+                    Some(s) if pso_enabled => slot_now + Vector3::from(s),
+                    _ => slot_now,
                 };
                 u += (target - p) * self.cfg.return_gain;
             }
@@ -1003,199 +834,23 @@ impl Expert {
         (pso_us, mpc_us)
     }
 
-    /// Reference offset of subgroup g from its nominal slot at l steps ahead of step k, m.
+    /// Reference offset of subgroup g from its nominal slot at l steps ahead of step k, m:
+    /// the planner's (eq. 8 or the adaptive ramp); without PSO only the climb of the front
+    /// subgroup.
     fn ref_shift(&self, g: usize, k: usize, l: usize, climb: f64) -> [f64; 3] {
-        let dz = if g == 0 { climb } else { 0.0 };
-        match (self.cfg.ablation, self.dpg) {
-            (Ablation::NoPso | Ablation::RepulsionOnly, _) => [0.0, 0.0, dz],
-            (_, 2) => {
-                // Paper (eq. 8): linear interpolation from the unshifted slot, l/N_h of Δc.
-                let f = l as f64 / self.horizon as f64;
-                [f * self.target[2 * g], f * self.target[2 * g + 1], dz]
+        match self.cfg.ablation {
+            Ablation::NoPso | Ablation::RepulsionOnly => {
+                [0.0, 0.0, if g == 0 { climb } else { 0.0 }]
             }
-            _ => [
-                self.ramp(g, 0, k + l),
-                self.ramp(g, 1, k + l),
-                self.ramp(g, 2, k + l),
-            ],
+            _ => self.planner.ref_shift(g, k, l, climb),
         }
-    }
-
-    /// Predicted position of obstacle estimate `f` l steps ahead (static for `no_prediction`).
-    #[inline]
-    fn predict(&self, f: &crate::kalman::CvKalman, l: usize) -> Vector3<f64> {
-        if self.cfg.ablation == Ablation::NoPrediction {
-            f.position()
-        } else {
-            f.predict_position(l)
-        }
-    }
-
-    /// Precomputes the fitness's penalty terms for the current state (pruning pairs that no
-    /// admissible shift can bring within d_min). Returns false when there is nothing to
-    /// penalise at all.
-    #[inline(never)]
-    fn build_terms(&mut self, w: &World, k: usize, climb: f64) -> bool {
-        self.terms.clear();
-        let dmin = self.cfg.d_min_m;
-        let b = self.cfg.shift_bound_xy_m;
-        let zmax = self.cfg.shift_bounds_z_m[0]
-            .abs()
-            .max(self.cfg.shift_bounds_z_m[1].abs());
-        if self.dpg == 2 {
-            // Paper, eq. 7: front subgroup only, against the priority obstacle: of those in the
-            // zone, the one nearest the front subgroup.
-            self.base.fill(0.0);
-            let m = self.per_group;
-            let mut fc = Vector3::zeros();
-            let mut cnt = 0.0;
-            for i in 0..m {
-                if w.alive[i] {
-                    fc += w.pos[i];
-                    cnt += 1.0;
-                }
-            }
-            if cnt == 0.0 {
-                return false;
-            }
-            fc /= cnt;
-            let mut best: Option<(f64, usize)> = None;
-            for (j, f) in w.filters.iter().enumerate() {
-                if self.in_zone[j] {
-                    let d = (f.position() - fc).xy().norm();
-                    if best.is_none_or(|(bd, _)| d < bd) {
-                        best = Some((d, j));
-                    }
-                }
-            }
-            let Some((_, j)) = best else { return false };
-            let f = &w.filters[j];
-            let z_ref = w.formation.slot(0, w.time()).z + climb;
-            let smax = b * std::f64::consts::SQRT_2;
-            let nh = self.horizon;
-            for i in 0..m {
-                if !w.alive[i] {
-                    continue;
-                }
-                let (p, v) = (w.pos[i], w.vel[i]);
-                for l in 1..=nh {
-                    let r = l as f64 / nh as f64;
-                    let lt = l as f64 * self.ts;
-                    let pt = Vector3::new(p.x + lt * v.x, p.y + lt * v.y, p.z + r * (z_ref - p.z));
-                    let d0 = pt - self.predict(f, l);
-                    if d0.norm() < dmin + r * smax
-                        && (self.reference_fitness || !self.always_zero(d0, r, 0))
-                    {
-                        self.terms.push(d0, r, 0);
-                    }
-                }
-            }
-            self.terms.finish(self.cfg.d_min_m, self.dpg);
-        } else {
-            // Adaptive: every live drone against every obstacle over N_p steps, the reference
-            // ramping from the commanded shift s(k) to the candidate within N_h steps.
-            for g in 0..self.n_groups {
-                for c in 0..3 {
-                    self.base[3 * g + c] = self.ramp(g, c, k);
-                }
-            }
-            let t = w.time();
-            let np = self.cfg.prediction_steps;
-            let nh = self.horizon as f64;
-            for i in 0..self.n {
-                if !w.alive[i] {
-                    continue;
-                }
-                let g = w.formation.group_of(i);
-                let s = Vector3::new(self.base[3 * g], self.base[3 * g + 1], self.base[3 * g + 2]);
-                let smax = {
-                    let dx = b + s.x.abs();
-                    let dy = b + s.y.abs();
-                    let dz = zmax + s.z.abs();
-                    (dx * dx + dy * dy + dz * dz).sqrt()
-                };
-                let err = w.pos[i] - w.formation.slot(i, t) - s;
-                let pt_at = |l: usize| {
-                    let decay = (1.0 - l as f64 / nh).max(0.0);
-                    w.formation.slot(i, t + l as f64 * self.ts) + s + err * decay
-                };
-                // Obstacle estimates that can contribute a term for this drone. d0(l) = pt(l) −
-                // prediction(l) is piecewise linear in l (slots move at the cruise velocity,
-                // the prediction is constant-velocity, the tracking error decays linearly to 0
-                // at l = N_h), so its distance from the origin over l ∈ [1, N_p] is bounded
-                // below by the distance of two segments. An estimate farther than the largest
-                // sphere radius d_min + smax (plus a margin far above rounding) adds no term.
-                self.near.clear();
-                if self.reference_fitness {
-                    self.near.extend(0..w.filters.len());
-                } else {
-                    let lk = (self.horizon).clamp(1, np);
-                    let (p1, pk, pn) = (pt_at(1), pt_at(lk), pt_at(np));
-                    let reach = (dmin + smax) * (1.0 + 1e-6) + 1e-6;
-                    for (j, f) in w.filters.iter().enumerate() {
-                        let a = p1 - self.predict(f, 1);
-                        let bk = pk - self.predict(f, lk);
-                        let c = pn - self.predict(f, np);
-                        if segment_dist2(a, bk).min(segment_dist2(bk, c)) < reach * reach {
-                            self.near.push(j);
-                        }
-                    }
-                }
-                if self.near.is_empty() {
-                    continue;
-                }
-                for l in 1..=np {
-                    let r = (l as f64 / nh).min(1.0);
-                    let pt = pt_at(l);
-                    for &j in &self.near {
-                        let d0 = pt - self.predict(&w.filters[j], l);
-                        if d0.norm() < dmin + r * smax
-                            && (self.reference_fitness || !self.always_zero(d0, r, g))
-                        {
-                            self.terms.push(d0, r, g);
-                        }
-                    }
-                }
-            }
-        }
-        self.terms.finish(self.cfg.d_min_m, self.dpg);
-        !self.terms.is_empty()
-    }
-
-    /// True when the term (d0, r, g) is 0 for every admissible shift: the box
-    /// {d0 + r·(Δc_g − base_g) : Δc_g ∈ [lower, upper]} stays farther than d_min (with a margin
-    /// of 1e-6 relative, far above the rounding of the fitness's own arithmetic) from the
-    /// origin. Such a term never adds to the sum, so dropping it changes no bit of the fitness.
-    #[inline]
-    fn always_zero(&self, d0: Vector3<f64>, r: f64, g: usize) -> bool {
-        let dpg = self.dpg;
-        let mut q2 = 0.0;
-        for c in 0..3 {
-            let (lo, hi) = if c < dpg {
-                let o = dpg * g + c;
-                (self.lower[o] - self.base[o], self.upper[o] - self.base[o])
-            } else {
-                (0.0, 0.0)
-            };
-            let (a, b) = (d0[c] + r * lo, d0[c] + r * hi);
-            let q = if a > 0.0 {
-                a
-            } else if b < 0.0 {
-                -b
-            } else {
-                0.0
-            };
-            q2 += q * q;
-        }
-        let far = self.cfg.d_min_m * (1.0 + 1e-6);
-        q2 > far * far
     }
 
     /// Number of penalty terms of the fitness built in the last control step (0 when none was
     /// built; test/benchmark hook).
     #[doc(hidden)]
     pub fn fitness_terms(&self) -> usize {
-        self.terms.r.len()
+        self.search.terms.len()
     }
 
     /// Test hook: use the reference fitness (every term within the sphere bound, one loop over
@@ -1203,213 +858,7 @@ impl Expert {
     /// values, PSO runs and trajectories (tested); the reference is kept to prove it.
     #[doc(hidden)]
     pub fn use_reference_fitness(&mut self, on: bool) {
-        self.reference_fitness = on;
-    }
-
-    /// W·Σ max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)² over the precomputed terms, for the
-    /// held plan `target`.
-    fn target_penalty(&mut self) -> f64 {
-        let f = Fitness {
-            terms: &self.terms,
-            base: &self.base,
-            dpg: self.dpg,
-            dmin: self.cfg.d_min_m,
-            w: self.cfg.penalty_weight,
-            wz: self.cfg.vertical_cost_weight,
-            reference: self.reference_fitness,
-        };
-        f.penalty(&self.target, &mut self.delta, 0.0, f64::INFINITY)
-    }
-
-    #[inline(never)]
-    fn run_pso(&mut self, rng: &mut rand_chacha::ChaCha8Rng, k: usize) {
-        let dpg = self.dpg;
-        let f = Fitness {
-            terms: &self.terms,
-            base: &self.base,
-            dpg,
-            dmin: self.cfg.d_min_m,
-            w: self.cfg.penalty_weight,
-            wz: self.cfg.vertical_cost_weight,
-            reference: self.reference_fitness,
-        };
-        let delta = &mut self.delta;
-        let fitness = |x: &[f64], bound: f64| -> f64 { f.value(x, delta, bound) };
-        let seeds: [&[f64]; 2] = [&self.target, &self.zero];
-        match self
-            .pso
-            .minimize_bounded(fitness, &self.lower, &self.upper, &seeds, rng)
-        {
-            Ok(r) => self.best.copy_from_slice(r.best_position),
-            Err(_) => return, // dimensions are fixed at construction: cannot happen
-        }
-        let best = std::mem::take(&mut self.best);
-        if dpg == 3 {
-            self.start_ramp(k, Some(&best), None);
-        } else {
-            self.target.copy_from_slice(&best);
-        }
-        self.best = best;
-    }
-}
-
-/// Squared distance from the origin to the segment [a, b].
-#[inline]
-fn segment_dist2(a: Vector3<f64>, b: Vector3<f64>) -> f64 {
-    let ab = b - a;
-    let l2 = ab.norm_squared();
-    let t = if l2 > 0.0 {
-        (-a.dot(&ab) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (a + ab * t).norm_squared()
-}
-
-/// The PSO fitness: Σ_g (Δc_x² + Δc_y² [+ w_z·Δc_z²]) + W·Σ_terms max(d_min − ‖…‖, 0)²
-/// (eq. 7 and its adaptive reading).
-struct Fitness<'a> {
-    terms: &'a Terms,
-    base: &'a [f64],
-    dpg: usize,
-    dmin: f64,
-    w: f64,
-    wz: f64,
-    /// Evaluate with [`Fitness::penalty_reference`] (the pre-blocking code) instead of
-    /// [`Fitness::penalty_blocked`].
-    reference: bool,
-}
-
-impl Fitness<'_> {
-    /// The fitness of `x`, exact when it is below `bound`; otherwise possibly a partial sum
-    /// that is already ≥ `bound` (every term is ≥ 0 and IEEE addition and multiplication are
-    /// monotone, so the full sum is ≥ the partial one: the PSO's `value < personal best` test
-    /// gets the same answer). Allocates nothing (`delta` is scratch of length `dim`).
-    #[inline]
-    fn value(&self, x: &[f64], delta: &mut [f64], bound: f64) -> f64 {
-        let dpg = self.dpg;
-        let mut c = 0.0;
-        for g in 0..x.len() / dpg {
-            c += x[dpg * g] * x[dpg * g] + x[dpg * g + 1] * x[dpg * g + 1];
-            if dpg == 3 {
-                c += self.wz * x[3 * g + 2] * x[3 * g + 2];
-            }
-        }
-        if c >= bound {
-            return c;
-        }
-        c + self.penalty(x, delta, c, bound)
-    }
-
-    /// `W·Σ` of the penalty terms; stops early once `c + W·partial ≥ bound`.
-    #[inline]
-    fn penalty(&self, x: &[f64], delta: &mut [f64], c: f64, bound: f64) -> f64 {
-        if self.reference {
-            self.penalty_reference(x, delta, c, bound)
-        } else {
-            self.penalty_blocked(x, c, bound)
-        }
-    }
-
-    /// [`Fitness::penalty_reference`] one subgroup at a time: the subgroup's terms are
-    /// contiguous, so its shift Δc_g − base_g is loaded once and the inner loop reads four
-    /// contiguous arrays. The terms are summed in the same order with the same operations, so
-    /// the value is bit-identical.
-    #[inline]
-    fn penalty_blocked(&self, x: &[f64], c: f64, bound: f64) -> f64 {
-        let dpg = self.dpg;
-        let dmin = self.dmin;
-        let far2 = dmin * dmin * (1.0 + 1e-9);
-        let t = self.terms;
-        let mut pen = 0.0;
-        for g in 0..t.group_start.len() - 1 {
-            let (c_first, c_end) = (t.group_chunk[g], t.group_chunk[g + 1]);
-            if c_first == c_end {
-                continue;
-            }
-            let o = dpg * g;
-            let sx = x[o] - self.base[o];
-            let sy = x[o + 1] - self.base[o + 1];
-            let sz = if dpg == 3 {
-                x[o + 2] - self.base[o + 2]
-            } else {
-                0.0
-            };
-            for ci in c_first..c_end {
-                let (lo, hi) = (&t.chunk_lo[ci], &t.chunk_hi[ci]);
-                // δ outside the block's box: every term of the block is 0.
-                if sx < lo[0] || sx > hi[0] || sy < lo[1] || sy > hi[1] || sz < lo[2] || sz > hi[2]
-                {
-                    continue;
-                }
-                let first = if ci == c_first {
-                    t.group_start[g]
-                } else {
-                    t.chunk_end[ci - 1]
-                };
-                for j in first..t.chunk_end[ci] {
-                    let r = t.r[j];
-                    let dx = t.d0x[j] + r * sx;
-                    let dy = t.d0y[j] + r * sy;
-                    let dz = t.d0z[j] + r * sz;
-                    // Same evaluation order as nalgebra's Vector3::norm: (x² + y²) + z².
-                    let n2 = dx * dx + dy * dy + dz * dz;
-                    if n2 > far2 {
-                        continue;
-                    }
-                    let e = dmin - n2.sqrt();
-                    if e > 0.0 {
-                        pen += e * e;
-                    }
-                }
-                if c + self.w * pen >= bound {
-                    return self.w * pen;
-                }
-            }
-        }
-        self.w * pen
-    }
-
-    /// The reference penalty (the code before subgroup blocking, kept to test against).
-    #[inline]
-    fn penalty_reference(&self, x: &[f64], delta: &mut [f64], c: f64, bound: f64) -> f64 {
-        let dpg = self.dpg;
-        for (d, (xi, bi)) in delta.iter_mut().zip(x.iter().zip(self.base)) {
-            *d = xi - bi;
-        }
-        let dmin = self.dmin;
-        // ‖·‖² above this ⇒ ‖·‖ > d_min for certain (margin ≫ rounding): the term is 0 and
-        // the square root can be skipped without changing any bit of the sum.
-        let far2 = dmin * dmin * (1.0 + 1e-9);
-        let t = self.terms;
-        let n = t.r.len();
-        let mut pen = 0.0;
-        let mut i = 0;
-        while i < n {
-            let end = (i + 16).min(n);
-            for j in i..end {
-                let o = dpg * t.g[j];
-                let r = t.r[j];
-                let sz = if dpg == 3 { delta[o + 2] } else { 0.0 };
-                let dx = t.d0x[j] + r * delta[o];
-                let dy = t.d0y[j] + r * delta[o + 1];
-                let dz = t.d0z[j] + r * sz;
-                // Same evaluation order as nalgebra's Vector3::norm: (x² + y²) + z².
-                let n2 = dx * dx + dy * dy + dz * dz;
-                if n2 > far2 {
-                    continue;
-                }
-                let e = dmin - n2.sqrt();
-                if e > 0.0 {
-                    pen += e * e;
-                }
-            }
-            i = end;
-            if end < n && c + self.w * pen >= bound {
-                return self.w * pen;
-            }
-        }
-        self.w * pen
+        self.search.reference = on;
     }
 }
 

@@ -350,3 +350,37 @@ fn experts_share_one_fast_mpc_model_when_it_fits() {
         .fast_model()
         .is_none());
 }
+
+/// The paper planner's fitness with no front drone alive: a PSO run at a later onset has no
+/// term (not the previous run's blocks over an empty term list, which indexed out of bounds).
+#[test]
+fn paper_pso_after_losing_the_front_subgroup_has_no_stale_terms() {
+    // Two obstacles head-on, the second one entering the trigger zone well after the first.
+    let cfg = with_obstacles(vec![
+        cv([150.0, 0.0, 10.0], [-8.0, 0.0, 0.0]),
+        cv([260.0, 5.0, 10.0], [-8.0, 0.0, 0.0]),
+    ]);
+    let mut env = SwarmEnv::new(cfg, 0).unwrap();
+    env.reset(Some(0));
+    let mut ex = Expert::new(ExpertConfig::paper(), &env).unwrap();
+    let m = env.config().swarm.drones_per_group;
+    let (mut killed, mut runs_after) = (false, 0);
+    while env.status() == Status::Running {
+        let acts = ex.act(&mut env).unwrap().to_vec();
+        if killed && ex.info.pso_ran {
+            runs_after += 1;
+            assert_eq!(ex.fitness_terms(), 0);
+            assert_eq!(ex.info.penalty_after, 0.0);
+        }
+        if !killed && ex.info.pso_ran && ex.fitness_terms() > 0 {
+            // The front subgroup is lost right after a PSO run that built terms.
+            env.world.alive[..m].fill(false);
+            killed = true;
+        }
+        env.step(&acts).unwrap();
+    }
+    assert!(
+        killed && runs_after > 0,
+        "no PSO run after the front subgroup was lost"
+    );
+}

@@ -1,0 +1,894 @@
+//! The two readings of the expert's planning layer (SPEC §4.2 / §4.3) behind one trait.
+//!
+//! A [`Planner`] owns everything that differs between the variants: the dimension and bounds
+//! of the subgroup shift Δc_g, the PSO fitness (eq. 7, or its adaptive reading over every
+//! drone, obstacle and N_p steps), how a PSO result becomes the held plan and how the plan
+//! becomes MPC references (eq. 8, or a ramp from the commanded shift), and where the return
+//! (eq. 13) pulls to. The controller ([`super::Expert`]) runs the §4 steps once and calls
+//! the planner through [`AnyPlanner`], an enum over the two types (static dispatch, no
+//! allocation per step). A new variant: a type implementing [`Planner`], a [`super::Variant`]
+//! and an [`AnyPlanner`] arm.
+//!
+//! Units: m, s; positions in the world frame; shifts are offsets from the nominal slots.
+
+use nalgebra::Vector3;
+
+use super::{Ablation, ExpertConfig, Variant};
+use crate::kalman::CvKalman;
+use crate::pso::Pso;
+use crate::world::World;
+
+/// Scenario constants a planner needs (fixed for an expert's life).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Dims {
+    /// Drones N, subgroups G, drones per subgroup.
+    pub n: usize,
+    pub n_groups: usize,
+    pub per_group: usize,
+    /// MPC horizon N_h, steps, and control period Ts, s.
+    pub horizon: usize,
+    pub ts: f64,
+}
+
+/// What a planner reads to build this step's fitness.
+pub(super) struct Situation<'a> {
+    pub cfg: &'a ExpertConfig,
+    pub w: &'a World,
+    /// Control step k.
+    pub k: usize,
+    /// The front subgroup's climb this step (H_clear or 0), m.
+    pub climb: f64,
+    /// Per obstacle estimate: within d_trig of a live drone this step.
+    pub in_zone: &'a [bool],
+}
+
+/// The PSO's problem and scratch (no per-step allocation): penalty terms, the base shift
+/// the candidates are measured from, the bounds of Δc, and the buffers of a run.
+pub(super) struct Search {
+    pub terms: Terms,
+    /// base_g of the fitness's terms: 0 (paper) or the shift commanded now (adaptive).
+    pub base: Vec<f64>,
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+    /// Scratch: Δc_g − base_g per coordinate (reference fitness), the zero seed, the result.
+    pub delta: Vec<f64>,
+    pub zero: Vec<f64>,
+    pub best: Vec<f64>,
+    /// Scratch of the adaptive terms: obstacle estimates that may come within reach of a drone.
+    pub near: Vec<usize>,
+    /// Test hook: evaluate the fitness with the reference code (no culling beyond the
+    /// sphere test, array-of-terms loop) instead of the culled, subgroup-blocked one.
+    pub reference: bool,
+}
+
+impl Search {
+    /// A search for planner `P` (its Δc dimension and bounds) with room for `max_terms`
+    /// terms and `n_obs` obstacle estimates.
+    pub fn new<P: Planner>(cfg: &ExpertConfig, d: &Dims, max_terms: usize, n_obs: usize) -> Self {
+        let dim = P::DIM * d.n_groups;
+        let mut lower = vec![0.0; dim];
+        let mut upper = vec![0.0; dim];
+        P::bounds(cfg, &mut lower, &mut upper);
+        Self {
+            terms: Terms::with_capacity(max_terms, d.n_groups),
+            base: vec![0.0; dim],
+            lower,
+            upper,
+            delta: vec![0.0; dim],
+            zero: vec![0.0; dim],
+            best: vec![0.0; dim],
+            near: Vec::with_capacity(n_obs),
+            reference: false,
+        }
+    }
+
+    /// True when the term (d0, r, g) is 0 for every admissible shift: the box
+    /// {d0 + r·(Δc_g − base_g) : Δc_g ∈ [lower, upper]} stays farther than d_min (with a
+    /// margin of 1e-6 relative, far above the rounding of the fitness's own arithmetic) from
+    /// the origin. Such a term never adds to the sum, so dropping it changes no bit of the
+    /// fitness. `dim`: components of Δc_g (the others are 0).
+    #[inline]
+    fn always_zero(&self, dim: usize, dmin: f64, d0: Vector3<f64>, r: f64, g: usize) -> bool {
+        let mut q2 = 0.0;
+        for c in 0..3 {
+            let (lo, hi) = if c < dim {
+                let o = dim * g + c;
+                (self.lower[o] - self.base[o], self.upper[o] - self.base[o])
+            } else {
+                (0.0, 0.0)
+            };
+            let (a, b) = (d0[c] + r * lo, d0[c] + r * hi);
+            let q = if a > 0.0 {
+                a
+            } else if b < 0.0 {
+                -b
+            } else {
+                0.0
+            };
+            q2 += q * q;
+        }
+        let far = dmin * (1.0 + 1e-6);
+        q2 > far * far
+    }
+}
+
+/// One variant's planning layer. The controller calls, per control step: [`Planner::climbs`]
+/// (climb rule), [`Planner::start_return`] (phase change to Returning), then, while avoiding,
+/// [`Planner::build_terms`] and [`Planner::plan`] (the held plan's penalty and the PSO's
+/// seed) and [`Planner::adopt`] (the PSO's result), and per drone [`Planner::ref_shift`]
+/// (references, eq. 8) and [`Planner::return_offset`] (eq. 13).
+pub(super) trait Planner {
+    /// Components of a subgroup shift Δc_g (2: x, y; 3: x, y, z). Δc ∈ R^{DIM·G}.
+    const DIM: usize;
+    /// Fills the bounds of Δc (length DIM·G), m.
+    fn bounds(cfg: &ExpertConfig, lower: &mut [f64], upper: &mut [f64]);
+    /// Steps of the fitness's prediction (at most; sizes the term buffer).
+    fn fitness_steps(cfg: &ExpertConfig, horizon: usize) -> usize;
+    /// Whether the front subgroup climbs by H_clear while a front drone is within d_trig.
+    fn climbs(&self) -> bool;
+    /// Episode start: no shift.
+    fn reset(&mut self);
+    /// The held plan Δc (the held shift, or the current ramp's target).
+    fn plan(&self) -> &[f64];
+    /// The avoidance period ended: Δc back to 0.
+    fn start_return(&mut self, cfg: &ExpertConfig, k: usize);
+    /// The PSO's result `best` at step k becomes the plan.
+    fn adopt(&mut self, k: usize, best: &[f64]);
+    /// Reference offset of subgroup g from its nominal slot l steps ahead of step k, m.
+    fn ref_shift(&self, g: usize, k: usize, l: usize, climb: f64) -> [f64; 3];
+    /// Where the return term β·(target − p) of eq. 13 pulls subgroup g at step k, as an
+    /// offset from the slot (`None`: the slot itself).
+    fn return_offset(&self, g: usize, k: usize) -> Option<[f64; 3]>;
+    /// Precomputes the fitness's penalty terms and `s.base` for this step (pruning pairs no
+    /// admissible shift can bring within d_min). False when there is nothing to penalise.
+    fn build_terms(&self, sit: &Situation<'_>, s: &mut Search) -> bool;
+    /// The shift cost of the fitness, Σ_g ‖Δc_g‖² (weighted), of candidate `x`.
+    fn shift_cost(x: &[f64], wz: f64) -> f64;
+    /// The z component of Δc_g − base_g at offset `o = DIM·g` (0 without a z shift).
+    fn dz(x: &[f64], base: &[f64], o: usize) -> f64;
+}
+
+/// Predicted position of obstacle estimate `f` l steps ahead (static for `no_prediction`).
+#[inline]
+fn predict(cfg: &ExpertConfig, f: &CvKalman, l: usize) -> Vector3<f64> {
+    if cfg.ablation == Ablation::NoPrediction {
+        f.position()
+    } else {
+        f.predict_position(l)
+    }
+}
+
+/// The paper's planner (SPEC §4.2): Δc_g ∈ R² (|Δc_x|, |Δc_y| ≤ bound), PSO over the front
+/// subgroup against the priority obstacle (eq. 7), references interpolated from the unshifted
+/// slot (eq. 8), the front subgroup climbing by H_clear while threatened.
+pub(super) struct PaperPlanner {
+    d: Dims,
+    /// The held Δc (2·G).
+    held: Vec<f64>,
+}
+
+impl PaperPlanner {
+    pub fn new(d: Dims) -> Self {
+        Self {
+            d,
+            held: vec![0.0; 2 * d.n_groups],
+        }
+    }
+}
+
+impl Planner for PaperPlanner {
+    const DIM: usize = 2;
+
+    fn bounds(cfg: &ExpertConfig, lower: &mut [f64], upper: &mut [f64]) {
+        lower.fill(-cfg.shift_bound_xy_m);
+        upper.fill(cfg.shift_bound_xy_m);
+    }
+
+    fn fitness_steps(_cfg: &ExpertConfig, horizon: usize) -> usize {
+        horizon
+    }
+
+    fn climbs(&self) -> bool {
+        true
+    }
+
+    fn reset(&mut self) {
+        self.held.fill(0.0);
+    }
+
+    fn plan(&self) -> &[f64] {
+        &self.held
+    }
+
+    fn start_return(&mut self, _cfg: &ExpertConfig, _k: usize) {
+        self.held.fill(0.0);
+    }
+
+    fn adopt(&mut self, _k: usize, best: &[f64]) {
+        self.held.copy_from_slice(best);
+    }
+
+    /// Eq. 8: linear interpolation from the unshifted slot, l/N_h of Δc_g; the front
+    /// subgroup (g = 0) adds the climb in z.
+    fn ref_shift(&self, g: usize, _k: usize, l: usize, climb: f64) -> [f64; 3] {
+        let dz = if g == 0 { climb } else { 0.0 };
+        let f = l as f64 / self.d.horizon as f64;
+        [f * self.held[2 * g], f * self.held[2 * g + 1], dz]
+    }
+
+    /// Eq. 13 as written: u_rigid = β·(slot − p).
+    fn return_offset(&self, _g: usize, _k: usize) -> Option<[f64; 3]> {
+        None
+    }
+
+    /// Eq. 7: front subgroup only, against the priority obstacle: of those in the zone, the
+    /// one nearest the front subgroup's centroid. Each front drone's reference moves at its
+    /// velocity and climbs linearly to z0 + climb over N_h steps; term (i, l) is
+    /// d0 = pt_i(l) − prediction(l), r = l/N_h.
+    #[inline(never)]
+    fn build_terms(&self, sit: &Situation<'_>, s: &mut Search) -> bool {
+        let (cfg, w) = (sit.cfg, sit.w);
+        s.terms.clear();
+        let dmin = cfg.d_min_m;
+        let b = cfg.shift_bound_xy_m;
+        s.base.fill(0.0);
+        let m = self.d.per_group;
+        let mut fc = Vector3::zeros();
+        let mut cnt = 0.0;
+        for i in 0..m {
+            if w.alive[i] {
+                fc += w.pos[i];
+                cnt += 1.0;
+            }
+        }
+        if cnt == 0.0 {
+            // No term; the blocks must match the (empty) term list.
+            s.terms.finish(dmin, Self::DIM);
+            return false;
+        }
+        fc /= cnt;
+        let mut best: Option<(f64, usize)> = None;
+        for (j, f) in w.filters.iter().enumerate() {
+            if sit.in_zone[j] {
+                let d = (f.position() - fc).xy().norm();
+                if best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, j));
+                }
+            }
+        }
+        let Some((_, j)) = best else {
+            s.terms.finish(dmin, Self::DIM);
+            return false;
+        };
+        let f = &w.filters[j];
+        let z_ref = w.formation.slot(0, w.time()).z + sit.climb;
+        let smax = b * std::f64::consts::SQRT_2;
+        let nh = self.d.horizon;
+        for i in 0..m {
+            if !w.alive[i] {
+                continue;
+            }
+            let (p, v) = (w.pos[i], w.vel[i]);
+            for l in 1..=nh {
+                let r = l as f64 / nh as f64;
+                let lt = l as f64 * self.d.ts;
+                let pt = Vector3::new(p.x + lt * v.x, p.y + lt * v.y, p.z + r * (z_ref - p.z));
+                let d0 = pt - predict(cfg, f, l);
+                if d0.norm() < dmin + r * smax
+                    && (s.reference || !s.always_zero(Self::DIM, dmin, d0, r, 0))
+                {
+                    s.terms.push(d0, r, 0);
+                }
+            }
+        }
+        s.terms.finish(dmin, Self::DIM);
+        !s.terms.is_empty()
+    }
+
+    /// Eq. 7's Σ_g (Δc_x² + Δc_y²).
+    #[inline]
+    fn shift_cost(x: &[f64], _wz: f64) -> f64 {
+        let mut c = 0.0;
+        for g in 0..x.len() / 2 {
+            c += x[2 * g] * x[2 * g] + x[2 * g + 1] * x[2 * g + 1];
+        }
+        c
+    }
+
+    #[inline]
+    fn dz(_x: &[f64], _base: &[f64], _o: usize) -> f64 {
+        0.0
+    }
+}
+
+/// The adaptive planner (SPEC §4.3): Δc_g ∈ R³ for every subgroup (xy ±bound, z within
+/// `shift_bounds_z_m`), penalty over every live drone and obstacle over N_p steps, references
+/// ramping from the currently commanded shift to the plan in N_h steps (so a held shift is
+/// fully realised), the return ramped back to 0 at a limited rate.
+pub(super) struct AdaptivePlanner {
+    d: Dims,
+    /// The target of the current ramp (3·G).
+    target: Vec<f64>,
+    /// The shift at the start of the current ramp, its step, and its length (N_h, or longer
+    /// for the return), steps.
+    ramp_from: Vec<f64>,
+    ramp_k0: usize,
+    ramp_len: usize,
+}
+
+impl AdaptivePlanner {
+    pub fn new(d: Dims) -> Self {
+        Self {
+            d,
+            target: vec![0.0; 3 * d.n_groups],
+            ramp_from: vec![0.0; 3 * d.n_groups],
+            ramp_k0: 0,
+            ramp_len: d.horizon,
+        }
+    }
+
+    /// Starts a ramp at step `k` from the shift commanded now to `new_target` (`None`: 0),
+    /// lasting N_h steps, or with `rate` (m/s) at least ‖Δ‖/rate (the longest subgroup's).
+    fn start_ramp(&mut self, k: usize, new_target: Option<&[f64]>, rate: Option<f64>) {
+        for i in 0..self.target.len() {
+            // ramp() of index i reads only index i of ramp_from/target.
+            let now = self.ramp(i / 3, i % 3, k);
+            self.ramp_from[i] = now;
+            self.target[i] = new_target.map_or(0.0, |t| t[i]);
+        }
+        let mut longest: f64 = 0.0;
+        for g in 0..self.d.n_groups {
+            let d2: f64 = (0..3)
+                .map(|c| (self.target[3 * g + c] - self.ramp_from[3 * g + c]).powi(2))
+                .sum();
+            longest = longest.max(d2.sqrt());
+        }
+        self.ramp_k0 = k;
+        self.ramp_len = match rate {
+            Some(r) => self
+                .d
+                .horizon
+                .max((longest / (r * self.d.ts)).ceil() as usize),
+            None => self.d.horizon,
+        };
+    }
+
+    /// The shift of subgroup `g` commanded at step `k` (the ramp), component `c`, m.
+    #[inline]
+    fn ramp(&self, g: usize, c: usize, k: usize) -> f64 {
+        let i = 3 * g + c;
+        let frac = ((k - self.ramp_k0) as f64 / self.ramp_len as f64).min(1.0);
+        self.ramp_from[i] + frac * (self.target[i] - self.ramp_from[i])
+    }
+}
+
+impl Planner for AdaptivePlanner {
+    const DIM: usize = 3;
+
+    fn bounds(cfg: &ExpertConfig, lower: &mut [f64], upper: &mut [f64]) {
+        lower.fill(-cfg.shift_bound_xy_m);
+        upper.fill(cfg.shift_bound_xy_m);
+        for g in 0..lower.len() / 3 {
+            lower[3 * g + 2] = cfg.shift_bounds_z_m[0];
+            upper[3 * g + 2] = cfg.shift_bounds_z_m[1];
+        }
+    }
+
+    fn fitness_steps(cfg: &ExpertConfig, _horizon: usize) -> usize {
+        cfg.prediction_steps
+    }
+
+    fn climbs(&self) -> bool {
+        false
+    }
+
+    fn reset(&mut self) {
+        self.target.fill(0.0);
+        self.ramp_from.fill(0.0);
+        self.ramp_k0 = 0;
+        self.ramp_len = self.d.horizon;
+    }
+
+    fn plan(&self) -> &[f64] {
+        &self.target
+    }
+
+    /// Ramped from where the shift is, at most `return_shift_rate_mps`.
+    fn start_return(&mut self, cfg: &ExpertConfig, k: usize) {
+        self.start_ramp(k, None, Some(cfg.return_shift_rate_mps));
+    }
+
+    fn adopt(&mut self, k: usize, best: &[f64]) {
+        self.start_ramp(k, Some(best), None);
+    }
+
+    /// The ramp's shift at step k + l (no climb: the z shift is planned).
+    fn ref_shift(&self, g: usize, k: usize, l: usize, _climb: f64) -> [f64; 3] {
+        [
+            self.ramp(g, 0, k + l),
+            self.ramp(g, 1, k + l),
+            self.ramp(g, 2, k + l),
+        ]
+    }
+
+    /// Towards the ramped reference (slot + s(k)), so the return does not fight the ramp.
+    fn return_offset(&self, g: usize, k: usize) -> Option<[f64; 3]> {
+        Some(self.ref_shift(g, k, 0, 0.0))
+    }
+
+    /// Every live drone against every obstacle over N_p steps, the reference ramping from
+    /// the commanded shift s(k) (= base) to the candidate within N_h steps while the
+    /// tracking error decays linearly to 0 at l = N_h; r = min(l/N_h, 1).
+    #[inline(never)]
+    fn build_terms(&self, sit: &Situation<'_>, s: &mut Search) -> bool {
+        let (cfg, w, k) = (sit.cfg, sit.w, sit.k);
+        s.terms.clear();
+        let dmin = cfg.d_min_m;
+        let b = cfg.shift_bound_xy_m;
+        let zmax = cfg.shift_bounds_z_m[0]
+            .abs()
+            .max(cfg.shift_bounds_z_m[1].abs());
+        for g in 0..self.d.n_groups {
+            for c in 0..3 {
+                s.base[3 * g + c] = self.ramp(g, c, k);
+            }
+        }
+        let t = w.time();
+        let np = cfg.prediction_steps;
+        let nh = self.d.horizon as f64;
+        for i in 0..self.d.n {
+            if !w.alive[i] {
+                continue;
+            }
+            let g = w.formation.group_of(i);
+            let sh = Vector3::new(s.base[3 * g], s.base[3 * g + 1], s.base[3 * g + 2]);
+            let smax = {
+                let dx = b + sh.x.abs();
+                let dy = b + sh.y.abs();
+                let dz = zmax + sh.z.abs();
+                (dx * dx + dy * dy + dz * dz).sqrt()
+            };
+            let err = w.pos[i] - w.formation.slot(i, t) - sh;
+            let pt_at = |l: usize| {
+                let decay = (1.0 - l as f64 / nh).max(0.0);
+                w.formation.slot(i, t + l as f64 * self.d.ts) + sh + err * decay
+            };
+            // Obstacle estimates that can contribute a term for this drone. d0(l) = pt(l) −
+            // prediction(l) is piecewise linear in l (slots move at the cruise velocity,
+            // the prediction is constant-velocity, the tracking error decays linearly to 0
+            // at l = N_h), so its distance from the origin over l ∈ [1, N_p] is bounded
+            // below by the distance of two segments. An estimate farther than the largest
+            // sphere radius d_min + smax (plus a margin far above rounding) adds no term.
+            s.near.clear();
+            if s.reference {
+                s.near.extend(0..w.filters.len());
+            } else {
+                let lk = (self.d.horizon).clamp(1, np);
+                let (p1, pk, pn) = (pt_at(1), pt_at(lk), pt_at(np));
+                let reach = (dmin + smax) * (1.0 + 1e-6) + 1e-6;
+                for (j, f) in w.filters.iter().enumerate() {
+                    let a = p1 - predict(cfg, f, 1);
+                    let bk = pk - predict(cfg, f, lk);
+                    let c = pn - predict(cfg, f, np);
+                    if segment_dist2(a, bk).min(segment_dist2(bk, c)) < reach * reach {
+                        s.near.push(j);
+                    }
+                }
+            }
+            if s.near.is_empty() {
+                continue;
+            }
+            for l in 1..=np {
+                let r = (l as f64 / nh).min(1.0);
+                let pt = pt_at(l);
+                for ni in 0..s.near.len() {
+                    let j = s.near[ni];
+                    let d0 = pt - predict(cfg, &w.filters[j], l);
+                    if d0.norm() < dmin + r * smax
+                        && (s.reference || !s.always_zero(Self::DIM, dmin, d0, r, g))
+                    {
+                        s.terms.push(d0, r, g);
+                    }
+                }
+            }
+        }
+        s.terms.finish(dmin, Self::DIM);
+        !s.terms.is_empty()
+    }
+
+    /// Σ_g (Δc_x² + Δc_y² + w_z·Δc_z²).
+    #[inline]
+    fn shift_cost(x: &[f64], wz: f64) -> f64 {
+        let mut c = 0.0;
+        for g in 0..x.len() / 3 {
+            c += x[3 * g] * x[3 * g] + x[3 * g + 1] * x[3 * g + 1];
+            c += wz * x[3 * g + 2] * x[3 * g + 2];
+        }
+        c
+    }
+
+    #[inline]
+    fn dz(x: &[f64], base: &[f64], o: usize) -> f64 {
+        x[o + 2] - base[o + 2]
+    }
+}
+
+/// The variant's planner, chosen by [`ExpertConfig::variant`] (static dispatch).
+pub(super) enum AnyPlanner {
+    Paper(PaperPlanner),
+    Adaptive(AdaptivePlanner),
+}
+
+macro_rules! each {
+    ($self:expr, $p:ident => $e:expr) => {
+        match $self {
+            AnyPlanner::Paper($p) => $e,
+            AnyPlanner::Adaptive($p) => $e,
+        }
+    };
+}
+
+impl AnyPlanner {
+    /// The planner of `cfg.variant` and its search.
+    pub fn new(cfg: &ExpertConfig, d: Dims, n_obs: usize) -> (Self, Search) {
+        fn search<P: Planner>(cfg: &ExpertConfig, d: &Dims, n_obs: usize) -> Search {
+            let np = P::fitness_steps(cfg, d.horizon);
+            Search::new::<P>(cfg, d, d.n * np * n_obs.max(1), n_obs)
+        }
+        match cfg.variant {
+            Variant::Paper => (
+                Self::Paper(PaperPlanner::new(d)),
+                search::<PaperPlanner>(cfg, &d, n_obs),
+            ),
+            Variant::Adaptive => (
+                Self::Adaptive(AdaptivePlanner::new(d)),
+                search::<AdaptivePlanner>(cfg, &d, n_obs),
+            ),
+        }
+    }
+
+    /// Components of Δc_g.
+    pub fn dim(&self) -> usize {
+        match self {
+            Self::Paper(_) => PaperPlanner::DIM,
+            Self::Adaptive(_) => AdaptivePlanner::DIM,
+        }
+    }
+
+    pub fn climbs(&self) -> bool {
+        each!(self, p => p.climbs())
+    }
+    pub fn reset(&mut self) {
+        each!(self, p => p.reset())
+    }
+    pub fn start_return(&mut self, cfg: &ExpertConfig, k: usize) {
+        each!(self, p => p.start_return(cfg, k))
+    }
+    pub fn ref_shift(&self, g: usize, k: usize, l: usize, climb: f64) -> [f64; 3] {
+        each!(self, p => p.ref_shift(g, k, l, climb))
+    }
+    pub fn return_offset(&self, g: usize, k: usize) -> Option<[f64; 3]> {
+        each!(self, p => p.return_offset(g, k))
+    }
+    pub fn build_terms(&self, sit: &Situation<'_>, s: &mut Search) -> bool {
+        each!(self, p => p.build_terms(sit, s))
+    }
+    /// W·Σ max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)² over the built terms, for the held plan.
+    pub fn plan_penalty(&self, cfg: &ExpertConfig, s: &mut Search) -> f64 {
+        each!(self, p => plan_penalty(p, cfg, s))
+    }
+    /// Runs the PSO on this step's fitness (seeded with the held plan and 0) and adopts its
+    /// result.
+    pub fn run_pso(
+        &mut self,
+        cfg: &ExpertConfig,
+        pso: &mut Pso,
+        s: &mut Search,
+        rng: &mut rand_chacha::ChaCha8Rng,
+        k: usize,
+    ) {
+        each!(self, p => run_pso(p, cfg, pso, s, rng, k))
+    }
+}
+
+fn plan_penalty<P: Planner>(p: &P, cfg: &ExpertConfig, s: &mut Search) -> f64 {
+    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, s.reference);
+    f.penalty(p.plan(), &mut s.delta, 0.0, f64::INFINITY)
+}
+
+#[inline(never)]
+fn run_pso<P: Planner>(
+    p: &mut P,
+    cfg: &ExpertConfig,
+    pso: &mut Pso,
+    s: &mut Search,
+    rng: &mut rand_chacha::ChaCha8Rng,
+    k: usize,
+) {
+    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, s.reference);
+    let delta = &mut s.delta;
+    let fitness = |x: &[f64], bound: f64| -> f64 { f.value(x, delta, bound) };
+    let seeds: [&[f64]; 2] = [p.plan(), &s.zero];
+    match pso.minimize_bounded(fitness, &s.lower, &s.upper, &seeds, rng) {
+        Ok(r) => s.best.copy_from_slice(r.best_position),
+        Err(_) => return, // dimensions are fixed at construction: cannot happen
+    }
+    p.adopt(k, &s.best);
+}
+
+/// The fitness's penalty terms `max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)²`, structure of
+/// arrays (one contiguous array per field, in insertion order, so the fitness sums them in
+/// exactly the order of the original array-of-structs code: bit-identical values).
+#[derive(Clone, Debug, Default)]
+pub(super) struct Terms {
+    d0x: Vec<f64>,
+    d0y: Vec<f64>,
+    d0z: Vec<f64>,
+    r: Vec<f64>,
+    g: Vec<usize>,
+    /// Terms are pushed in drone order, and drones are numbered subgroup by subgroup, so the
+    /// terms of subgroup g are the contiguous range `group_start[g]..group_start[g + 1]`
+    /// (filled by [`Terms::finish`]; G + 1 entries).
+    group_start: Vec<usize>,
+    /// Blocks of at most [`CHUNK`] consecutive terms of one subgroup (`chunk_end[c]` is the
+    /// end of block c, its start the previous block's end) and, per block, a box in the space
+    /// of δ = Δc_g − base_g outside of which every term of the block is 0: term j is non-zero
+    /// only if ‖d0_j + r_j·δ‖ < d_min, i.e. δ in the ball of centre −d0_j/r_j and radius
+    /// d_min/r_j; the box bounds these balls (radius with a 1e-6 relative margin).
+    chunk_end: Vec<usize>,
+    chunk_lo: Vec<[f64; 3]>,
+    chunk_hi: Vec<[f64; 3]>,
+    /// Per subgroup, its first block (G + 1 entries).
+    group_chunk: Vec<usize>,
+}
+
+/// Terms per block of the blocked fitness.
+const CHUNK: usize = 8;
+
+impl Terms {
+    fn with_capacity(n: usize, groups: usize) -> Self {
+        Self {
+            d0x: Vec::with_capacity(n),
+            d0y: Vec::with_capacity(n),
+            d0z: Vec::with_capacity(n),
+            r: Vec::with_capacity(n),
+            g: Vec::with_capacity(n),
+            group_start: vec![0; groups + 1],
+            chunk_end: Vec::with_capacity(n / CHUNK + groups + 1),
+            chunk_lo: Vec::with_capacity(n / CHUNK + groups + 1),
+            chunk_hi: Vec::with_capacity(n / CHUNK + groups + 1),
+            group_chunk: vec![0; groups + 1],
+        }
+    }
+    /// Fills `group_start` (the terms' subgroups are non-decreasing, see the field) and the
+    /// blocks with their boxes for `d_min`. `dim`: components of Δc_g (2: δ_z is always 0,
+    /// no z bound).
+    fn finish(&mut self, dmin: f64, dim: usize) {
+        let groups = self.group_start.len() - 1;
+        self.chunk_end.clear();
+        self.chunk_lo.clear();
+        self.chunk_hi.clear();
+        let rho0 = dmin * (1.0 + 1e-6);
+        let mut j = 0;
+        for g in 0..groups {
+            self.group_start[g] = j;
+            self.group_chunk[g] = self.chunk_end.len();
+            let start = j;
+            while j < self.g.len() && self.g[j] == g {
+                j += 1;
+            }
+            let mut c0 = start;
+            while c0 < j {
+                let c1 = (c0 + CHUNK).min(j);
+                let mut lo = [f64::INFINITY; 3];
+                let mut hi = [f64::NEG_INFINITY; 3];
+                for t in c0..c1 {
+                    // r ≥ 1/N_h > 0 for every term.
+                    let r = self.r[t];
+                    let rho = rho0 / r + 1e-9;
+                    for (c, d0) in [self.d0x[t], self.d0y[t], self.d0z[t]]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        let centre = -d0 / r;
+                        lo[c] = lo[c].min(centre - rho);
+                        hi[c] = hi[c].max(centre + rho);
+                    }
+                }
+                if dim < 3 {
+                    lo[2] = f64::NEG_INFINITY;
+                    hi[2] = f64::INFINITY;
+                }
+                self.chunk_end.push(c1);
+                self.chunk_lo.push(lo);
+                self.chunk_hi.push(hi);
+                c0 = c1;
+            }
+        }
+        self.group_start[groups] = j;
+        self.group_chunk[groups] = self.chunk_end.len();
+        debug_assert_eq!(j, self.g.len(), "terms out of subgroup order");
+    }
+    pub fn clear(&mut self) {
+        self.d0x.clear();
+        self.d0y.clear();
+        self.d0z.clear();
+        self.r.clear();
+        self.g.clear();
+    }
+    fn push(&mut self, d0: Vector3<f64>, r: f64, g: usize) {
+        self.d0x.push(d0.x);
+        self.d0y.push(d0.y);
+        self.d0z.push(d0.z);
+        self.r.push(r);
+        self.g.push(g);
+    }
+    fn is_empty(&self) -> bool {
+        self.r.is_empty()
+    }
+    /// Number of terms.
+    pub fn len(&self) -> usize {
+        self.r.len()
+    }
+}
+
+/// The PSO fitness: Σ_g (Δc_x² + Δc_y² [+ w_z·Δc_z²]) + W·Σ_terms max(d_min − ‖…‖, 0)²
+/// (eq. 7 and its adaptive reading).
+struct Fitness<'a, P> {
+    terms: &'a Terms,
+    base: &'a [f64],
+    dmin: f64,
+    w: f64,
+    wz: f64,
+    /// Evaluate with [`Fitness::penalty_reference`] (the pre-blocking code) instead of
+    /// [`Fitness::penalty_blocked`].
+    reference: bool,
+    planner: std::marker::PhantomData<P>,
+}
+
+impl<'a, P: Planner> Fitness<'a, P> {
+    fn new(cfg: &ExpertConfig, terms: &'a Terms, base: &'a [f64], reference: bool) -> Self {
+        Self {
+            terms,
+            base,
+            dmin: cfg.d_min_m,
+            w: cfg.penalty_weight,
+            wz: cfg.vertical_cost_weight,
+            reference,
+            planner: std::marker::PhantomData,
+        }
+    }
+
+    /// The fitness of `x`, exact when it is below `bound`; otherwise possibly a partial sum
+    /// that is already ≥ `bound` (every term is ≥ 0 and IEEE addition and multiplication are
+    /// monotone, so the full sum is ≥ the partial one: the PSO's `value < personal best` test
+    /// gets the same answer). Allocates nothing (`delta` is scratch of length `dim`).
+    #[inline]
+    fn value(&self, x: &[f64], delta: &mut [f64], bound: f64) -> f64 {
+        let c = P::shift_cost(x, self.wz);
+        if c >= bound {
+            return c;
+        }
+        c + self.penalty(x, delta, c, bound)
+    }
+
+    /// `W·Σ` of the penalty terms; stops early once `c + W·partial ≥ bound`.
+    #[inline]
+    fn penalty(&self, x: &[f64], delta: &mut [f64], c: f64, bound: f64) -> f64 {
+        if self.reference {
+            self.penalty_reference(x, delta, c, bound)
+        } else {
+            self.penalty_blocked(x, c, bound)
+        }
+    }
+
+    /// [`Fitness::penalty_reference`] one subgroup at a time: the subgroup's terms are
+    /// contiguous, so its shift Δc_g − base_g is loaded once and the inner loop reads four
+    /// contiguous arrays. The terms are summed in the same order with the same operations, so
+    /// the value is bit-identical.
+    #[inline]
+    fn penalty_blocked(&self, x: &[f64], c: f64, bound: f64) -> f64 {
+        let dpg = P::DIM;
+        let dmin = self.dmin;
+        let far2 = dmin * dmin * (1.0 + 1e-9);
+        let t = self.terms;
+        let mut pen = 0.0;
+        for g in 0..t.group_start.len() - 1 {
+            let (c_first, c_end) = (t.group_chunk[g], t.group_chunk[g + 1]);
+            if c_first == c_end {
+                continue;
+            }
+            let o = dpg * g;
+            let sx = x[o] - self.base[o];
+            let sy = x[o + 1] - self.base[o + 1];
+            let sz = P::dz(x, self.base, o);
+            for ci in c_first..c_end {
+                let (lo, hi) = (&t.chunk_lo[ci], &t.chunk_hi[ci]);
+                // δ outside the block's box: every term of the block is 0.
+                if sx < lo[0] || sx > hi[0] || sy < lo[1] || sy > hi[1] || sz < lo[2] || sz > hi[2]
+                {
+                    continue;
+                }
+                let first = if ci == c_first {
+                    t.group_start[g]
+                } else {
+                    t.chunk_end[ci - 1]
+                };
+                for j in first..t.chunk_end[ci] {
+                    let r = t.r[j];
+                    let dx = t.d0x[j] + r * sx;
+                    let dy = t.d0y[j] + r * sy;
+                    let dz = t.d0z[j] + r * sz;
+                    // Same evaluation order as nalgebra's Vector3::norm: (x² + y²) + z².
+                    let n2 = dx * dx + dy * dy + dz * dz;
+                    if n2 > far2 {
+                        continue;
+                    }
+                    let e = dmin - n2.sqrt();
+                    if e > 0.0 {
+                        pen += e * e;
+                    }
+                }
+                if c + self.w * pen >= bound {
+                    return self.w * pen;
+                }
+            }
+        }
+        self.w * pen
+    }
+
+    /// The reference penalty (the code before subgroup blocking, kept to test against).
+    #[inline]
+    fn penalty_reference(&self, x: &[f64], delta: &mut [f64], c: f64, bound: f64) -> f64 {
+        let dpg = P::DIM;
+        for (d, (xi, bi)) in delta.iter_mut().zip(x.iter().zip(self.base)) {
+            *d = xi - bi;
+        }
+        let dmin = self.dmin;
+        // ‖·‖² above this ⇒ ‖·‖ > d_min for certain (margin ≫ rounding): the term is 0 and
+        // the square root can be skipped without changing any bit of the sum.
+        let far2 = dmin * dmin * (1.0 + 1e-9);
+        let t = self.terms;
+        let n = t.r.len();
+        let mut pen = 0.0;
+        let mut i = 0;
+        while i < n {
+            let end = (i + 16).min(n);
+            for j in i..end {
+                let o = dpg * t.g[j];
+                let r = t.r[j];
+                let sz = if P::DIM > 2 { delta[o + 2] } else { 0.0 };
+                let dx = t.d0x[j] + r * delta[o];
+                let dy = t.d0y[j] + r * delta[o + 1];
+                let dz = t.d0z[j] + r * sz;
+                // Same evaluation order as nalgebra's Vector3::norm: (x² + y²) + z².
+                let n2 = dx * dx + dy * dy + dz * dz;
+                if n2 > far2 {
+                    continue;
+                }
+                let e = dmin - n2.sqrt();
+                if e > 0.0 {
+                    pen += e * e;
+                }
+            }
+            i = end;
+            if end < n && c + self.w * pen >= bound {
+                return self.w * pen;
+            }
+        }
+        self.w * pen
+    }
+}
+
+/// Squared distance from the origin to the segment [a, b].
+#[inline]
+fn segment_dist2(a: Vector3<f64>, b: Vector3<f64>) -> f64 {
+    let ab = b - a;
+    let l2 = ab.norm_squared();
+    let t = if l2 > 0.0 {
+        (-a.dot(&ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + ab * t).norm_squared()
+}
