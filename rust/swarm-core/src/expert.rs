@@ -36,6 +36,7 @@ use crate::mpc::{Mpc, MpcError, MpcParams, MpcSolver, MpcSolverKind, MpcStatus};
 use crate::mpc_fast::FastMpcModel;
 use crate::pso::{Pso, PsoError, PsoParams};
 use crate::repulsion;
+use crate::world::World;
 
 mod planner;
 use planner::{AnyPlanner, Dims, Search, Situation};
@@ -401,6 +402,16 @@ pub struct MpcInstance {
     pub x_ref: Vec<[f64; 6]>,
 }
 
+/// What the trigger check of one step found.
+struct Trigger {
+    /// An estimate newly entered the trigger zone.
+    onset: bool,
+    /// Some estimate is in the zone.
+    any_zone: bool,
+    /// A live front-subgroup drone is within d_trig of an estimate.
+    front_threat: bool,
+}
+
 /// The controller. Build once per env configuration; it follows episodes by itself (it
 /// resets its state when it sees step 0).
 pub struct Expert {
@@ -640,15 +651,13 @@ impl Expert {
         Ok(true)
     }
 
-    /// One control step (SPEC §4); returns the time spent in PSO and in the MPC solves, µs.
-    fn control(&mut self, env: &mut SwarmEnv) -> (f64, f64) {
-        let w = &env.world;
-        let k = w.k;
-        let mode = self.cfg.ablation;
+    /// (2) Trigger check: horizontal distance of any live drone to each estimate (d_trig);
+    /// then the phase machine: an onset starts (or continues) avoiding, `return_threshold_steps`
+    /// quiet steps start the return (eq. 13, Δc back to 0 as the planner does it), every live
+    /// drone within `return_tolerance_m` of its slot ends it.
+    fn trigger(&mut self, w: &World, k: usize) -> Trigger {
         let n_obs = w.filters.len();
         let dtrig = self.cfg.trigger_distance_m;
-
-        // (2) Trigger check: horizontal distance of any live drone to each estimate.
         let mut onset = false;
         let mut any_zone = false;
         let mut front_threat = false;
@@ -691,6 +700,26 @@ impl Expert {
                 self.step.returned = true;
             }
         }
+
+        Trigger {
+            onset,
+            any_zone,
+            front_threat,
+        }
+    }
+
+    /// One control step (SPEC §4); returns the time spent in PSO and in the MPC solves, µs.
+    fn control(&mut self, env: &mut SwarmEnv) -> (f64, f64) {
+        let w = &env.world;
+        let k = w.k;
+        let mode = self.cfg.ablation;
+
+        // (2) Trigger check and the phase machine.
+        let Trigger {
+            onset,
+            any_zone,
+            front_threat,
+        } = self.trigger(w, k);
 
         // The paper's climb rule (also kept by `no_pso`): the front subgroup's reference
         // altitude is z0 + H_clear while a front drone is within d_trig of an obstacle.
