@@ -185,6 +185,10 @@ def _observed() -> dict[str, Any]:
     for p in ("n_drones", "obs_dim", "state_dim", "step_index", "done", "started", "episode_seed"):
         out[f"CoreEnv.{p}"] = getattr(env, p)
     out["CoreEnv.config_json"] = env.config_json()
+    out["CoreEnv.pair_search"] = [env.pair_search]
+    out["CoreEnv.set_pair_search"] = env.set_pair_search("all_pairs")
+    out["CoreEnv.pair_search"].append(env.pair_search)
+    env.set_pair_search("grid")
     out["CoreEnv.reset"] = env.reset(3)
     n = env.n_drones
     out["CoreEnv.step"] = env.step(np.zeros((n, 3), np.float32))
@@ -267,7 +271,7 @@ def test_every_return_value_matches_its_annotation():
     bad = []
     for name, value in sorted(observed.items()):
         tp = _return_type(name)
-        values = value if name in ("CoreEnv.metrics", "Expert.run_episode") else [value]
+        values = value if name in ("CoreEnv.metrics", "CoreEnv.pair_search", "Expert.run_episode") else [value]
         bad += [f"{name}: {v!r:.200} is not {tp}" for v in values if not conforms(v, tp)]
     assert not bad, "\n".join(bad)
 

@@ -279,7 +279,9 @@ impl MetricsAccumulator {
     pub fn obstacle_min_continuous(&self, j: usize) -> f64 {
         self.encounters
             .get(j)
-            .map_or(self.m.min_obstacle_distance_continuous_m, |e| e.min_continuous_m)
+            .map_or(self.m.min_obstacle_distance_continuous_m, |e| {
+                e.min_continuous_m
+            })
     }
 
     /// Records at step `k` whether obstacle `j` is in the conflict zone.

@@ -94,13 +94,15 @@ fn cases() -> Vec<(&'static str, ScenarioConfig, usize, f64)> {
     ]
 }
 
-/// Recorded with the all-pairs code at commit 68a55e1 (before the spatial index).
+/// Recorded with the all-pairs code at commit 68a55e1 (before the spatial index); re-recorded
+/// when the per-encounter metrics joined the episode metrics (the `hard` merge): hashed without
+/// the metrics, the episodes were unchanged (same fingerprints before and after that merge).
 const FINGERPRINTS: [(&str, u64); 5] = [
-    ("paper", 0x2fe6_6afa_5a07_5856),
-    ("paper-coast", 0xc62d_3036_6239_5865),
-    ("random", 0x91b0_9d10_5b42_c109),
-    ("random-120", 0xc934_f5e1_2d9c_1cd6),
-    ("crowded", 0x47b3_8287_f2f2_e6ad),
+    ("paper", 0x167b_5a3c_2849_cf96),
+    ("paper-coast", 0xfce6_c611_3361_391a),
+    ("random", 0x093f_5ba7_414f_1b7d),
+    ("random-120", 0x13c5_39eb_6725_a4c6),
+    ("crowded", 0xf3cb_4c17_0cd7_3cfd),
 ];
 
 #[test]
