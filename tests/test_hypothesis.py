@@ -359,10 +359,13 @@ def test_random_keyword_arguments_of_the_constructors(overrides, size):
 
 
 def test_profiles_run_enough_examples():
-    """In CI each strategy runs ≥ 1,000 examples (the issue's requirement)."""
+    """In CI each strategy runs ≥ 1,000 examples (the issue's requirement): the `ci` profile,
+    which CI may not leave unset. scripts/test.sh's second environment (gymnasium 1.2.2 + RLlib)
+    names the `dev` profile explicitly: the first environment already ran the 1,000 each."""
     import os
 
-    if os.environ.get("CI") == "true" or os.environ.get("HYPOTHESIS_PROFILE") == "ci":
+    profile = os.environ.get("HYPOTHESIS_PROFILE")
+    if profile == "ci" or (os.environ.get("CI") == "true" and profile is None):
         assert settings.default.max_examples >= 1000
 
 
