@@ -12,16 +12,13 @@ clipped to [-1, 1]. Ray and torch are imported only when a policy is loaded.
 
 from __future__ import annotations
 
-import dataclasses
 import json
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-import swarm_env
-from swarm_env.config import ScenarioConfig
+from swarm_env.policy_runner import Decide, EpisodeRunner
 
 SIDECAR = "swarm.json"
 MODULE_SUBDIR = ("learner_group", "learner", "rl_module")
@@ -103,7 +100,7 @@ class NumpyModuleActor:
         return np.clip(x[..., : self.act_dim], -1.0, 1.0).astype(np.float32)
 
 
-class RllibPolicy:
+class RllibPolicy(EpisodeRunner):
     """Callable episode runner for :func:`swarm_env.evaluate.evaluate` (``episode_fn``), the
     RLlib counterpart of :class:`swarm_env.sb3_policy.SB3Policy`: one ParallelEnv episode, a
     crash ends that drone, the others fly on; ``shield`` filters the actions when given."""
@@ -140,35 +137,6 @@ class RllibPolicy:
             a = np.asarray(dist.to_deterministic().sample().numpy(), np.float32)
         return np.clip(a, -1.0, 1.0).astype(np.float32)
 
-    def scenario(self, cfg: ScenarioConfig) -> ScenarioConfig:
-        """``cfg`` with the observation options the policy was trained with (sidecar)."""
-        want = bool(self.meta.get("observation", {}).get("conflict_features", False))
-        if cfg.observation.conflict_features == want:
-            return cfg
-        return dataclasses.replace(cfg, observation=dataclasses.replace(cfg.observation, conflict_features=want))
-
-    def __call__(self, cfg: ScenarioConfig, seed: int) -> dict[str, Any]:
-        env = swarm_env.parallel_env(self.scenario(cfg))
-        env.reset(seed=seed)
-        core = env.core
-        names = env.possible_agents
-        spent = 0.0
-        steps = interventions = decisions = 0
-        while env.agents:
-            obs = core.observations()
-            t0 = time.perf_counter()
-            act = self.act(obs)
-            if self.shield is not None:
-                act, intervened, _ = self.shield.filter_core(core, act)
-                alive = np.asarray(core.alive())
-                interventions += int(np.count_nonzero(np.asarray(intervened) & alive))
-                decisions += int(np.count_nonzero(alive))
-            spent += time.perf_counter() - t0
-            steps += 1
-            env.step({a: np.asarray(act[i], np.float32) for i, a in enumerate(names) if a in env.agents})
-        m = env.metrics()
-        m["inference_us_per_step"] = 1e6 * spent / max(steps, 1)
-        if self.shield is not None:
-            m["shield_interventions"] = interventions
-            m["shield_intervention_rate"] = interventions / max(decisions, 1)
-        return m
+    def start(self, core: Any) -> Decide:
+        """The decision function for one episode: :meth:`act` on the local observations."""
+        return self.act

@@ -16,14 +16,12 @@ action as SB3's ``predict``, without torch's per-call overhead); other models us
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-import swarm_env
-from swarm_env.config import ScenarioConfig
+from swarm_env.policy_runner import Decide, EpisodeRunner
 
 
 def sidecar_path(model_path: str | Path) -> Path:
@@ -106,7 +104,7 @@ class NumpyActor:
         return out
 
 
-class SB3Policy:
+class SB3Policy(EpisodeRunner):
     """Callable episode runner for :func:`swarm_env.evaluate.evaluate` (``episode_fn``).
 
     Flies one ParallelEnv episode: a crash ends that drone, the others fly on (as the expert
@@ -134,60 +132,33 @@ class SB3Policy:
         act, _ = self.model.predict(obs, deterministic=True)
         return np.asarray(act, np.float32)
 
-    def scenario(self, cfg: ScenarioConfig) -> ScenarioConfig:
-        """``cfg`` with the observation options the model was trained with (sidecar)."""
-        import dataclasses
-
-        want = bool(self.meta.get("observation", {}).get("conflict_features", False))
-        if cfg.observation.conflict_features == want:
-            return cfg
-        return dataclasses.replace(cfg, observation=dataclasses.replace(cfg.observation, conflict_features=want))
-
-    def __call__(self, cfg: ScenarioConfig, seed: int) -> dict[str, Any]:
+    def start(self, core: Any) -> Decide:
+        """The decision function for one episode: the observation the model was trained on
+        (local, + the env's state, or + the expert's action) and, for a residual policy, the
+        expert's action plus the bounded correction."""
         from swarm_env import _core
 
-        env = swarm_env.parallel_env(self.scenario(cfg))
-        env.reset(seed=seed)
-        core = env.core
-        names = env.possible_agents
+        n = core.n_drones
         expert = None
         if self.residual is not None:
             from swarm_env.expert import expert_config
 
             expert = _core.Expert(expert_config(self.residual["expert"]).to_json(), core)
-        spent = 0.0
-        steps = 0
-        interventions = 0
-        decisions = 0
-        while env.agents:
-            obs = core.observations()
-            t0 = time.perf_counter()
-            if self.mode == "shared":
-                base = None
-                if self.obs_mode == "local+state":
-                    obs = np.concatenate([obs, np.repeat(core.state()[None, :], len(names), axis=0)], axis=1)
-                elif self.obs_mode == "local+expert":
-                    assert expert is not None
-                    base = expert.act(core)
-                    obs = np.concatenate([obs, base], axis=1)
-                act = self._act(obs)
-                if base is not None and self.residual is not None:
-                    act = np.clip(base + float(self.residual["scale"]) * act, -1.0, 1.0)
-            else:
+
+        def decide(obs: np.ndarray) -> np.ndarray:
+            if self.mode != "shared":
                 a, _ = self.model.predict(obs.reshape(-1), deterministic=True)
-                act = np.asarray(a).reshape(len(names), 3)
-            act = np.asarray(act, np.float32)
-            if self.shield is not None:
-                act, intervened, _ = self.shield.filter_core(core, act)
-                alive = np.asarray(core.alive())
-                interventions += int(np.count_nonzero(np.asarray(intervened) & alive))
-                decisions += int(np.count_nonzero(alive))
-            spent += time.perf_counter() - t0
-            steps += 1
-            env.step({a: np.asarray(act[i], np.float32) for i, a in enumerate(names) if a in env.agents})
-        m = env.metrics()
-        m["inference_us_per_step"] = 1e6 * spent / max(steps, 1)
-        if self.shield is not None:
-            m["shield_interventions"] = interventions
-            m["shield_intervention_rate"] = interventions / max(decisions, 1)
-        return m
+                return np.asarray(a).reshape(n, 3)
+            base = None
+            if self.obs_mode == "local+state":
+                obs = np.concatenate([obs, np.repeat(core.state()[None, :], n, axis=0)], axis=1)
+            elif self.obs_mode == "local+expert":
+                assert expert is not None
+                base = expert.act(core)
+                obs = np.concatenate([obs, base], axis=1)
+            act = self._act(obs)
+            if base is not None and self.residual is not None:
+                act = np.clip(base + float(self.residual["scale"]) * act, -1.0, 1.0)
+            return act
+
+        return decide
