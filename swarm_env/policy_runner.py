@@ -23,6 +23,39 @@ from swarm_env.config import ScenarioConfig
 #: Maps the current per-drone observations (N, D) to actions (N, 3) in [-1, 1].
 Decide = Callable[[np.ndarray], np.ndarray]
 
+#: A torch MLP copied for numpy: ("linear", Wᵀ, b), ("tanh", None, None) or ("relu", None, None).
+Layers = list[tuple[str, Any, Any]]
+
+
+def numpy_layers(modules: Any, owner: str) -> Layers:
+    """The torch ``nn.Linear`` / ``nn.Tanh`` / ``nn.ReLU`` sequence ``modules`` as numpy
+    layers for :func:`numpy_forward`; any other layer raises ``TypeError`` naming ``owner``."""
+    from torch import nn
+
+    layers: Layers = []
+    for m in modules:
+        if isinstance(m, nn.Linear):
+            layers.append(("linear", m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()))
+        elif isinstance(m, nn.Tanh):
+            layers.append(("tanh", None, None))
+        elif isinstance(m, nn.ReLU):
+            layers.append(("relu", None, None))
+        else:
+            raise TypeError(f"{owner}: unsupported layer {m!r}")
+    return layers
+
+
+def numpy_forward(layers: Layers, x: np.ndarray) -> np.ndarray:
+    """The MLP of :func:`numpy_layers` applied to ``x`` (float32 rows)."""
+    for kind, w, b in layers:
+        if kind == "linear":
+            x = x @ w + b
+        elif kind == "tanh":
+            x = np.tanh(x)
+        else:
+            x = np.maximum(x, 0.0)
+    return x
+
 
 def fly_episode(env: Any, decide: Decide, shield: Any = None) -> dict[str, Any]:
     """Flies ``env`` (a :class:`swarm_env.SwarmParallelEnv`, already reset) to its end.

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm_env.policy_runner import Decide, EpisodeRunner
+from swarm_env.policy_runner import Decide, EpisodeRunner, Layers, numpy_forward, numpy_layers
 
 SIDECAR = "swarm.json"
 MODULE_SUBDIR = ("learner_group", "learner", "rl_module")
@@ -66,38 +66,21 @@ class NumpyModuleActor:
     per-call overhead. Raises ``TypeError`` for other module layouts."""
 
     def __init__(self, module: Any) -> None:
-        from torch import nn
-
         try:
             enc = module.encoder.actor_encoder.net.mlp
             head = module.pi.net.mlp
         except AttributeError as e:
             raise TypeError(f"not RLlib's default PPO MLP module: {type(module).__name__}") from e
-        self.layers: list[tuple[str, Any, Any]] = []
-        for m in [*enc, *head]:
-            if isinstance(m, nn.Linear):
-                self.layers.append(("linear", m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()))
-            elif isinstance(m, nn.Tanh):
-                self.layers.append(("tanh", None, None))
-            elif isinstance(m, nn.ReLU):
-                self.layers.append(("relu", None, None))
-            else:
-                raise TypeError(f"NumpyModuleActor: unsupported layer {m!r}")
+        self.layers: Layers = numpy_layers([*enc, *head], "NumpyModuleActor")
         out = self.layers[-1][1].shape[1]
         self.act_dim = int(np.prod(module.action_space.shape))
         if out != 2 * self.act_dim:
             raise TypeError(f"expected a diagonal Gaussian head (2 × {self.act_dim} outputs), got {out}")
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        x = np.asarray(obs, np.float32)
-        for kind, w, b in self.layers:
-            if kind == "linear":
-                x = x @ w + b
-            elif kind == "tanh":
-                x = np.tanh(x)
-            else:
-                x = np.maximum(x, 0.0)
-        return np.clip(x[..., : self.act_dim], -1.0, 1.0).astype(np.float32)
+        x = numpy_forward(self.layers, np.asarray(obs, np.float32))
+        act: np.ndarray = np.clip(x[..., : self.act_dim], -1.0, 1.0).astype(np.float32)
+        return act
 
 
 class RllibPolicy(EpisodeRunner):

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm_env.policy_runner import Decide, EpisodeRunner
+from swarm_env.policy_runner import Decide, EpisodeRunner, Layers, numpy_forward, numpy_layers
 
 
 def sidecar_path(model_path: str | Path) -> Path:
@@ -67,25 +67,13 @@ class NumpyActor:
     def __init__(self, policy: Any) -> None:
         from stable_baselines3.common.distributions import DiagGaussianDistribution
         from stable_baselines3.common.torch_layers import FlattenExtractor
-        from torch import nn
 
         if not isinstance(getattr(policy, "action_dist", None), DiagGaussianDistribution):
             raise TypeError("NumpyActor needs a diagonal-Gaussian actor-critic policy")
         if not isinstance(policy.pi_features_extractor, FlattenExtractor) or getattr(policy, "squash_output", False):
             raise TypeError("NumpyActor needs the flatten features extractor and no output squashing")
         self.in_dim = getattr(policy.mlp_extractor, "local_dim", None)
-        self.layers: list[tuple[str, Any, Any]] = []
-        for m in policy.mlp_extractor.policy_net:
-            if isinstance(m, nn.Linear):
-                self.layers.append(("linear", m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()))
-            elif isinstance(m, nn.Tanh):
-                self.layers.append(("tanh", None, None))
-            elif isinstance(m, nn.ReLU):
-                self.layers.append(("relu", None, None))
-            else:
-                raise TypeError(f"NumpyActor: unsupported layer {m!r}")
-        an = policy.action_net
-        self.layers.append(("linear", an.weight.detach().numpy().T.copy(), an.bias.detach().numpy().copy()))
+        self.layers: Layers = numpy_layers([*policy.mlp_extractor.policy_net, policy.action_net], "NumpyActor")
         self.low = policy.action_space.low
         self.high = policy.action_space.high
 
@@ -93,13 +81,7 @@ class NumpyActor:
         x = np.asarray(obs, dtype=np.float32)
         if self.in_dim is not None:
             x = x[..., : self.in_dim]
-        for kind, w, b in self.layers:
-            if kind == "linear":
-                x = x @ w + b
-            elif kind == "tanh":
-                x = np.tanh(x)
-            else:
-                x = np.maximum(x, 0.0)
+        x = numpy_forward(self.layers, x)
         out: np.ndarray = np.clip(x, self.low, self.high)
         return out
 
