@@ -114,10 +114,32 @@ fn draw_crossing(
     _ts: f64,
     rng: &mut ChaCha8Rng,
 ) -> (Obstacle, Crossing) {
-    use rand::RngExt;
     let t_c = uniform(rng, g.crossing_time_s);
     let offset = uniform(rng, g.crossing_offset_m);
     let lateral = uniform(rng, g.lateral_offset_m);
+    let p = draw_pass(g, rng);
+
+    let front = f.front_center(t_c);
+    let cross = Vector3::new(front.x - offset, front.y + lateral, front.z + p.dz);
+    let c = Crossing {
+        point: cross,
+        time_s: t_c,
+    };
+    (aim(p.motion, p.vel, &c), c)
+}
+
+/// How an obstacle passes its crossing point: velocity there (m/s, horizontal), altitude
+/// offset from the swarm (m) and motion model.
+struct Pass {
+    vel: Vector3<f64>,
+    dz: f64,
+    motion: MotionModel,
+}
+
+/// Draws a [`Pass`] (angle, side, speed, altitude offset, motion model, turn rate: this order
+/// is part of every seeded episode).
+fn draw_pass(g: &RandomObstaclesConfig, rng: &mut ChaCha8Rng) -> Pass {
+    use rand::RngExt;
     let angle = uniform(rng, g.crossing_angle_deg).to_radians();
     let side = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
     let speed = uniform(rng, g.speed_mps);
@@ -125,17 +147,12 @@ fn draw_crossing(
     let w_total: f64 = g.motion_weights.iter().sum();
     let pick = uniform(rng, [0.0, w_total]);
     let turn = uniform(rng, g.turn_rate_rad_s) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-
-    let front = f.front_center(t_c);
-    let cross = Vector3::new(front.x - offset, front.y + lateral, front.z + dz);
-    // side = +1: coming from the right (−y) moving left (+y).
-    let vel = Vector3::new(speed * angle.cos(), side * speed * angle.sin(), 0.0);
-    let motion = pick_motion(g, pick, turn);
-    let c = Crossing {
-        point: cross,
-        time_s: t_c,
-    };
-    (aim(motion, vel, &c), c)
+    Pass {
+        // side = +1: coming from the right (−y) moving left (+y).
+        vel: Vector3::new(speed * angle.cos(), side * speed * angle.sin(), 0.0),
+        dz,
+        motion: pick_motion(g, pick, turn),
+    }
 }
 
 /// Draws per obstacle before a start closer than `min_start_distance_m` is accepted anyway.
@@ -203,29 +220,21 @@ fn draw_converging(
     anchor: &Crossing,
     rng: &mut ChaCha8Rng,
 ) -> (Obstacle, Crossing) {
-    use rand::RngExt;
     let jt = g.converge_time_jitter_s;
     let jp = g.converge_point_jitter_m;
     let dt = uniform(rng, [-jt, jt]);
     let t_c = (anchor.time_s + dt).max(g.crossing_time_s[0]);
     let dx = uniform(rng, [-jp, jp]);
     let dy = uniform(rng, [-jp, jp]);
-    let angle = uniform(rng, g.crossing_angle_deg).to_radians();
-    let side = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-    let speed = uniform(rng, g.speed_mps);
-    let dz = uniform(rng, g.altitude_offset_m);
-    let w_total: f64 = g.motion_weights.iter().sum();
-    let pick = uniform(rng, [0.0, w_total]);
-    let turn = uniform(rng, g.turn_rate_rad_s) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+    let p = draw_pass(g, rng);
     // The point moves with the formation over the time shift, so the part of the formation
     // met is the same; the altitude offset is drawn afresh (relative to the swarm's).
     let front = f.center(0, t_c);
     let moved = front - f.center(0, anchor.time_s);
     let mut point = anchor.point + moved + Vector3::new(dx, dy, 0.0);
-    point.z = front.z + dz;
+    point.z = front.z + p.dz;
     let c = Crossing { point, time_s: t_c };
-    let vel = Vector3::new(speed * angle.cos(), side * speed * angle.sin(), 0.0);
-    (aim(pick_motion(g, pick, turn), vel, &c), c)
+    (aim(p.motion, p.vel, &c), c)
 }
 
 #[cfg(test)]
