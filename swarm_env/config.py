@@ -27,6 +27,8 @@ Range = tuple[float, float]
 IntRange = tuple[int, int]
 
 MOTION_MODELS = ("constant_velocity", "constant_turn", "random_accel")
+OBSTACLE_SLOTS = ("scenario_order", "nearest")
+SUBGROUP_FEATURES = ("one_hot", "grid_position")
 
 
 def _num(name: str, value: Any, kind: type) -> Any:
@@ -338,9 +340,23 @@ class ObservationConfig:
     conflict_features: bool = False
     """Adds 4 entries per obstacle slot: time to closest approach (scale 5 s) and the predicted
     miss vector then (scale 10 m). Off by default (the v0 layout)."""
+    obstacle_slots: str = "scenario_order"
+    """Which obstacle each slot holds: ``"scenario_order"`` (slot o = obstacle o; the slots must
+    cover every obstacle; the v0 layout) or ``"nearest"`` (slot a = the a-th nearest visible
+    obstacle by squared estimated horizontal distance, ties by the smaller obstacle index; any
+    number of obstacles)."""
+    subgroup_feature: str = "one_hot"
+    """``"one_hot"`` (G entries; the v0 layout) or ``"grid_position"`` (2 entries: the
+    subgroup's row from the front and column from the left, each mapped to [-1, 1])."""
 
     def __post_init__(self) -> None:
         _coerce(self, "observation.")
+        for name, allowed in (("obstacle_slots", OBSTACLE_SLOTS), ("subgroup_feature", SUBGROUP_FEATURES)):
+            v = getattr(self, name)
+            if not isinstance(v, str):
+                raise TypeError(f"observation.{name} must be a str, got {type(v).__name__}: {v!r}")
+            if v not in allowed:
+                raise ValueError(f"observation.{name} must be one of {allowed}, got {v!r}")
 
 
 Obstacles = tuple[ObstacleSpec, ...] | RandomObstacles
@@ -440,9 +456,12 @@ class ScenarioConfig:
         """``n_groups`` paper diamonds in a grid (⌊√(0.75·G)⌋ columns and rows 10 m apart; the
         default 300 = 15 columns × 20 rows = 1,200 drones) with random crossing obstacles
         scaled with the grid's extent: the crossing point spans the grid's depth ± 4 m and
-        width ± 1.5 m, ⌈f⌉–⌈3f⌉ obstacles for f = √(G/3) (10–30 for 1,200 drones), each with an
-        observation slot. ``large(3)`` is :meth:`random`. Built by the Rust core
-        (``_core.preset_config_json("large", n_groups)``), the single source of the scaling."""
+        width ± 1.5 m, ⌈f⌉–⌈3f⌉ obstacles for f = √(G/3) (10–30 for 1,200 drones). The
+        observation has the same size D = 87 for every G: the 5 nearest visible obstacles
+        (``obstacle_slots="nearest"``) and the subgroup's grid position
+        (``subgroup_feature="grid_position"``). ``large(3)`` is :meth:`random` but for these two
+        observation options. Built by the Rust core (``_core.preset_config_json("large",
+        n_groups)``), the single source of the scaling."""
         if isinstance(n_groups, bool) or not isinstance(n_groups, int | np.integer):
             raise TypeError(f"n_groups must be an int, got {type(n_groups).__name__}")
         if not 1 <= int(n_groups) <= 1024:

@@ -47,34 +47,44 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     Finite values outside [-1, 1] are clipped; NaN/inf raise ``ValueError``.
 
     ## Observation Space
-    ``Box(-1, 1, (D,), float32)`` per agent, D = 7 + G + 7·K + 10·O (paper: 68 with K = 4
-    neighbours and O = 3 obstacle slots). Each feature is ``clip(value / scale, -1, 1)``;
-    world frame (x forward, y left, z up):
+    ``Box(-1, 1, (D,), float32)`` per agent, D = 7 + W + 7·K + 10·O (paper: 68 with W = G = 3
+    subgroups, K = 4 neighbours and O = 3 obstacle slots; ``large``: 87 for any swarm size,
+    with W = 2 and O = 5). Each feature is ``clip(value / scale, -1, 1)``; world frame
+    (x forward, y left, z up):
 
     | index            | meaning                                                  | units | scale |
     |------------------|----------------------------------------------------------|-------|-------|
     | 0–2              | own position − own nominal slot                          | m     | 10    |
     | 3–5              | own velocity − cruise velocity                           | m/s   | 10    |
     | 6                | episode progress k / episode_steps                       | –     | 1     |
-    | 7 … 7+G−1        | subgroup one-hot (front first)                           | –     | 1     |
+    | 7 … 7+W−1        | subgroup: one-hot (front first; W = G, the default) or   | –     | 1     |
+    |                  | grid position: row, column in [−1, 1] (W = 2)            | –     | 1     |
     | per neighbour (7)| relative position (3), relative velocity (3), present (1)| m, m/s| 20, 10|
     | per obstacle (10)| estimated relative position (3), estimated velocity (3), | m, m/s| R, 20 |
     |                  | predicted relative position at the horizon end (3),      | m     | R     |
     |                  | visible (1)                                              | –     | 1     |
 
-    Neighbours are the K nearest live drones (absent ones zero, present = 0). Obstacle slots
-    follow the scenario's order; an obstacle is visible within R = ``obstacle_range_m`` (60 m)
-    horizontal distance of the drone's position; invisible/absent slots are zero.
+    Neighbours are the K nearest live drones (absent ones zero, present = 0). An obstacle is
+    visible within R = ``obstacle_range_m`` (60 m) horizontal distance of the drone's
+    position; invisible/absent slots are zero. ``ObservationConfig.obstacle_slots`` says which
+    obstacle a slot holds: ``"scenario_order"`` (the default, v0) — slot o is obstacle o of the
+    scenario, so O covers every obstacle — or ``"nearest"`` (the ``large`` preset) — slot a is
+    the a-th nearest visible obstacle by squared estimated horizontal distance dx² + dy², ties
+    by the smaller obstacle index, for any number of obstacles. ``subgroup_feature``:
+    ``"one_hot"`` (the default, v0) or ``"grid_position"`` (the ``large`` preset): the
+    subgroup's row from the front, 2·row/(rows − 1) − 1, and column from the left (+y),
+    2·col/(cols − 1) − 1 (0 with a single row or column).
 
     With ``ObservationConfig(conflict_features=True)`` (off by default) every obstacle slot has
     4 more entries after ``visible``: the time to closest approach of the drone (at its
     velocity) and the estimate (at its estimated velocity), clamped to [0, 5 s] (scale 5 s),
-    and the estimate's position relative to the drone then (3, scale 10 m): D = 7 + G + 7·K + 14·O.
+    and the estimate's position relative to the drone then (3, scale 10 m): D = 7 + W + 7·K + 14·O.
 
-    ``state()`` (``state_space``: ``Box(-1, 1, (7N + 13·O + 1,))``) holds, relative to the
-    swarm's nominal centre: every drone's position (/100 m), velocity − v_c (/20 m/s), alive
-    flag; every obstacle slot's true position and velocity, estimated position and velocity,
-    present flag; and the episode progress.
+    ``state()`` (``state_space``: ``Box(-1, 1, (7N + 13·O_s + 1,))``; O_s = max(O, the most
+    obstacles the scenario can have)) holds, relative to the swarm's nominal centre: every
+    drone's position (/100 m), velocity − v_c (/20 m/s), alive flag; every obstacle's (in
+    scenario order) true position and velocity, estimated position and velocity, present flag;
+    and the episode progress.
 
     ## Rewards
     Per agent and step (weights in :class:`~swarm_env.config.RewardConfig`):

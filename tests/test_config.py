@@ -28,13 +28,20 @@ def test_large_preset_is_a_grid_of_diamonds_with_scaled_obstacles():
     cfg = make_config("large")
     assert cfg.n_drones == 1200 and (cfg.swarm.columns, cfg.swarm.drones_per_group) == (15, 4)
     assert isinstance(cfg.obstacles, RandomObstacles)
-    assert tuple(cfg.obstacles.count) == (10, 30) and cfg.observation.max_obstacles == 30
+    assert tuple(cfg.obstacles.count) == (10, 30)
     assert tuple(cfg.obstacles.crossing_offset_m) == (-4.0, 194.0)
-    assert ScenarioConfig.large(3) == ScenarioConfig.random()
-    # The grid: the front row is centred on front_center_m, 15 columns 10 m apart.
+    # A constant-size observation: the 5 nearest visible obstacles, the subgroup's grid position.
+    ob = cfg.observation
+    assert (ob.max_obstacles, ob.obstacle_slots, ob.subgroup_feature) == (5, "nearest", "grid_position")
+    small = ScenarioConfig.large(3)
+    assert dataclasses.replace(small, observation=ScenarioConfig.random().observation) == ScenarioConfig.random()
     core = _core.CoreEnv(cfg.to_json(), 0)
     obs = core.reset(0)
-    assert obs.shape == (1200, 7 + 300 + 7 * 4 + 10 * 30)
+    assert obs.shape == (1200, 7 + 2 + 7 * 4 + 10 * 5) == (1200, 87)
+    # The state keeps every obstacle the scenario can have (30 slots).
+    assert core.state_dim == 7 * 1200 + 13 * 30 + 1
+    for g in (3, 30, 1000):
+        assert _core.CoreEnv(ScenarioConfig.large(g).to_json(), 0).obs_dim == 87
     with pytest.raises(ValueError, match="n_groups"):
         ScenarioConfig.large(0)
     with pytest.raises(TypeError, match="n_groups"):

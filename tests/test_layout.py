@@ -3,6 +3,8 @@ checked by value against an independent numpy computation from the env's public 
 (``core.drone_states()``, ``core.obstacle_states()``, the config). These tests fail if a
 feature moves, changes scale or sign, or a reward term is dropped or mis-weighted."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -14,20 +16,34 @@ def clip(x):
     return np.clip(x, -1.0, 1.0)
 
 
+# The most obstacles visible to one drone in any expected_obs call (checked by the
+# large-nearest case: more than its slots, so the selection is exercised).
+CROWDING = {"most_visible": 0}
+
+
 def expected_obs(cfg, core, alive, k):
     pos, vel, slots = core.drone_states()
     _, est, est_vel, pred = core.obstacle_states()
     n, g, m = cfg.n_drones, cfg.swarm.n_groups, cfg.swarm.drones_per_group
     kk, o_max, rng = cfg.observation.k_neighbors, cfg.observation.max_obstacles, cfg.observation.obstacle_range_m
     vc = np.array(cfg.swarm.cruise_velocity_mps)
-    out = np.zeros((n, 7 + g + 7 * kk + 10 * o_max))
+    ob = cfg.observation
+    width = g if ob.subgroup_feature == "one_hot" else 2
+    out = np.zeros((n, 7 + width + 7 * kk + 10 * o_max))
+    cols = min(cfg.swarm.columns, g)
+    rows = -(-g // cfg.swarm.columns)
     for i in range(n):
         row = out[i]
         row[0:3] = clip((pos[i] - slots[i]) / 10)
         row[3:6] = clip((vel[i] - vc) / 10)
         row[6] = k / cfg.episode_steps
-        row[7 + i // m] = 1
-        at = 7 + g
+        if ob.subgroup_feature == "one_hot":
+            row[7 + i // m] = 1
+        else:
+            r, c = divmod(i // m, cfg.swarm.columns)
+            row[7] = 2 * r / (rows - 1) - 1 if rows > 1 else 0.0
+            row[8] = 2 * c / (cols - 1) - 1 if cols > 1 else 0.0
+        at = 7 + width
         others = [j for j in range(n) if j != i and alive[j]]
         others.sort(key=lambda j: (float(np.sum((pos[j] - pos[i]) ** 2)), j))
         for a, j in enumerate(others[:kk]):
@@ -36,11 +52,19 @@ def expected_obs(cfg, core, alive, k):
             row[b + 3 : b + 6] = clip((vel[j] - vel[i]) / 10)
             row[b + 6] = 1
         at += 7 * kk
-        for o in range(len(est)):
-            rel = est[o] - pos[i]
-            if np.hypot(rel[0], rel[1]) >= rng:
-                continue
-            b = at + 10 * o
+        # Slot per obstacle: its own (scenario order) or its rank among the visible ones by
+        # (dx·dx + dy·dy, index) (nearest).
+        rels = [est[o] - pos[i] for o in range(len(est))]
+        visible = [o for o in range(len(est)) if not np.hypot(rels[o][0], rels[o][1]) >= rng]
+        CROWDING["most_visible"] = max(CROWDING["most_visible"], len(visible))
+        if ob.obstacle_slots == "nearest":
+            visible.sort(key=lambda o: (float(rels[o][0] * rels[o][0] + rels[o][1] * rels[o][1]), o))
+            placed = list(enumerate(visible[:o_max]))
+        else:
+            placed = [(o, o) for o in visible]
+        for s, o in placed:
+            rel = rels[o]
+            b = at + 10 * s
             row[b : b + 3] = clip(rel / rng)
             row[b + 3 : b + 6] = clip(est_vel[o] / 20)
             row[b + 6 : b + 9] = clip((pred[o] - pos[i]) / rng)
@@ -84,10 +108,25 @@ def saturate(u, max_acc, max_acc_z):
 CLOSE = ScenarioConfig(swarm=SwarmConfig(slot_spacing_m=1.0), episode_steps=60)
 
 
-@pytest.mark.parametrize("cfg", [CLOSE, ScenarioConfig.random()], ids=["close-formation", "random"])
+# The large family's observation options on a close 3 × 3 grid of diamonds crossed by many
+# obstacles (more than its 2 slots), visible within 30 m.
+GRID = ScenarioConfig.large(9)
+GRID = dataclasses.replace(
+    GRID,
+    swarm=dataclasses.replace(GRID.swarm, slot_spacing_m=1.0),
+    obstacles=dataclasses.replace(GRID.obstacles, count=(6, 9), crossing_time_s=(0.5, 3.0)),
+    observation=dataclasses.replace(GRID.observation, max_obstacles=2, obstacle_range_m=30.0),
+    episode_steps=60,
+)
+
+
+@pytest.mark.parametrize(
+    "cfg", [CLOSE, ScenarioConfig.random(), GRID], ids=["close-formation", "random", "large-nearest"]
+)
 def test_observations_rewards_and_dynamics_match_an_independent_computation(cfg):
     env = swarm_env.parallel_env(cfg)
     obs, _ = env.reset(seed=4)
+    CROWDING["most_visible"] = 0
     core = env.core
     n = cfg.n_drones
     alive = np.ones(n, bool)
@@ -134,6 +173,8 @@ def test_observations_rewards_and_dynamics_match_an_independent_computation(cfg)
         for i, a in enumerate(env.possible_agents):
             if a in obs:
                 np.testing.assert_allclose(obs[a], exp[i], atol=2e-7, err_msg=f"step {k}, {a}")
+    if cfg is GRID:
+        assert CROWDING["most_visible"] > cfg.observation.max_obstacles, CROWDING
     if cfg is CLOSE:
         # Every reward term was exercised (otherwise the check above proves little).
         assert totals["separation"] > 0 and totals["proximity"] > 0 and totals["crashes"] > 0, totals

@@ -141,12 +141,7 @@ impl BatchEnv {
         cfg.validate()?;
         // Each world holds two N × D observation buffers; the caller's gathered arrays hold
         // the same again: bound the total so a large batch is an error, not an abort.
-        let d = crate::observation::obs_dim(
-            cfg.swarm.n_groups,
-            cfg.observation.k_neighbors,
-            cfg.observation.max_obstacles,
-            cfg.observation.conflict_features,
-        );
+        let d = cfg.observation.obs_dim(cfg.swarm.n_groups);
         let values = seeds
             .len()
             .checked_mul(cfg.n_drones())

@@ -384,6 +384,65 @@ pub struct ObservationConfig {
     /// Adds per obstacle slot the time to closest approach and the predicted miss vector
     /// (see `observation.rs`); off by default (the v0 layout).
     pub conflict_features: bool,
+    /// Which obstacle each slot holds: scenario order (the v0 layout, the default) or the
+    /// nearest visible ones (O(1) per drone for scenarios with many obstacles).
+    pub obstacle_slots: ObstacleSlots,
+    /// How a drone's subgroup is encoded: one-hot over the G subgroups (the v0 layout, the
+    /// default) or its row and column in the formation grid (2 entries for any G).
+    pub subgroup_feature: SubgroupFeature,
+}
+
+/// Which obstacle each of the `max_obstacles` observation slots holds (layout in
+/// `observation.rs`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObstacleSlots {
+    /// Slot o holds obstacle o of the scenario (zero while it is not visible); the slots must
+    /// cover every obstacle the scenario can have. The v0 layout.
+    #[default]
+    ScenarioOrder,
+    /// Slot a holds the a-th nearest visible obstacle: the visible obstacles (estimated
+    /// horizontal distance ‖(p̂_o − p_i)_xy‖ < `obstacle_range_m`) sorted by that distance
+    /// (squared, exactly as computed: `dx·dx + dy·dy`), ties broken by the smaller obstacle
+    /// index, the first `max_obstacles` of them; unused slots are zero. Any number of
+    /// obstacles; found through a grid over the estimates (O(1) per drone for bounded
+    /// obstacle density).
+    Nearest,
+}
+
+/// How the observation encodes the drone's subgroup.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SubgroupFeature {
+    /// G entries, 1 at the drone's subgroup (front first). The v0 layout.
+    #[default]
+    OneHot,
+    /// 2 entries: the subgroup's row from the front, 2·row/(rows − 1) − 1, and column from the
+    /// left (+y), 2·col/(cols − 1) − 1 (each 0 when there is a single row or column), both in
+    /// [−1, 1], with rows = ⌈G / columns⌉ and cols = min(columns, G).
+    GridPosition,
+}
+
+impl SubgroupFeature {
+    /// Entries of the subgroup feature for `n_groups` subgroups.
+    pub fn width(self, n_groups: usize) -> usize {
+        match self {
+            Self::OneHot => n_groups,
+            Self::GridPosition => 2,
+        }
+    }
+}
+
+impl ObservationConfig {
+    /// D, the length of one agent's observation for `n_groups` subgroups.
+    pub fn obs_dim(&self, n_groups: usize) -> usize {
+        crate::observation::obs_dim(
+            self.subgroup_feature.width(n_groups),
+            self.k_neighbors,
+            self.max_obstacles,
+            self.conflict_features,
+        )
+    }
 }
 
 impl Default for ObservationConfig {
@@ -393,6 +452,8 @@ impl Default for ObservationConfig {
             max_obstacles: 3,
             obstacle_range_m: 60.0,
             conflict_features: false,
+            obstacle_slots: ObstacleSlots::ScenarioOrder,
+            subgroup_feature: SubgroupFeature::OneHot,
         }
     }
 }
@@ -516,22 +577,27 @@ impl ScenarioConfig {
     }
 
     /// The `large` scenario: 1,200 drones, 300 diamonds in a grid of 15 columns × 20 rows
-    /// (10 m apart both ways), 10–30 random crossing obstacles scaled with the grid's extent
-    /// ([`large_with`](Self::large_with)`(300)`).
+    /// (10 m apart both ways), 10–30 random crossing obstacles scaled with the grid's extent,
+    /// an observation of constant size D = 87 ([`large_with`](Self::large_with)`(300)`).
     pub fn large() -> Self {
         Self::large_with(300)
     }
 
     /// A grid of `n_groups` paper diamonds (a = 3 m) with ⌊√(0.75·G)⌋ columns (10 m apart,
     /// rows 10 m apart, the last row possibly short) and random obstacles scaled with its
-    /// extent ([`RandomObstaclesConfig::scaled_to`]); every obstacle has an observation slot.
-    /// `large_with(3)` is the `random` scenario.
+    /// extent ([`RandomObstaclesConfig::scaled_to`]). The observation has the same size for
+    /// every G (D = 7 + 2 + 7·4 + 10·5 = 87): the subgroup as its grid position
+    /// ([`SubgroupFeature::GridPosition`]) and the [`LARGE_OBSTACLE_SLOTS`] nearest visible
+    /// obstacles ([`ObstacleSlots::Nearest`]). `large_with(3)` has the `random` scenario's
+    /// swarm and obstacles (its observation differs in these two choices).
     pub fn large_with(n_groups: usize) -> Self {
         let mut c = Self::random();
         c.swarm.n_groups = n_groups;
         c.swarm.columns = ((0.75 * n_groups as f64).sqrt().floor() as usize).max(1);
         let r = RandomObstaclesConfig::scaled_to(&c.swarm);
-        c.observation.max_obstacles = r.count[1].max(c.observation.max_obstacles);
+        c.observation.max_obstacles = LARGE_OBSTACLE_SLOTS;
+        c.observation.obstacle_slots = ObstacleSlots::Nearest;
+        c.observation.subgroup_feature = SubgroupFeature::GridPosition;
         c.obstacles = ObstaclesConfig::Random(r);
         c
     }
@@ -547,6 +613,14 @@ impl ScenarioConfig {
             ObstaclesConfig::Explicit { obstacles } => obstacles.len(),
             ObstaclesConfig::Random(r) => r.count[1],
         }
+    }
+
+    /// Obstacle slots of the global state: every obstacle the scenario can have (at least
+    /// `max_obstacles`, so the v0 state is unchanged).
+    pub fn state_obstacle_slots(&self) -> usize {
+        self.observation
+            .max_obstacles
+            .max(self.max_obstacle_count())
     }
 
     /// Parses JSON (unknown fields are rejected) and validates.
@@ -674,12 +748,7 @@ impl ScenarioConfig {
         }
         positive("observation.obstacle_range_m", o.obstacle_range_m)?;
         // The observation buffer holds N × D f32 (twice in a batch world): bound its size.
-        let d = crate::observation::obs_dim(
-            s.n_groups,
-            o.k_neighbors,
-            o.max_obstacles,
-            o.conflict_features,
-        );
+        let d = o.obs_dim(s.n_groups);
         let values = s.n_drones().saturating_mul(d);
         if values > MAX_OBS_VALUES {
             return Err(ConfigError::new(
@@ -749,7 +818,9 @@ impl ScenarioConfig {
                 non_negative("obstacles.min_start_distance_m", g.min_start_distance_m)?;
             }
         }
-        if self.max_obstacle_count() > o.max_obstacles {
+        if o.obstacle_slots == ObstacleSlots::ScenarioOrder
+            && self.max_obstacle_count() > o.max_obstacles
+        {
             return Err(ConfigError::new(
                 "observation.max_obstacles",
                 format!(
@@ -780,6 +851,9 @@ impl ScenarioConfig {
 
 // Every size that allocates is bounded, so no configuration can make an allocation fail
 // (which aborts the process instead of raising an error).
+
+/// Obstacle slots of the `large` presets (the 5 of `hard`): the nearest visible obstacles.
+pub const LARGE_OBSTACLE_SLOTS: usize = 5;
 
 /// Largest supported swarm.
 pub const MAX_DRONES: usize = 4096;
@@ -1045,9 +1119,25 @@ mod tests {
         assert_eq!(r.crossing_offset_m, [-4.0, 194.0]);
         assert_eq!(r.lateral_offset_m, [-71.5, 71.5]);
         assert_eq!(r.count, [10, 30]);
-        assert_eq!(c.observation.max_obstacles, 30);
-        // The paper's swarm gets the default generator: `large_with(3)` is `random`.
-        assert_eq!(ScenarioConfig::large_with(3), ScenarioConfig::random());
+        // A constant-size observation: the 5 nearest obstacles, the subgroup's grid position.
+        assert_eq!(c.observation.max_obstacles, LARGE_OBSTACLE_SLOTS);
+        assert_eq!(c.observation.obstacle_slots, ObstacleSlots::Nearest);
+        assert_eq!(
+            c.observation.subgroup_feature,
+            SubgroupFeature::GridPosition
+        );
+        for g in [3, 30, 300, 1000] {
+            let c = ScenarioConfig::large_with(g);
+            assert_eq!(c.observation.obs_dim(g), 87);
+            assert_eq!(c.state_obstacle_slots(), c.max_obstacle_count().max(5));
+            c.validate().unwrap();
+        }
+        assert_eq!(c.state_obstacle_slots(), 30);
+        // The paper's swarm gets the default generator: `large_with(3)` is `random` but for
+        // the observation.
+        let mut l3 = ScenarioConfig::large_with(3);
+        l3.observation = ObservationConfig::default();
+        assert_eq!(l3, ScenarioConfig::random());
         assert_eq!(ScenarioConfig::large_with(30).swarm.columns, 4);
         let mut c = ScenarioConfig::paper();
         c.swarm.columns = 0;

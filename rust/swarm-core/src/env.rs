@@ -10,11 +10,13 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::collision::segment_min_distance;
-use crate::config::ScenarioConfig;
+use crate::config::{ScenarioConfig, MAX_OBSTACLES};
 use crate::dynamics::action_to_accel;
 use crate::error::{ConfigError, EnvError};
 use crate::metrics::{ControllerReport, EpisodeMetrics, MetricsAccumulator};
-use crate::observation::{obs_dim, state_dim, write_agent_obs, write_agent_obs_with, write_state};
+use crate::observation::{
+    obstacle_views, state_dim, write_agent_obs, write_agent_obs_indexed, write_state, ObstacleView,
+};
 use crate::rng::EpisodeSeeder;
 use crate::spatial::{slack, PairSearch, UniformGrid};
 use crate::world::World;
@@ -88,6 +90,14 @@ struct PairScratch {
     /// minimum cell size, so that most neighbour searches end within 3 × 3 cells (speed
     /// only: results do not depend on the cell size).
     knn_hint: f64,
+    /// The obstacles' filter estimates of the current step and a grid over them (all
+    /// included), for the observations' obstacle slots.
+    views: Vec<ObstacleView>,
+    ob_pos: Vec<Vector3<f64>>,
+    obstacle_grid: UniformGrid,
+    every_obstacle: Vec<bool>,
+    /// The nearest visible obstacles of one drone, (squared horizontal distance, index).
+    top: Vec<(f64, usize)>,
 }
 
 impl PairScratch {
@@ -99,6 +109,11 @@ impl PairScratch {
             dev: vec![0.0; n],
             sep: Vec::with_capacity(n),
             knn_hint: 0.0,
+            views: Vec::with_capacity(MAX_OBSTACLES),
+            ob_pos: Vec::with_capacity(MAX_OBSTACLES),
+            obstacle_grid: UniformGrid::with_capacity(MAX_OBSTACLES),
+            every_obstacle: vec![true; MAX_OBSTACLES],
+            top: vec![(0.0, 0); MAX_OBSTACLES],
         }
     }
 }
@@ -116,13 +131,8 @@ impl SwarmEnv {
     pub fn new(cfg: ScenarioConfig, seed: u64) -> Result<Self, ConfigError> {
         cfg.validate()?;
         let n = cfg.n_drones();
-        let od = obs_dim(
-            cfg.swarm.n_groups,
-            cfg.observation.k_neighbors,
-            cfg.observation.max_obstacles,
-            cfg.observation.conflict_features,
-        );
-        let sd = state_dim(n, cfg.observation.max_obstacles);
+        let od = cfg.observation.obs_dim(cfg.swarm.n_groups);
+        let sd = state_dim(n, cfg.state_obstacle_slots());
         let ring = (cfg.horizon + 1) * cfg.max_obstacle_count();
         let mut seeder = EpisodeSeeder::new(seed);
         let episode_seed = seeder.next_seed();
@@ -564,6 +574,20 @@ impl SwarmEnv {
         let od = self.obs_dim;
         let progress = self.world.k as f64 / self.world.cfg.episode_steps as f64;
         let (mut kth_sum, mut kth_n) = (0.0, 0usize);
+        if self.search == PairSearch::Grid {
+            // (The drone grid is current: `reset` and `pairwise_grid` built it.)
+            let p = &mut self.pairs;
+            obstacle_views(&self.world, &mut p.views);
+            let m = p.views.len();
+            p.ob_pos.clear();
+            p.ob_pos.extend(p.views.iter().map(|v| v.est));
+            // Cells about as wide as the visibility range: a query covers 2 × 2 to 3 × 3.
+            p.obstacle_grid.build(
+                &p.ob_pos,
+                &p.every_obstacle[..m],
+                self.world.cfg.observation.obstacle_range_m,
+            );
+        }
         for i in 0..self.n_drones() {
             let out = &mut self.obs[i * od..(i + 1) * od];
             if !(self.world.alive[i] || self.terminated[i]) {
@@ -574,7 +598,8 @@ impl SwarmEnv {
             match self.search {
                 PairSearch::AllPairs => write_agent_obs(w, i, progress, &mut self.scratch, out),
                 PairSearch::Grid => {
-                    let k = self.pairs.grid.knn(
+                    let p = &mut self.pairs;
+                    let k = p.grid.knn(
                         w.pos[i],
                         i,
                         w.cfg.observation.k_neighbors,
@@ -585,7 +610,16 @@ impl SwarmEnv {
                         kth_sum += self.scratch[k - 1].0.sqrt();
                         kth_n += 1;
                     }
-                    write_agent_obs_with(w, i, progress, &self.scratch[..k], out);
+                    write_agent_obs_indexed(
+                        w,
+                        i,
+                        progress,
+                        &self.scratch[..k],
+                        &p.views,
+                        &p.obstacle_grid,
+                        &mut p.top,
+                        out,
+                    );
                 }
             }
         }
@@ -669,12 +703,7 @@ impl SwarmEnv {
         let w = &self.world;
         let n = cfg.n_drones();
         let o_max = cfg.max_obstacle_count();
-        let od = obs_dim(
-            cfg.swarm.n_groups,
-            cfg.observation.k_neighbors,
-            cfg.observation.max_obstacles,
-            cfg.observation.conflict_features,
-        );
+        let od = cfg.observation.obs_dim(cfg.swarm.n_groups);
         if w.formation != crate::formation::Formation::new(&cfg.swarm) {
             return Err(bad(
                 "world.formation",
@@ -685,7 +714,7 @@ impl SwarmEnv {
         len(
             "state_dim",
             self.state_dim,
-            state_dim(n, cfg.observation.max_obstacles),
+            state_dim(n, cfg.state_obstacle_slots()),
         )?;
         for (what, got) in [
             ("world.pos", w.pos.len()),

@@ -3,14 +3,16 @@
 //! Every feature is `clip(value / scale, −1, 1)` as `f32`, so the spaces are `Box(−1, 1)`.
 //! Relative quantities are in the world frame (x forward, y left, z up).
 //!
-//! Agent observation (D = 7 + G + 7·K + 10·O; K = `k_neighbors`, O = `max_obstacles`):
+//! Agent observation (D = 7 + W + 7·K + 10·O; K = `k_neighbors`, O = `max_obstacles`,
+//! W = G for the subgroup one-hot, 2 for the grid position):
 //!
 //! | index            | meaning                                              | units | scale |
 //! |------------------|------------------------------------------------------|-------|-------|
 //! | 0..3             | own position − own nominal slot                      | m     | 10    |
 //! | 3..6             | own velocity − cruise velocity v_c                   | m/s   | 10    |
 //! | 6                | episode progress k / episode_steps                   | –     | 1     |
-//! | 7..7+G           | subgroup one-hot (front first)                       | –     | 1     |
+//! | 7..7+W           | subgroup: one-hot (front first; W = G, the default)  | –     | 1     |
+//! |                  | or grid position: row, column in [−1, 1] (W = 2)     | –     | 1     |
 //! | per neighbour n  | rel. position (3), rel. velocity (3), present (1)    | m, m/s| 20, 10|
 //! | per obstacle o   | est. rel. position (3), est. velocity (3),           | m, m/s| R, 20 |
 //! |                  | predicted rel. position at the horizon end (3),      | m     | R     |
@@ -20,20 +22,29 @@
 //! obstacle slot has 4 more entries after `visible`: the time to closest approach t* of the
 //! drone (at its current velocity) and the obstacle estimate (at its estimated velocity),
 //! clamped to [0, 5 s] (scale 5 s), and the estimate's position relative to the drone at t*
-//! (3, the predicted miss vector, scale 10 m) — so D = 7 + G + 7·K + 14·O.
+//! (3, the predicted miss vector, scale 10 m) — so D = 7 + W + 7·K + 14·O.
 //!
 //! Neighbours are the K nearest live drones (ties by index), absent slots are zero with
-//! present = 0. Obstacle slots follow the scenario's obstacle order; an obstacle is visible
-//! when its estimated horizontal distance is below R = `obstacle_range_m`; invisible and
-//! absent slots are all zero. Estimates are the Kalman filter's, never the true state.
+//! present = 0. An obstacle is visible when its estimated horizontal distance is below
+//! R = `obstacle_range_m`; invisible and absent slots are all zero. Which obstacle a slot
+//! holds is `obstacle_slots` ([`ObstacleSlots`]): by default slot o is obstacle o of the
+//! scenario (the v0 layout; O must cover every obstacle); with `nearest`, slot a is the a-th
+//! nearest visible obstacle by squared estimated horizontal distance dx·dx + dy·dy, ties by
+//! the smaller obstacle index (any number of obstacles; O bounds the slots). The subgroup
+//! grid position (`subgroup_feature = grid_position`) is 2·row/(rows − 1) − 1 (row 0 = front)
+//! and 2·col/(cols − 1) − 1 (column 0 = left, +y), 0 for a single row or column. Estimates
+//! are the Kalman filter's, never the true state.
 //!
-//! Global state (S = 7·N + 13·O + 1), origin at the swarm's nominal centre:
+//! Global state (S = 7·N + 13·O_s + 1, O_s = max(O, the scenario's obstacle count): every
+//! obstacle, whatever `obstacle_slots`), origin at the swarm's nominal centre:
 //! per drone: position (3, scale 100 m), velocity − v_c (3, 20 m/s), alive (1);
 //! per obstacle slot: true position (3, 100 m), true velocity (3, 20 m/s), estimated position
 //! (3, 100 m), estimated velocity (3, 20 m/s), present (1); then episode progress (1).
 
 use nalgebra::Vector3;
 
+use crate::config::{ObservationConfig, ObstacleSlots, SubgroupFeature};
+use crate::spatial::UniformGrid;
 use crate::world::World;
 
 pub const OWN_POS_SCALE: f64 = 10.0;
@@ -57,9 +68,15 @@ pub fn per_obstacle(conflict_features: bool) -> usize {
     }
 }
 
-/// Length of one agent's observation.
-pub fn obs_dim(n_groups: usize, k: usize, max_obstacles: usize, conflict_features: bool) -> usize {
-    7 + n_groups + 7 * k + per_obstacle(conflict_features) * max_obstacles
+/// Length of one agent's observation with `group_width` subgroup entries (G for the one-hot,
+/// 2 for the grid position: [`SubgroupFeature::width`]).
+pub fn obs_dim(
+    group_width: usize,
+    k: usize,
+    max_obstacles: usize,
+    conflict_features: bool,
+) -> usize {
+    7 + group_width + 7 * k + per_obstacle(conflict_features) * max_obstacles
 }
 
 /// Time to closest approach (clamped to [0, cap]) and the relative position then, for a
@@ -74,9 +91,10 @@ pub fn closest_approach(rel: Vector3<f64>, w: Vector3<f64>, cap: f64) -> (f64, V
     (t, rel + t * w)
 }
 
-/// Length of the global state.
-pub fn state_dim(n_drones: usize, max_obstacles: usize) -> usize {
-    7 * n_drones + 13 * max_obstacles + 1
+/// Length of the global state with `obstacle_slots` obstacle slots
+/// ([`crate::config::ScenarioConfig::state_obstacle_slots`]).
+pub fn state_dim(n_drones: usize, obstacle_slots: usize) -> usize {
+    7 * n_drones + 13 * obstacle_slots + 1
 }
 
 #[inline]
@@ -92,9 +110,36 @@ fn put3(out: &mut [f32], at: &mut usize, v: Vector3<f64>, scale: f64) {
     }
 }
 
-/// Writes drone `i`'s observation into `out` (length `obs_dim`), finding the neighbours by
-/// comparing every pair (the reference). `scratch` holds at least N entries (reused for the
-/// neighbour search: no allocation).
+/// One obstacle's filter estimate as the observations use it: p̂ (m), v̂ (m/s) and the
+/// horizon-end prediction p̂(k + N_h) = p̂ + N_h·Ts·v̂ (m), world frame. Computed once per step
+/// by [`obstacle_views`]; [`ObstacleView::of`] is the same expression.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ObstacleView {
+    pub est: Vector3<f64>,
+    pub vel: Vector3<f64>,
+    pub pred: Vector3<f64>,
+}
+
+impl ObstacleView {
+    #[inline]
+    pub fn of(f: &crate::kalman::CvKalman, horizon: usize) -> Self {
+        Self {
+            est: f.position(),
+            vel: f.velocity(),
+            pred: f.predict_position(horizon),
+        }
+    }
+}
+
+/// Every filter's [`ObstacleView`], in scenario order, into `out`.
+pub fn obstacle_views(w: &World, out: &mut Vec<ObstacleView>) {
+    out.clear();
+    out.extend(w.filters.iter().map(|f| ObstacleView::of(f, w.cfg.horizon)));
+}
+
+/// Writes drone `i`'s observation into `out` (length `obs_dim`) by comparing every pair (the
+/// reference): the neighbours by a selection over all drones, the obstacles by testing every
+/// filter. `scratch` holds at least N entries (no allocation).
 pub fn write_agent_obs(
     w: &World,
     i: usize,
@@ -110,20 +155,140 @@ pub fn write_agent_obs(
         |j| w.alive[j],
         scratch,
     );
-    write_agent_obs_with(w, i, progress, &scratch[..k], out);
+    let at = write_own_and_neighbors(w, i, progress, &scratch[..k], out);
+    let oc = &w.cfg.observation;
+    let (p, v) = (w.pos[i], w.vel[i]);
+    let view = |o: usize| ObstacleView::of(&w.filters[o], w.cfg.horizon);
+    match oc.obstacle_slots {
+        ObstacleSlots::ScenarioOrder => {
+            for o in 0..w.filters.len().min(oc.max_obstacles) {
+                let ob = view(o);
+                if visible(oc, ob.est - p) {
+                    write_obstacle_slot(
+                        oc,
+                        &ob,
+                        p,
+                        v,
+                        &mut out[at + per_obstacle(oc.conflict_features) * o..],
+                    );
+                }
+            }
+        }
+        ObstacleSlots::Nearest => {
+            // Every visible obstacle as (squared horizontal distance, index), then a partial
+            // selection sort of the first `max_obstacles` (the order of `knn_all_pairs`).
+            let mut cand: Vec<(f64, usize)> = (0..w.filters.len())
+                .filter_map(|o| {
+                    let rel = view(o).est - p;
+                    visible(oc, rel).then(|| (horizontal_sq(rel), o))
+                })
+                .collect();
+            let m = cand.len();
+            let k = oc.max_obstacles.min(m);
+            for a in 0..k {
+                let mut best = a;
+                for b in (a + 1)..m {
+                    if cand[b] < cand[best] {
+                        best = b;
+                    }
+                }
+                cand.swap(a, best);
+            }
+            let per = per_obstacle(oc.conflict_features);
+            for (a, &(_, o)) in cand[..k].iter().enumerate() {
+                write_obstacle_slot(oc, &view(o), p, v, &mut out[at + per * a..]);
+            }
+        }
+    }
 }
 
-/// Writes drone `i`'s observation into `out` given its neighbours: the K nearest live
-/// drones ≠ i as (squared distance, index), ascending by distance, ties by index.
-pub fn write_agent_obs_with(
+/// Writes drone `i`'s observation into `out` given its neighbours (the K nearest live drones
+/// ≠ i as (squared distance, index), ascending by distance, ties by index), the step's
+/// [`ObstacleView`]s and a spatial index over their estimates (`obstacle_grid`, built from
+/// `views[o].est` with every obstacle included): the indexed equivalent of
+/// [`write_agent_obs`], bit-identical. `top` holds at least `max_obstacles` entries.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the per-step buffers of the indexed search, passed explicitly"
+)]
+pub fn write_agent_obs_indexed(
+    w: &World,
+    i: usize,
+    progress: f64,
+    neighbors: &[(f64, usize)],
+    views: &[ObstacleView],
+    obstacle_grid: &UniformGrid,
+    top: &mut [(f64, usize)],
+    out: &mut [f32],
+) {
+    let at = write_own_and_neighbors(w, i, progress, neighbors, out);
+    let oc = &w.cfg.observation;
+    let (p, v) = (w.pos[i], w.vel[i]);
+    let per = per_obstacle(oc.conflict_features);
+    // Visible means a horizontal distance < R: within the query square of half-side R.
+    match oc.obstacle_slots {
+        ObstacleSlots::ScenarioOrder => {
+            obstacle_grid.for_each_near(p, oc.obstacle_range_m, |o, _| {
+                if o < oc.max_obstacles && visible(oc, views[o].est - p) {
+                    write_obstacle_slot(oc, &views[o], p, v, &mut out[at + per * o..]);
+                }
+            });
+        }
+        ObstacleSlots::Nearest => {
+            let k = oc.max_obstacles;
+            let mut count = 0usize;
+            obstacle_grid.for_each_near(p, oc.obstacle_range_m, |o, _| {
+                let rel = views[o].est - p;
+                if !visible(oc, rel) {
+                    return;
+                }
+                // Insertion into the sorted top-k by (squared distance, index): the result
+                // does not depend on the order in which candidates arrive.
+                let cand = (horizontal_sq(rel), o);
+                let mut slot = if count < k {
+                    count += 1;
+                    count - 1
+                } else if cand < top[k - 1] {
+                    k - 1
+                } else {
+                    return;
+                };
+                while slot > 0 && cand < top[slot - 1] {
+                    top[slot] = top[slot - 1];
+                    slot -= 1;
+                }
+                top[slot] = cand;
+            });
+            for (a, &(_, o)) in top[..count].iter().enumerate() {
+                write_obstacle_slot(oc, &views[o], p, v, &mut out[at + per * a..]);
+            }
+        }
+    }
+}
+
+/// Is an obstacle estimate at `rel` (relative to the drone, m) visible: horizontal distance
+/// below `obstacle_range_m`.
+#[inline]
+fn visible(oc: &ObservationConfig, rel: Vector3<f64>) -> bool {
+    !(rel.xy().norm() >= oc.obstacle_range_m)
+}
+
+/// The ranking key of [`ObstacleSlots::Nearest`]: dx·dx + dy·dy, m².
+#[inline]
+fn horizontal_sq(rel: Vector3<f64>) -> f64 {
+    rel.x * rel.x + rel.y * rel.y
+}
+
+/// Zeroes `out` and writes the own-state, subgroup and neighbour entries; returns the index of
+/// the first obstacle slot.
+fn write_own_and_neighbors(
     w: &World,
     i: usize,
     progress: f64,
     neighbors: &[(f64, usize)],
     out: &mut [f32],
-) {
-    let cfg = &w.cfg;
-    let oc = &cfg.observation;
+) -> usize {
+    let oc = &w.cfg.observation;
     out.fill(0.0);
     let mut at = 0;
     let p = w.pos[i];
@@ -131,37 +296,58 @@ pub fn write_agent_obs_with(
     put3(out, &mut at, p - w.slot(i), OWN_POS_SCALE);
     put3(out, &mut at, v - w.formation.cruise, OWN_VEL_SCALE);
     put(out, &mut at, progress, 1.0);
-    out[at + w.formation.group_of(i)] = 1.0;
-    at += w.formation.n_groups;
+    let f = &w.formation;
+    let g = f.group_of(i);
+    match oc.subgroup_feature {
+        SubgroupFeature::OneHot => {
+            out[at + g] = 1.0;
+            at += f.n_groups;
+        }
+        SubgroupFeature::GridPosition => {
+            let (row, col) = (g / f.columns, g % f.columns);
+            let (rows, cols) = (f.rows(), f.columns.min(f.n_groups));
+            let frac = |x: usize, n: usize| {
+                if n > 1 {
+                    2.0 * x as f64 / (n - 1) as f64 - 1.0
+                } else {
+                    0.0
+                }
+            };
+            put(out, &mut at, frac(row, rows), 1.0);
+            put(out, &mut at, frac(col, cols), 1.0);
+        }
+    }
 
     for (a, &(_, j)) in neighbors.iter().enumerate().take(oc.k_neighbors) {
-        let base = at + 7 * a;
-        let mut q = base;
+        let mut q = at + 7 * a;
         put3(out, &mut q, w.pos[j] - p, NEIGHBOR_POS_SCALE);
         put3(out, &mut q, w.vel[j] - v, NEIGHBOR_VEL_SCALE);
         out[q] = 1.0;
     }
-    at += 7 * oc.k_neighbors;
+    at + 7 * oc.k_neighbors
+}
 
+/// Writes one visible obstacle's slot at the start of `out` for a drone at `p` moving at `v`.
+#[inline]
+fn write_obstacle_slot(
+    oc: &ObservationConfig,
+    ob: &ObstacleView,
+    p: Vector3<f64>,
+    v: Vector3<f64>,
+    out: &mut [f32],
+) {
     let range = oc.obstacle_range_m;
-    let per = per_obstacle(oc.conflict_features);
-    for (o, f) in w.filters.iter().enumerate().take(oc.max_obstacles) {
-        let est = f.position();
-        let rel = est - p;
-        if rel.xy().norm() >= range {
-            continue;
-        }
-        let mut q = at + per * o;
-        put3(out, &mut q, rel, range);
-        put3(out, &mut q, f.velocity(), OBSTACLE_VEL_SCALE);
-        put3(out, &mut q, f.predict_position(cfg.horizon) - p, range);
-        out[q] = 1.0;
-        q += 1;
-        if oc.conflict_features {
-            let (t, miss) = closest_approach(rel, f.velocity() - v, CONFLICT_TIME_CAP_S);
-            put(out, &mut q, t, CONFLICT_TIME_CAP_S);
-            put3(out, &mut q, miss, CONFLICT_MISS_SCALE);
-        }
+    let rel = ob.est - p;
+    let mut q = 0;
+    put3(out, &mut q, rel, range);
+    put3(out, &mut q, ob.vel, OBSTACLE_VEL_SCALE);
+    put3(out, &mut q, ob.pred - p, range);
+    out[q] = 1.0;
+    q += 1;
+    if oc.conflict_features {
+        let (t, miss) = closest_approach(rel, ob.vel - v, CONFLICT_TIME_CAP_S);
+        put(out, &mut q, t, CONFLICT_TIME_CAP_S);
+        put3(out, &mut q, miss, CONFLICT_MISS_SCALE);
     }
 }
 
@@ -176,7 +362,7 @@ pub fn write_state(w: &World, progress: f64, out: &mut [f32]) {
         put3(out, &mut at, w.vel[i] - vc, STATE_VEL_SCALE);
         put(out, &mut at, if w.alive[i] { 1.0 } else { 0.0 }, 1.0);
     }
-    for o in 0..w.cfg.observation.max_obstacles {
+    for o in 0..w.cfg.state_obstacle_slots() {
         if let (Some(ob), Some(f)) = (w.obstacles.get(o), w.filters.get(o)) {
             put3(out, &mut at, ob.pos - c, STATE_POS_SCALE);
             put3(out, &mut at, ob.vel, STATE_VEL_SCALE);

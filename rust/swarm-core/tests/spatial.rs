@@ -210,3 +210,126 @@ fn grid_equals_all_pairs_on_swarms_up_to_2000_drones() {
         lockstep(c.clone(), 200, 1.0, seed);
     }
 }
+
+/// The `nearest` obstacle slots and the grid-position subgroup feature: the indexed
+/// observation (a grid over the obstacle estimates) equals the all-pairs reference (every
+/// filter tested, a selection sort) after every step, on large swarms with more obstacles
+/// than slots.
+#[test]
+fn nearest_obstacle_slots_equal_the_all_pairs_reference() {
+    use swarm_core::config::{ObstacleSlots, SubgroupFeature};
+    // The 120-drone large preset, then many obstacles among a crowded swarm with 2 slots.
+    let mut c = ScenarioConfig::large_with(30);
+    assert_eq!(c.observation.obstacle_slots, ObstacleSlots::Nearest);
+    lockstep(c.clone(), 160, 1.0, 11);
+    c.observation.conflict_features = true;
+    lockstep(c, 60, 0.3, 12);
+    let mut c = crowded();
+    c.swarm.n_groups = 60;
+    c.observation.obstacle_slots = ObstacleSlots::Nearest;
+    c.observation.subgroup_feature = SubgroupFeature::GridPosition;
+    c.swarm.columns = 6;
+    c.observation.max_obstacles = 2;
+    c.observation.obstacle_range_m = 25.0;
+    if let ObstaclesConfig::Random(r) = &mut c.obstacles {
+        r.count = [12, 20];
+        r.crossing_time_s = [0.5, 4.0];
+        r.crossing_offset_m = [0.0, 40.0];
+        r.lateral_offset_m = [-20.0, 20.0];
+    }
+    for seed in 13..16 {
+        lockstep(c.clone(), 80, 1.0, seed);
+    }
+}
+
+/// What [`ObstacleSlots::Nearest`] promises, against a brute-force sort written here: slot a
+/// holds the a-th visible obstacle by (dx·dx + dy·dy, index), with exact distance ties (four
+/// obstacles at the same horizontal distance of a drone, at different altitudes, and two at
+/// the same place) broken by the smaller index; an obstacle at exactly the range is not
+/// visible. Checked for every drone in both searches, at reset and over steps.
+#[test]
+fn nearest_slots_follow_the_stated_rule_with_ties() {
+    use swarm_core::config::{MotionModel, ObstacleSlots, ObstacleSpec, SensorConfig};
+    let mut c = ScenarioConfig::paper();
+    c.sensor = SensorConfig {
+        noise_sigma_m: 0.0,
+        ..SensorConfig::default()
+    };
+    // Drone 0 starts at (23, 0, 10) (front diamond, front slot).
+    let d0 = [23.0, 0.0, 10.0];
+    let at = |dx: f64, dy: f64, dz: f64, vy: f64| ObstacleSpec {
+        position_m: [d0[0] + dx, d0[1] + dy, d0[2] + dz],
+        velocity_mps: [15.0, vy, 0.0],
+        motion: MotionModel::ConstantVelocity,
+    };
+    c.obstacles = ObstaclesConfig::Explicit {
+        obstacles: vec![
+            at(0.0, 60.0, 0.0, 0.0), // exactly at the range: invisible to drone 0
+            at(0.0, -30.0, 2.0, 0.0),
+            at(30.0, 0.0, 0.0, 0.0),
+            at(-30.0, 0.0, -3.0, 0.0),
+            at(0.0, 30.0, 1.0, 0.0),
+            at(18.0, 24.0, 0.0, 0.0), // 30 m too (18² + 24² = 900)
+            at(30.0, 0.0, 0.0, 0.0),  // same place as obstacle 2
+            at(12.0, 5.0, 0.0, 0.5),  // 13 m: the nearest
+        ],
+    };
+    c.observation.obstacle_slots = ObstacleSlots::Nearest;
+    c.observation.max_obstacles = 4;
+    c.episode_steps = 30;
+    c.validate().unwrap();
+    let base = 7 + 3 + 7 * c.observation.k_neighbors;
+    for search in [PairSearch::AllPairs, PairSearch::Grid] {
+        let mut env = SwarmEnv::new(c.clone(), 0).unwrap();
+        env.set_pair_search(search);
+        env.reset(Some(0));
+        let d = env.obs_dim();
+        let mut checked_ties = false;
+        for k in 0..20 {
+            let w = &env.world;
+            let range = c.observation.obstacle_range_m;
+            for i in 0..env.n_drones() {
+                let p = w.pos[i];
+                let mut vis: Vec<(f64, usize)> = w
+                    .filters
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(o, f)| {
+                        let r = f.position() - p;
+                        let d2 = r.x * r.x + r.y * r.y;
+                        (d2.sqrt() < range).then_some((d2, o))
+                    })
+                    .collect();
+                vis.sort_by(|a, b| a.partial_cmp(b).unwrap());
+                if k == 0 && i == 0 {
+                    let order: Vec<usize> = vis.iter().map(|v| v.1).collect();
+                    assert_eq!(order, [7, 1, 2, 3, 4, 5, 6], "the rule itself");
+                    checked_ties = true;
+                }
+                let row = &env.observations()[i * d..(i + 1) * d];
+                for a in 0..4 {
+                    let slot = &row[base + 10 * a..base + 10 * (a + 1)];
+                    match vis.get(a) {
+                        None => assert!(slot.iter().all(|&x| x == 0.0), "slot {a} empty"),
+                        Some(&(_, o)) => {
+                            let rel = w.filters[o].position() - p;
+                            let want: Vec<f32> = (0..3)
+                                .map(|c| (rel[c] / range).clamp(-1.0, 1.0) as f32)
+                                .collect();
+                            assert_eq!(
+                                &slot[..3],
+                                &want[..],
+                                "{search:?} step {k} drone {i} slot {a}"
+                            );
+                            let v = w.filters[o].velocity();
+                            assert_eq!(slot[3], (v.x / 20.0).clamp(-1.0, 1.0) as f32);
+                            assert_eq!(slot[9], 1.0);
+                        }
+                    }
+                }
+            }
+            env.step(&vec![0.0; 3 * env.n_drones()]).unwrap();
+        }
+        assert!(checked_ties);
+    }
+}
