@@ -35,10 +35,11 @@ pub struct EpisodeEnd {
     pub collisions: usize,
 }
 
-/// One world and its output buffers.
+/// One world and its output buffers (its current observations are the env's own).
 struct Slot {
     env: SwarmEnv,
-    obs: Vec<f32>,
+    /// The observations of the step that ended the last episode (swapped out of the env
+    /// before its reset: no copy).
     final_obs: Vec<f32>,
     /// Global state (S) at the end of the episode that ended in the last step.
     final_state: Vec<f32>,
@@ -56,8 +57,7 @@ struct Slot {
 impl Slot {
     fn new(env: SwarmEnv) -> Self {
         let (n, d) = (env.n_drones(), env.obs_dim());
-        let mut s = Self {
-            obs: vec![0.0; n * d],
+        Self {
             final_obs: vec![0.0; n * d],
             final_state: vec![0.0; env.state_dim()],
             rewards: vec![0.0; n],
@@ -69,14 +69,11 @@ impl Slot {
             final_causes: vec![Cause::None; n],
             ret: 0.0,
             env,
-        };
-        s.obs.copy_from_slice(s.env.observations());
-        s
+        }
     }
 
     fn reset(&mut self, seed: Option<u64>) {
         self.env.reset(seed);
-        self.obs.copy_from_slice(self.env.observations());
         self.rewards.fill(0.0);
         self.terminated.fill(false);
         self.truncated.fill(false);
@@ -104,7 +101,7 @@ impl Slot {
                     self.truncated[i] = !self.terminated[i];
                 }
             }
-            self.final_obs.copy_from_slice(env.observations());
+            env.swap_observations(&mut self.final_obs);
             env.write_state(&mut self.final_state);
             let m = env.metrics();
             self.end = EpisodeEnd {
@@ -118,7 +115,6 @@ impl Slot {
             self.ret = 0.0;
             env.reset(None);
         }
-        self.obs.copy_from_slice(env.observations());
     }
 }
 
@@ -251,7 +247,7 @@ impl BatchEnv {
     pub fn write_observations(&self, out: &mut [f32]) {
         let w = self.n * self.obs_dim;
         for (s, o) in self.slots.iter().zip(out.chunks_mut(w)) {
-            o.copy_from_slice(&s.obs);
+            o.copy_from_slice(s.env.observations());
         }
     }
     /// Length S of one world's global state (see [`SwarmEnv::write_state`]).

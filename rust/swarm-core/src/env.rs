@@ -209,10 +209,10 @@ impl SwarmEnv {
         self.acting.fill(true);
         self.metrics = MetricsAccumulator::with_obstacles(self.world.obstacles.len());
         self.report.clear();
-        self.record_step_metrics();
         if self.search == PairSearch::Grid {
             self.build_grid(0.0);
         }
+        self.record_step_metrics();
         self.write_observations();
     }
 
@@ -546,8 +546,19 @@ impl SwarmEnv {
         let r_zone = w.cfg.encounter_radius_m;
         for (j, f) in w.filters.iter().enumerate() {
             let est = f.position();
-            let inside =
-                (0..w.n_drones()).any(|i| w.alive[i] && (w.pos[i] - est).xy().norm() < r_zone);
+            let near = |i: usize| w.alive[i] && (w.pos[i] - est).xy().norm() < r_zone;
+            let inside = match self.search {
+                PairSearch::AllPairs => (0..w.n_drones()).any(near),
+                // The grid holds every drone that acted (a superset of the live ones) at its
+                // current position: the candidates within the zone's square.
+                PairSearch::Grid => {
+                    let mut inside = false;
+                    self.pairs.grid.for_each_near(est, r_zone, |i, _| {
+                        inside = inside || near(i);
+                    });
+                    inside
+                }
+            };
             self.metrics.conflict_zone(j, w.k, inside);
         }
         self.metrics.m.steps = w.k;
@@ -633,6 +644,19 @@ impl SwarmEnv {
     pub fn observations(&self) -> &[f32] {
         &self.obs
     }
+    /// Exchanges the observation buffer with `buf` (of the same length, N × obs_dim), which
+    /// then holds the current observations, without a copy. The env's buffer is left with
+    /// `buf`'s old contents: only for a caller that resets next (every reset and step rewrites
+    /// every row). Panics on a length mismatch.
+    pub(crate) fn swap_observations(&mut self, buf: &mut Vec<f32>) {
+        assert_eq!(
+            buf.len(),
+            self.obs.len(),
+            "observation buffers differ in length"
+        );
+        std::mem::swap(&mut self.obs, buf);
+    }
+
     /// Rewards of the last step (0 for drones that were not acting).
     pub fn rewards(&self) -> &[f64] {
         &self.rewards
