@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import secrets
+from itertools import compress
 from typing import Any, cast
 
 import numpy as np
@@ -204,33 +205,31 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
             raise TypeError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
         buf = self._actions
         buf.fill(0.0)
-        index = self._index
         live = self.agents
         if not self._fast_actions(actions, live, buf):
             self._parse_actions(actions, live, buf)
         obs, rew, term, trunc, acting, causes = self._core.step(buf)
         names = self.possible_agents
-        # One pass over the rows; every agent of the common all-acting step without lookups.
+        # C-level passes over the rows (zip / compress), no per-agent lookups.
         if all(acting):
             agents = names
-            observations = dict(zip(names, obs))
-            rewards = dict(zip(names, rew))
-            terminations = dict(zip(names, term))
-            truncations = dict(zip(names, trunc))
         else:
-            idx = [i for i, a in enumerate(acting) if a]
-            agents = [names[i] for i in idx]
-            observations = {names[i]: obs[i] for i in idx}
-            rewards = {names[i]: rew[i] for i in idx}
-            terminations = {names[i]: term[i] for i in idx}
-            truncations = {names[i]: trunc[i] for i in idx}
+            agents = list(compress(names, acting))
+            obs = obs[np.asarray(acting, bool)]
+            rew = list(compress(rew, acting))
+            term = list(compress(term, acting))
+            trunc = list(compress(trunc, acting))
+        observations = dict(zip(agents, obs))
+        rewards = dict(zip(agents, rew))
+        terminations = dict(zip(agents, term))
+        truncations = dict(zip(agents, trunc))
         infos: Infos = {a: {} for a in agents}
         if any(causes):
-            for a in agents:
-                c = causes[index[a]]
+            # Only drones that acted have a cause.
+            for i, c in enumerate(causes):
                 if c:
-                    infos[a]["cause"] = CAUSES[c]
-        self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
+                    infos[names[i]]["cause"] = CAUSES[c]
+        self.agents = [a for a, t, u in zip(agents, term, trunc) if not (t or u)]
         if not self.agents:
             m = self._core.metrics()
             for a in agents:
