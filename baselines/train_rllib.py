@@ -10,7 +10,9 @@ One RLModule ``"shared"`` flies every drone (``policy_mapping_fn`` → ``"shared
 (``--env-runners``, Ray actors placed anywhere in the cluster) each step ``--envs-per-runner``
 worlds: ``--adapter batch`` (default) steps the Rust batch (swarm_env.rllib_env.SwarmBatchEnvRunner),
 ``--adapter pettingzoo`` RLlib's MultiAgentEnvRunner over ParallelPettingZooEnv. The learner
-(PPO updates) runs in this driver process.
+(PPO updates) runs in this driver process, or with ``--num-learners L`` in L learner actors
+(one CPU each, anywhere in the cluster, ``--learner-resource`` pins them) that train
+data-parallel on 1/L of every batch and minibatch each.
 
 Writes <out>/checkpoint (``algo.save_to_path``; also every ``--checkpoint-every`` iterations)
 with a sidecar <out>/checkpoint/swarm.json (training worlds, observation options, budget),
@@ -70,6 +72,21 @@ def connect(address: str | None, timeout: float) -> None:
         ray.init(address=address)
     except (ConnectionError, RuntimeError) as e:
         raise ConnectionError(f"cannot join the Ray cluster at --address {address}: {e}") from e
+
+
+def parse_resources(items: list[str], flag: str) -> dict[str, float]:
+    """``NAME[=AMOUNT]`` items (AMOUNT defaults to 1) as Ray custom resources."""
+    resources = {}
+    for item in items:
+        name, _, amount = item.partition("=")
+        try:
+            value = float(amount or 1)
+        except ValueError:
+            value = float("nan")
+        if not name or not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{flag} {item!r}: expected NAME or NAME=AMOUNT with a positive number")
+        resources[name] = value
+    return resources
 
 
 def cluster_summary() -> dict:
@@ -151,6 +168,19 @@ def main(argv=None) -> int:
         help="custom Ray resource each env runner requests (pins runners to nodes started with it)",
     )
     p.add_argument(
+        "--num-learners",
+        type=int,
+        default=0,
+        help="learner actors training data-parallel (0: update in this process); batch sizes stay totals",
+    )
+    p.add_argument(
+        "--learner-resource",
+        action="append",
+        default=[],
+        metavar="NAME[=AMOUNT]",
+        help="custom Ray resource each learner actor requests (pins learners to nodes started with it)",
+    )
+    p.add_argument(
         "--checkpoint-every", type=int, default=10, help="iterations between checkpoints (0: only at the end)"
     )
     p.add_argument("--resume", default=None, metavar="CHECKPOINT", help="continue from this algorithm checkpoint")
@@ -161,20 +191,18 @@ def main(argv=None) -> int:
         address = parse_address(args.address)
     except ValueError as e:
         p.error(str(e))
-    for name in ("env_runners",):
+    for name in ("env_runners", "num_learners"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')} must be ≥ 0")
     if args.envs_per_runner < 1 or not (math.isfinite(args.timesteps) and args.timesteps > 0):
         p.error("--envs-per-runner must be ≥ 1 and --timesteps > 0")
     if not 0 <= args.seed <= protocol.MAX_TRAINING_SEED:
         p.error(f"--seed must be in 0…{protocol.MAX_TRAINING_SEED}")
-    resources = {}
-    for item in args.runner_resource:
-        name, _, amount = item.partition("=")
-        try:
-            resources[name] = float(amount or 1)
-        except ValueError:
-            p.error(f"--runner-resource {item!r}: the amount must be a number")
+    try:
+        resources = parse_resources(args.runner_resource, "--runner-resource")
+        learner_resources = parse_resources(args.learner_resource, "--learner-resource")
+    except ValueError as e:
+        p.error(str(e))
 
     try:
         connect(address, args.connect_timeout)
@@ -205,12 +233,15 @@ def main(argv=None) -> int:
         reward_scale=args.reward_scale,
         runner_resources=resources,
         restart_failed_env_runners=not args.no_restart,
+        num_learners=args.num_learners,
+        learner_resources=learner_resources,
     )
     n_worlds = max(args.env_runners, 1) * args.envs_per_runner
     train_seeds = protocol.train_world_seeds(args.seed, n_worlds)
     print(
         f"Ray cluster: {cluster_summary()}; {args.env_runners} env runner(s) × {args.envs_per_runner} worlds "
-        f"({args.adapter}), train batch {cfg.train_batch_size_per_learner} agent-steps",
+        f"({args.adapter}), {args.num_learners or 'local'} learner(s), train batch "
+        f"{cfg.train_batch_size_per_learner * max(args.num_learners, 1)} agent-steps",
         flush=True,
     )
     if args.resume:
@@ -275,6 +306,7 @@ def main(argv=None) -> int:
         "train_seconds": train_seconds,
         "env_runners": args.env_runners,
         "envs_per_runner": args.envs_per_runner,
+        "num_learners": args.num_learners,
         "net": list(args.net),
         "reward_scale": args.reward_scale,
         "ray_cluster": cluster_summary(),

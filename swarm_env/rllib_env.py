@@ -536,6 +536,8 @@ def ppo_config(
     restart_failed_env_runners: bool = True,
     sample_timeout_s: float = 120.0,
     health_probe_timeout_s: float = 10.0,
+    num_learners: int = 0,
+    learner_resources: dict[str, float] | None = None,
 ) -> Any:
     """RLlib's PPO (new API stack) with one module ``"shared"`` for every drone.
 
@@ -546,7 +548,13 @@ def ppo_config(
     requests (pins runners to nodes that offer them). Steps are counted in agent-steps.
     ``restart_failed_env_runners``: a lost env runner (its node died) is dropped from
     sampling and restarted when resources allow; training goes on with the healthy ones
-    (health probes time out after ``health_probe_timeout_s``). Off: the first failure raises."""
+    (health probes time out after ``health_probe_timeout_s``). Off: the first failure raises.
+
+    ``num_learners``: 0 updates the module in this (driver) process; L ≥ 1 starts L learner
+    actors (one CPU each, anywhere in the cluster; ``learner_resources`` pins them like
+    ``runner_resources``) that train data-parallel (torch DDP over gloo: each learner takes
+    1/L of every iteration's batch and of every minibatch, gradients are averaged), so
+    ``train_batch`` and ``minibatch`` stay the totals of one update whatever L is."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
@@ -556,11 +564,16 @@ def ppo_config(
     for name, v in (("num_env_runners", num_env_runners), ("envs_per_runner", envs_per_runner)):
         if isinstance(v, bool) or not isinstance(v, int) or v < (0 if name == "num_env_runners" else 1):
             raise ValueError(f"{name} must be an int ≥ {0 if name == 'num_env_runners' else 1}, got {v!r}")
+    if isinstance(num_learners, bool) or not isinstance(num_learners, int) or num_learners < 0:
+        raise ValueError(f"num_learners must be an int ≥ 0, got {num_learners!r}")
     ec = {**env_config(scenario, training_seed, reward_scale), "num_envs_per_env_runner": envs_per_runner}
     n = make_config(scenario).n_drones
     rows = max(num_env_runners, 1) * envs_per_runner * n
     if train_batch is None:
         train_batch = 128 * rows
+    shards = max(num_learners, 1)
+    if train_batch < shards or minibatch < shards:
+        raise ValueError(f"train_batch ({train_batch}) and minibatch ({minibatch}) must be ≥ num_learners ({shards})")
     cfg = (
         PPOConfig()
         .framework("torch")
@@ -583,9 +596,14 @@ def ppo_config(
                 model_config=DefaultModelConfig(fcnet_hiddens=list(net), fcnet_activation="tanh", vf_share_layers=False)
             )
         )
+        .learners(
+            num_learners=num_learners,
+            num_cpus_per_learner=1,
+            custom_resources_per_learner=dict(learner_resources or {}),
+        )
         .training(
-            train_batch_size_per_learner=int(train_batch),
-            minibatch_size=int(minibatch),
+            train_batch_size_per_learner=-(-int(train_batch) // shards),
+            minibatch_size=-(-int(minibatch) // shards),
             num_epochs=int(epochs),
             lr=float(lr),
             gamma=0.99,

@@ -217,6 +217,10 @@ def test_config_rejects_bad_values():
         rllib_env.ppo_config("vector")
     with pytest.raises(ValueError, match="envs_per_runner"):
         rllib_env.ppo_config(envs_per_runner=0)
+    with pytest.raises(ValueError, match="num_learners"):
+        rllib_env.ppo_config(num_learners=-1)
+    with pytest.raises(ValueError, match="num_learners"):
+        rllib_env.ppo_config(num_learners=4, minibatch=2)
     with pytest.raises(ValueError, match="reward_scale"):
         rllib_env.env_config(reward_scale=float("nan"))
     with pytest.raises(ValueError, match="training seed"):
@@ -470,6 +474,50 @@ def test_shared_ppo_samples_on_both_nodes_and_restores_from_a_checkpoint(cluster
     assert rows[0]["seed"] == 1_000_000 and "collisions" in rows[0]
     with pytest.raises(ValueError, match="training worlds"):
         ev.evaluate(f"rllib:{ckpt}", "random", episodes=1, seed=2, progress=False)
+
+
+def test_learners_on_both_nodes_train_data_parallel(cluster):
+    """``num_learners=2`` pinned one per node: both learner actors take half of every batch,
+    DDP keeps their modules identical after the update, and the update changed the module."""
+    cfg = rllib_env.ppo_config(
+        "batch",
+        num_env_runners=0,
+        envs_per_runner=2,
+        train_batch=2 * 12 * 32,
+        minibatch=256,
+        epochs=1,
+        num_learners=2,
+        learner_resources={"swarm_runner": 1},
+    )
+    assert cfg.train_batch_size_per_learner == 2 * 12 * 16 and cfg.minibatch_size == 128
+    algo = cfg.build_algo()
+
+    def snapshot():
+        out = algo.learner_group.foreach_learner(
+            lambda learner: (
+                ray.get_runtime_context().get_node_id(),
+                {
+                    k: v.copy()
+                    for k, v in learner.get_state(components="rl_module/shared")["rl_module"]["shared"].items()
+                },
+            )
+        )
+        return [r.get() for r in out]
+
+    try:
+        before = snapshot()
+        r = algo.train()
+        after = snapshot()
+    finally:
+        algo.stop()
+    assert r["learners"][rllib_env.SHARED]["num_module_steps_trained"] >= 2 * 12 * 32
+    assert len(after) == 2
+    assert {node for node, _ in after} == {n["NodeID"] for n in ray.nodes() if n["Alive"]}
+    (_, w0), (_, w1) = after
+    assert set(w0) == set(w1)
+    for k in w0:
+        np.testing.assert_array_equal(w0[k], w1[k])
+    assert any(not np.array_equal(before[0][1][k], w0[k]) for k in w0), "the learners did not update"
 
 
 def test_losing_the_worker_node_mid_training_does_not_hang(cluster, tmp_path):
