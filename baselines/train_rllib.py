@@ -183,7 +183,12 @@ def main(argv=None) -> int:
     p.add_argument(
         "--checkpoint-every", type=int, default=10, help="iterations between checkpoints (0: only at the end)"
     )
-    p.add_argument("--resume", default=None, metavar="CHECKPOINT", help="continue from this algorithm checkpoint")
+    p.add_argument(
+        "--resume",
+        default=None,
+        metavar="CHECKPOINT",
+        help="continue from this algorithm checkpoint (same --seed; the sidecar records it and the total time)",
+    )
     p.add_argument("--no-restart", action="store_true", help="do not restart failed env runners (fail instead)")
     args = p.parse_args(argv)
 
@@ -203,6 +208,19 @@ def main(argv=None) -> int:
         learner_resources = parse_resources(args.learner_resource, "--learner-resource")
     except ValueError as e:
         p.error(str(e))
+
+    prior: dict = {}
+    if args.resume:
+        from swarm_env.rllib_policy import read_sidecar
+
+        if not Path(args.resume).is_dir():
+            p.error(f"--resume {args.resume!r}: no checkpoint directory there")
+        prior = read_sidecar(args.resume)
+        if prior.get("training_seed", args.seed) != args.seed:
+            p.error(
+                f"--resume {args.resume!r} was trained with --seed {prior['training_seed']}, not {args.seed}: "
+                "its training worlds would be mislabelled"
+            )
 
     try:
         connect(address, args.connect_timeout)
@@ -311,7 +329,13 @@ def main(argv=None) -> int:
         "reward_scale": args.reward_scale,
         "ray_cluster": cluster_summary(),
         "runners": runners,
+        "train_seconds_total": train_seconds + float(prior.get("train_seconds_total", prior.get("train_seconds", 0.0))),
     }
+    if args.resume:
+        meta["resumed_from"] = {
+            "checkpoint": args.resume,
+            **{k: prior.get(k) for k in ("timesteps", "iterations", "train_seconds_total", "train_seconds", "command")},
+        }
     write_sidecar(ckpt, **meta)
     print(f"saved {ckpt} ({it} iterations, {steps:,} agent-steps, {train_seconds:.0f} s)")
     for rr in runners:

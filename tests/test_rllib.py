@@ -227,24 +227,25 @@ def test_config_rejects_bad_values():
         rllib_env.env_config(training_seed=100)
 
 
-def test_committed_rllib_model_reproduces_its_first_held_out_episodes():
-    """models/rllib_s0 (the README's RLlib result) re-flies its committed evaluation."""
+@pytest.mark.parametrize("name", ["rllib_s0", "rllib_3m_s0", "rllib_3m_s1", "rllib_3m_s2"])
+def test_committed_rllib_model_reproduces_its_first_held_out_episodes(name):
+    """The committed RLlib checkpoints (the README's RLlib results) re-fly their evaluations."""
     import csv
 
     from swarm_env import evaluate as ev
 
-    model = ROOT / "models" / "rllib_s0"
+    model = ROOT / "models" / name
     assert sum(f.stat().st_size for f in model.rglob("*") if f.is_file()) <= 5 * 2**20
     meta = json.loads((model / "swarm.json").read_text())
     assert all(hi < 1_000_000 for _, hi in meta["train_world_seeds"])
-    rows = list(csv.DictReader((ROOT / "docs/results/learned/rllib_s0/eval_rllib.csv").open()))
+    rows = list(csv.DictReader((ROOT / f"docs/results/learned/{name}/eval_rllib.csv").open()))
     assert len(rows) == 100 and int(rows[0]["seed"]) == 1_000_000
     got = ev.evaluate(f"rllib:{model}", "random", episodes=3, seed=1_000_000, progress=False)
     for want, have in zip(rows[:3], got):
         assert int(want["collisions"]) == have["collisions"]
         assert int(want["survivors"]) == have["survivors"]
         assert float(want["formation_rms_m"]) == pytest.approx(have["formation_rms_m"], rel=1e-3, abs=1e-3)
-    summary = json.loads((ROOT / "docs/results/learned/rllib_s0/eval_rllib.json").read_text())
+    summary = json.loads((ROOT / f"docs/results/learned/{name}/eval_rllib.json").read_text())
     assert summary["collision_rate"] == sum(int(r["collisions"]) > 0 for r in rows) / 100
 
 
@@ -283,6 +284,27 @@ def test_unreachable_address_fails_fast_with_a_clear_message(tmp_path):
         timeout=120,
     )
     assert bad.returncode == 2 and "--address must be 'auto' or HOST:PORT" in bad.stderr
+
+
+def test_resume_refuses_a_checkpoint_of_another_training_seed(tmp_path):
+    """Its training worlds would be recorded under the wrong seed: refused before Ray starts."""
+    from swarm_env.rllib_policy import write_sidecar
+
+    write_sidecar(tmp_path, training_seed=0, timesteps=10, train_seconds=1.0)
+    bad = subprocess.run(
+        [sys.executable, str(ROOT / "baselines/train_rllib.py"), "--resume", str(tmp_path), "--seed", "1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert bad.returncode == 2 and "was trained with --seed 0, not 1" in bad.stderr
+    missing = subprocess.run(
+        [sys.executable, str(ROOT / "baselines/train_rllib.py"), "--resume", str(tmp_path / "nope")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert missing.returncode == 2 and "no checkpoint directory" in missing.stderr
 
 
 def test_cli_rejects_a_missing_checkpoint(tmp_path, capsys):
