@@ -343,7 +343,8 @@ def bench_scaling(
 ) -> list[dict[str, Any]]:
     """Per-drone step cost vs swarm size N on the ``large`` family of scenarios
     (``ScenarioConfig.large(N // 4)``: a grid of N/4 diamonds with obstacles scaled with its
-    extent; N = 12 is the ``random`` scenario), random actions: the Rust core with the
+    extent and a constant-size observation; N = 12 has the ``random`` scenario's swarm and
+    obstacles), random actions: the Rust core with the
     spatial grid and with the all-pairs reference, the PettingZoo ParallelEnv, the batch
     engine (``BatchEnv.step_into``, ≈ 2,400 rows) and the batched expert (one world,
     observation + expert action + env step per control step, from the episode start)."""
