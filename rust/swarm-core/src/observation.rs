@@ -270,7 +270,10 @@ pub fn write_agent_obs_indexed(
 /// below `obstacle_range_m`.
 #[inline]
 fn visible(oc: &ObservationConfig, rel: Vector3<f64>) -> bool {
-    !(rel.xy().norm() >= oc.obstacle_range_m)
+    // Not `>= R`, exactly as the v0 code skipped a slot (NaN, which a validated state never
+    // holds, would count as visible).
+    let d = rel.xy().norm();
+    d < oc.obstacle_range_m || d.is_nan()
 }
 
 /// The ranking key of [`ObstacleSlots::Nearest`]: dx·dx + dy·dy, m².
