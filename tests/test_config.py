@@ -84,3 +84,21 @@ def test_other_swarm_sizes():
 def test_replace_revalidates():
     with pytest.raises(ValueError, match="horizon"):
         dataclasses.replace(ScenarioConfig.paper(), horizon=0)
+
+
+def test_observation_options_are_validated_by_name():
+    from swarm_env.config import ObservationConfig
+
+    with pytest.raises(ValueError, match=r"observation\.obstacle_slots"):
+        ObservationConfig(obstacle_slots="closest")
+    with pytest.raises(TypeError, match=r"observation\.subgroup_feature"):
+        ObservationConfig(subgroup_feature=1)
+    # Scenario order needs a slot per obstacle; the nearest-obstacle slots take any number.
+    few = dataclasses.replace(ScenarioConfig.large(30).observation, obstacle_slots="scenario_order")
+    with pytest.raises(ValueError, match=r"observation\.max_obstacles"):
+        dataclasses.replace(ScenarioConfig.large(30), observation=few)
+    cfg = dataclasses.replace(
+        ScenarioConfig.paper(), observation=ObservationConfig(max_obstacles=1, obstacle_slots="nearest")
+    )
+    core = _core.CoreEnv(cfg.to_json(), 0)
+    assert core.obs_dim == 7 + 3 + 28 + 10 and core.state_dim == 7 * 12 + 13 * 2 + 1
