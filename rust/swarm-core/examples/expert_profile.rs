@@ -1,16 +1,23 @@
 //! Closed-loop expert timing for profiling (also the run used under callgrind): per-run PSO,
 //! per-step control time, medians over all episodes, one thread.
-//! `cargo run --release --example expert_profile -- [paper|random] [paper|adaptive] [episodes] [groups]`
+//! `cargo run --release --example expert_profile -- [paper|random|large] [paper|adaptive] [episodes] [groups]`
 //! (`groups` > 0 replaces the scenario's number of subgroups, 4 drones each: 3 → 12 drones,
-//! 30 → 120, 300 → 1,200). `SWARM_REFERENCE_FITNESS=1` uses the reference PSO fitness.
+//! 30 → 120, 300 → 1,200; `large` is `ScenarioConfig::large_with(groups)`, the grid of
+//! diamonds with scaled obstacles, 300 groups by default). `SWARM_REFERENCE_FITNESS=1` uses
+//! the reference PSO fitness.
 use swarm_core::expert::{run_episode, Expert, ExpertConfig};
 use swarm_core::metrics::percentiles;
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    let groups = args
+        .get(4)
+        .and_then(|s| s.parse::<usize>().ok())
+        .unwrap_or(0);
     let mut sc = match args.get(1).map(String::as_str) {
         Some("random") => ScenarioConfig::random(),
+        Some("large") => ScenarioConfig::large_with(if groups > 0 { groups } else { 300 }),
         _ => ScenarioConfig::paper(),
     };
     let ex = match args.get(2).map(String::as_str) {
@@ -18,10 +25,8 @@ fn main() {
         _ => ExpertConfig::adaptive(),
     };
     let episodes: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(5);
-    if let Some(g) = args.get(4).and_then(|s| s.parse::<usize>().ok()) {
-        if g > 0 {
-            sc.swarm.n_groups = g;
-        }
+    if groups > 0 {
+        sc.swarm.n_groups = groups;
     }
     let (mut pso, mut step, mut mpc) = (Vec::new(), Vec::new(), Vec::new());
     let mut steps = 0usize;

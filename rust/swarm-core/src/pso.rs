@@ -205,13 +205,70 @@ pub struct Pso {
     /// One iteration's random words, `particles × dim × 2` (r1, r2 per coordinate, in draw
     /// order), drawn with one `fill` instead of one call per number.
     rand_words: Vec<u64>,
+    /// The bounds and the global best repeated per particle (particle-major), so that the
+    /// move is one element-wise loop over `particles × dim`.
+    lower_tiled: Vec<f64>,
+    upper_tiled: Vec<f64>,
+    gbest_tiled: Vec<f64>,
 }
 
-/// `rand`'s `StandardUniform` f64 from one 64-bit word: the top 53 bits × 2⁻⁵³, in [0, 1).
-#[inline]
+/// `rand`'s `StandardUniform` f64 from one 64-bit word: the top 53 bits × 2⁻⁵³, in [0, 1)
+/// (the definition [`unit_f64_bits`] is tested against).
+#[cfg(test)]
 fn unit_f64(w: u64) -> f64 {
     const SCALE: f64 = 1.0 / (1u64 << 53) as f64;
     SCALE * (w >> 11) as f64
+}
+
+/// [`unit_f64`] without an integer-to-float conversion instruction (SSE2 has no packed one for
+/// 64-bit integers), so that the move loop vectorises; the same value bit for bit. With
+/// m = w >> 11 < 2⁵³: its low 52 bits become a double exactly as the mantissa of 2⁵² + low
+/// (minus 2⁵²), its bit 52 contributes 0 or 2⁵²; the sum is m exactly (an integer < 2⁵³),
+/// and the scaling by 2⁻⁵³ is exact.
+#[inline(always)]
+fn unit_f64_bits(w: u64) -> f64 {
+    const SCALE: f64 = 1.0 / (1u64 << 53) as f64;
+    const TWO52_BITS: u64 = 0x4330_0000_0000_0000;
+    const TWO52: f64 = (1u64 << 52) as f64;
+    let m = w >> 11;
+    let low = f64::from_bits(TWO52_BITS | (m & ((1u64 << 52) - 1))) - TWO52;
+    let high = f64::from_bits(0u64.wrapping_sub(m >> 52) & TWO52_BITS);
+    SCALE * (low + high)
+}
+
+/// One PSO move of every particle (see the module docs for the update), element-wise over the
+/// particle-major arrays: `words` holds r1, r2 per coordinate in draw order; `gbest`,
+/// `lower`, `upper` are repeated per particle. Same operations in the same order per
+/// coordinate as the per-particle loop, so bit-identical.
+#[allow(clippy::too_many_arguments, reason = "the SoA arrays of one loop")]
+#[inline(never)]
+fn move_all(
+    pos: &mut [f64],
+    vel: &mut [f64],
+    pbest: &[f64],
+    gbest: &[f64],
+    lower: &[f64],
+    upper: &[f64],
+    words: &[u64],
+    [w, c1, c2, vmax]: [f64; 4],
+) {
+    let n = pos.len();
+    let (vel, pbest, gbest) = (&mut vel[..n], &pbest[..n], &gbest[..n]);
+    let (lower, upper, words) = (&lower[..n], &upper[..n], &words[..2 * n]);
+    for e in 0..n {
+        let r1 = unit_f64_bits(words[2 * e]);
+        let r2 = unit_f64_bits(words[2 * e + 1]);
+        let x = pos[e];
+        let vk = w * vel[e] + c1 * r1 * (pbest[e] - x) + c2 * r2 * (gbest[e] - x);
+        // f64::clamp's comparisons, without its bounds assertion (which blocks vectorising).
+        let mut vk = if vk < -vmax { -vmax } else { vk };
+        vk = if vk > vmax { vmax } else { vk };
+        vel[e] = vk;
+        let mut y = x + vk;
+        y = if y < lower[e] { lower[e] } else { y };
+        y = if y > upper[e] { upper[e] } else { y };
+        pos[e] = y;
+    }
 }
 
 /// NaN never compares as an improvement: map it to +∞.
@@ -254,7 +311,17 @@ impl Pso {
             pbest_val: vec![f64::INFINITY; params.particles],
             gbest_pos: vec![0.0; dim],
             rand_words: vec![0; 2 * n],
+            lower_tiled: vec![0.0; n],
+            upper_tiled: vec![0.0; n],
+            gbest_tiled: vec![0.0; n],
         })
+    }
+
+    /// Copies the global best into every particle's row of `gbest_tiled`.
+    fn gbest_tiled_refresh(&mut self, np: usize, d: usize) {
+        for i in 0..np {
+            self.gbest_tiled[i * d..(i + 1) * d].copy_from_slice(&self.gbest_pos);
+        }
     }
 
     /// Problem dimension.
@@ -368,33 +435,64 @@ impl Pso {
         self.gbest_pos
             .copy_from_slice(&self.pbest_pos[gbest_idx * d..(gbest_idx + 1) * d]);
 
+        if !PER_CALL_DRAWS {
+            // The bounds repeated per particle, for the flat move loop below.
+            for i in 0..np {
+                self.lower_tiled[i * d..(i + 1) * d].copy_from_slice(lower);
+                self.upper_tiled[i * d..(i + 1) * d].copy_from_slice(upper);
+            }
+        }
         for _ in 0..self.params.iterations {
-            if !PER_CALL_DRAWS {
+            if PER_CALL_DRAWS {
+                // The reference: move and evaluate one particle at a time, one `rng.random()`
+                // per number.
+                for i in 0..np {
+                    let row = i * d..(i + 1) * d;
+                    let x = &mut self.pos[row.clone()];
+                    let v = &mut self.vel[row.clone()];
+                    let pb = &self.pbest_pos[row.clone()];
+                    for k in 0..d {
+                        let (r1, r2): (f64, f64) = (rng.random(), rng.random());
+                        let vk = w * v[k]
+                            + c1 * r1 * (pb[k] - x[k])
+                            + c2 * r2 * (self.gbest_pos[k] - x[k]);
+                        v[k] = vk.clamp(-vmax, vmax);
+                        x[k] = (x[k] + v[k]).clamp(lower[k], upper[k]);
+                    }
+                    let val = sanitize(f(x, self.pbest_val[i]));
+                    if val < self.pbest_val[i] {
+                        self.pbest_val[i] = val;
+                        self.pbest_pos[row].copy_from_slice(x);
+                    }
+                }
+            } else {
                 // The words `rng.random::<f64>()` would consume, in the same order: a block
                 // RNG's `fill` yields exactly the stream of successive `next_u64` calls.
                 rng.fill(&mut self.rand_words[..]);
-            }
-            for i in 0..np {
-                let row = i * d..(i + 1) * d;
-                let x = &mut self.pos[row.clone()];
-                let v = &mut self.vel[row.clone()];
-                let pb = &self.pbest_pos[row.clone()];
-                let words = &self.rand_words[2 * i * d..2 * (i + 1) * d];
-                for k in 0..d {
-                    let (r1, r2): (f64, f64) = if PER_CALL_DRAWS {
-                        (rng.random(), rng.random())
-                    } else {
-                        (unit_f64(words[2 * k]), unit_f64(words[2 * k + 1]))
-                    };
-                    let vk =
-                        w * v[k] + c1 * r1 * (pb[k] - x[k]) + c2 * r2 * (self.gbest_pos[k] - x[k]);
-                    v[k] = vk.clamp(-vmax, vmax);
-                    x[k] = (x[k] + v[k]).clamp(lower[k], upper[k]);
-                }
-                let val = sanitize(f(x, self.pbest_val[i]));
-                if val < self.pbest_val[i] {
-                    self.pbest_val[i] = val;
-                    self.pbest_pos[row].copy_from_slice(x);
+                // Move every particle first, then evaluate them in order: a particle's move
+                // reads only its own state, its personal best and the global best, which no
+                // evaluation of this iteration changes, so positions, values and the order
+                // of the fitness calls are those of moving and evaluating one at a time. The
+                // move is one flat element-wise loop the compiler vectorises.
+                self.gbest_tiled_refresh(np, d);
+                move_all(
+                    &mut self.pos,
+                    &mut self.vel,
+                    &self.pbest_pos,
+                    &self.gbest_tiled,
+                    &self.lower_tiled,
+                    &self.upper_tiled,
+                    &self.rand_words,
+                    [w, c1, c2, vmax],
+                );
+                for i in 0..np {
+                    let row = i * d..(i + 1) * d;
+                    let x = &self.pos[row.clone()];
+                    let val = sanitize(f(x, self.pbest_val[i]));
+                    if val < self.pbest_val[i] {
+                        self.pbest_val[i] = val;
+                        self.pbest_pos[row].copy_from_slice(x);
+                    }
                 }
             }
             // Synchronous global-best update: strict improvement, lowest index wins ties.
@@ -634,7 +732,23 @@ mod tests {
             let x: f64 = a.random();
             let w: u64 = b.random();
             assert_eq!(x.to_bits(), unit_f64(w).to_bits());
+            assert_eq!(x.to_bits(), unit_f64_bits(w).to_bits());
         }
+        // The edges of the bit trick: bit 52 of w >> 11 set or not, all low bits set or not.
+        for w in [
+            0,
+            1 << 11,
+            u64::MAX,
+            1 << 63,
+            (1 << 63) - 1,
+            (1 << 63) | (1 << 11),
+            ((1u64 << 52) - 1) << 11,
+            0x5555_5555_5555_5555,
+            0xAAAA_AAAA_AAAA_AAAA,
+        ] {
+            assert_eq!(unit_f64_bits(w).to_bits(), unit_f64(w).to_bits(), "{w:#x}");
+        }
+        assert!(unit_f64_bits(u64::MAX) < 1.0);
     }
 
     #[test]

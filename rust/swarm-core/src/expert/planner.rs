@@ -638,12 +638,21 @@ pub(super) struct Terms {
     chunk_end: Vec<usize>,
     chunk_lo: Vec<[f64; 3]>,
     chunk_hi: Vec<[f64; 3]>,
+    /// The terms again, block-major with every block padded to [`CHUNK`] lanes (padding:
+    /// d0 = [`PAD_D0`], always far), so that the blocked fitness computes a block's squared
+    /// distances in one fixed-length loop the compiler vectorises.
+    lane_d0x: Vec<f64>,
+    lane_d0y: Vec<f64>,
+    lane_d0z: Vec<f64>,
+    lane_r: Vec<f64>,
     /// Per subgroup, its first block (G + 1 entries).
     group_chunk: Vec<usize>,
 }
 
 /// Terms per block of the blocked fitness.
 const CHUNK: usize = 8;
+/// d0 components of a padding lane: its squared distance (≈ 3·10²⁰⁰) is beyond any d_min².
+const PAD_D0: f64 = 1e100;
 
 impl Terms {
     fn with_capacity(n: usize, groups: usize) -> Self {
@@ -657,6 +666,10 @@ impl Terms {
             chunk_end: Vec::with_capacity(n / CHUNK + groups + 1),
             chunk_lo: Vec::with_capacity(n / CHUNK + groups + 1),
             chunk_hi: Vec::with_capacity(n / CHUNK + groups + 1),
+            lane_d0x: Vec::with_capacity(n + CHUNK * (groups + 1)),
+            lane_d0y: Vec::with_capacity(n + CHUNK * (groups + 1)),
+            lane_d0z: Vec::with_capacity(n + CHUNK * (groups + 1)),
+            lane_r: Vec::with_capacity(n + CHUNK * (groups + 1)),
             group_chunk: vec![0; groups + 1],
         }
     }
@@ -668,6 +681,10 @@ impl Terms {
         self.chunk_end.clear();
         self.chunk_lo.clear();
         self.chunk_hi.clear();
+        self.lane_d0x.clear();
+        self.lane_d0y.clear();
+        self.lane_d0z.clear();
+        self.lane_r.clear();
         let rho0 = dmin * (1.0 + 1e-6);
         let mut j = 0;
         for g in 0..groups {
@@ -702,6 +719,19 @@ impl Terms {
                 self.chunk_end.push(c1);
                 self.chunk_lo.push(lo);
                 self.chunk_hi.push(hi);
+                for t in c0..c0 + CHUNK {
+                    if t < c1 {
+                        self.lane_d0x.push(self.d0x[t]);
+                        self.lane_d0y.push(self.d0y[t]);
+                        self.lane_d0z.push(self.d0z[t]);
+                        self.lane_r.push(self.r[t]);
+                    } else {
+                        self.lane_d0x.push(PAD_D0);
+                        self.lane_d0y.push(PAD_D0);
+                        self.lane_d0z.push(PAD_D0);
+                        self.lane_r.push(1.0);
+                    }
+                }
                 c0 = c1;
             }
         }
@@ -789,52 +819,82 @@ impl<'a, P: Planner> Fitness<'a, P> {
     #[inline]
     fn penalty_blocked(&self, x: &[f64], c: f64, bound: f64) -> f64 {
         let dpg = P::DIM;
-        let dmin = self.dmin;
-        let far2 = dmin * dmin * (1.0 + 1e-9);
         let t = self.terms;
         let mut pen = 0.0;
         for g in 0..t.group_start.len() - 1 {
-            let (c_first, c_end) = (t.group_chunk[g], t.group_chunk[g + 1]);
-            if c_first == c_end {
+            if t.group_chunk[g] == t.group_chunk[g + 1] {
                 continue;
             }
             let o = dpg * g;
             let sx = x[o] - self.base[o];
             let sy = x[o + 1] - self.base[o + 1];
             let sz = P::dz(x, self.base, o);
-            for ci in c_first..c_end {
-                let (lo, hi) = (&t.chunk_lo[ci], &t.chunk_hi[ci]);
-                // δ outside the block's box: every term of the block is 0.
-                if sx < lo[0] || sx > hi[0] || sy < lo[1] || sy > hi[1] || sz < lo[2] || sz > hi[2]
-                {
-                    continue;
-                }
-                let first = if ci == c_first {
-                    t.group_start[g]
-                } else {
-                    t.chunk_end[ci - 1]
-                };
-                for j in first..t.chunk_end[ci] {
-                    let r = t.r[j];
-                    let dx = t.d0x[j] + r * sx;
-                    let dy = t.d0y[j] + r * sy;
-                    let dz = t.d0z[j] + r * sz;
-                    // Same evaluation order as nalgebra's Vector3::norm: (x² + y²) + z².
-                    let n2 = dx * dx + dy * dy + dz * dz;
-                    if n2 > far2 {
-                        continue;
-                    }
-                    let e = dmin - n2.sqrt();
+            let exited;
+            (pen, exited) = self.group_penalty(g, [sx, sy, sz], c, pen, bound);
+            if exited {
+                return self.w * pen;
+            }
+        }
+        self.w * pen
+    }
+
+    /// Adds subgroup g's terms at δ = Δc_g − base_g (`s`) to the running sum `pen` (in term
+    /// order). Returns the new sum and whether it stopped early because `c + W·pen ≥ bound`.
+    #[inline(always)]
+    fn group_penalty(
+        &self,
+        g: usize,
+        s: [f64; 3],
+        c: f64,
+        mut pen: f64,
+        bound: f64,
+    ) -> (f64, bool) {
+        let dmin = self.dmin;
+        let far2 = dmin * dmin * (1.0 + 1e-9);
+        let t = self.terms;
+        let [sx, sy, sz] = s;
+        let (c_first, c_end) = (t.group_chunk[g], t.group_chunk[g + 1]);
+        for ci in c_first..c_end {
+            let (lo, hi) = (&t.chunk_lo[ci], &t.chunk_hi[ci]);
+            // δ outside the block's box: every term of the block is 0.
+            if sx < lo[0] || sx > hi[0] || sy < lo[1] || sy > hi[1] || sz < lo[2] || sz > hi[2] {
+                continue;
+            }
+            // The block's squared distances, branch-free over its CHUNK lanes (same
+            // operations per term as the reference; padding lanes are far).
+            let lanes = ci * CHUNK..(ci + 1) * CHUNK;
+            let (lx, ly) = (&t.lane_d0x[lanes.clone()], &t.lane_d0y[lanes.clone()]);
+            let (lz, lr) = (&t.lane_d0z[lanes.clone()], &t.lane_r[lanes]);
+            let mut n2 = [0.0; CHUNK];
+            let mut near = false;
+            for l in 0..CHUNK {
+                let r = lr[l];
+                let dx = lx[l] + r * sx;
+                let dy = ly[l] + r * sy;
+                let dz = lz[l] + r * sz;
+                // Same evaluation order as nalgebra's Vector3::norm: (x² + y²) + z².
+                n2[l] = dx * dx + dy * dy + dz * dz;
+                near |= n2[l] <= far2;
+            }
+            if !near {
+                // Every term of the block is 0 (‖·‖ > d_min for certain): the sum, and so the
+                // early-exit test below, is unchanged.
+                continue;
+            }
+            for &q in &n2 {
+                // ‖·‖² above far2 ⇒ ‖·‖ > d_min: the term is 0 (NaN: no term either way).
+                if q <= far2 {
+                    let e = dmin - q.sqrt();
                     if e > 0.0 {
                         pen += e * e;
                     }
                 }
-                if c + self.w * pen >= bound {
-                    return self.w * pen;
-                }
+            }
+            if c + self.w * pen >= bound {
+                return (pen, true);
             }
         }
-        self.w * pen
+        (pen, false)
     }
 
     /// The reference penalty (the code before subgroup blocking, kept to test against).
