@@ -30,6 +30,7 @@ from swarm_env.config import ScenarioConfig, _coerce, make_config
 VARIANTS = ("paper", "adaptive")
 ABLATIONS = ("none", "no_prediction", "no_pso", "repulsion_only")
 MPC_SOLVERS = ("fast", "clarabel")
+PSO_DECOMPOSITIONS = ("auto", "joint", "per_group")
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,14 @@ class ExpertConfig:
     """d_trig: horizontal distance of any drone to an obstacle estimate that triggers, m."""
     pso: PsoConfig = field(default_factory=PsoConfig)
     """The PSO's settings."""
+    pso_decomposition: str = "auto"
+    """How the PSO searches the subgroup shifts. The fitness is a sum of one independent part
+    per subgroup, so ``"per_group"`` runs one PSO per subgroup in conflict (a subgroup whose
+    part is 0 at no shift takes no shift, its exact optimum; one whose held shift is
+    conflict-free keeps it unless an obstacle newly entered the zone): linear in the number of
+    subgroups in conflict. ``"joint"`` is one PSO over every subgroup's shift (the paper's).
+    ``"auto"``: joint up to 3 subgroups (every preset but ``large`` flies exactly as before),
+    per subgroup above."""
     shift_bound_xy_m: float = 8.0
     """b: every horizontal shift component stays within [−b, b], m."""
     shift_bounds_z_m: tuple[float, float] = (0.0, 6.0)
@@ -120,6 +129,10 @@ class ExpertConfig:
             raise ValueError(f"expert.ablation must be one of {ABLATIONS}, got {self.ablation!r}")
         if self.mpc_solver not in MPC_SOLVERS:
             raise ValueError(f"expert.mpc_solver must be one of {MPC_SOLVERS}, got {self.mpc_solver!r}")
+        if self.pso_decomposition not in PSO_DECOMPOSITIONS:
+            raise ValueError(
+                f"expert.pso_decomposition must be one of {PSO_DECOMPOSITIONS}, got {self.pso_decomposition!r}"
+            )
         if not isinstance(self.pso, PsoConfig):
             raise TypeError(f"expert.pso must be a PsoConfig, got {self.pso!r}")
         _coerce(self, "expert.")

@@ -137,6 +137,7 @@ def test_forced_solver_failure_applies_zero_and_counts():
         (lambda: ExpertConfig(variant="clever"), "expert.variant"),
         (lambda: ExpertConfig(ablation="no_brain"), "expert.ablation"),
         (lambda: ExpertConfig(mpc_solver="osqp"), "expert.mpc_solver"),
+        (lambda: ExpertConfig(pso_decomposition="clusters"), "expert.pso_decomposition"),
         (lambda: swarm_env.expert.expert_config("telepathy"), "policy"),
     ],
 )

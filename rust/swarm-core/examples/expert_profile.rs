@@ -4,7 +4,9 @@
 //! (`groups` > 0 replaces the scenario's number of subgroups, 4 drones each: 3 → 12 drones,
 //! 30 → 120, 300 → 1,200; `large` is `ScenarioConfig::large_with(groups)`, the grid of
 //! diamonds with scaled obstacles, 300 groups by default). `SWARM_REFERENCE_FITNESS=1` uses
-//! the reference PSO fitness.
+//! the reference PSO fitness; `SWARM_PSO_DECOMPOSITION=joint|per_group|auto` sets
+//! `ExpertConfig::pso_decomposition` (default `auto`). Also prints the episodes' collisions,
+//! smallest drone–obstacle distance and mean formation RMS (to compare decompositions).
 use swarm_core::expert::{run_episode, Expert, ExpertConfig};
 use swarm_core::metrics::percentiles;
 use swarm_core::{ScenarioConfig, SwarmEnv};
@@ -20,16 +22,21 @@ fn main() {
         Some("large") => ScenarioConfig::large_with(if groups > 0 { groups } else { 300 }),
         _ => ScenarioConfig::paper(),
     };
-    let ex = match args.get(2).map(String::as_str) {
+    let mut ex = match args.get(2).map(String::as_str) {
         Some("paper") => ExpertConfig::paper(),
         _ => ExpertConfig::adaptive(),
     };
+    if let Ok(m) = std::env::var("SWARM_PSO_DECOMPOSITION") {
+        ex.pso_decomposition = serde_json::from_value(serde_json::Value::String(m))
+            .expect("SWARM_PSO_DECOMPOSITION: joint, per_group or auto");
+    }
     let episodes: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(5);
     if groups > 0 {
         sc.swarm.n_groups = groups;
     }
     let (mut pso, mut step, mut mpc) = (Vec::new(), Vec::new(), Vec::new());
     let mut steps = 0usize;
+    let (mut collisions, mut dmin, mut rms) = (0usize, f64::INFINITY, 0.0);
     let t0 = std::time::Instant::now();
     for seed in 0..episodes {
         let mut env = SwarmEnv::new(sc.clone(), seed).unwrap();
@@ -41,6 +48,10 @@ fn main() {
         step.extend_from_slice(&env.report.step_us);
         mpc.extend_from_slice(&env.report.mpc_us);
         steps += env.world.k;
+        let m = env.metrics();
+        collisions += m.collisions;
+        dmin = dmin.min(m.min_obstacle_distance_continuous_m);
+        rms += m.formation_rms_m / episodes as f64;
     }
     let wall = t0.elapsed().as_secs_f64();
     let (pm, pp) = percentiles(&pso);
@@ -48,7 +59,8 @@ fn main() {
     let (mm, _) = percentiles(&mpc);
     println!(
         "drones={} episodes={episodes} steps={steps} pso_runs={} pso_us median={pm:.1} p95={pp:.1} \
-         step_us median={sm:.1} p95={sp:.1} mpc_us median={mm:.2} decisions/s={:.0}",
+         step_us median={sm:.1} p95={sp:.1} mpc_us median={mm:.2} decisions/s={:.0} \
+         collisions={collisions} min_obstacle_distance_m={dmin:.3} formation_rms_m={rms:.3}",
         sc.n_drones(),
         pso.len(),
         steps as f64 * sc.n_drones() as f64 / wall

@@ -52,6 +52,44 @@ pub enum Variant {
     Adaptive,
 }
 
+/// How the PSO searches the subgroup shifts Δc = (Δc_1, …, Δc_G).
+///
+/// The fitness (eq. 7 and its adaptive reading) is separable by subgroup: f(Δc) = Σ_g f_g(Δc_g)
+/// with f_g = ‖Δc_g‖² (weighted) + W·Σ over subgroup g's penalty terms (every term involves one
+/// drone, so one subgroup's shift). So min f = Σ_g min f_g, and the G-subgroup problem is G
+/// independent DIM-dimensional ones.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PsoDecomposition {
+    /// `joint` up to [`AUTO_JOINT_MAX_GROUPS`] subgroups (so the paper's 3 subgroups, and every
+    /// preset but `large`, fly exactly as before), `per_group` above.
+    Auto,
+    /// One PSO over all DIM·G coordinates (the paper's reading; its 30 × 40 budget was set for
+    /// 6–9 dimensions and does not grow with G).
+    Joint,
+    /// The trigger rule applied to each subgroup's own problem. On a PSO step, subgroup g with
+    /// f_g(0) = 0 (no penalty term, or none active at 0) takes Δc_g = 0, f_g's exact
+    /// minimiser; otherwise, on an onset or when its held Δc_g is in conflict (f_g's penalty >
+    /// 0), it gets its own PSO run (same settings, seeded with its held Δc_g and 0, subgroups
+    /// in order on the one random stream); otherwise it keeps its held Δc_g. A step's PSO cost
+    /// is then linear in the number of subgroups in conflict, not G × (DIM·G).
+    PerGroup,
+}
+
+/// Largest number of subgroups [`PsoDecomposition::Auto`] searches jointly.
+pub const AUTO_JOINT_MAX_GROUPS: usize = 3;
+
+impl PsoDecomposition {
+    /// Whether a swarm of `n_groups` subgroups is searched per subgroup.
+    pub fn per_group(self, n_groups: usize) -> bool {
+        match self {
+            Self::Auto => n_groups > AUTO_JOINT_MAX_GROUPS,
+            Self::Joint => false,
+            Self::PerGroup => true,
+        }
+    }
+}
+
 /// Parts switched off (SPEC §4.4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -71,6 +109,9 @@ pub struct ExpertConfig {
     /// d_trig: horizontal distance of any drone to an obstacle estimate that triggers, m.
     pub trigger_distance_m: f64,
     pub pso: PsoParams,
+    /// How the PSO searches Δc: `"auto"` (default: `"joint"` up to 3 subgroups, `"per_group"`
+    /// above), `"joint"` or `"per_group"` ([`PsoDecomposition`]).
+    pub pso_decomposition: PsoDecomposition,
     /// Bound of each horizontal shift component |Δc_x|, |Δc_y|, m.
     pub shift_bound_xy_m: f64,
     /// Bounds of the vertical shift Δc_z (adaptive), m.
@@ -123,6 +164,7 @@ impl Default for ExpertConfig {
             ablation: Ablation::None,
             trigger_distance_m: 22.0,
             pso: PsoParams::default(),
+            pso_decomposition: PsoDecomposition::Auto,
             shift_bound_xy_m: 8.0,
             shift_bounds_z_m: [0.0, 6.0],
             vertical_cost_weight: 1.0,
@@ -359,6 +401,9 @@ pub struct StepReport {
     /// The whole control step, and its split [PSO, MPC total, rest].
     pub step_us: f64,
     pub split_us: [f64; 3],
+    /// PSO runs of this step: 1 when the joint PSO ran; with the per-subgroup search, the
+    /// subgroups searched (0 when every subgroup took Δc_g = 0 or kept its plan).
+    pub pso_searches: usize,
 }
 
 impl StepReport {
@@ -481,7 +526,10 @@ impl Expert {
             ts: sc.ts,
         };
         let (planner, search) = AnyPlanner::new(&cfg, dims, n_obs);
-        let pso = Pso::new(planner.dim() * g, &cfg.pso).map_err(|e| pso_err(&e))?;
+        // Per subgroup: one DIM-dimensional optimiser reused for every subgroup's run.
+        let per_group = cfg.pso_decomposition.per_group(g);
+        let pso_dim = planner.dim() * if per_group { 1 } else { g };
+        let pso = Pso::new(pso_dim, &cfg.pso).map_err(|e| pso_err(&e))?;
         Ok(Self {
             n,
             n_groups: g,
@@ -740,6 +788,7 @@ impl Expert {
         self.info.penalty_after = f64::NAN;
         let mut pso_us = 0.0;
         self.step.pso_us = None;
+        self.step.pso_searches = 0;
         let mut mpc_us = 0.0;
         if pso_enabled && any_zone && self.phase == Phase::Avoiding {
             let sit = Situation {
@@ -758,12 +807,15 @@ impl Expert {
             self.info.penalty_before = held;
             if onset || held > 0.0 {
                 let t0 = Instant::now();
-                self.planner.run_pso(
+                let per_group = self.cfg.pso_decomposition.per_group(self.n_groups);
+                self.step.pso_searches = self.planner.run_pso(
                     &self.cfg,
                     &mut self.pso,
                     &mut self.search,
                     &mut env.world.rngs.expert,
                     k,
+                    per_group,
+                    onset,
                 );
                 pso_us = t0.elapsed().as_secs_f64() * 1e6;
                 self.info.pso_ran = true;

@@ -578,7 +578,8 @@ impl AnyPlanner {
         each!(self, p => plan_penalty(p, cfg, s))
     }
     /// Runs the PSO on this step's fitness (seeded with the held plan and 0) and adopts its
-    /// result.
+    /// result: one run over all of Δc, or with `per_group` one per subgroup in conflict
+    /// ([`super::PsoDecomposition`]; `pso` then has dimension DIM).
     pub fn run_pso(
         &mut self,
         cfg: &ExpertConfig,
@@ -586,8 +587,15 @@ impl AnyPlanner {
         s: &mut Search,
         rng: &mut rand_chacha::ChaCha8Rng,
         k: usize,
-    ) {
-        each!(self, p => run_pso(p, cfg, pso, s, rng, k))
+        per_group: bool,
+        onset: bool,
+    ) -> usize {
+        if per_group {
+            each!(self, p => run_pso_per_group(p, cfg, pso, s, rng, k, onset))
+        } else {
+            each!(self, p => run_pso(p, cfg, pso, s, rng, k));
+            1
+        }
     }
 }
 
@@ -614,6 +622,56 @@ fn run_pso<P: Planner>(
         Err(_) => return, // dimensions are fixed at construction: cannot happen
     }
     p.adopt(k, &s.best);
+}
+
+/// [`run_pso`] decomposed by subgroup (the fitness is Σ_g f_g(Δc_g), see
+/// [`super::PsoDecomposition::PerGroup`]): subgroup g with f_g(0) = 0 takes Δc_g = 0 (f_g ≥ 0,
+/// so 0 is its exact minimiser); otherwise, on an `onset` or when its held Δc_g has a
+/// penalty, it gets its own PSO run over DIM coordinates, seeded with its held Δc_g and 0,
+/// subgroups in order on the one random stream; otherwise it keeps its held Δc_g. Returns the
+/// number of subgroups searched.
+#[inline(never)]
+fn run_pso_per_group<P: Planner>(
+    p: &mut P,
+    cfg: &ExpertConfig,
+    pso: &mut Pso,
+    s: &mut Search,
+    rng: &mut rand_chacha::ChaCha8Rng,
+    k: usize,
+    onset: bool,
+) -> usize {
+    let dpg = P::DIM;
+    let mut searched = 0;
+    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, s.reference);
+    let plan = p.plan();
+    for g in 0..s.lower.len() / dpg {
+        let o = dpg * g;
+        let (lo, hi) = (&s.lower[o..o + dpg], &s.upper[o..o + dpg]);
+        let zero = &mut s.zero[o..o + dpg];
+        for c in 0..dpg {
+            zero[c] = 0.0f64.clamp(lo[c], hi[c]);
+        }
+        let zero = &s.zero[o..o + dpg];
+        if f.group_value(g, zero, f64::INFINITY) == 0.0 {
+            s.best[o..o + dpg].copy_from_slice(zero);
+            continue;
+        }
+        let held = &plan[o..o + dpg];
+        if !onset && f.group_penalty_at(g, held) == 0.0 {
+            // The held shift is conflict-free.
+            s.best[o..o + dpg].copy_from_slice(held);
+            continue;
+        }
+        let fitness = |x: &[f64], bound: f64| -> f64 { f.group_value(g, x, bound) };
+        let seeds: [&[f64]; 2] = [held, zero];
+        match pso.minimize_bounded(fitness, lo, hi, &seeds, rng) {
+            Ok(r) => s.best[o..o + dpg].copy_from_slice(r.best_position),
+            Err(_) => return searched, // dimensions are fixed at construction: cannot happen
+        }
+        searched += 1;
+    }
+    p.adopt(k, &s.best);
+    searched
 }
 
 /// The fitness's penalty terms `max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)²`, structure of
@@ -800,6 +858,64 @@ impl<'a, P: Planner> Fitness<'a, P> {
             return c;
         }
         c + self.penalty(x, delta, c, bound)
+    }
+
+    /// Subgroup g's part f_g of the fitness at its shift `x` (length DIM): its shift cost plus
+    /// W·Σ of its terms, exact when below `bound` (like [`Fitness::value`]). With the
+    /// reference switch on, the same sum term by term without the blocks' boxes.
+    #[inline]
+    fn group_value(&self, g: usize, x: &[f64], bound: f64) -> f64 {
+        let c = P::shift_cost(x, self.wz);
+        if c >= bound {
+            return c;
+        }
+        c + self.group_weighted_penalty(g, x, c, bound)
+    }
+
+    /// W·Σ of subgroup g's terms at its shift `x` (length DIM), exact when `c` + it is below
+    /// `bound`.
+    #[inline]
+    fn group_weighted_penalty(&self, g: usize, x: &[f64], c: f64, bound: f64) -> f64 {
+        let o = P::DIM * g;
+        let sx = x[0] - self.base[o];
+        let sy = x[1] - self.base[o + 1];
+        let sz = if P::DIM > 2 {
+            x[2] - self.base[o + 2]
+        } else {
+            0.0
+        };
+        let pen = if self.reference {
+            self.group_penalty_reference(g, [sx, sy, sz])
+        } else {
+            self.group_penalty(g, [sx, sy, sz], c, 0.0, bound).0
+        };
+        self.w * pen
+    }
+
+    /// W·Σ of subgroup g's terms at its shift `x`, exact.
+    fn group_penalty_at(&self, g: usize, x: &[f64]) -> f64 {
+        self.group_weighted_penalty(g, x, 0.0, f64::INFINITY)
+    }
+
+    /// Σ of subgroup g's terms at δ = `s`, one term at a time (the reference for
+    /// [`Fitness::group_value`]).
+    fn group_penalty_reference(&self, g: usize, s: [f64; 3]) -> f64 {
+        let t = self.terms;
+        let dmin = self.dmin;
+        let mut pen = 0.0;
+        for j in t.group_start[g]..t.group_start[g + 1] {
+            let r = t.r[j];
+            let d = Vector3::new(
+                t.d0x[j] + r * s[0],
+                t.d0y[j] + r * s[1],
+                t.d0z[j] + r * s[2],
+            );
+            let e = dmin - d.norm();
+            if e > 0.0 {
+                pen += e * e;
+            }
+        }
+        pen
     }
 
     /// `W·Σ` of the penalty terms; stops early once `c + W·partial ≥ bound`.
