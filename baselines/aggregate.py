@@ -27,6 +27,7 @@ FIGURES = (
     ("mean_agent_return", "mean episode reward per drone", "{:.1f}"),
     ("inference_us_per_step", "inference per 12-drone step (µs)", "{:.0f}"),
     ("shield_intervention_rate", "shield interventions (per drone-step)", "{:.3f}"),
+    ("obstacle_slots_dropped_rate", "decisions with more visible obstacles than slots", "{:.3f}"),
 )
 
 

@@ -154,6 +154,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"--episodes must be ≥ 1, got {args.episodes}")
     _check_seed(args.seed, args.episodes)
     shield = None
+    if args.obstacle_slots is not None and not learned:
+        raise UsageError("--obstacle-slots applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
     if args.shield:
         if not learned:
             raise UsageError("--shield applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
@@ -162,7 +164,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         shield = SafetyShield()
     try:
         rows = ev.evaluate(
-            args.policy, args.scenario, episodes=args.episodes, seed=args.seed, progress=not args.quiet, shield=shield
+            args.policy,
+            args.scenario,
+            episodes=args.episodes,
+            seed=args.seed,
+            progress=not args.quiet,
+            shield=shield,
+            obstacle_slots=args.obstacle_slots,
         )
     except ImportError as e:
         extra = "rllib" if args.policy.startswith("rllib:") else "rl"
@@ -240,6 +248,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     e.add_argument(
         "--shield", action="store_true", help="filter an sb3:/rllib: policy's actions with the safety shield"
+    )
+    e.add_argument(
+        "--obstacle-slots",
+        choices=["nearest"],
+        default=None,
+        help="a model trained with fewer obstacle slots than the scenario's (e.g. random's 3 on hard's 5) "
+        "sees the nearest visible obstacle estimates, nearest first (swarm_env.policy_runner.ObstacleSlots)",
     )
     e.add_argument("--out", default="out", help="directory for the CSV (per episode) and JSON (summary)")
     e.add_argument("--quiet", action="store_true", help="no progress bar")

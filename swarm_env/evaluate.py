@@ -45,6 +45,7 @@ SUMMARY_KEYS = (
     "mpc_solve_us_median",
     "inference_us_per_step",
     "shield_intervention_rate",
+    "obstacle_slots_dropped_rate",
 )
 
 
@@ -77,6 +78,7 @@ def evaluate(
     progress: bool = True,
     episode_fn: Callable[[ScenarioConfig, int], dict[str, Any]] | None = None,
     shield: Any = None,
+    obstacle_slots: str | None = None,
     **overrides: Any,
 ) -> list[dict[str, Any]]:
     """Per-episode metrics of ``policy`` over seeds ``seed … seed+episodes−1``.
@@ -85,7 +87,10 @@ def evaluate(
     ``"sb3:PATH.zip"``, ``"rllib:CHECKPOINT"`` (:mod:`swarm_env.rllib_policy`), or anything else together with ``episode_fn(cfg, seed) -> metrics``.
     The default seeds are the held-out evaluation scenarios of :mod:`swarm_env.protocol`; an
     SB3 model whose sidecar names training worlds among ``seeds`` is refused (``ValueError``).
-    ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters an SB3 policy's actions."""
+    ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters an SB3 policy's actions.
+    ``obstacle_slots="nearest"`` lets an sb3:/rllib: model trained with fewer obstacle slots
+    than the scenario has see the nearest visible ones
+    (:class:`swarm_env.policy_runner.ObstacleSlots`); without it such a model is refused."""
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ValueError(f"episodes must be an int ≥ 1, got {episodes!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -95,6 +100,8 @@ def evaluate(
     seeds = list(range(seed, seed + episodes))
     if shield is not None and not policy.startswith(("sb3:", "rllib:")):
         raise ValueError("shield applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
+    if obstacle_slots is not None and not policy.startswith(("sb3:", "rllib:")):
+        raise ValueError("obstacle_slots applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
     bar = _progress(episodes, policy, progress)
     out: list[dict[str, Any]] = []
     try:
@@ -111,13 +118,13 @@ def evaluate(
             elif fn is None and policy.startswith("sb3:"):
                 from swarm_env.sb3_policy import SB3Policy
 
-                pol = SB3Policy(policy[4:], shield=shield)
+                pol = SB3Policy(policy[4:], shield=shield, obstacle_slots=obstacle_slots)
                 check_disjoint(pol.meta, seeds, f"model {policy[4:]}")
                 fn = pol
             elif fn is None and policy.startswith("rllib:"):
                 from swarm_env.rllib_policy import RllibPolicy
 
-                rpol = RllibPolicy(policy[6:], shield=shield)
+                rpol = RllibPolicy(policy[6:], shield=shield, obstacle_slots=obstacle_slots)
                 check_disjoint(rpol.meta, seeds, f"checkpoint {policy[6:]}")
                 fn = rpol
             if fn is None:

@@ -88,7 +88,7 @@ class RllibPolicy(EpisodeRunner):
     RLlib counterpart of :class:`swarm_env.sb3_policy.SB3Policy`: one ParallelEnv episode, a
     crash ends that drone, the others fly on; ``shield`` filters the actions when given."""
 
-    def __init__(self, checkpoint: str | Path, shield: Any = None) -> None:
+    def __init__(self, checkpoint: str | Path, shield: Any = None, obstacle_slots: str | None = None) -> None:
         import torch
         from ray.rllib.core.rl_module.rl_module import RLModule
 
@@ -99,6 +99,7 @@ class RllibPolicy(EpisodeRunner):
         self.module.eval()
         self._torch = torch
         self.shield = shield
+        self.obstacle_slots = obstacle_slots
         try:
             self.actor: NumpyModuleActor | None = NumpyModuleActor(self.module)
         except TypeError:

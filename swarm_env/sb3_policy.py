@@ -91,10 +91,12 @@ class SB3Policy(EpisodeRunner):
 
     Flies one ParallelEnv episode: a crash ends that drone, the others fly on (as the expert
     is evaluated). ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters the actions
-    when given; the metrics then carry the shield's intervention counts."""
+    when given; the metrics then carry the shield's intervention counts. ``obstacle_slots``:
+    see :class:`swarm_env.policy_runner.EpisodeRunner`."""
 
-    def __init__(self, model_path: str | Path, shield: Any = None) -> None:
+    def __init__(self, model_path: str | Path, shield: Any = None, obstacle_slots: str | None = None) -> None:
         self.model, self.meta = load_model(model_path)
+        self.obstacle_slots = obstacle_slots
         self.mode = self.meta["mode"]
         if self.mode not in ("shared", "central"):
             raise ValueError(f"unknown policy mode {self.mode!r}")
