@@ -39,7 +39,25 @@ def main(argv=None) -> int:
     p.add_argument("--residual", default=None, metavar="EXPERT", help="learn a correction on top of this expert")
     p.add_argument("--residual-scale", type=float, default=0.3, help="bound of the residual correction")
     p.add_argument("--eval-shield", action="store_true", help="also evaluate with the safety shield")
+    p.add_argument(
+        "--log-std-init", type=float, default=0.0, help="initial log-std of the Gaussian actor (SB3's default 0)"
+    )
+    p.add_argument(
+        "--shaping-weight",
+        type=float,
+        default=0.0,
+        help="weight w of the potential-based conflict shaping (baselines/shaping.py; needs --conflict-features; 0 = off)",
+    )
+    p.add_argument("--shaping-d0", type=float, default=4.0, help="miss distance (m) below which the shaping's Φ < 0")
+    p.add_argument(
+        "--checkpoint-every",
+        type=float,
+        default=0,
+        help="also save the model every this many agent-steps (<out>/checkpoints/; 0 = off)",
+    )
     args = p.parse_args(argv)
+    if args.shaping_weight > 0 and not args.conflict_features:
+        p.error("--shaping-weight needs --conflict-features (it reads the predicted miss vector)")
 
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -56,9 +74,22 @@ def main(argv=None) -> int:
         residual=args.residual,
         residual_scale=args.residual_scale,
     )
-    venv = VecNormalize(VecMonitor(raw), norm_obs=False, norm_reward=True, gamma=0.99)
+    monitored = VecMonitor(raw)  # episode returns of the env's own reward (learning curve)
+    if args.shaping_weight > 0:
+        from shaping import ConflictShaping
+
+        oc = raw.config.observation
+        monitored = ConflictShaping(
+            monitored,
+            prefix=7 + raw.config.swarm.n_groups + 7 * oc.k_neighbors,
+            slots=oc.max_obstacles,
+            weight=args.shaping_weight,
+            d0_m=args.shaping_d0,
+            gamma=0.99,
+        )
+    venv = VecNormalize(monitored, norm_obs=False, norm_reward=True, gamma=0.99)
     policy: object = "MlpPolicy"
-    policy_kwargs: dict = {"net_arch": list(args.net)}
+    policy_kwargs: dict = {"net_arch": list(args.net), "log_std_init": args.log_std_init}
     if args.critic == "state":
         from swarm_env.mappo import CentralCriticPolicy
 
@@ -94,10 +125,17 @@ def main(argv=None) -> int:
             verbose=0,
         )
     curve = common.learning_curve_callback()
+    callbacks: list = [curve]
+    if args.checkpoint_every > 0:
+        from stable_baselines3.common.callbacks import CheckpointCallback
+
+        # save_freq counts VecEnv steps, i.e. num_envs agent-steps each.
+        every = max(1, int(args.checkpoint_every) // raw.num_envs)
+        callbacks.append(CheckpointCallback(every, str(Path(args.out) / "checkpoints"), name_prefix="model"))
     with common.Timer() as t:
         model.learn(
             total_timesteps=int(args.timesteps),
-            callback=curve,
+            callback=callbacks,
             progress_bar=not args.no_progress,
             reset_num_timesteps=True,
         )
@@ -126,6 +164,10 @@ def main(argv=None) -> int:
             "init_from": args.init_from,
             "critic": args.critic,
             "net": list(args.net),
+            "log_std_init": args.log_std_init,
+            "shaping": None
+            if args.shaping_weight <= 0
+            else {"kind": "conflict potential", "weight": args.shaping_weight, "d0_m": args.shaping_d0},
             "curve": curve.points,
         },
         seeds,

@@ -284,3 +284,46 @@ def test_dagger_labels_follow_the_learners_trajectory():
         np.testing.assert_allclose(solo.act(env), data.act[k * 24 : k * 24 + 12], atol=1e-6)
         env.step(np.full((12, 3), 0.05, np.float32))
     assert np.abs(own.observations()[:, :3] - env.observations()[:, :3]).max() > 0.05, "the learner's states differ"
+
+
+def test_conflict_shaping_potential_by_value_and_telescoping():
+    """Φ by closed form for one slot, and over a real rollout the shaping terms telescope:
+    Σ γᵏ F_k = γᵀ Φ(o_T) − Φ(o_0) per row while no episode ends (γ = 1 here)."""
+    sys.path.insert(0, str(ROOT / "baselines"))
+    from shaping import ConflictShaping, conflict_potential
+
+    from swarm_env.config import make_config
+    from swarm_env.vector import SwarmVecEnv
+
+    prefix, per = 7 + 3 + 28, 14
+    row = np.zeros((1, prefix + per * 3), np.float32)
+    slot = row[0, prefix + per : prefix + 2 * per]  # the second slot
+    slot[9] = 1.0  # visible
+    slot[10] = 2.0 / 5.0  # t* = 2 s
+    slot[11:14] = np.array([1.2, -1.6, 0.0]) / 10.0  # miss 2 m
+    want = -3.0 * (1 - 2.0 / 4.0) ** 2 * (1 - 2.0 / 5.0)
+    assert conflict_potential(row, prefix, 3, 3.0, 4.0)[0] == pytest.approx(want, rel=1e-6)
+    slot[9] = 0.0  # invisible: no potential
+    assert conflict_potential(row, prefix, 3, 3.0, 4.0)[0] == 0.0
+
+    import dataclasses
+
+    cfg = make_config("random")
+    cfg = dataclasses.replace(cfg, observation=dataclasses.replace(cfg.observation, conflict_features=True))
+    raw, plain = SwarmVecEnv(2, scenario=cfg, seed=7), SwarmVecEnv(2, scenario=cfg, seed=7)
+    env = ConflictShaping(raw, prefix, 3, weight=5.0, d0_m=6.0, gamma=1.0)
+    obs0 = env.reset()
+    plain.reset()
+    total = np.zeros(env.num_envs)
+    rng = np.random.default_rng(0)
+    moved = False
+    for _ in range(60):
+        a = rng.uniform(-0.3, 0.3, (env.num_envs, 3)).astype(np.float32)
+        obs, r, done, _ = env.step(a)
+        _, r_plain, done_plain, _ = plain.step(a)
+        assert not done.any() and not done_plain.any()
+        total += r - r_plain
+        moved |= bool(np.any(r != r_plain))
+    assert moved, "the rollout must come near an obstacle for the shaping to act"
+    phi = lambda o: conflict_potential(o, prefix, 3, 5.0, 6.0)  # noqa: E731
+    np.testing.assert_allclose(total, phi(obs) - phi(obs0), atol=1e-3)
