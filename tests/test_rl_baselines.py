@@ -327,3 +327,33 @@ def test_conflict_shaping_potential_by_value_and_telescoping():
     assert moved, "the rollout must come near an obstacle for the shaping to act"
     phi = lambda o: conflict_potential(o, prefix, 3, 5.0, 6.0)  # noqa: E731
     np.testing.assert_allclose(total, phi(obs) - phi(obs0), atol=1e-3)
+
+
+def test_ppo_shaping_and_checkpoint_flags(tmp_path):
+    common = ["--timesteps", "1500", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    r = run("train_ppo.py", *common, "--shaping-weight", "5", "--eval-episodes", "0", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "--shaping-weight needs --conflict-features" in r.stderr
+    out = tmp_path / "s"
+    r = run(
+        "train_ppo.py",
+        *common,
+        "--conflict-features",
+        "--shaping-weight",
+        "5",
+        "--log-std-init",
+        "-1",
+        "--checkpoint-every",
+        "768",
+        "--eval-episodes",
+        "0",
+        "--out",
+        str(out),
+    )
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((out / "ppo.swarm.json").read_text())
+    assert meta["shaping"] == {"kind": "conflict potential", "weight": 5.0, "d0_m": 4.0}
+    assert meta["log_std_init"] == -1.0
+    assert {p.name for p in (out / "checkpoints").glob("*.zip")} == {"model_768_steps.zip", "model_1536_steps.zip"}
+    from stable_baselines3 import PPO
+
+    assert float(PPO.load(out / "ppo.zip", device="cpu").policy.log_std.detach().mean()) < -0.5
