@@ -217,30 +217,35 @@ def test_config_rejects_bad_values():
         rllib_env.ppo_config("vector")
     with pytest.raises(ValueError, match="envs_per_runner"):
         rllib_env.ppo_config(envs_per_runner=0)
+    with pytest.raises(ValueError, match="num_learners"):
+        rllib_env.ppo_config(num_learners=-1)
+    with pytest.raises(ValueError, match="num_learners"):
+        rllib_env.ppo_config(num_learners=4, minibatch=2)
     with pytest.raises(ValueError, match="reward_scale"):
         rllib_env.env_config(reward_scale=float("nan"))
     with pytest.raises(ValueError, match="training seed"):
         rllib_env.env_config(training_seed=100)
 
 
-def test_committed_rllib_model_reproduces_its_first_held_out_episodes():
-    """models/rllib_s0 (the README's RLlib result) re-flies its committed evaluation."""
+@pytest.mark.parametrize("name", ["rllib_s0", "rllib_3m_s0", "rllib_3m_s1", "rllib_3m_s2"])
+def test_committed_rllib_model_reproduces_its_first_held_out_episodes(name):
+    """The committed RLlib checkpoints (the README's RLlib results) re-fly their evaluations."""
     import csv
 
     from swarm_env import evaluate as ev
 
-    model = ROOT / "models" / "rllib_s0"
+    model = ROOT / "models" / name
     assert sum(f.stat().st_size for f in model.rglob("*") if f.is_file()) <= 5 * 2**20
     meta = json.loads((model / "swarm.json").read_text())
     assert all(hi < 1_000_000 for _, hi in meta["train_world_seeds"])
-    rows = list(csv.DictReader((ROOT / "docs/results/learned/rllib_s0/eval_rllib.csv").open()))
+    rows = list(csv.DictReader((ROOT / f"docs/results/learned/{name}/eval_rllib.csv").open()))
     assert len(rows) == 100 and int(rows[0]["seed"]) == 1_000_000
     got = ev.evaluate(f"rllib:{model}", "random", episodes=3, seed=1_000_000, progress=False)
     for want, have in zip(rows[:3], got):
         assert int(want["collisions"]) == have["collisions"]
         assert int(want["survivors"]) == have["survivors"]
         assert float(want["formation_rms_m"]) == pytest.approx(have["formation_rms_m"], rel=1e-3, abs=1e-3)
-    summary = json.loads((ROOT / "docs/results/learned/rllib_s0/eval_rllib.json").read_text())
+    summary = json.loads((ROOT / f"docs/results/learned/{name}/eval_rllib.json").read_text())
     assert summary["collision_rate"] == sum(int(r["collisions"]) > 0 for r in rows) / 100
 
 
@@ -279,6 +284,27 @@ def test_unreachable_address_fails_fast_with_a_clear_message(tmp_path):
         timeout=120,
     )
     assert bad.returncode == 2 and "--address must be 'auto' or HOST:PORT" in bad.stderr
+
+
+def test_resume_refuses_a_checkpoint_of_another_training_seed(tmp_path):
+    """Its training worlds would be recorded under the wrong seed: refused before Ray starts."""
+    from swarm_env.rllib_policy import write_sidecar
+
+    write_sidecar(tmp_path, training_seed=0, timesteps=10, train_seconds=1.0)
+    bad = subprocess.run(
+        [sys.executable, str(ROOT / "baselines/train_rllib.py"), "--resume", str(tmp_path), "--seed", "1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert bad.returncode == 2 and "was trained with --seed 0, not 1" in bad.stderr
+    missing = subprocess.run(
+        [sys.executable, str(ROOT / "baselines/train_rllib.py"), "--resume", str(tmp_path / "nope")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert missing.returncode == 2 and "no checkpoint directory" in missing.stderr
 
 
 def test_cli_rejects_a_missing_checkpoint(tmp_path, capsys):
@@ -470,6 +496,50 @@ def test_shared_ppo_samples_on_both_nodes_and_restores_from_a_checkpoint(cluster
     assert rows[0]["seed"] == 1_000_000 and "collisions" in rows[0]
     with pytest.raises(ValueError, match="training worlds"):
         ev.evaluate(f"rllib:{ckpt}", "random", episodes=1, seed=2, progress=False)
+
+
+def test_learners_on_both_nodes_train_data_parallel(cluster):
+    """``num_learners=2`` pinned one per node: both learner actors take half of every batch,
+    DDP keeps their modules identical after the update, and the update changed the module."""
+    cfg = rllib_env.ppo_config(
+        "batch",
+        num_env_runners=0,
+        envs_per_runner=2,
+        train_batch=2 * 12 * 32,
+        minibatch=256,
+        epochs=1,
+        num_learners=2,
+        learner_resources={"swarm_runner": 1},
+    )
+    assert cfg.train_batch_size_per_learner == 2 * 12 * 16 and cfg.minibatch_size == 128
+    algo = cfg.build_algo()
+
+    def snapshot():
+        out = algo.learner_group.foreach_learner(
+            lambda learner: (
+                ray.get_runtime_context().get_node_id(),
+                {
+                    k: v.copy()
+                    for k, v in learner.get_state(components="rl_module/shared")["rl_module"]["shared"].items()
+                },
+            )
+        )
+        return [r.get() for r in out]
+
+    try:
+        before = snapshot()
+        r = algo.train()
+        after = snapshot()
+    finally:
+        algo.stop()
+    assert r["learners"][rllib_env.SHARED]["num_module_steps_trained"] >= 2 * 12 * 32
+    assert len(after) == 2
+    assert {node for node, _ in after} == {n["NodeID"] for n in ray.nodes() if n["Alive"]}
+    (_, w0), (_, w1) = after
+    assert set(w0) == set(w1)
+    for k in w0:
+        np.testing.assert_array_equal(w0[k], w1[k])
+    assert any(not np.array_equal(before[0][1][k], w0[k]) for k in w0), "the learners did not update"
 
 
 def test_losing_the_worker_node_mid_training_does_not_hang(cluster, tmp_path):
