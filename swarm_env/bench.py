@@ -187,8 +187,11 @@ def bench_demonstrations(
 
 def bench_expert(policy: str, episodes: int = 5, mpc_solver: str = "fast") -> dict[str, Any]:
     """The expert's time per control step on the 12-drone paper scenario (closed loop, one
-    thread), split into PSO, MPC and the rest: medians over episodes of each episode's
-    median and p95."""
+    thread, seeds ``0 .. episodes - 1`` after an untimed warm-up episode), split into PSO,
+    MPC and the rest: medians over episodes of each episode's median and p95.
+    ``pso_us_per_run_median`` is the median over episodes of each episode's median PSO run;
+    ``target/release/examples/expert_profile paper <variant> 5`` prints the same figure as
+    ``median_of_episode_medians`` next to the median over all runs pooled."""
     from swarm_env.expert import expert_config, run_expert_episode
 
     cfg = expert_config(policy, mpc_solver=mpc_solver)

@@ -1,5 +1,9 @@
 //! Closed-loop expert timing for profiling (also the run used under callgrind): per-run PSO,
-//! per-step control time, medians over all episodes, one thread.
+//! per-step control time, one thread. `pso_us median` is over all PSO runs of all episodes
+//! pooled; `median_of_episode_medians` is the median over episodes of each episode's median,
+//! the figure `swarm_env.bench.bench_expert` reports (`pso_us_per_run_median`; it runs one
+//! untimed warm-up episode first). On the paper scenario, seeds 0–4, the two agree within a
+//! few µs.
 //! `cargo run --release --example expert_profile -- [paper|random|large] [paper|adaptive] [episodes] [groups]`
 //! (`groups` > 0 replaces the scenario's number of subgroups, 4 drones each: 3 → 12 drones,
 //! 30 → 120, 300 → 1,200; `large` is `ScenarioConfig::large_with(groups)`, the grid of
@@ -37,6 +41,8 @@ fn main() {
     let (mut pso, mut step, mut mpc) = (Vec::new(), Vec::new(), Vec::new());
     let mut steps = 0usize;
     let (mut collisions, mut dmin, mut rms) = (0usize, f64::INFINITY, 0.0);
+    // Per-episode PSO medians: `swarm_env.bench.bench_expert`'s figure is their median.
+    let mut episode_pso_medians = Vec::new();
     let t0 = std::time::Instant::now();
     for seed in 0..episodes {
         let mut env = SwarmEnv::new(sc.clone(), seed).unwrap();
@@ -45,6 +51,9 @@ fn main() {
         expert.use_reference_fitness(std::env::var_os("SWARM_REFERENCE_FITNESS").is_some());
         run_episode(&mut env, &mut expert, None).unwrap();
         pso.extend_from_slice(&env.report.pso_us);
+        if !env.report.pso_us.is_empty() {
+            episode_pso_medians.push(percentiles(&env.report.pso_us).0);
+        }
         step.extend_from_slice(&env.report.step_us);
         mpc.extend_from_slice(&env.report.mpc_us);
         steps += env.world.k;
@@ -57,8 +66,10 @@ fn main() {
     let (pm, pp) = percentiles(&pso);
     let (sm, sp) = percentiles(&step);
     let (mm, _) = percentiles(&mpc);
+    let (pem, _) = percentiles(&episode_pso_medians);
     println!(
         "drones={} episodes={episodes} steps={steps} pso_runs={} pso_us median={pm:.1} p95={pp:.1} \
+         median_of_episode_medians={pem:.1} \
          step_us median={sm:.1} p95={sp:.1} mpc_us median={mm:.2} decisions/s={:.0} \
          collisions={collisions} min_obstacle_distance_m={dmin:.3} formation_rms_m={rms:.3}",
         sc.n_drones(),

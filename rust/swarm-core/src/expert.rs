@@ -814,8 +814,7 @@ impl Expert {
                     &mut self.search,
                     &mut env.world.rngs.expert,
                     k,
-                    per_group,
-                    onset,
+                    per_group.then_some(onset),
                 );
                 pso_us = t0.elapsed().as_secs_f64() * 1e6;
                 self.info.pso_ran = true;

@@ -578,8 +578,9 @@ impl AnyPlanner {
         each!(self, p => plan_penalty(p, cfg, s))
     }
     /// Runs the PSO on this step's fitness (seeded with the held plan and 0) and adopts its
-    /// result: one run over all of Δc, or with `per_group` one per subgroup in conflict
-    /// ([`super::PsoDecomposition`]; `pso` then has dimension DIM).
+    /// result: one run over all of Δc (`per_group_onset` `None`), or one per subgroup in
+    /// conflict (`Some(onset)`, onset: an obstacle newly entered the zone this step;
+    /// [`super::PsoDecomposition`]; `pso` then has dimension DIM). Returns the runs made.
     pub fn run_pso(
         &mut self,
         cfg: &ExpertConfig,
@@ -587,14 +588,14 @@ impl AnyPlanner {
         s: &mut Search,
         rng: &mut rand_chacha::ChaCha8Rng,
         k: usize,
-        per_group: bool,
-        onset: bool,
+        per_group_onset: Option<bool>,
     ) -> usize {
-        if per_group {
-            each!(self, p => run_pso_per_group(p, cfg, pso, s, rng, k, onset))
-        } else {
-            each!(self, p => run_pso(p, cfg, pso, s, rng, k));
-            1
+        match per_group_onset {
+            Some(onset) => each!(self, p => run_pso_per_group(p, cfg, pso, s, rng, k, onset)),
+            None => {
+                each!(self, p => run_pso(p, cfg, pso, s, rng, k));
+                1
+            }
         }
     }
 }
