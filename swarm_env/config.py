@@ -459,8 +459,9 @@ class ScenarioConfig:
         width ± 1.5 m, ⌈f⌉–⌈3f⌉ obstacles for f = √(G/3) (10–30 for 1,200 drones). The
         observation has the same size D = 87 for every G: the 5 nearest visible obstacles
         (``obstacle_slots="nearest"``) and the subgroup's grid position
-        (``subgroup_feature="grid_position"``). ``large(3)`` is :meth:`random` but for these two
-        observation options. Built by the Rust core (``_core.preset_config_json("large",
+        (``subgroup_feature="grid_position"``). No obstacle starts within 25 m of a
+        drone (``min_start_distance_m``, as in :meth:`hard`). ``large(3)`` is :meth:`random` but for
+        these two observation options and that start rule. Built by the Rust core (``_core.preset_config_json("large",
         n_groups)``), the single source of the scaling."""
         if isinstance(n_groups, bool) or not isinstance(n_groups, int | np.integer):
             raise TypeError(f"n_groups must be an int, got {type(n_groups).__name__}")

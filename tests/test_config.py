@@ -3,6 +3,7 @@
 import dataclasses
 import json
 
+import numpy as np
 import pytest
 
 import swarm_env
@@ -33,8 +34,26 @@ def test_large_preset_is_a_grid_of_diamonds_with_scaled_obstacles():
     # A constant-size observation: the 5 nearest visible obstacles, the subgroup's grid position.
     ob = cfg.observation
     assert (ob.max_obstacles, ob.obstacle_slots, ob.subgroup_feature) == (5, "nearest", "grid_position")
+    assert cfg.obstacles.min_start_distance_m == 25.0  # no obstacle starts among the drones
     small = ScenarioConfig.large(3)
-    assert dataclasses.replace(small, observation=ScenarioConfig.random().observation) == ScenarioConfig.random()
+    rnd = ScenarioConfig.random()
+    assert (
+        dataclasses.replace(
+            small,
+            observation=rnd.observation,
+            obstacles=dataclasses.replace(small.obstacles, min_start_distance_m=0.0),
+        )
+        == rnd
+    )
+    # The rule holds: no drone of the 1,200-drone grid is hit in the first step (34 of 20 × 1,200
+    # were without it: obstacles started among the drones).
+    from swarm_env import SwarmParallelEnv
+
+    env = SwarmParallelEnv(cfg)
+    for seed in range(3):
+        env.reset(seed=seed)
+        _, _, term, _, _ = env.step({a: np.zeros(3, np.float32) for a in env.agents})
+        assert not any(term.values()), f"seed {seed}: a drone crashed in the first step"
     core = _core.CoreEnv(cfg.to_json(), 0)
     obs = core.reset(0)
     assert obs.shape == (1200, 7 + 2 + 7 * 4 + 10 * 5) == (1200, 87)

@@ -588,13 +588,18 @@ impl ScenarioConfig {
     /// extent ([`RandomObstaclesConfig::scaled_to`]). The observation has the same size for
     /// every G (D = 7 + 2 + 7·4 + 10·5 = 87): the subgroup as its grid position
     /// ([`SubgroupFeature::GridPosition`]) and the [`LARGE_OBSTACLE_SLOTS`] nearest visible
-    /// obstacles ([`ObstacleSlots::Nearest`]). `large_with(3)` has the `random` scenario's
-    /// swarm and obstacles (its observation differs in these two choices).
+    /// obstacles ([`ObstacleSlots::Nearest`]). No obstacle starts within
+    /// [`LARGE_MIN_START_DISTANCE_M`] of a drone (redrawn as in the `hard` preset). `large_with(3)`
+    /// has the `random` scenario's swarm and obstacle distributions (its observation differs in
+    /// the two choices above, and a start within 25 m of a drone is redrawn).
     pub fn large_with(n_groups: usize) -> Self {
         let mut c = Self::random();
         c.swarm.n_groups = n_groups;
         c.swarm.columns = ((0.75 * n_groups as f64).sqrt().floor() as usize).max(1);
-        let r = RandomObstaclesConfig::scaled_to(&c.swarm);
+        let mut r = RandomObstaclesConfig::scaled_to(&c.swarm);
+        // Crossing points lie inside the grid, so a start drawn back along the path is often
+        // among the drones (34 drones of 20 × 1,200 crashed in the first step without this).
+        r.min_start_distance_m = LARGE_MIN_START_DISTANCE_M;
         c.observation.max_obstacles = LARGE_OBSTACLE_SLOTS;
         c.observation.obstacle_slots = ObstacleSlots::Nearest;
         c.observation.subgroup_feature = SubgroupFeature::GridPosition;
@@ -851,6 +856,10 @@ impl ScenarioConfig {
 
 // Every size that allocates is bounded, so no configuration can make an allocation fail
 // (which aborts the process instead of raising an error).
+
+/// No obstacle of the `large` presets starts closer than this to a drone, m (the `hard`
+/// preset's rule: beyond the 22 m trigger zone, so every encounter is an approach).
+pub const LARGE_MIN_START_DISTANCE_M: f64 = 25.0;
 
 /// Obstacle slots of the `large` presets (the 5 of `hard`): the nearest visible obstacles.
 pub const LARGE_OBSTACLE_SLOTS: usize = 5;
