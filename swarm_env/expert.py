@@ -112,6 +112,34 @@ class ExpertConfig:
     """MPC backend: ``"fast"`` (exact, structure-exploiting: closed form when the limits are
     inactive, else a projected dual Newton method; ≈ 2 µs per solve) or ``"clarabel"`` (the
     interior-point reference, ≈ 60–100 µs). Same QP, same solutions to ≈ 1e-6 (see README)."""
+    # -- Adaptive variant only (issue 8); the paper variant ignores these. Each has an "off"
+    # value giving the behaviour from before it, bit for bit (ExpertConfig.adaptive_legacy()).
+    trigger_time_s: float = 3.0
+    """Time-to-conflict trigger, s (0 = off: d_trig alone). An estimate also counts as in the
+    zone when, extrapolated at constant velocity relative to a drone moving at the cruise
+    velocity, its closest approach lies within this time and closer than
+    ``trigger_conflict_distance_m``."""
+    trigger_conflict_distance_m: float = 5.0
+    """Miss distance below which a predicted closest approach is a conflict, m."""
+    uncertainty_margin_sigmas: float = 0.5
+    """k of the uncertainty margin: the fitness keeps d_min + k·σ_j(l) from obstacle j at
+    prediction step l, σ_j(l) = √(largest eigenvalue of the l-step prediction covariance) (0 = off)."""
+    compensate_sensor_delay: bool = True
+    """Move each estimate forward by the scenario's ``sensor.delay_steps`` (the tracker is told
+    the delay) in the trigger, the fitness and the obstacle repulsion (False = off)."""
+    release_when_clear: bool = False
+    """An obstacle within d_trig that is receding from every drone and farther than
+    ``trigger_conflict_distance_m`` no longer holds the avoidance period: the return starts once
+    the conflict is past (False = off)."""
+    replan_interval_steps: int = 5
+    """While avoiding with a non-zero, conflict-free held plan, re-run the PSO every this many
+    steps to shrink the shift (0 = off)."""
+    manoeuvre_margin_gain: float = 2.0
+    """c of the manoeuvre margin: a further min(c·½·â_j·t², cap) from obstacle j at prediction time
+    t, â_j the magnitude of the averaged (0.5 s) change of its velocity estimate, m/s² — the
+    drift of the constant-velocity prediction from a turning obstacle (0 = off)."""
+    manoeuvre_margin_max_m: float = 2.0
+    """The cap of the manoeuvre margin, m."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -134,6 +162,19 @@ class ExpertConfig:
     @classmethod
     def adaptive(cls, **overrides: Any) -> ExpertConfig:
         return cls(**overrides)
+
+    @classmethod
+    def adaptive_legacy(cls, **overrides: Any) -> ExpertConfig:
+        """The adaptive variant before issue 8's mechanisms (each of them off)."""
+        off: dict[str, Any] = {
+            "trigger_time_s": 0.0,
+            "uncertainty_margin_sigmas": 0.0,
+            "compensate_sensor_delay": False,
+            "release_when_clear": False,
+            "replan_interval_steps": 0,
+            "manoeuvre_margin_gain": 0.0,
+        }
+        return cls(**{**off, **overrides})
 
     def to_json(self) -> str:
         d = dataclasses.asdict(self)

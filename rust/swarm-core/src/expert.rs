@@ -113,6 +113,43 @@ pub struct ExpertConfig {
     /// MPC backend: `"fast"` (default, exact structure-exploiting solver, [`crate::mpc_fast`])
     /// or `"clarabel"` (the interior-point reference). Both solve the same QP (eq. 10–12).
     pub mpc_solver: MpcSolverKind,
+    // -- Adaptive variant only (issue 8); the paper variant ignores these fields. Each has an
+    // "off" value that gives the behaviour before it existed, bit for bit
+    // ([`ExpertConfig::adaptive_legacy`] turns them all off).
+    /// Time-to-conflict trigger, s (0 = off: the trigger zone is d_trig alone). An obstacle
+    /// estimate also counts as in the zone when, extrapolated at constant velocity relative to
+    /// a live drone moving at the cruise velocity, its closest approach lies within this time
+    /// and comes closer than `trigger_conflict_distance_m` (3-D).
+    pub trigger_time_s: f64,
+    /// Miss distance below which a predicted closest approach is a conflict, m (used by the
+    /// time-to-conflict trigger and by `release_when_clear`).
+    pub trigger_conflict_distance_m: f64,
+    /// k of the uncertainty margin: the fitness keeps d_min + k·σ_j(l) from obstacle j at
+    /// prediction step l, σ_j(l) the square root of the largest eigenvalue of the filter's
+    /// l-step position-prediction covariance, m (0 = off: d_min for every term).
+    pub uncertainty_margin_sigmas: f64,
+    /// Predict from the estimate moved forward by the sensor's measurement delay
+    /// (`sensor.delay_steps` of the scenario, which the tracker is told): the filter's
+    /// estimate describes the obstacle `delay_steps` steps ago. Used by the trigger, the
+    /// fitness and the obstacle repulsion (false = off: the estimate is taken as current).
+    pub compensate_sensor_delay: bool,
+    /// An obstacle within d_trig that is moving away from every drone it is near (range
+    /// increasing) and farther than `trigger_conflict_distance_m` from each no longer holds
+    /// the avoidance period, so the return starts once the conflict is past rather than once
+    /// the obstacle has left the d_trig disc (false = off).
+    pub release_when_clear: bool,
+    /// While avoiding with a held non-zero plan whose penalty is 0, re-run the PSO every this
+    /// many steps (seeded with the held plan, so the fitness never gets worse) to shrink the
+    /// shift to the smallest that keeps the margin (0 = off: PSO only on onset or conflict).
+    pub replan_interval_steps: usize,
+    /// c of the manoeuvre margin: the fitness keeps a further min(c·½·â_j·t_l², cap) from
+    /// obstacle j at prediction time t_l = l·Ts, â_j the magnitude of an exponential average
+    /// (time constant 0.5 s) of the change of the filter's velocity estimate per second, m/s²
+    /// — the constant-velocity prediction's drift from a turning or accelerating obstacle
+    /// (0 = off).
+    pub manoeuvre_margin_gain: f64,
+    /// The cap of the manoeuvre margin, m.
+    pub manoeuvre_margin_max_m: f64,
 }
 
 impl Default for ExpertConfig {
@@ -148,6 +185,17 @@ impl Default for ExpertConfig {
             pd_kd: 2.0,
             response_threshold_mps2: 0.5,
             mpc_solver: MpcSolverKind::Fast,
+            // Issue 8's defaults, chosen on the tuning seeds 2,000,000–2,000,999 of `random`
+            // and `hard` (never on the evaluation seeds 1,000,000–1,000,999); see
+            // docs/results/hard/README.md.
+            trigger_time_s: 3.0,
+            trigger_conflict_distance_m: 5.0,
+            uncertainty_margin_sigmas: 0.5,
+            compensate_sensor_delay: true,
+            release_when_clear: false,
+            replan_interval_steps: 5,
+            manoeuvre_margin_gain: 2.0,
+            manoeuvre_margin_max_m: 2.0,
         }
     }
 }
@@ -165,6 +213,21 @@ impl ExpertConfig {
     /// The adaptive variant (SPEC §4.3), the default.
     pub fn adaptive() -> Self {
         Self::default()
+    }
+
+    /// The adaptive variant as it was before issue 8's mechanisms (fixed-distance trigger,
+    /// constant d_min, no delay compensation, return after the obstacle leaves d_trig, PSO
+    /// only on onset or conflict): [`ExpertConfig::adaptive`] with each of them off.
+    pub fn adaptive_legacy() -> Self {
+        Self {
+            trigger_time_s: 0.0,
+            uncertainty_margin_sigmas: 0.0,
+            compensate_sensor_delay: false,
+            release_when_clear: false,
+            replan_interval_steps: 0,
+            manoeuvre_margin_gain: 0.0,
+            ..Self::default()
+        }
     }
 
     /// Parses and validates a JSON config (missing fields take their defaults). A value of
@@ -206,6 +269,11 @@ impl ExpertConfig {
             ("repulsion_distance_m", self.repulsion_distance_m),
             ("q_pos", self.q_pos),
             ("r", self.r),
+            (
+                "trigger_conflict_distance_m",
+                self.trigger_conflict_distance_m,
+            ),
+            ("manoeuvre_margin_max_m", self.manoeuvre_margin_max_m),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(f, format!("must be finite and > 0, got {v}"));
@@ -222,6 +290,9 @@ impl ExpertConfig {
             ("pd_kp", self.pd_kp),
             ("pd_kd", self.pd_kd),
             ("response_threshold_mps2", self.response_threshold_mps2),
+            ("trigger_time_s", self.trigger_time_s),
+            ("uncertainty_margin_sigmas", self.uncertainty_margin_sigmas),
+            ("manoeuvre_margin_gain", self.manoeuvre_margin_gain),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(f, format!("must be finite and ≥ 0, got {v}"));
@@ -241,6 +312,30 @@ impl ExpertConfig {
             return bad(
                 "prediction_steps",
                 format!("must be in 1..=1000, got {}", self.prediction_steps),
+            );
+        }
+        if self.trigger_time_s > 60.0 {
+            return bad(
+                "trigger_time_s",
+                format!("must be ≤ 60 s, got {}", self.trigger_time_s),
+            );
+        }
+        if self.uncertainty_margin_sigmas > 10.0 {
+            return bad(
+                "uncertainty_margin_sigmas",
+                format!("must be ≤ 10, got {}", self.uncertainty_margin_sigmas),
+            );
+        }
+        if self.manoeuvre_margin_gain > 10.0 {
+            return bad(
+                "manoeuvre_margin_gain",
+                format!("must be ≤ 10, got {}", self.manoeuvre_margin_gain),
+            );
+        }
+        if self.replan_interval_steps > 1000 {
+            return bad(
+                "replan_interval_steps",
+                format!("must be in 0..=1000, got {}", self.replan_interval_steps),
             );
         }
         if self.return_threshold_steps == 0 {
@@ -308,6 +403,20 @@ fn mpc_err(e: &MpcError) -> ConfigError {
         }
         other => ConfigError::new("expert", other.to_string()),
     }
+}
+
+/// True when two points with relative position `rel` (m) and relative velocity `vrel`
+/// (m/s), extrapolated at constant velocity, come closer than `dist` (m, 3-D) within the next
+/// `horizon` s: the closest approach over t ∈ [0, horizon] is at
+/// t* = clamp(−rel·vrel / ‖vrel‖², 0, horizon).
+pub fn conflict_within(rel: Vector3<f64>, vrel: Vector3<f64>, horizon: f64, dist: f64) -> bool {
+    let v2 = vrel.norm_squared();
+    let t = if v2 > 0.0 {
+        (-rel.dot(&vrel) / v2).clamp(0.0, horizon)
+    } else {
+        0.0
+    };
+    (rel + vrel * t).norm_squared() < dist * dist
 }
 
 /// Where the avoidance state machine is.
@@ -433,6 +542,12 @@ pub struct Expert {
     phase: Phase,
     in_zone: Vec<bool>,
     quiet_steps: usize,
+    /// Step of the last PSO run this episode (for `replan_interval_steps`).
+    last_pso_k: Option<usize>,
+    /// Per obstacle: the filter's velocity estimate at the previous step, m/s, and the
+    /// averaged change of it, m/s² (`manoeuvre_margin_gain`; None before the first step).
+    prev_vel: Vec<Option<Vector3<f64>>>,
+    accel_est: Vec<Vector3<f64>>,
     last_k: Option<usize>,
     last_seed: u64,
     // -- scratch (no per-step allocation) --
@@ -497,6 +612,9 @@ impl Expert {
             phase: Phase::Cruise,
             in_zone: vec![false; n_obs],
             quiet_steps: 0,
+            last_pso_k: None,
+            prev_vel: vec![None; n_obs],
+            accel_est: vec![Vector3::zeros(); n_obs],
             last_k: None,
             last_seed: 0,
             actions: vec![0.0; 3 * n],
@@ -524,6 +642,26 @@ impl Expert {
         &self.cfg
     }
 
+    /// Steps the adaptive variant moves an estimate forward to describe the obstacle now:
+    /// the scenario's sensor delay with `compensate_sensor_delay`, else 0.
+    fn delay_steps(&self, w: &World) -> usize {
+        if self.cfg.variant == Variant::Adaptive && self.cfg.compensate_sensor_delay {
+            w.cfg.sensor.delay_steps
+        } else {
+            0
+        }
+    }
+
+    /// The obstacle's position now as the controller believes it: the estimate, moved
+    /// forward at its velocity by the known delay (`delay_steps`), m.
+    #[inline]
+    fn obstacle_now(&self, w: &World, f: &crate::kalman::CvKalman) -> Vector3<f64> {
+        match self.delay_steps(w) {
+            0 => f.position(),
+            d => f.predict_position(d),
+        }
+    }
+
     /// The fast MPC backend's shared model (`None` for Clarabel and `repulsion_only`).
     pub fn fast_model(&self) -> Option<&Arc<FastMpcModel>> {
         match self.mpcs.first() {
@@ -547,6 +685,9 @@ impl Expert {
         self.phase = Phase::Cruise;
         self.in_zone.fill(false);
         self.quiet_steps = 0;
+        self.last_pso_k = None;
+        self.prev_vel.fill(None);
+        self.accel_est.fill(Vector3::zeros());
         self.planner.reset();
         // A new episode must not depend on the previous one through warm starts.
         for m in &mut self.mpcs {
@@ -658,14 +799,39 @@ impl Expert {
     fn trigger(&mut self, w: &World, k: usize) -> Trigger {
         let n_obs = w.filters.len();
         let dtrig = self.cfg.trigger_distance_m;
+        let adaptive = self.cfg.variant == Variant::Adaptive;
+        let ttc = if adaptive {
+            self.cfg.trigger_time_s
+        } else {
+            0.0
+        };
+        let release = adaptive && self.cfg.release_when_clear;
+        let dconf = self.cfg.trigger_conflict_distance_m;
+        let vc = w.formation.cruise;
         let mut onset = false;
         let mut any_zone = false;
         let mut front_threat = false;
         for j in 0..n_obs {
-            let est = w.filters[j].position();
+            let f = &w.filters[j];
+            let est = self.obstacle_now(w, f);
             let mut inside = false;
             for i in 0..self.n {
-                if w.alive[i] && (w.pos[i] - est).xy().norm() < dtrig {
+                if !w.alive[i] {
+                    continue;
+                }
+                let mut hit = (w.pos[i] - est).xy().norm() < dtrig;
+                if release || ttc > 0.0 {
+                    // Relative to the drone moving at the cruise velocity.
+                    let rel = est - w.pos[i];
+                    let vrel = f.velocity() - vc;
+                    if hit && release && rel.dot(&vrel) > 0.0 && rel.norm() > dconf {
+                        hit = false;
+                    }
+                    if !hit && ttc > 0.0 {
+                        hit = conflict_within(rel, vrel, ttc, dconf);
+                    }
+                }
+                if hit {
                     inside = true;
                     if i < self.per_group {
                         front_threat = true;
@@ -714,6 +880,20 @@ impl Expert {
         let k = w.k;
         let mode = self.cfg.ablation;
 
+        // Manoeuvre estimate: â ← â + α·(Δv̂/Ts − â), α = Ts/0.5 s.
+        if self.cfg.variant == Variant::Adaptive && self.cfg.manoeuvre_margin_gain > 0.0 {
+            let alpha = (self.ts / 0.5).min(1.0);
+            for (j, f) in w.filters.iter().enumerate() {
+                let v = f.velocity();
+                if let Some(pv) = self.prev_vel[j] {
+                    let a = (v - pv) / self.ts;
+                    let prev = self.accel_est[j];
+                    self.accel_est[j] = prev + (a - prev) * alpha;
+                }
+                self.prev_vel[j] = Some(v);
+            }
+        }
+
         // (2) Trigger check and the phase machine.
         let Trigger {
             onset,
@@ -748,6 +928,8 @@ impl Expert {
                 k,
                 climb,
                 in_zone: &self.in_zone,
+                delay: self.delay_steps(w),
+                accel: &self.accel_est,
             };
             let has_terms = self.planner.build_terms(&sit, &mut self.search);
             let held = if has_terms {
@@ -756,7 +938,16 @@ impl Expert {
                 0.0
             };
             self.info.penalty_before = held;
-            if onset || held > 0.0 {
+            // Adaptive `replan_interval_steps`: a conflict-free, non-zero held plan is
+            // re-optimised every so many steps (the PSO's seed is the held plan, so it can
+            // only get cheaper), to shrink the shift once the threat allows.
+            let every = self.cfg.replan_interval_steps;
+            let replan = every > 0
+                && self.cfg.variant == Variant::Adaptive
+                && held == 0.0
+                && self.planner.plan().iter().any(|&x| x != 0.0)
+                && self.last_pso_k.is_none_or(|lk| k >= lk + every);
+            if onset || held > 0.0 || replan {
                 let t0 = Instant::now();
                 self.planner.run_pso(
                     &self.cfg,
@@ -764,7 +955,9 @@ impl Expert {
                     &mut self.search,
                     &mut env.world.rngs.expert,
                     k,
+                    replan && !onset,
                 );
+                self.last_pso_k = Some(k);
                 pso_us = t0.elapsed().as_secs_f64() * 1e6;
                 self.info.pso_ran = true;
                 self.step.pso_us = Some(pso_us);
@@ -843,7 +1036,7 @@ impl Expert {
                 )
             };
             for f in &w.filters {
-                u += repulsion::push(p, f.position(), r_obs, self.cfg.k_obs);
+                u += repulsion::push(p, self.obstacle_now(w, f), r_obs, self.cfg.k_obs);
             }
             if returning {
                 // eq. 13: u_rigid = β·(target − p), the target the slot or, by the planner,

@@ -63,7 +63,7 @@ fn cases() -> Vec<(String, ScenarioConfig, ExpertConfig, u64)> {
         out.push((
             format!("paper/adaptive/{seed}"),
             ScenarioConfig::paper(),
-            ExpertConfig::adaptive(),
+            ExpertConfig::adaptive_legacy(),
             seed,
         ));
     }
@@ -77,7 +77,7 @@ fn cases() -> Vec<(String, ScenarioConfig, ExpertConfig, u64)> {
         out.push((
             format!("random/adaptive/{seed}"),
             ScenarioConfig::random(),
-            ExpertConfig::adaptive(),
+            ExpertConfig::adaptive_legacy(),
             seed,
         ));
     }
@@ -88,7 +88,7 @@ fn cases() -> Vec<(String, ScenarioConfig, ExpertConfig, u64)> {
     ] {
         let ex = ExpertConfig {
             ablation: ab,
-            ..ExpertConfig::adaptive()
+            ..ExpertConfig::adaptive_legacy()
         };
         out.push((format!("random/{name}/5"), ScenarioConfig::random(), ex, 5));
     }

@@ -40,6 +40,12 @@ pub(super) struct Situation<'a> {
     pub climb: f64,
     /// Per obstacle estimate: within d_trig of a live drone this step.
     pub in_zone: &'a [bool],
+    /// Steps the estimates are moved forward to describe the obstacles now (the known
+    /// sensor delay with `compensate_sensor_delay`, else 0; adaptive only).
+    pub delay: usize,
+    /// Per obstacle estimate: the averaged change of its velocity estimate, m/s² (the
+    /// manoeuvre margin's â; zeros when off).
+    pub accel: &'a [Vector3<f64>],
 }
 
 /// The PSO's problem and scratch (no per-step allocation): penalty terms, the base shift
@@ -56,6 +62,9 @@ pub(super) struct Search {
     pub best: Vec<f64>,
     /// Scratch of the adaptive terms: obstacle estimates that may come within reach of a drone.
     pub near: Vec<usize>,
+    /// Scratch of the adaptive uncertainty margin: per obstacle j and prediction step l,
+    /// the scale d_min / (d_min + k·σ_j(l)) at index j·(N_p + 1) + l.
+    pub margin: Vec<f64>,
     /// Test hook: evaluate the fitness with the reference code (no culling beyond the
     /// sphere test, array-of-terms loop) instead of the culled, subgroup-blocked one.
     pub reference: bool,
@@ -78,6 +87,7 @@ impl Search {
             zero: vec![0.0; dim],
             best: vec![0.0; dim],
             near: Vec::with_capacity(n_obs),
+            margin: Vec::with_capacity(n_obs * (P::fitness_steps(cfg, d.horizon) + 1)),
             reference: false,
         }
     }
@@ -156,6 +166,42 @@ fn predict(cfg: &ExpertConfig, f: &CvKalman, l: usize) -> Vector3<f64> {
     } else {
         f.predict_position(l)
     }
+}
+
+/// Predicted position of obstacle estimate `f` l steps ahead when the estimate lags the
+/// obstacle by `delay` steps (the adaptive variant's `compensate_sensor_delay`; static for
+/// `no_prediction`, moved by the delay only). With `delay` = 0 exactly [`predict`].
+#[inline]
+fn predict_delayed(cfg: &ExpertConfig, f: &CvKalman, l: usize, delay: usize) -> Vector3<f64> {
+    match (delay, cfg.ablation) {
+        (0, _) => predict(cfg, f, l),
+        (d, Ablation::NoPrediction) => f.predict_position(d),
+        (d, _) => f.predict_position(l + d),
+    }
+}
+
+/// Largest eigenvalue of a symmetric positive semi-definite 3×3 matrix (closed form, the
+/// trigonometric solution of the characteristic cubic), ≥ 0.
+pub(super) fn sym3_max_eigenvalue(a: &nalgebra::Matrix3<f64>) -> f64 {
+    let p1 = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
+    let tr = a[(0, 0)] + a[(1, 1)] + a[(2, 2)];
+    if p1 == 0.0 {
+        return a[(0, 0)].max(a[(1, 1)]).max(a[(2, 2)]).max(0.0);
+    }
+    let q = tr / 3.0;
+    let p2 = (a[(0, 0)] - q).powi(2) + (a[(1, 1)] - q).powi(2) + (a[(2, 2)] - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    let b = (a - nalgebra::Matrix3::identity() * q) / p;
+    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    (q + 2.0 * p * phi.cos()).max(0.0)
+}
+
+/// σ_j(l) of the uncertainty margin: the square root of the largest eigenvalue of the
+/// covariance of the position predicted `l` steps ahead (propagated estimate plus process
+/// noise, [`CvKalman::predict_position_cov`]), m.
+pub(super) fn prediction_sigma(f: &CvKalman, l: usize) -> f64 {
+    sym3_max_eigenvalue(&f.predict_position_cov(l)).sqrt()
 }
 
 /// The paper's planner (SPEC §4.2): Δc_g ∈ R² (|Δc_x|, |Δc_y| ≤ bound), PSO over the front
@@ -436,6 +482,34 @@ impl Planner for AdaptivePlanner {
         let t = w.time();
         let np = cfg.prediction_steps;
         let nh = self.d.horizon as f64;
+        let delay = sit.delay;
+        // Uncertainty margin: the term of obstacle j at step l is pushed scaled by
+        // s = d_min / d_j(l), d_j(l) = d_min + k·σ_j(l): max(d_min − ‖s·(d0 + r·δ)‖, 0)² =
+        // s²·max(d_j(l) − ‖d0 + r·δ‖, 0)², zero exactly when the distance is ≥ d_j(l). The
+        // fitness, its culling and its blocks are unchanged (they see a term like any other).
+        // The manoeuvre margin adds min(c·½·â_j·t_l², cap).
+        let ksig = cfg.uncertainty_margin_sigmas;
+        let cman = cfg.manoeuvre_margin_gain;
+        let margins = ksig > 0.0 || cman > 0.0;
+        let mut dreach = dmin;
+        s.margin.clear();
+        if margins {
+            for (j, f) in w.filters.iter().enumerate() {
+                let a = sit.accel.get(j).map_or(0.0, |a| a.norm());
+                for l in 0..=np {
+                    let mut dj = dmin;
+                    if ksig > 0.0 {
+                        dj += ksig * prediction_sigma(f, l + delay);
+                    }
+                    if cman > 0.0 {
+                        let tl = l as f64 * self.d.ts;
+                        dj += (cman * 0.5 * a * tl * tl).min(cfg.manoeuvre_margin_max_m);
+                    }
+                    dreach = dreach.max(dj);
+                    s.margin.push(dmin / dj);
+                }
+            }
+        }
         for i in 0..self.d.n {
             if !w.alive[i] {
                 continue;
@@ -465,11 +539,11 @@ impl Planner for AdaptivePlanner {
             } else {
                 let lk = (self.d.horizon).clamp(1, np);
                 let (p1, pk, pn) = (pt_at(1), pt_at(lk), pt_at(np));
-                let reach = (dmin + smax) * (1.0 + 1e-6) + 1e-6;
+                let reach = (dreach + smax) * (1.0 + 1e-6) + 1e-6;
                 for (j, f) in w.filters.iter().enumerate() {
-                    let a = p1 - predict(cfg, f, 1);
-                    let bk = pk - predict(cfg, f, lk);
-                    let c = pn - predict(cfg, f, np);
+                    let a = p1 - predict_delayed(cfg, f, 1, delay);
+                    let bk = pk - predict_delayed(cfg, f, lk, delay);
+                    let c = pn - predict_delayed(cfg, f, np, delay);
                     if segment_dist2(a, bk).min(segment_dist2(bk, c)) < reach * reach {
                         s.near.push(j);
                     }
@@ -483,7 +557,13 @@ impl Planner for AdaptivePlanner {
                 let pt = pt_at(l);
                 for ni in 0..s.near.len() {
                     let j = s.near[ni];
-                    let d0 = pt - predict(cfg, &w.filters[j], l);
+                    let mut d0 = pt - predict_delayed(cfg, &w.filters[j], l, delay);
+                    let mut r = r;
+                    if margins {
+                        let sc = s.margin[j * (np + 1) + l];
+                        d0 *= sc;
+                        r *= sc;
+                    }
                     if d0.norm() < dmin + r * smax
                         && (s.reference || !s.always_zero(Self::DIM, dmin, d0, r, g))
                     {
@@ -573,12 +653,17 @@ impl AnyPlanner {
     pub fn build_terms(&self, sit: &Situation<'_>, s: &mut Search) -> bool {
         each!(self, p => p.build_terms(sit, s))
     }
+    /// The held plan Δc.
+    pub fn plan(&self) -> &[f64] {
+        each!(self, p => p.plan())
+    }
     /// W·Σ max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)² over the built terms, for the held plan.
     pub fn plan_penalty(&self, cfg: &ExpertConfig, s: &mut Search) -> f64 {
         each!(self, p => plan_penalty(p, cfg, s))
     }
     /// Runs the PSO on this step's fitness (seeded with the held plan and 0) and adopts its
-    /// result.
+    /// result; with `keep_if_same`, a result equal to the held plan is not re-adopted (the
+    /// current ramp goes on instead of restarting).
     pub fn run_pso(
         &mut self,
         cfg: &ExpertConfig,
@@ -586,8 +671,9 @@ impl AnyPlanner {
         s: &mut Search,
         rng: &mut rand_chacha::ChaCha8Rng,
         k: usize,
+        keep_if_same: bool,
     ) {
-        each!(self, p => run_pso(p, cfg, pso, s, rng, k))
+        each!(self, p => run_pso(p, cfg, pso, s, rng, k, keep_if_same))
     }
 }
 
@@ -604,6 +690,7 @@ fn run_pso<P: Planner>(
     s: &mut Search,
     rng: &mut rand_chacha::ChaCha8Rng,
     k: usize,
+    keep_if_same: bool,
 ) {
     let f = Fitness::<P>::new(cfg, &s.terms, &s.base, s.reference);
     let delta = &mut s.delta;
@@ -612,6 +699,9 @@ fn run_pso<P: Planner>(
     match pso.minimize_bounded(fitness, &s.lower, &s.upper, &seeds, rng) {
         Ok(r) => s.best.copy_from_slice(r.best_position),
         Err(_) => return, // dimensions are fixed at construction: cannot happen
+    }
+    if keep_if_same && s.best == p.plan() {
+        return;
     }
     p.adopt(k, &s.best);
 }
