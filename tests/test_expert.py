@@ -137,6 +137,14 @@ def test_forced_solver_failure_applies_zero_and_counts():
         (lambda: ExpertConfig(variant="clever"), "expert.variant"),
         (lambda: ExpertConfig(ablation="no_brain"), "expert.ablation"),
         (lambda: ExpertConfig(mpc_solver="osqp"), "expert.mpc_solver"),
+        (lambda: ExpertConfig(trigger_time_s=-1.0), "expert.trigger_time_s"),
+        (lambda: ExpertConfig(trigger_conflict_distance_m=0.0), "expert.trigger_conflict_distance_m"),
+        (lambda: ExpertConfig(uncertainty_margin_sigmas=float("inf")), "expert.uncertainty_margin_sigmas"),
+        (lambda: ExpertConfig(compensate_sensor_delay=1), "expert.compensate_sensor_delay"),
+        (lambda: ExpertConfig(release_when_clear="no"), "expert.release_when_clear"),
+        (lambda: ExpertConfig(replan_interval_steps=-3), "expert.replan_interval_steps"),
+        (lambda: ExpertConfig(manoeuvre_margin_gain=20.0), "expert.manoeuvre_margin_gain"),
+        (lambda: ExpertConfig(manoeuvre_margin_max_m=0.0), "expert.manoeuvre_margin_max_m"),
         (lambda: swarm_env.expert.expert_config("telepathy"), "policy"),
     ],
 )
@@ -155,6 +163,20 @@ def test_expert_defaults_match_rust():
 
     for name, cfg in (("paper", ExpertConfig.paper()), ("adaptive", ExpertConfig.adaptive())):
         assert json.loads(cfg.to_json()) == json.loads(_core.expert_preset_json(name))
+
+
+def test_adaptive_legacy_is_the_expert_before_issue_8():
+    """Every issue-8 field at its off value: the same episode as the Rust legacy preset, and
+    the new defaults fly the paper scenario with the issue's targets (0 collisions, ≥ 1.5 m
+    continuous, formation RMS ≤ 1.6 m)."""
+    legacy = ExpertConfig.adaptive_legacy()
+    assert legacy.trigger_time_s == 0 and not legacy.compensate_sensor_delay and legacy.replan_interval_steps == 0
+    m_old, _ = run_expert_episode("paper", legacy, seed=0)
+    m_new, _ = run_expert_episode("paper", "pso-mpc", seed=0)
+    assert m_old["formation_rms_m"] > 2.0  # the ≈ 6 m excursion of issue 8 item 5
+    assert m_new["collisions"] == 0
+    assert m_new["min_obstacle_distance_continuous_m"] >= 1.5
+    assert m_new["formation_rms_m"] <= 1.6
 
 
 def test_every_named_policy_runs():

@@ -31,7 +31,11 @@ fn cv(p: [f64; 3], v: [f64; 3]) -> ObstacleSpec {
 
 #[test]
 fn paper_scenario_both_variants_avoid_and_return_to_formation() {
-    for ex in [ExpertConfig::paper(), ExpertConfig::adaptive()] {
+    for ex in [
+        ExpertConfig::paper(),
+        ExpertConfig::adaptive(),
+        ExpertConfig::adaptive_legacy(),
+    ] {
         let (env, tr) = episode(ScenarioConfig::paper(), ex.clone(), 0);
         let m = env.metrics();
         let c = m.controller.clone().unwrap();
@@ -58,7 +62,9 @@ fn paper_scenario_both_variants_avoid_and_return_to_formation() {
             "{:?}",
             &tr.shift[last..]
         );
-        assert!(tr.phase.contains(&(Phase::Returning as u8)));
+        // With re-planning the shift has shrunk to 0 before the conflict is over: the return
+        // then starts and ends in the same step (no Returning phase is recorded).
+        assert!(tr.phase.contains(&(Phase::Returning as u8)) || ex.replan_interval_steps > 0);
         assert_eq!(*tr.phase.last().unwrap(), Phase::Cruise as u8);
         // Timing figures are there.
         assert!(
@@ -78,7 +84,9 @@ fn paper_variant_climbs_at_once_on_the_trigger() {
 fn pso_runs_exactly_when_the_schedule_says() {
     // SPEC §4.1: on an obstacle's onset in the trigger zone, and on later in-zone steps where
     // the held plan's penalty is positive; never outside the zone; at most once per step.
-    for ex in [ExpertConfig::paper(), ExpertConfig::adaptive()] {
+    // (The d_trig schedule: the adaptive variant's time-to-conflict trigger and re-planning
+    // are tested in expert_robust.rs.)
+    for ex in [ExpertConfig::paper(), ExpertConfig::adaptive_legacy()] {
         let mut env = SwarmEnv::new(ScenarioConfig::paper(), 3).unwrap();
         env.reset(Some(3));
         let mut expert = Expert::new(ex.clone(), &env).unwrap();

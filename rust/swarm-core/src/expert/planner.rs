@@ -982,3 +982,7 @@ fn segment_dist2(a: Vector3<f64>, b: Vector3<f64>) -> f64 {
     };
     (a + ab * t).norm_squared()
 }
+
+#[cfg(test)]
+#[path = "planner_margin_tests.rs"]
+mod margin_tests;
