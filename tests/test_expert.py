@@ -145,6 +145,7 @@ def test_forced_solver_failure_applies_zero_and_counts():
         (lambda: ExpertConfig(replan_interval_steps=-3), "expert.replan_interval_steps"),
         (lambda: ExpertConfig(manoeuvre_margin_gain=20.0), "expert.manoeuvre_margin_gain"),
         (lambda: ExpertConfig(manoeuvre_margin_max_m=0.0), "expert.manoeuvre_margin_max_m"),
+        (lambda: ExpertConfig(pso_decomposition="clusters"), "expert.pso_decomposition"),
         (lambda: swarm_env.expert.expert_config("telepathy"), "policy"),
     ],
 )

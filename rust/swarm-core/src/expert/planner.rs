@@ -662,8 +662,10 @@ impl AnyPlanner {
         each!(self, p => plan_penalty(p, cfg, s))
     }
     /// Runs the PSO on this step's fitness (seeded with the held plan and 0) and adopts its
-    /// result; with `keep_if_same`, a result equal to the held plan is not re-adopted (the
-    /// current ramp goes on instead of restarting).
+    /// result: one run over all of Δc, or with `per_group` one per subgroup in conflict
+    /// ([`super::PsoDecomposition`]; `pso` then has dimension DIM). With `keep_if_same`, a
+    /// result equal to the held plan is not re-adopted (the current ramp goes on instead of
+    /// restarting).
     pub fn run_pso(
         &mut self,
         cfg: &ExpertConfig,
@@ -671,9 +673,16 @@ impl AnyPlanner {
         s: &mut Search,
         rng: &mut rand_chacha::ChaCha8Rng,
         k: usize,
+        per_group: bool,
+        onset: bool,
         keep_if_same: bool,
-    ) {
-        each!(self, p => run_pso(p, cfg, pso, s, rng, k, keep_if_same))
+    ) -> usize {
+        if per_group {
+            each!(self, p => run_pso_per_group(p, cfg, pso, s, rng, k, onset, keep_if_same))
+        } else {
+            each!(self, p => run_pso(p, cfg, pso, s, rng, k, keep_if_same));
+            1
+        }
     }
 }
 
@@ -706,6 +715,60 @@ fn run_pso<P: Planner>(
     p.adopt(k, &s.best);
 }
 
+/// [`run_pso`] decomposed by subgroup (the fitness is Σ_g f_g(Δc_g), see
+/// [`super::PsoDecomposition::PerGroup`]): subgroup g with f_g(0) = 0 takes Δc_g = 0 (f_g ≥ 0,
+/// so 0 is its exact minimiser); otherwise, on an `onset` or when its held Δc_g has a
+/// penalty, it gets its own PSO run over DIM coordinates, seeded with its held Δc_g and 0,
+/// subgroups in order on the one random stream; otherwise it keeps its held Δc_g. Returns the
+/// number of subgroups searched.
+#[inline(never)]
+fn run_pso_per_group<P: Planner>(
+    p: &mut P,
+    cfg: &ExpertConfig,
+    pso: &mut Pso,
+    s: &mut Search,
+    rng: &mut rand_chacha::ChaCha8Rng,
+    k: usize,
+    onset: bool,
+    keep_if_same: bool,
+) -> usize {
+    let dpg = P::DIM;
+    let mut searched = 0;
+    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, s.reference);
+    let plan = p.plan();
+    for g in 0..s.lower.len() / dpg {
+        let o = dpg * g;
+        let (lo, hi) = (&s.lower[o..o + dpg], &s.upper[o..o + dpg]);
+        let zero = &mut s.zero[o..o + dpg];
+        for c in 0..dpg {
+            zero[c] = 0.0f64.clamp(lo[c], hi[c]);
+        }
+        let zero = &s.zero[o..o + dpg];
+        if f.group_value(g, zero, f64::INFINITY) == 0.0 {
+            s.best[o..o + dpg].copy_from_slice(zero);
+            continue;
+        }
+        let held = &plan[o..o + dpg];
+        if !onset && f.group_penalty_at(g, held) == 0.0 {
+            // The held shift is conflict-free.
+            s.best[o..o + dpg].copy_from_slice(held);
+            continue;
+        }
+        let fitness = |x: &[f64], bound: f64| -> f64 { f.group_value(g, x, bound) };
+        let seeds: [&[f64]; 2] = [held, zero];
+        match pso.minimize_bounded(fitness, lo, hi, &seeds, rng) {
+            Ok(r) => s.best[o..o + dpg].copy_from_slice(r.best_position),
+            Err(_) => return searched, // dimensions are fixed at construction: cannot happen
+        }
+        searched += 1;
+    }
+    if keep_if_same && s.best == p.plan() {
+        return searched;
+    }
+    p.adopt(k, &s.best);
+    searched
+}
+
 /// The fitness's penalty terms `max(d_min − ‖d0 + r·(Δc_g − base_g)‖, 0)²`, structure of
 /// arrays (one contiguous array per field, in insertion order, so the fitness sums them in
 /// exactly the order of the original array-of-structs code: bit-identical values).
@@ -728,12 +791,21 @@ pub(super) struct Terms {
     chunk_end: Vec<usize>,
     chunk_lo: Vec<[f64; 3]>,
     chunk_hi: Vec<[f64; 3]>,
+    /// The terms again, block-major with every block padded to [`CHUNK`] lanes (padding:
+    /// d0 = [`PAD_D0`], always far), so that the blocked fitness computes a block's squared
+    /// distances in one fixed-length loop the compiler vectorises.
+    lane_d0x: Vec<f64>,
+    lane_d0y: Vec<f64>,
+    lane_d0z: Vec<f64>,
+    lane_r: Vec<f64>,
     /// Per subgroup, its first block (G + 1 entries).
     group_chunk: Vec<usize>,
 }
 
 /// Terms per block of the blocked fitness.
 const CHUNK: usize = 8;
+/// d0 components of a padding lane: its squared distance (≈ 3·10²⁰⁰) is beyond any d_min².
+const PAD_D0: f64 = 1e100;
 
 impl Terms {
     fn with_capacity(n: usize, groups: usize) -> Self {
@@ -747,6 +819,10 @@ impl Terms {
             chunk_end: Vec::with_capacity(n / CHUNK + groups + 1),
             chunk_lo: Vec::with_capacity(n / CHUNK + groups + 1),
             chunk_hi: Vec::with_capacity(n / CHUNK + groups + 1),
+            lane_d0x: Vec::with_capacity(n + CHUNK * (groups + 1)),
+            lane_d0y: Vec::with_capacity(n + CHUNK * (groups + 1)),
+            lane_d0z: Vec::with_capacity(n + CHUNK * (groups + 1)),
+            lane_r: Vec::with_capacity(n + CHUNK * (groups + 1)),
             group_chunk: vec![0; groups + 1],
         }
     }
@@ -758,6 +834,10 @@ impl Terms {
         self.chunk_end.clear();
         self.chunk_lo.clear();
         self.chunk_hi.clear();
+        self.lane_d0x.clear();
+        self.lane_d0y.clear();
+        self.lane_d0z.clear();
+        self.lane_r.clear();
         let rho0 = dmin * (1.0 + 1e-6);
         let mut j = 0;
         for g in 0..groups {
@@ -792,6 +872,19 @@ impl Terms {
                 self.chunk_end.push(c1);
                 self.chunk_lo.push(lo);
                 self.chunk_hi.push(hi);
+                for t in c0..c0 + CHUNK {
+                    if t < c1 {
+                        self.lane_d0x.push(self.d0x[t]);
+                        self.lane_d0y.push(self.d0y[t]);
+                        self.lane_d0z.push(self.d0z[t]);
+                        self.lane_r.push(self.r[t]);
+                    } else {
+                        self.lane_d0x.push(PAD_D0);
+                        self.lane_d0y.push(PAD_D0);
+                        self.lane_d0z.push(PAD_D0);
+                        self.lane_r.push(1.0);
+                    }
+                }
                 c0 = c1;
             }
         }
@@ -862,6 +955,64 @@ impl<'a, P: Planner> Fitness<'a, P> {
         c + self.penalty(x, delta, c, bound)
     }
 
+    /// Subgroup g's part f_g of the fitness at its shift `x` (length DIM): its shift cost plus
+    /// W·Σ of its terms, exact when below `bound` (like [`Fitness::value`]). With the
+    /// reference switch on, the same sum term by term without the blocks' boxes.
+    #[inline]
+    fn group_value(&self, g: usize, x: &[f64], bound: f64) -> f64 {
+        let c = P::shift_cost(x, self.wz);
+        if c >= bound {
+            return c;
+        }
+        c + self.group_weighted_penalty(g, x, c, bound)
+    }
+
+    /// W·Σ of subgroup g's terms at its shift `x` (length DIM), exact when `c` + it is below
+    /// `bound`.
+    #[inline]
+    fn group_weighted_penalty(&self, g: usize, x: &[f64], c: f64, bound: f64) -> f64 {
+        let o = P::DIM * g;
+        let sx = x[0] - self.base[o];
+        let sy = x[1] - self.base[o + 1];
+        let sz = if P::DIM > 2 {
+            x[2] - self.base[o + 2]
+        } else {
+            0.0
+        };
+        let pen = if self.reference {
+            self.group_penalty_reference(g, [sx, sy, sz])
+        } else {
+            self.group_penalty(g, [sx, sy, sz], c, 0.0, bound).0
+        };
+        self.w * pen
+    }
+
+    /// W·Σ of subgroup g's terms at its shift `x`, exact.
+    fn group_penalty_at(&self, g: usize, x: &[f64]) -> f64 {
+        self.group_weighted_penalty(g, x, 0.0, f64::INFINITY)
+    }
+
+    /// Σ of subgroup g's terms at δ = `s`, one term at a time (the reference for
+    /// [`Fitness::group_value`]).
+    fn group_penalty_reference(&self, g: usize, s: [f64; 3]) -> f64 {
+        let t = self.terms;
+        let dmin = self.dmin;
+        let mut pen = 0.0;
+        for j in t.group_start[g]..t.group_start[g + 1] {
+            let r = t.r[j];
+            let d = Vector3::new(
+                t.d0x[j] + r * s[0],
+                t.d0y[j] + r * s[1],
+                t.d0z[j] + r * s[2],
+            );
+            let e = dmin - d.norm();
+            if e > 0.0 {
+                pen += e * e;
+            }
+        }
+        pen
+    }
+
     /// `W·Σ` of the penalty terms; stops early once `c + W·partial ≥ bound`.
     #[inline]
     fn penalty(&self, x: &[f64], delta: &mut [f64], c: f64, bound: f64) -> f64 {
@@ -879,52 +1030,82 @@ impl<'a, P: Planner> Fitness<'a, P> {
     #[inline]
     fn penalty_blocked(&self, x: &[f64], c: f64, bound: f64) -> f64 {
         let dpg = P::DIM;
-        let dmin = self.dmin;
-        let far2 = dmin * dmin * (1.0 + 1e-9);
         let t = self.terms;
         let mut pen = 0.0;
         for g in 0..t.group_start.len() - 1 {
-            let (c_first, c_end) = (t.group_chunk[g], t.group_chunk[g + 1]);
-            if c_first == c_end {
+            if t.group_chunk[g] == t.group_chunk[g + 1] {
                 continue;
             }
             let o = dpg * g;
             let sx = x[o] - self.base[o];
             let sy = x[o + 1] - self.base[o + 1];
             let sz = P::dz(x, self.base, o);
-            for ci in c_first..c_end {
-                let (lo, hi) = (&t.chunk_lo[ci], &t.chunk_hi[ci]);
-                // δ outside the block's box: every term of the block is 0.
-                if sx < lo[0] || sx > hi[0] || sy < lo[1] || sy > hi[1] || sz < lo[2] || sz > hi[2]
-                {
-                    continue;
-                }
-                let first = if ci == c_first {
-                    t.group_start[g]
-                } else {
-                    t.chunk_end[ci - 1]
-                };
-                for j in first..t.chunk_end[ci] {
-                    let r = t.r[j];
-                    let dx = t.d0x[j] + r * sx;
-                    let dy = t.d0y[j] + r * sy;
-                    let dz = t.d0z[j] + r * sz;
-                    // Same evaluation order as nalgebra's Vector3::norm: (x² + y²) + z².
-                    let n2 = dx * dx + dy * dy + dz * dz;
-                    if n2 > far2 {
-                        continue;
-                    }
-                    let e = dmin - n2.sqrt();
+            let exited;
+            (pen, exited) = self.group_penalty(g, [sx, sy, sz], c, pen, bound);
+            if exited {
+                return self.w * pen;
+            }
+        }
+        self.w * pen
+    }
+
+    /// Adds subgroup g's terms at δ = Δc_g − base_g (`s`) to the running sum `pen` (in term
+    /// order). Returns the new sum and whether it stopped early because `c + W·pen ≥ bound`.
+    #[inline(always)]
+    fn group_penalty(
+        &self,
+        g: usize,
+        s: [f64; 3],
+        c: f64,
+        mut pen: f64,
+        bound: f64,
+    ) -> (f64, bool) {
+        let dmin = self.dmin;
+        let far2 = dmin * dmin * (1.0 + 1e-9);
+        let t = self.terms;
+        let [sx, sy, sz] = s;
+        let (c_first, c_end) = (t.group_chunk[g], t.group_chunk[g + 1]);
+        for ci in c_first..c_end {
+            let (lo, hi) = (&t.chunk_lo[ci], &t.chunk_hi[ci]);
+            // δ outside the block's box: every term of the block is 0.
+            if sx < lo[0] || sx > hi[0] || sy < lo[1] || sy > hi[1] || sz < lo[2] || sz > hi[2] {
+                continue;
+            }
+            // The block's squared distances, branch-free over its CHUNK lanes (same
+            // operations per term as the reference; padding lanes are far).
+            let lanes = ci * CHUNK..(ci + 1) * CHUNK;
+            let (lx, ly) = (&t.lane_d0x[lanes.clone()], &t.lane_d0y[lanes.clone()]);
+            let (lz, lr) = (&t.lane_d0z[lanes.clone()], &t.lane_r[lanes]);
+            let mut n2 = [0.0; CHUNK];
+            let mut near = false;
+            for l in 0..CHUNK {
+                let r = lr[l];
+                let dx = lx[l] + r * sx;
+                let dy = ly[l] + r * sy;
+                let dz = lz[l] + r * sz;
+                // Same evaluation order as nalgebra's Vector3::norm: (x² + y²) + z².
+                n2[l] = dx * dx + dy * dy + dz * dz;
+                near |= n2[l] <= far2;
+            }
+            if !near {
+                // Every term of the block is 0 (‖·‖ > d_min for certain): the sum, and so the
+                // early-exit test below, is unchanged.
+                continue;
+            }
+            for &q in &n2 {
+                // ‖·‖² above far2 ⇒ ‖·‖ > d_min: the term is 0 (NaN: no term either way).
+                if q <= far2 {
+                    let e = dmin - q.sqrt();
                     if e > 0.0 {
                         pen += e * e;
                     }
                 }
-                if c + self.w * pen >= bound {
-                    return self.w * pen;
-                }
+            }
+            if c + self.w * pen >= bound {
+                return (pen, true);
             }
         }
-        self.w * pen
+        (pen, false)
     }
 
     /// The reference penalty (the code before subgroup blocking, kept to test against).
