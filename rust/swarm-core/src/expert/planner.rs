@@ -666,6 +666,10 @@ impl AnyPlanner {
     /// ([`super::PsoDecomposition`]; `pso` then has dimension DIM). With `keep_if_same`, a
     /// result equal to the held plan is not re-adopted (the current ramp goes on instead of
     /// restarting).
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "the PSO's state, its problem and three schedule flags of one step"
+    )]
     pub fn run_pso(
         &mut self,
         cfg: &ExpertConfig,
@@ -722,6 +726,10 @@ fn run_pso<P: Planner>(
 /// subgroups in order on the one random stream; otherwise it keeps its held Δc_g. Returns the
 /// number of subgroups searched.
 #[inline(never)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the PSO's state, its problem and two schedule flags of one step"
+)]
 fn run_pso_per_group<P: Planner>(
     p: &mut P,
     cfg: &ExpertConfig,
