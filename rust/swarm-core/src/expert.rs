@@ -1005,9 +1005,8 @@ impl Expert {
                     &mut self.search,
                     &mut env.world.rngs.expert,
                     k,
-                    per_group,
                     // A re-plan searches every subgroup (its held shifts are conflict-free).
-                    onset || replan,
+                    per_group.then_some(onset || replan),
                     replan && !onset,
                 );
                 self.last_pso_k = Some(k);

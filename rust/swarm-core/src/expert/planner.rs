@@ -662,13 +662,14 @@ impl AnyPlanner {
         each!(self, p => plan_penalty(p, cfg, s))
     }
     /// Runs the PSO on this step's fitness (seeded with the held plan and 0) and adopts its
-    /// result: one run over all of Δc, or with `per_group` one per subgroup in conflict
-    /// ([`super::PsoDecomposition`]; `pso` then has dimension DIM). With `keep_if_same`, a
-    /// result equal to the held plan is not re-adopted (the current ramp goes on instead of
-    /// restarting).
+    /// result: one run over all of Δc (`per_group_onset` `None`), or one per subgroup in
+    /// conflict (`Some(onset)`, onset: an obstacle newly entered the zone this step;
+    /// [`super::PsoDecomposition`]; `pso` then has dimension DIM). Returns the runs made.
+    /// With `keep_if_same`, a result equal to the held plan is not re-adopted (the current
+    /// ramp goes on instead of restarting).
     #[allow(
         clippy::too_many_arguments,
-        reason = "the PSO's state, its problem and three schedule flags of one step"
+        reason = "the PSO's state, its problem and two schedule flags of one step"
     )]
     pub fn run_pso(
         &mut self,
@@ -677,15 +678,17 @@ impl AnyPlanner {
         s: &mut Search,
         rng: &mut rand_chacha::ChaCha8Rng,
         k: usize,
-        per_group: bool,
-        onset: bool,
+        per_group_onset: Option<bool>,
         keep_if_same: bool,
     ) -> usize {
-        if per_group {
-            each!(self, p => run_pso_per_group(p, cfg, pso, s, rng, k, onset, keep_if_same))
-        } else {
-            each!(self, p => run_pso(p, cfg, pso, s, rng, k, keep_if_same));
-            1
+        match per_group_onset {
+            Some(onset) => {
+                each!(self, p => run_pso_per_group(p, cfg, pso, s, rng, k, onset, keep_if_same))
+            }
+            None => {
+                each!(self, p => run_pso(p, cfg, pso, s, rng, k, keep_if_same));
+                1
+            }
         }
     }
 }
