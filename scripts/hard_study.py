@@ -4,6 +4,7 @@
     nice -n 10 python scripts/hard_study.py evaluate --episodes 1000   # summaries + CSVs
     nice -n 10 python scripts/hard_study.py collisions                 # traces + analysis
     python scripts/hard_study.py table                                 # README table
+    python scripts/hard_study.py tune --overrides '{"trigger_time_s": 3}'  # tuning seeds 2,000,000+
 
 ``collisions`` needs scipy (``pip install -e '.[analysis]'``).
 
@@ -434,6 +435,33 @@ def cmd_table(args: argparse.Namespace) -> int:
     return 0
 
 
+TUNE_SEED_BASE = 2_000_000
+"""Seeds the adaptive expert's defaults were tuned on (never the evaluation seeds)."""
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    """Colliding episodes, mean formation RMS and min distance of the adaptive expert
+    (``adaptive_legacy()`` plus ``--overrides``, JSON of ExpertConfig fields) on the tuning
+    seeds, and the paper scenario."""
+    from swarm_env.expert import ExpertConfig, evaluate_expert
+
+    # On top of the expert before issue 8's mechanisms (each field off), as the tuning ran.
+    cfg = ExpertConfig.adaptive_legacy(**json.loads(args.overrides))
+    out: dict[str, Any] = {"overrides": json.loads(args.overrides)}
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    for scenario in args.scenarios:
+        rows = evaluate_expert(scenario, cfg, seeds)
+        out[scenario] = {
+            "collision_episodes": sum(1 for r in rows if r["collisions"] > 0),
+            "formation_rms_m": float(np.mean([r["formation_rms_m"] for r in rows])),
+            "min_distance_continuous_m": float(np.mean([r["min_obstacle_distance_continuous_m"] for r in rows])),
+        }
+    m, _ = run_expert_episode("paper", cfg, seed=0)
+    out["paper"] = {k: m[k] for k in ("collisions", "min_obstacle_distance_continuous_m", "formation_rms_m")}
+    print(json.dumps(out), flush=True)
+    return 0
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -447,6 +475,12 @@ def main() -> int:
     c.add_argument("--policy", default="pso-mpc")
     c.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     c.set_defaults(func=cmd_collisions)
+    u = sub.add_parser("tune", help="the adaptive expert with overrides on the tuning seeds")
+    u.add_argument("--overrides", default="{}", help='JSON of ExpertConfig fields, e.g. {"trigger_time_s": 2.5}')
+    u.add_argument("--episodes", type=int, default=1000)
+    u.add_argument("--seed", type=int, default=TUNE_SEED_BASE)
+    u.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    u.set_defaults(func=cmd_tune)
     t = sub.add_parser("table")
     t.set_defaults(func=cmd_table)
     args = p.parse_args()
