@@ -187,8 +187,11 @@ def bench_demonstrations(
 
 def bench_expert(policy: str, episodes: int = 5, mpc_solver: str = "fast") -> dict[str, Any]:
     """The expert's time per control step on the 12-drone paper scenario (closed loop, one
-    thread), split into PSO, MPC and the rest: medians over episodes of each episode's
-    median and p95."""
+    thread, seeds ``0 .. episodes - 1`` after an untimed warm-up episode), split into PSO,
+    MPC and the rest: medians over episodes of each episode's median and p95.
+    ``pso_us_per_run_median`` is the median over episodes of each episode's median PSO run;
+    ``target/release/examples/expert_profile paper <variant> 5`` prints the same figure as
+    ``median_of_episode_medians`` next to the median over all runs pooled."""
     from swarm_env.expert import expert_config, run_expert_episode
 
     cfg = expert_config(policy, mpc_solver=mpc_solver)
@@ -343,7 +346,8 @@ def bench_scaling(
 ) -> list[dict[str, Any]]:
     """Per-drone step cost vs swarm size N on the ``large`` family of scenarios
     (``ScenarioConfig.large(N // 4)``: a grid of N/4 diamonds with obstacles scaled with its
-    extent; N = 12 is the ``random`` scenario), random actions: the Rust core with the
+    extent and a constant-size observation; N = 12 has the ``random`` scenario's swarm and
+    obstacles), random actions: the Rust core with the
     spatial grid and with the all-pairs reference, the PettingZoo ParallelEnv, the batch
     engine (``BatchEnv.step_into``, ≈ 2,400 rows) and the batched expert (one world,
     observation + expert action + env step per control step, from the episode start)."""
