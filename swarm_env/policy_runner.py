@@ -104,7 +104,9 @@ class ObstacleSlots:
     happened, :attr:`decisions` all of them. With ``model_slots ≥`` the visible count this is
     a relabelling of the slots only: under the ``random`` generator obstacles are drawn
     i.i.d. in slot order, so every assignment of visible obstacles to slots occurs in
-    training. With ``model_slots > env_slots`` the extra slots are zero (absent)."""
+    training. With ``model_slots > env_slots`` the extra slots are zero (absent). It is the
+    same selection as the core's ``ObservationConfig(obstacle_slots="nearest")`` (ranked here
+    from the float32 observation), for models trained with ``"scenario_order"``."""
 
     def __init__(self, prefix: int, per_slot: int, env_slots: int, model_slots: int) -> None:
         if min(prefix, per_slot, env_slots, model_slots) < 0 or per_slot < 10:
@@ -146,18 +148,20 @@ class ObstacleSlots:
 
 
 def obstacle_slot_adapter(cfg: ScenarioConfig, model_obs_dim: int) -> ObstacleSlots:
-    """The :class:`ObstacleSlots` from ``cfg``'s observation layout (D = 7 + G + 7·K +
-    per·O, per = 14 with conflict features, else 10) to a model whose observation has
+    """The :class:`ObstacleSlots` from ``cfg``'s observation layout (D = 7 + W + 7·K +
+    per·O, W = G for the subgroup one-hot or 2 for the grid position, per = 14 with conflict
+    features, else 10) to a model whose observation has
     ``model_obs_dim`` entries with the same G, K and per-slot entries; ``ValueError`` when
     no whole number of obstacle slots fits."""
     oc = cfg.observation
-    prefix = 7 + cfg.swarm.n_groups + 7 * oc.k_neighbors
+    width = 2 if oc.subgroup_feature == "grid_position" else cfg.swarm.n_groups
+    prefix = 7 + width + 7 * oc.k_neighbors
     per = 14 if oc.conflict_features else 10
     slots, rest = divmod(model_obs_dim - prefix, per)
     if model_obs_dim < prefix or rest:
         raise ValueError(
             f"the model's observation has {model_obs_dim} entries, not {prefix} + {per}·slots "
-            f"(the scenario's layout: 7 + G + 7·K with K = observation.k_neighbors = {oc.k_neighbors})"
+            f"(the scenario's layout: 7 + W + 7·K with W = {width}, K = observation.k_neighbors = {oc.k_neighbors})"
         )
     return ObstacleSlots(prefix, per, oc.max_obstacles, slots)
 

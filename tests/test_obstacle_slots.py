@@ -104,3 +104,18 @@ def test_models_with_fewer_slots_are_refused_on_hard_unless_adapted():
         ev.evaluate("pso-mpc", "hard", episodes=1, progress=False, obstacle_slots="nearest")
     (m,) = ev.evaluate(f"sb3:{model}", "hard", episodes=1, progress=False, obstacle_slots="nearest")
     assert 0.0 <= m["obstacle_slots_dropped_rate"] <= 1.0
+
+
+def test_it_matches_the_cores_nearest_slots():
+    """The core's ObservationConfig(obstacle_slots="nearest") with 3 slots over the same 5
+    obstacles is the reference (it ranks in f64, the adapter from the float32 observation)."""
+    wide = _steps(_cfg(FIVE, 5))
+    core = ScenarioConfig(
+        obstacles=FIVE,
+        observation=ObservationConfig(max_obstacles=3, conflict_features=True, obstacle_slots="nearest"),
+    )
+    narrow = _steps(core)
+    adapt = obstacle_slot_adapter(_cfg(FIVE, 5), PREFIX + 14 * 3)
+    for w, n in zip(wide, narrow):
+        np.testing.assert_array_equal(adapt(w), n)
+    assert adapt.dropped > 0
