@@ -11,7 +11,9 @@ is its typed configuration and its Python face:
 * :func:`evaluate_expert` — many seeded episodes in Rust, in parallel.
 
 Policies by name (:data:`EXPERT_POLICIES`): ``pso-mpc`` (adaptive variant, ours),
-``pso-mpc-paper`` (the paper as literally as it reads), and the ablations ``no-prediction``,
+``pso-mpc-legacy`` (the adaptive variant before issue 8's mechanisms,
+:meth:`ExpertConfig.adaptive_legacy`), ``pso-mpc-paper`` (the paper as literally as it
+reads), and the ablations ``no-prediction``,
 ``no-pso`` and ``repulsion`` (SPEC §4.4).
 """
 
@@ -178,21 +180,25 @@ class ExpertConfig:
 
     @classmethod
     def adaptive_legacy(cls, **overrides: Any) -> ExpertConfig:
-        """The adaptive variant before issue 8's mechanisms (each of them off)."""
-        off: dict[str, Any] = {
-            "trigger_time_s": 0.0,
-            "uncertainty_margin_sigmas": 0.0,
-            "compensate_sensor_delay": False,
-            "release_when_clear": False,
-            "replan_interval_steps": 0,
-            "manoeuvre_margin_gain": 0.0,
-        }
-        return cls(**{**off, **overrides})
+        """The adaptive variant before issue 8's mechanisms (each of them off; the policy
+        ``pso-mpc-legacy``)."""
+        return cls(**{**ISSUE8_OFF, **overrides})
 
     def to_json(self) -> str:
         d = dataclasses.asdict(self)
         d["shift_bounds_z_m"] = list(d["shift_bounds_z_m"])
         return json.dumps(d)
+
+
+ISSUE8_OFF: dict[str, Any] = {
+    "trigger_time_s": 0.0,
+    "uncertainty_margin_sigmas": 0.0,
+    "compensate_sensor_delay": False,
+    "release_when_clear": False,
+    "replan_interval_steps": 0,
+    "manoeuvre_margin_gain": 0.0,
+}
+"""The "off" values of issue 8's adaptive-variant fields: :meth:`ExpertConfig.adaptive_legacy`."""
 
 
 def _pair(name: str, v: Any) -> tuple[float, float]:
@@ -203,6 +209,7 @@ def _pair(name: str, v: Any) -> tuple[float, float]:
 
 EXPERT_POLICIES: dict[str, dict[str, Any]] = {
     "pso-mpc": {"variant": "adaptive"},
+    "pso-mpc-legacy": {"variant": "adaptive", **ISSUE8_OFF},
     "pso-mpc-paper": {"variant": "paper", "d_min_m": 2.0},
     "no-prediction": {"variant": "adaptive", "ablation": "no_prediction"},
     "no-pso": {"variant": "adaptive", "ablation": "no_pso"},

@@ -24,6 +24,23 @@ import numpy as np
 from swarm_env.policy_runner import Decide, EpisodeRunner, Layers, numpy_forward, numpy_layers
 
 
+def residual_expert_config(residual: dict[str, Any]) -> Any:
+    """The :class:`~swarm_env.expert.ExpertConfig` a residual model was trained on top of: the
+    sidecar's ``"expert_config"`` (written since issue 8 changed the adaptive defaults); a
+    sidecar without one predates that change, so its expert is the named policy with issue 8's
+    mechanisms off (:meth:`~swarm_env.expert.ExpertConfig.adaptive_legacy`), the only adaptive
+    expert there was."""
+    from swarm_env.expert import EXPERT_POLICIES, ExpertConfig, PsoConfig
+
+    fields = residual.get("expert_config")
+    if fields is not None:
+        return ExpertConfig(**{**fields, "pso": PsoConfig(**fields["pso"])})
+    name = residual["expert"]
+    if name not in EXPERT_POLICIES:
+        raise ValueError(f"residual.expert must be one of {sorted(EXPERT_POLICIES)}, got {name!r}")
+    return ExpertConfig.adaptive_legacy(**EXPERT_POLICIES[name])
+
+
 def sidecar_path(model_path: str | Path) -> Path:
     p = Path(model_path)
     return p.with_name(p.name.removesuffix(".zip") + ".swarm.json")
@@ -125,9 +142,7 @@ class SB3Policy(EpisodeRunner):
         n = core.n_drones
         expert = None
         if self.residual is not None:
-            from swarm_env.expert import expert_config
-
-            expert = _core.Expert(expert_config(self.residual["expert"]).to_json(), core)
+            expert = _core.Expert(residual_expert_config(self.residual).to_json(), core)
 
         def decide(obs: np.ndarray) -> np.ndarray:
             if self.mode != "shared":

@@ -29,6 +29,7 @@ observation, so an actor that reads only those is a decentralised policy):
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from typing import Any
 
@@ -104,7 +105,8 @@ class SwarmVecEnv(VecEnv):
                 raise ValueError(f"residual must be one of {EXPERT_POLICIES} or None, got {residual!r}")
             if not (0.0 < self.residual_scale <= 2.0):
                 raise ValueError(f"residual_scale must be in (0, 2], got {residual_scale!r}")
-            self._expert = _core.BatchExpert(expert_config(residual).to_json(), self.batch)
+            self._expert_json = expert_config(residual).to_json()
+            self._expert = _core.BatchExpert(self._expert_json, self.batch)
             self._expert_actions = self._expert.act(self.batch)  # a fresh array
         self.state_dim = self.batch.state_dim if self.observe_state else 0
         full = d + self.state_dim + (3 if residual is not None else 0)
@@ -241,7 +243,14 @@ class SwarmVecEnv(VecEnv):
         return {
             "obs": "local" + ("+state" if self.observe_state else "") + ("+expert" if self._expert else ""),
             "local_obs_dim": self.local_obs_dim,
-            "residual": None if self.residual is None else {"expert": self.residual, "scale": self.residual_scale},
+            "residual": None
+            if self.residual is None
+            else {
+                "expert": self.residual,
+                "scale": self.residual_scale,
+                # The expert's full config: its defaults change between releases (issue 8).
+                "expert_config": json.loads(self._expert_json),
+            },
         }
 
     def world_metrics(self, e: int = 0) -> dict[str, Any]:

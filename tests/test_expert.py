@@ -184,6 +184,8 @@ def test_every_named_policy_runs():
     for policy in EXPERT_POLICIES:
         m, _ = run_expert_episode("paper", policy, seed=1)
         assert m["steps"] > 0
+    assert swarm_env.expert.expert_config("pso-mpc-legacy") == ExpertConfig.adaptive_legacy()
+    assert swarm_env.expert.expert_config("pso-mpc-legacy") != ExpertConfig()
 
 
 def test_both_mpc_backends_fly_the_paper_scenario_alike():

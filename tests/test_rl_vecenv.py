@@ -1,5 +1,7 @@
 """SwarmVecEnv against the SB3 VecEnv contract, and SB3's own tools on it."""
 
+import json
+
 import numpy as np
 import pytest
 from _support import require
@@ -158,6 +160,25 @@ def test_residual_applies_expert_plus_bounded_correction():
         SwarmVecEnv(num_worlds=1, residual="nope")
     with pytest.raises(ValueError, match="residual_scale"):
         SwarmVecEnv(num_worlds=1, residual="pso-mpc", residual_scale=0.0)
+
+
+def test_residual_sidecar_pins_the_expert_config():
+    """A residual model replays on the expert it trained with, even after the defaults change."""
+    from swarm_env.expert import ExpertConfig, expert_config
+    from swarm_env.sb3_policy import residual_expert_config
+
+    spec = SwarmVecEnv(num_worlds=1, residual="pso-mpc").model_spec()["residual"]
+    assert residual_expert_config(spec) == expert_config("pso-mpc")
+    custom = ExpertConfig.adaptive(trigger_time_s=2.0, mpc_solver="clarabel")
+    assert residual_expert_config({**spec, "expert_config": json.loads(custom.to_json())}) == custom
+    # A sidecar from before issue 8 names the expert only: that expert had issue 8's mechanisms off.
+    old = {"expert": "pso-mpc", "scale": 0.3}
+    assert residual_expert_config(old) == ExpertConfig.adaptive_legacy()
+    assert residual_expert_config({**old, "expert": "pso-mpc-paper"}) == ExpertConfig.adaptive_legacy(
+        variant="paper", d_min_m=2.0
+    )
+    with pytest.raises(ValueError, match=r"residual\.expert"):
+        residual_expert_config({**old, "expert": "nope"})
 
 
 def test_numpy_actor_equals_sb3_predict_and_mappo_actor_ignores_the_state():
