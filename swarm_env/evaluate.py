@@ -90,7 +90,7 @@ def evaluate(
     ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters an SB3 policy's actions.
     ``obstacle_slots="nearest"`` lets an sb3:/rllib: model trained with fewer obstacle slots
     than the scenario has see the nearest visible ones
-    (:class:`swarm_env.policy_runner.ObstacleSlots`); without it such a model is refused."""
+    (:class:`swarm_env.policy_runner.NearestObstacles`); without it such a model is refused."""
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ValueError(f"episodes must be an int ≥ 1, got {episodes!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:

@@ -92,78 +92,51 @@ def fly_episode(env: Any, decide: Decide, shield: Any = None) -> dict[str, Any]:
 OBSTACLE_SLOT_ADAPTERS = ("nearest",)
 
 
-class ObstacleSlots:
-    """Maps the observations of a scenario with ``env_slots`` obstacle slots onto the
-    ``model_slots`` a policy was trained with (the ``"nearest"`` adapter).
+class NearestObstacles:
+    """Shows a policy trained with ``S`` obstacle slots the ``S`` **nearest visible** obstacle
+    estimates of any scenario (the ``"nearest"`` adapter of :class:`EpisodeRunner`), e.g. a
+    model trained on ``random``'s 3 slots on ``hard``'s up to 5 obstacles.
 
-    Each drone's row keeps its first ``prefix`` entries (own state, subgroup, neighbours);
-    its obstacle slots become the ``model_slots`` **nearest visible** obstacle estimates
-    (horizontal distance of the estimate, ties by slot index), nearest first, and zero
-    (= invisible) slots after them. An obstacle beyond the nearest ``model_slots`` visible
-    ones is not seen by the policy: :attr:`dropped` counts the drone-decisions in which that
-    happened, :attr:`decisions` all of them. With ``model_slots ≥`` the visible count this is
-    a relabelling of the slots only: under the ``random`` generator obstacles are drawn
-    i.i.d. in slot order, so every assignment of visible obstacles to slots occurs in
-    training. With ``model_slots > env_slots`` the extra slots are zero (absent). It is the
-    same selection as the core's ``ObservationConfig(obstacle_slots="nearest")`` (ranked here
-    from the float32 observation), for models trained with ``"scenario_order"``."""
+    The selection is the core's: :meth:`scenario` makes the scenario observe through
+    ``ObservationConfig(obstacle_slots="nearest")`` with ``S + 1`` slots (nearest first by
+    estimated horizontal distance, ties by obstacle index, zero = absent); each row handed to
+    the policy is its first ``prefix + per·S`` entries (own state, subgroup, neighbours and the
+    ``S`` nearest). A filled slot ``S + 1`` means that drone saw more obstacles than the
+    policy can: :attr:`dropped` counts those drone-decisions, :attr:`decisions` all of them.
+    Under the ``random`` generator obstacles are drawn i.i.d. in slot order, so with no more
+    than ``S`` visible this is a relabelling of the slots the policy met in training."""
 
-    def __init__(self, prefix: int, per_slot: int, env_slots: int, model_slots: int) -> None:
-        if min(prefix, per_slot, env_slots, model_slots) < 0 or per_slot < 10:
+    def __init__(self, cfg: ScenarioConfig, model_obs_dim: int) -> None:
+        oc = cfg.observation
+        width = 2 if oc.subgroup_feature == "grid_position" else cfg.swarm.n_groups
+        self.prefix = 7 + width + 7 * oc.k_neighbors
+        self.per = 14 if oc.conflict_features else 10
+        slots, rest = divmod(model_obs_dim - self.prefix, self.per)
+        if model_obs_dim < self.prefix or rest:
             raise ValueError(
-                f"bad obstacle-slot layout (prefix {prefix}, per_slot {per_slot}, "
-                f"env_slots {env_slots}, model_slots {model_slots})"
+                f"the model's observation has {model_obs_dim} entries, not {self.prefix} + {self.per}·slots "
+                f"(the scenario's layout: 7 + W + 7·K with W = {width}, K = observation.k_neighbors = {oc.k_neighbors})"
             )
-        self.prefix, self.per, self.env_slots, self.model_slots = prefix, per_slot, env_slots, model_slots
+        self.model_slots = slots
         self.dropped = 0
         self.decisions = 0
-
-    @property
-    def env_dim(self) -> int:
-        return self.prefix + self.per * self.env_slots
 
     @property
     def model_dim(self) -> int:
         return self.prefix + self.per * self.model_slots
 
+    def scenario(self, cfg: ScenarioConfig) -> ScenarioConfig:
+        """``cfg`` observing the ``model_slots + 1`` nearest visible obstacle estimates."""
+        obs = dataclasses.replace(cfg.observation, obstacle_slots="nearest", max_obstacles=self.model_slots + 1)
+        return dataclasses.replace(cfg, observation=obs)
+
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         x = np.asarray(obs, np.float32)
-        if x.ndim != 2 or x.shape[1] != self.env_dim:
-            raise ValueError(f"observations must have shape (n, {self.env_dim}), got {x.shape}")
-        n = x.shape[0]
-        slots = x[:, self.prefix :].reshape(n, self.env_slots, self.per)
-        visible = slots[:, :, 9] > 0.5
-        # Horizontal distance of the estimate, in units of the range R (same scale per slot).
-        dist = np.where(visible, np.hypot(slots[:, :, 0], slots[:, :, 1]), np.inf)
-        order = np.argsort(dist, axis=1, kind="stable")[:, : self.model_slots]
-        kept = np.take_along_axis(slots, order[:, :, None], axis=1)
-        kept_visible = np.take_along_axis(visible, order, axis=1)
-        kept = np.where(kept_visible[:, :, None], kept, 0.0)
-        out = np.zeros((n, self.model_dim), np.float32)
-        out[:, : self.prefix] = x[:, : self.prefix]
-        out[:, self.prefix : self.prefix + self.per * kept.shape[1]] = kept.reshape(n, -1)
-        self.dropped += int(np.count_nonzero(visible.sum(axis=1) > self.model_slots))
-        self.decisions += n
-        return out
-
-
-def obstacle_slot_adapter(cfg: ScenarioConfig, model_obs_dim: int) -> ObstacleSlots:
-    """The :class:`ObstacleSlots` from ``cfg``'s observation layout (D = 7 + W + 7·K +
-    per·O, W = G for the subgroup one-hot or 2 for the grid position, per = 14 with conflict
-    features, else 10) to a model whose observation has
-    ``model_obs_dim`` entries with the same G, K and per-slot entries; ``ValueError`` when
-    no whole number of obstacle slots fits."""
-    oc = cfg.observation
-    width = 2 if oc.subgroup_feature == "grid_position" else cfg.swarm.n_groups
-    prefix = 7 + width + 7 * oc.k_neighbors
-    per = 14 if oc.conflict_features else 10
-    slots, rest = divmod(model_obs_dim - prefix, per)
-    if model_obs_dim < prefix or rest:
-        raise ValueError(
-            f"the model's observation has {model_obs_dim} entries, not {prefix} + {per}·slots "
-            f"(the scenario's layout: 7 + W + 7·K with W = {width}, K = observation.k_neighbors = {oc.k_neighbors})"
-        )
-    return ObstacleSlots(prefix, per, oc.max_obstacles, slots)
+        if x.ndim != 2 or x.shape[1] != self.model_dim + self.per:
+            raise ValueError(f"observations must have shape (n, {self.model_dim + self.per}), got {x.shape}")
+        self.dropped += int(np.count_nonzero(x[:, self.model_dim + 9] > 0.5))  # slot S + 1's visibility flag
+        self.decisions += x.shape[0]
+        return x[:, : self.model_dim]
 
 
 class EpisodeRunner:
@@ -174,7 +147,7 @@ class EpisodeRunner:
     A scenario with another number of obstacle slots (``observation.max_obstacles``, e.g.
     ``hard``'s 5 for a model trained on ``random``'s 3) is refused with ``ValueError``
     unless ``obstacle_slots="nearest"``: the policy then sees the nearest visible obstacle
-    estimates (:class:`ObstacleSlots`) and the metrics carry ``obstacle_slots_dropped_rate``
+    estimates (:class:`NearestObstacles`) and the metrics carry ``obstacle_slots_dropped_rate``
     (share of drone-decisions with more visible obstacles than the model's slots)."""
 
     meta: dict[str, Any]
@@ -199,24 +172,26 @@ class EpisodeRunner:
 
     def __call__(self, cfg: ScenarioConfig, seed: int) -> dict[str, Any]:
         cfg = self.scenario(cfg)
-        env = swarm_env.parallel_env(cfg)
-        env.reset(seed=seed)
-        decide = self.start(env.core)
         want = self.model_obs_dim()
+        if self.obstacle_slots is not None and self.obstacle_slots not in OBSTACLE_SLOT_ADAPTERS:
+            raise ValueError(
+                f"obstacle_slots must be one of {OBSTACLE_SLOT_ADAPTERS} or None, got {self.obstacle_slots!r}"
+            )
+        env = swarm_env.parallel_env(cfg)
         env_dim = int(env.core.obs_dim)
         if want is None or want == env_dim:
-            return fly_episode(env, decide, self.shield)
+            env.reset(seed=seed)
+            return fly_episode(env, self.start(env.core), self.shield)
         if self.obstacle_slots is None:
             raise ValueError(
                 f"the model observes {want} entries per drone, the scenario {env_dim} "
                 f"(observation.max_obstacles = {cfg.observation.max_obstacles}); pass "
                 f"obstacle_slots='nearest' (--obstacle-slots nearest) to show it the nearest visible obstacles"
             )
-        if self.obstacle_slots not in OBSTACLE_SLOT_ADAPTERS:
-            raise ValueError(
-                f"obstacle_slots must be one of {OBSTACLE_SLOT_ADAPTERS} or None, got {self.obstacle_slots!r}"
-            )
-        adapt = obstacle_slot_adapter(cfg, want)
+        adapt = NearestObstacles(cfg, want)
+        env = swarm_env.parallel_env(adapt.scenario(cfg))
+        env.reset(seed=seed)
+        decide = self.start(env.core)
         m = fly_episode(env, lambda obs: decide(adapt(obs)), self.shield)
         m["obstacle_slots_dropped_rate"] = adapt.dropped / max(adapt.decisions, 1)
         return m

@@ -40,3 +40,27 @@ def test_model_reproduces_its_first_evaluation_episodes(model):
         assert int(want["collisions"]) == have["collisions"]
         assert int(want["survivors"]) == have["survivors"]
         assert float(want["formation_rms_m"]) == pytest.approx(have["formation_rms_m"], rel=1e-3, abs=1e-3)
+
+
+def _hard_table(model: Path) -> Path:
+    return ROOT / "docs" / "results" / "learned" / model.stem / f"eval_{model.stem}_hard_100ep_seed1000000.csv"
+
+
+HARD = [m for m in MODELS if _hard_table(m).is_file()]
+
+
+@pytest.mark.parametrize("model", HARD, ids=[m.stem for m in HARD])
+def test_model_reproduces_its_first_hard_episodes_through_the_nearest_adapter(model):
+    """The `hard` table (5 obstacle slots; the models have 3) flies through
+    ``obstacle_slots="nearest"``; its committed episodes must come out again."""
+    from swarm_env import evaluate
+
+    rows = list(csv.DictReader(_hard_table(model).open()))
+    got = evaluate.evaluate(
+        f"sb3:{model}", "hard", episodes=2, seed=1_000_000, progress=False, obstacle_slots="nearest"
+    )
+    for want, have in zip(rows[:2], got):
+        assert int(want["collisions"]) == have["collisions"]
+        assert int(want["survivors"]) == have["survivors"]
+        assert float(want["formation_rms_m"]) == pytest.approx(have["formation_rms_m"], rel=1e-3, abs=1e-3)
+        assert float(want["obstacle_slots_dropped_rate"]) == pytest.approx(have["obstacle_slots_dropped_rate"])

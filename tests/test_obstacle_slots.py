@@ -1,13 +1,15 @@
-"""The nearest-obstacle slot adapter (swarm_env.policy_runner.ObstacleSlots): a model trained
-with fewer obstacle slots than the scenario sees the nearest visible estimates, by value against
-the Rust layout of an env with fewer slots, and is refused without it."""
+"""The nearest-obstacle adapter (swarm_env.policy_runner.NearestObstacles): a model trained with
+fewer obstacle slots than the scenario sees the nearest visible estimates (the core's
+ObservationConfig(obstacle_slots="nearest")), checked by value against a Python ranking of the
+scenario-order layout, counts the decisions with more visible obstacles than its slots, and is
+refused without it."""
 
 import numpy as np
 import pytest
 
 import swarm_env
 from swarm_env.config import ObservationConfig, ObstacleSpec, ScenarioConfig
-from swarm_env.policy_runner import ObstacleSlots, obstacle_slot_adapter
+from swarm_env.policy_runner import NearestObstacles
 
 PREFIX = 7 + 3 + 7 * 4
 
@@ -49,43 +51,34 @@ def _nearest_first(row: np.ndarray, per: int, slots: int, keep: int) -> np.ndarr
 
 
 @pytest.mark.parametrize("conflict", [False, True])
-def test_with_few_obstacles_it_is_the_smaller_envs_observation_reordered(conflict):
+@pytest.mark.parametrize("obstacles", [FIVE[:3], FIVE], ids=["3 obstacles", "5 obstacles"])
+def test_the_model_sees_the_nearest_visible_estimates_and_the_rest_is_counted(conflict, obstacles):
     per = 14 if conflict else 10
-    wide, narrow = _steps(_cfg(FIVE[:3], 5, conflict)), _steps(_cfg(FIVE[:3], 3, conflict))
-    adapt = obstacle_slot_adapter(_cfg(FIVE[:3], 5, conflict), PREFIX + per * 3)
-    assert (adapt.env_slots, adapt.model_slots, adapt.per) == (5, 3, per)
-    for w, n in zip(wide, narrow):
-        assert w.shape[1] == PREFIX + per * 5 and n.shape[1] == PREFIX + per * 3
-        got = adapt(w)
-        want = np.stack([_nearest_first(r, per, 3, 3) for r in n])  # the Rust 3-slot layout, sorted
-        np.testing.assert_array_equal(got, want)
-    assert adapt.dropped == 0 and adapt.decisions == 12 * len(wide)
-
-
-def test_with_more_visible_obstacles_it_keeps_the_nearest_and_counts_the_rest():
-    obs = _steps(_cfg(FIVE, 5))
-    adapt = obstacle_slot_adapter(_cfg(FIVE, 5), PREFIX + 14 * 3)
+    wide = _cfg(obstacles, 5, conflict)
+    adapt = NearestObstacles(wide, PREFIX + per * 3)
+    assert (adapt.model_slots, adapt.per, adapt.model_dim) == (3, per, PREFIX + per * 3)
+    seen = _steps(adapt.scenario(wide))  # the core's nearest layout, one slot more than the model's
     more = 0
-    for o in obs:
-        np.testing.assert_array_equal(adapt(o), np.stack([_nearest_first(r, 14, 5, 3) for r in o]))
-        more += int(np.count_nonzero((o[:, PREFIX + 9 :: 14] > 0.5).sum(axis=1) > 3))
-    assert more > 0, "the scenario must show some drone more than 3 obstacles"
-    assert adapt.dropped == more
+    for w, n in zip(_steps(wide), seen):
+        assert w.shape[1] == PREFIX + per * 5 and n.shape[1] == PREFIX + per * 4
+        want = np.stack([_nearest_first(r, per, 5, 3) for r in w])  # ranked here from scenario order
+        np.testing.assert_array_equal(adapt(n), want)
+        more += int(np.count_nonzero((w[:, PREFIX + 9 :: per] > 0.5).sum(axis=1) > 3))
+    assert adapt.decisions == 12 * len(seen) and adapt.dropped == more
+    assert (more > 0) == (len(obstacles) > 3), "5 obstacles must show some drone more than 3"
 
 
 def test_padding_to_more_slots_and_bad_layouts():
-    a = ObstacleSlots(PREFIX, 10, 3, 5)
-    row = np.zeros((2, PREFIX + 30), np.float32)
-    row[:, PREFIX + 9] = 1.0
-    row[:, PREFIX] = 0.5
-    out = a(row)
-    assert out.shape == (2, PREFIX + 50)
-    np.testing.assert_array_equal(out[:, : PREFIX + 10], row[:, : PREFIX + 10])
-    assert not out[:, PREFIX + 10 :].any()
+    three = _cfg(FIVE[:3], 3, conflict=False)
+    adapt = NearestObstacles(three, PREFIX + 10 * 5)  # a model with 5 slots on a 3-obstacle scenario
+    for o in _steps(adapt.scenario(three)):
+        out = adapt(o)
+        assert out.shape == (12, PREFIX + 50)
+        assert not out[:, PREFIX + 30 :].any(), "slots beyond the scenario's obstacles are absent"
     with pytest.raises(ValueError, match="shape"):
-        a(np.zeros((2, PREFIX + 31), np.float32))
+        adapt(np.zeros((2, PREFIX + 50), np.float32))
     with pytest.raises(ValueError, match="k_neighbors"):
-        obstacle_slot_adapter(_cfg(FIVE, 5), PREFIX + 14 * 3 + 1)
+        NearestObstacles(_cfg(FIVE, 5), PREFIX + 14 * 3 + 1)
 
 
 def test_models_with_fewer_slots_are_refused_on_hard_unless_adapted():
@@ -104,18 +97,3 @@ def test_models_with_fewer_slots_are_refused_on_hard_unless_adapted():
         ev.evaluate("pso-mpc", "hard", episodes=1, progress=False, obstacle_slots="nearest")
     (m,) = ev.evaluate(f"sb3:{model}", "hard", episodes=1, progress=False, obstacle_slots="nearest")
     assert 0.0 <= m["obstacle_slots_dropped_rate"] <= 1.0
-
-
-def test_it_matches_the_cores_nearest_slots():
-    """The core's ObservationConfig(obstacle_slots="nearest") with 3 slots over the same 5
-    obstacles is the reference (it ranks in f64, the adapter from the float32 observation)."""
-    wide = _steps(_cfg(FIVE, 5))
-    core = ScenarioConfig(
-        obstacles=FIVE,
-        observation=ObservationConfig(max_obstacles=3, conflict_features=True, obstacle_slots="nearest"),
-    )
-    narrow = _steps(core)
-    adapt = obstacle_slot_adapter(_cfg(FIVE, 5), PREFIX + 14 * 3)
-    for w, n in zip(wide, narrow):
-        np.testing.assert_array_equal(adapt(w), n)
-    assert adapt.dropped > 0
