@@ -1143,9 +1143,14 @@ mod tests {
         }
         assert_eq!(c.state_obstacle_slots(), 30);
         // The paper's swarm gets the default generator: `large_with(3)` is `random` but for
-        // the observation.
+        // the observation and the start-distance rule.
         let mut l3 = ScenarioConfig::large_with(3);
         l3.observation = ObservationConfig::default();
+        let ObstaclesConfig::Random(r3) = &mut l3.obstacles else {
+            panic!("random obstacles")
+        };
+        assert_eq!(r3.min_start_distance_m, LARGE_MIN_START_DISTANCE_M);
+        r3.min_start_distance_m = 0.0;
         assert_eq!(l3, ScenarioConfig::random());
         assert_eq!(ScenarioConfig::large_with(30).swarm.columns, 4);
         let mut c = ScenarioConfig::paper();

@@ -73,7 +73,11 @@ fn auto_is_joint_up_to_three_subgroups() {
         ("random", ScenarioConfig::random(), 0..4),
         ("hard", ScenarioConfig::hard(), 0..2),
     ] {
-        for ex in [ExpertConfig::paper(), ExpertConfig::adaptive()] {
+        for ex in [
+            ExpertConfig::paper(),
+            ExpertConfig::adaptive(),
+            ExpertConfig::adaptive_legacy(),
+        ] {
             for seed in seeds.clone() {
                 let a = fly(&sc, &ex, seed);
                 let b = fly(&sc, &with(ex.clone(), PsoDecomposition::Joint), seed);
@@ -96,7 +100,11 @@ fn one_subgroup_gives_the_same_plans_either_way() {
     let mut sc = ScenarioConfig::random();
     sc.swarm.n_groups = 1;
     let (mut compared_runs, mut full_episodes) = (0, 0);
-    for ex in [ExpertConfig::paper(), ExpertConfig::adaptive()] {
+    for ex in [
+        ExpertConfig::paper(),
+        ExpertConfig::adaptive(),
+        ExpertConfig::adaptive_legacy(),
+    ] {
         for seed in 0..8u64 {
             let mut envs = [0, 1].map(|_| {
                 let mut e = SwarmEnv::new(sc.clone(), seed).unwrap();
