@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# The README's held-out tables from what is committed, without training: evaluates the experts
+# on the 100 held-out scenarios of `random` and `hard` (seeds 1,000,000–1,000,099; a few
+# seconds each, docs/results/heldout/), then aggregates the learned-policy tables from the
+# committed models' per-seed evaluations (docs/results/learned/<model>/) next to them:
+# docs/results/learned_summary.json (`random`) and docs/results/learned_hard_summary.json
+# (`hard`). The models' own evaluations come from baselines/run_all.sh (training) and
+# baselines/eval_hard.sh (`hard`).
+#
+#   bash baselines/tables.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+EP=${EPISODES:-100}
+OUT=docs/results/heldout
+for p in pso-mpc pso-mpc-legacy pso-mpc-paper no-prediction no-pso repulsion random; do
+  swarm-env evaluate --policy "$p" --scenario random --episodes "$EP" --quiet --out "$OUT" >/dev/null
+done
+for p in pso-mpc pso-mpc-legacy; do
+  swarm-env evaluate --policy "$p" --scenario hard --episodes "$EP" --quiet --out "$OUT" >/dev/null
+done
+
+R="random_${EP}ep_seed1000000"
+H="hard_${EP}ep_seed1000000"
+L=docs/results/learned
+python3 baselines/aggregate.py \
+  "adaptive expert (\`pso-mpc\`)=$OUT/eval_pso-mpc_$R.json" \
+  "adaptive expert before issue 8 (\`pso-mpc-legacy\`, the residual's base)=$OUT/eval_pso-mpc-legacy_$R.json" \
+  "paper expert (\`pso-mpc-paper\`)=$OUT/eval_pso-mpc-paper_$R.json" \
+  "repulsion-only=$OUT/eval_repulsion_$R.json" \
+  "random=$OUT/eval_random_$R.json" \
+  "PPO (shared critic)=$L/ppo_s*/eval_ppo.json" \
+  "MAPPO (centralised critic)=$L/mappo_s*/eval_mappo.json" \
+  "DAgger=$L/dagger_s*/eval_dagger.json" \
+  "residual PPO over the expert=$L/residual_ppo_s*/eval_residual_ppo.json" \
+  "PPO + shield=$L/ppo_s*/eval_ppo_shielded.json" \
+  "MAPPO + shield=$L/mappo_s*/eval_mappo_shielded.json" \
+  "DAgger + shield=$L/dagger_s*/eval_dagger_shielded.json" \
+  "residual PPO + shield=$L/residual_ppo_s*/eval_residual_ppo_shielded.json" \
+  --json docs/results/learned_summary.json
+python3 baselines/aggregate.py \
+  "adaptive expert (\`pso-mpc\`)=$OUT/eval_pso-mpc_$H.json" \
+  "adaptive expert before issue 8 (\`pso-mpc-legacy\`)=$OUT/eval_pso-mpc-legacy_$H.json" \
+  "PPO=$L/ppo_s*/eval_ppo_s?_$H.json" \
+  "MAPPO=$L/mappo_s*/eval_mappo_s?_$H.json" \
+  "residual PPO=$L/residual_ppo_s*/eval_residual_ppo_s?_$H.json" \
+  "PPO + shield=$L/ppo_s*/eval_ppo_s?_shielded_$H.json" \
+  "MAPPO + shield=$L/mappo_s*/eval_mappo_s?_shielded_$H.json" \
+  "residual PPO + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$H.json" \
+  --json docs/results/learned_hard_summary.json
