@@ -208,7 +208,11 @@ def test_mappo_and_residual_smoke(tmp_path):
     r = run("train_ppo.py", *common, "--residual", "pso-mpc", "--eval-episodes", "1", "--out", str(tmp_path / "r"))
     assert r.returncode == 0, r.stderr
     meta = json.loads((tmp_path / "r" / "residual_ppo.swarm.json").read_text())
-    assert meta["obs"] == "local+expert" and meta["residual"] == {"expert": "pso-mpc", "scale": 0.3}
+    from swarm_env.expert import expert_config
+
+    assert meta["obs"] == "local+expert"
+    pinned = json.loads(expert_config("pso-mpc").to_json())
+    assert meta["residual"] == {"expert": "pso-mpc", "scale": 0.3, "expert_config": pinned}
     assert json.loads((tmp_path / "r" / "eval_residual_ppo.json").read_text())["episodes"] == 1
 
 
