@@ -5,6 +5,7 @@
     nice -n 10 python scripts/hard_study.py collisions                 # traces + analysis
     python scripts/hard_study.py table                                 # README table
     python scripts/hard_study.py tune --overrides '{"trigger_time_s": 3}'  # tuning seeds 2,000,000+
+    python scripts/hard_study.py tune --on defaults --overrides '{"shift_bound_xy_m": 2}' --episodes 3000
 
 ``collisions`` needs scipy (``pip install -e '.[analysis]'``).
 
@@ -446,13 +447,15 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from swarm_env.expert import ExpertConfig, evaluate_expert
 
     # On top of the expert before issue 8's mechanisms (each field off), as the tuning ran.
-    cfg = ExpertConfig.adaptive_legacy(**json.loads(args.overrides))
-    out: dict[str, Any] = {"overrides": json.loads(args.overrides)}
+    base = ExpertConfig.adaptive_legacy if args.on == "legacy" else ExpertConfig.adaptive
+    cfg = base(**json.loads(args.overrides))
+    out: dict[str, Any] = {"on": args.on, "overrides": json.loads(args.overrides)}
     seeds = list(range(args.seed, args.seed + args.episodes))
     for scenario in args.scenarios:
         rows = evaluate_expert(scenario, cfg, seeds)
         out[scenario] = {
             "collision_episodes": sum(1 for r in rows if r["collisions"] > 0),
+            "drone_drone_episodes": sum(1 for r in rows if r["drone_collisions"] > 0),
             "formation_rms_m": float(np.mean([r["formation_rms_m"] for r in rows])),
             "min_distance_continuous_m": float(np.mean([r["min_obstacle_distance_continuous_m"] for r in rows])),
         }
@@ -477,6 +480,12 @@ def main() -> int:
     c.set_defaults(func=cmd_collisions)
     u = sub.add_parser("tune", help="the adaptive expert with overrides on the tuning seeds")
     u.add_argument("--overrides", default="{}", help='JSON of ExpertConfig fields, e.g. {"trigger_time_s": 2.5}')
+    u.add_argument(
+        "--on",
+        choices=["legacy", "defaults"],
+        default="legacy",
+        help="the overrides go on top of adaptive_legacy() (as the tuning ran) or of today's defaults",
+    )
     u.add_argument("--episodes", type=int, default=1000)
     u.add_argument("--seed", type=int, default=TUNE_SEED_BASE)
     u.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
