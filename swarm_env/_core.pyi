@@ -83,6 +83,13 @@ def bench_mpc_backends(scenario_json: str, expert_json: str, seeds: list[int], r
     ``failed``). Raises ``ValueError`` for bad configs, ``repeats`` outside 1..=1000 or an
     empty seed list."""
 
+def record_mpc_problems(scenario_json: str, expert_json: str, seeds: list[int]) -> dict[str, Any]:
+    """The MPC problems of one closed-loop episode per seed with both backends' solutions:
+    ``params`` (dict: ``ts``, ``horizon``, ``q_pos``, ``q_vel``, ``r``, ``max_acc``,
+    ``max_acc_z``), ``drone`` (n,) uint64, ``x0`` (n, 6), ``x_ref`` (n, N, 6), ``u_fast`` and
+    ``u_clarabel`` (n, N, 3) float64 (m/s²; zeros where a solve failed). Raises ``ValueError``
+    for bad configs or a seed list outside 1..=1000 entries."""
+
 class Expert:
     """The hybrid PSO-MPC expert (or an ablation) for the scenario of a ``CoreEnv``."""
 

@@ -235,6 +235,75 @@ def bench_mpc_solves(policy: str, seeds: tuple[int, ...] = (0, 1), repeats: int 
     return rows
 
 
+def cvxpy_mpc_problem(params: dict[str, Any]) -> tuple[Any, Any, Any, Any]:
+    """The per-drone MPC of eq. 10–12 written straightforwardly in cvxpy (the issue-7
+    reference, "numpy + cvxpy"): states and inputs as variables, the dynamics of eq. 11 as
+    equality constraints, ``‖(u_x, u_y)‖₂ ≤ max_acc`` as a second-order cone and
+    ``|u_z| ≤ max_acc_z`` per step (eq. 12), ``Q = diag(q_pos·I₃, q_vel·I₃)``, ``R = r·I₃``. ``x0`` and ``x_ref`` are
+    parameters, so the problem is compiled once (DPP) and each solve only swaps data.
+    Returns (problem, x0 parameter (6,), x_ref parameter (N, 6), U variable (N, 3))."""
+    import cvxpy as cp
+
+    n, ts = int(params["horizon"]), float(params["ts"])
+    a = np.block([[np.eye(3), ts * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
+    b = np.vstack([np.zeros((3, 3)), ts * np.eye(3)])  # B as printed in the paper (eq. 11)
+    x0, x_ref = cp.Parameter(6), cp.Parameter((n, 6))
+    x, u = cp.Variable((n + 1, 6)), cp.Variable((n, 3))
+    w = np.sqrt(np.r_[np.full(3, params["q_pos"]), np.full(3, params["q_vel"])])
+    cost = cp.sum_squares((x[1:] - x_ref) @ np.diag(w)) + params["r"] * cp.sum_squares(u)
+    cons = [x[0] == x0, x[1:].T == a @ x[:-1].T + b @ u.T]
+    cons += [cp.norm(u[:, :2], 2, axis=1) <= params["max_acc"], cp.abs(u[:, 2]) <= params["max_acc_z"]]
+    return cp.Problem(cp.Minimize(cost), cons), x0, x_ref, u
+
+
+def mpc_objective(params: dict[str, Any], x0: np.ndarray, x_ref: np.ndarray, u: np.ndarray) -> float:
+    """``J(U)`` of eq. 10 for one drone (numpy): ``Σ_l ‖x(l) − x_ref(l)‖²_Q + Σ_l ‖u(l)‖²_R``."""
+    ts, q = float(params["ts"]), np.r_[np.full(3, params["q_pos"]), np.full(3, params["q_vel"])]
+    x, j = np.asarray(x0, float).copy(), 0.0
+    for k in range(int(params["horizon"])):
+        x = np.r_[x[:3] + ts * x[3:], x[3:] + ts * u[k]]
+        j += float(q @ (x - x_ref[k]) ** 2) + float(params["r"] * u[k] @ u[k])
+    return j
+
+
+def bench_cvxpy_mpc(policy: str = "pso-mpc", seeds: tuple[int, ...] = (0,), limit: int = 400) -> dict[str, Any] | None:
+    """The recorded paper-scenario MPC problems (the first ``limit``) solved by
+    :func:`cvxpy_mpc_problem` with Clarabel through cvxpy: µs per solve (median, mean), a
+    12-solve control step, and the largest relative objective gap to the fast backend (it must
+    be ≈ 0: the same QP). ``None`` without cvxpy (``pip install swarm-env[bench]``)."""
+    try:
+        import cvxpy as cp
+    except ImportError:
+        return None
+    from swarm_env import _core
+    from swarm_env.config import ScenarioConfig
+    from swarm_env.expert import expert_config
+
+    rec = _core.record_mpc_problems(
+        ScenarioConfig.paper().to_json(), expert_config(policy).to_json(), [int(s) for s in seeds]
+    )
+    params = rec["params"]
+    prob, x0, x_ref, u = cvxpy_mpc_problem(params)
+    times, gaps = [], []
+    for i in range(min(limit, len(rec["x0"]))):
+        x0.value, x_ref.value = rec["x0"][i], rec["x_ref"][i]
+        t0 = time.perf_counter()
+        prob.solve(solver=cp.CLARABEL)
+        times.append(time.perf_counter() - t0)
+        ours = mpc_objective(params, rec["x0"][i], rec["x_ref"][i], rec["u_fast"][i])
+        theirs = mpc_objective(params, rec["x0"][i], rec["x_ref"][i], np.asarray(u.value))
+        gaps.append((ours - theirs) / max(abs(theirs), 1e-9))
+    t = np.asarray(times) * 1e6
+    return {
+        "policy": policy,
+        "solves": len(t),
+        "median_us": float(np.median(t)),
+        "mean_us": float(np.mean(t)),
+        "control_step_us": 12 * float(np.median(t)),
+        "max_rel_objective_gap_fast_minus_cvxpy": float(np.max(gaps)),
+    }
+
+
 def bench_evaluate(mpc_solver: str, episodes: int = 16, policy: str = "pso-mpc") -> dict[str, Any]:
     """``evaluate_expert`` over random-scenario episodes (Rust, parallel over episodes on all
     cores): drone-decisions/s = Σ steps × N / wall time."""
@@ -265,6 +334,7 @@ def run(seconds: float = 3.0) -> dict[str, Any]:
     batches = [bench_batch(e, seconds) for e in (1, 16, 256)]
     demos = [bench_demonstrations(16, seconds, mpc_solver=s) for s in SOLVERS]
     evals = [bench_evaluate(s, episodes=4 if seconds < 1 else 16) for s in SOLVERS]
+    cvx = bench_cvxpy_mpc(limit=50 if seconds < 1 else 400)
     out: dict[str, Any] = {
         "env": rows,
         "render": render,
@@ -273,6 +343,7 @@ def run(seconds: float = 3.0) -> dict[str, Any]:
         "batch": batches,
         "demonstrations": demos,
         "evaluate_expert": evals,
+        "cvxpy_mpc": cvx,
     }
     if ref is not None:
         out["ratio_vs_mpe2_agent_steps"] = rows[0]["agent_steps_per_s"] / ref["agent_steps_per_s"]
@@ -332,6 +403,21 @@ def print_report(res: dict[str, Any]) -> None:
             f"evaluate_expert ({e['policy']}, MPC {e['mpc_solver']}, {e['episodes']} random episodes, all cores): "
             f"{e['decisions_per_s']:,.0f} drone-decisions/s"
         )
+    c = res.get("cvxpy_mpc")
+    if c:
+        fast = next(
+            (e for e in res.get("expert", []) if e["policy"] == c["policy"] and e["mpc_solver"] == "fast"), None
+        )
+        ratio = (
+            "" if fast is None else f"; the Rust expert's whole control step (median): {fast['step_us_median']:.0f} µs"
+        )
+        print(
+            f"\nnumpy + cvxpy reference MPC (Clarabel via cvxpy, {c['solves']} recorded {c['policy']} problems): "
+            f"{c['median_us']:,.0f} µs per solve (median), {c['control_step_us']:,.0f} µs for a 12-drone step"
+            f"{ratio}; objective gap to the fast backend ≤ {c['max_rel_objective_gap_fast_minus_cvxpy']:.1e} (relative)"
+        )
+    elif "cvxpy_mpc" in res:
+        print("\n(cvxpy not installed: `pip install swarm-env[bench]` adds the numpy + cvxpy MPC reference)")
 
 
 def _per_drone_us(seconds: float, n: int, step: Callable[[], int]) -> float:

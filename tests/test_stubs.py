@@ -178,6 +178,7 @@ def _observed() -> dict[str, Any]:
     out["expert_preset_json"] = _core.expert_preset_json("adaptive")
     out["evaluate_expert"] = _core.evaluate_expert(short, adaptive, [0, 1])
     out["bench_mpc_backends"] = _core.bench_mpc_backends(short, adaptive, [0], 1)
+    out["record_mpc_problems"] = _core.record_mpc_problems(short, adaptive, [0])
     out["validate_shield_config"] = _core.validate_shield_config(shield_json)
     out["shield_default_config_json"] = shield_json
 

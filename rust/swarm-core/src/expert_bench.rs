@@ -110,3 +110,30 @@ pub fn time_backends(
         })
         .collect())
 }
+
+/// Both backends' whole optimal input sequences for `instances` (row-major `n × 3N`, each row
+/// `U = (u(0), …, u(N−1))` interleaved `[u_x, u_y, u_z]`, m/s²; zeros where a solve failed), in
+/// the recorded order with one solver per drone as in [`time_backends`]. For comparing the
+/// project's QP with an outside solver (`benchmarks/cvxpy_reference.py`).
+pub fn solve_instances(
+    params: &MpcParams,
+    instances: &[MpcInstance],
+) -> Result<[Vec<f64>; 2], ConfigError> {
+    let n_drones = instances.iter().map(|m| m.drone + 1).max().unwrap_or(1);
+    let n_u = 3 * params.horizon;
+    let mut out = [
+        vec![0.0; instances.len() * n_u],
+        vec![0.0; instances.len() * n_u],
+    ];
+    for (b, kind) in [MpcSolverKind::Fast, MpcSolverKind::Clarabel]
+        .into_iter()
+        .enumerate()
+    {
+        let mut mpcs = Mpc::build(kind, params, n_drones)
+            .map_err(|e| ConfigError::new("expert", e.to_string()))?;
+        for (i, inst) in instances.iter().enumerate() {
+            mpcs[inst.drone].solve_full(&inst.x0, &inst.x_ref, &mut out[b][i * n_u..(i + 1) * n_u]);
+        }
+    }
+    Ok(out)
+}

@@ -454,6 +454,61 @@ fn bench_mpc_backends(
     serde_json::to_string(&res).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }
 
+/// The MPC problems of one closed-loop episode per seed (as [`bench_mpc_backends`] records
+/// them) with both backends' solutions: a dict with `params` (the QP's `ts`, `horizon`,
+/// `q_pos`, `q_vel`, `r`, `max_acc`, `max_acc_z`), `drone` (n,), `x0` (n, 6), `x_ref`
+/// (n, N, 6) and `u_fast`, `u_clarabel` (n, N, 3) whole input sequences (m/s², zeros where a
+/// solve failed). For checking the QP against an outside solver. GIL released.
+#[pyfunction]
+fn record_mpc_problems<'py>(
+    py: Python<'py>,
+    scenario_json: &str,
+    expert_json: &str,
+    seeds: Vec<u64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let sc = ScenarioConfig::from_json(scenario_json).map_err(config_err)?;
+    let ex = ExpertConfig::from_json(expert_json).map_err(config_err)?;
+    if seeds.is_empty() || seeds.len() > 1000 {
+        return Err(PyValueError::new_err(format!(
+            "seeds must hold 1..=1000 seeds, got {}",
+            seeds.len()
+        )));
+    }
+    let (params, inst, [u_fast, u_clarabel]) = py
+        .detach(|| {
+            let (params, inst) = swarm_core::expert_bench::record_instances(&sc, &ex, &seeds)?;
+            let sols = swarm_core::expert_bench::solve_instances(&params, &inst)?;
+            Ok::<_, ConfigError>((params, inst, sols))
+        })
+        .map_err(config_err)?;
+    let (n, h) = (inst.len(), params.horizon);
+    let d = PyDict::new(py);
+    let p = PyDict::new(py);
+    p.set_item("ts", params.ts)?;
+    p.set_item("horizon", h)?;
+    p.set_item("q_pos", params.q_pos)?;
+    p.set_item("q_vel", params.q_vel)?;
+    p.set_item("r", params.r)?;
+    p.set_item("max_acc", params.max_acc)?;
+    p.set_item("max_acc_z", params.max_acc_z)?;
+    d.set_item("params", p)?;
+    let drone: Vec<u64> = inst.iter().map(|m| m.drone as u64).collect();
+    let x0: Vec<f64> = inst.iter().flat_map(|m| m.x0).collect();
+    let x_ref: Vec<f64> = inst
+        .iter()
+        .flat_map(|m| m.x_ref.iter().flatten().copied())
+        .collect();
+    d.set_item("drone", PyArray1::from_vec(py, drone))?;
+    d.set_item("x0", PyArray1::from_vec(py, x0).reshape([n, 6])?)?;
+    d.set_item("x_ref", PyArray1::from_vec(py, x_ref).reshape([n, h, 6])?)?;
+    d.set_item("u_fast", PyArray1::from_vec(py, u_fast).reshape([n, h, 3])?)?;
+    d.set_item(
+        "u_clarabel",
+        PyArray1::from_vec(py, u_clarabel).reshape([n, h, 3])?,
+    )?;
+    Ok(d)
+}
+
 /// The hybrid PSO-MPC expert (and its ablations) for the scenario of a `CoreEnv`.
 #[pyclass(module = "swarm_env._core", name = "Expert")]
 struct PyExpert {
@@ -1040,5 +1095,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(validate_shield_config, m)?)?;
     m.add_function(wrap_pyfunction!(shield_default_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(bench_mpc_backends, m)?)?;
+    m.add_function(wrap_pyfunction!(record_mpc_problems, m)?)?;
     Ok(())
 }
