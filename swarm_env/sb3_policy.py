@@ -17,14 +17,17 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from swarm_env.policy_runner import Decide, EpisodeRunner, Layers, numpy_forward, numpy_layers
 
+if TYPE_CHECKING:
+    from swarm_env.expert import ExpertConfig
 
-def residual_expert_config(residual: dict[str, Any]) -> Any:
+
+def residual_expert_config(residual: dict[str, Any]) -> ExpertConfig:
     """The :class:`~swarm_env.expert.ExpertConfig` a residual model was trained on top of: the
     sidecar's ``"expert_config"`` (written since issue 8 changed the adaptive defaults); a
     sidecar without one predates that change, so its expert is the named policy with issue 8's
