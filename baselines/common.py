@@ -39,7 +39,34 @@ def base_parser(description: str, out_default: str) -> argparse.ArgumentParser:
         help="observe per obstacle the time to closest approach and the predicted miss vector "
         "(ObservationConfig.conflict_features; recorded in the sidecar and applied at evaluation)",
     )
+    p.add_argument(
+        "--reward",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="change a RewardConfig weight of the training env only, e.g. --reward obstacle_margin_m=4 "
+        "(repeatable; recorded in the sidecar; evaluation reports the default reward)",
+    )
     return p
+
+
+def reward_overrides(args: argparse.Namespace) -> dict[str, float]:
+    """``--reward FIELD=VALUE`` flags as a dict (``SystemExit`` naming a bad one)."""
+    import dataclasses
+
+    from swarm_env.config import RewardConfig
+
+    fields = {f.name for f in dataclasses.fields(RewardConfig)}
+    out: dict[str, float] = {}
+    for item in getattr(args, "reward", []) or []:
+        name, sep, value = item.partition("=")
+        if not sep or name not in fields:
+            raise SystemExit(f"--reward expects FIELD=VALUE with FIELD in {sorted(fields)}, got {item!r}")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise SystemExit(f"--reward {name}: {value!r} is not a number") from None
+    return out
 
 
 def scenario(args: argparse.Namespace):
@@ -51,6 +78,9 @@ def scenario(args: argparse.Namespace):
     cfg = make_config(args.scenario)
     if getattr(args, "conflict_features", False):
         cfg = dataclasses.replace(cfg, observation=dataclasses.replace(cfg.observation, conflict_features=True))
+    reward = reward_overrides(args)
+    if reward:
+        cfg = dataclasses.replace(cfg, reward=dataclasses.replace(cfg.reward, **reward))
     return cfg
 
 
@@ -172,6 +202,7 @@ def finish(
         "scenario": args.scenario,
         "command": "python3 baselines/" + Path(sys.argv[0]).name + " " + " ".join(sys.argv[1:]),
         "observation": {"conflict_features": bool(getattr(args, "conflict_features", False))},
+        **({"training_reward": reward_overrides(args)} if reward_overrides(args) else {}),
         **info,
     }
     write_sidecar(path, algo, mode, **{k: v for k, v in meta.items() if not k.startswith("curve")})

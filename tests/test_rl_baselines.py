@@ -201,10 +201,15 @@ def test_sidecar_names_training_worlds_and_evaluation_refuses_them(tmp_path):
 
 def test_mappo_and_residual_smoke(tmp_path):
     common = ["--timesteps", "1500", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
-    r = run("train_ppo.py", *common, "--critic", "state", "--eval-episodes", "1", "--out", str(tmp_path / "m"))
+    m = ["--critic", "state", "--reward", "obstacle_margin_m=4", "--eval-episodes", "1", "--out", str(tmp_path / "m")]
+    r = run("train_ppo.py", *common, *m)
     assert r.returncode == 0, r.stderr
     meta = json.loads((tmp_path / "m" / "mappo.swarm.json").read_text())
     assert meta["obs"] == "local+state" and meta["local_obs_dim"] == 68
+    assert meta["training_reward"] == {"obstacle_margin_m": 4.0}
+    for bad, msg in (("nope=1", "FIELD=VALUE"), ("proximity=x", "not a number"), ("proximity", "FIELD=VALUE")):
+        r = run("train_ppo.py", *common, "--reward", bad, "--out", str(tmp_path / "bad"))
+        assert r.returncode != 0 and msg in r.stderr, (bad, r.stderr)
     r = run("train_ppo.py", *common, "--residual", "pso-mpc", "--eval-episodes", "1", "--out", str(tmp_path / "r"))
     assert r.returncode == 0, r.stderr
     meta = json.loads((tmp_path / "r" / "residual_ppo.swarm.json").read_text())
