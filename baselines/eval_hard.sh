@@ -8,7 +8,7 @@
 #   MODELS="ppo_s0" bash baselines/eval_hard.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-MODELS=${MODELS:-"ppo_s0 ppo_s1 ppo_s2 mappo_s0 mappo_s1 mappo_s2 residual_ppo_s0 residual_ppo_s1 residual_ppo_s2"}
+MODELS=${MODELS:-"ppo_s0 ppo_s1 ppo_s2 ppo_margin3_s0 ppo_margin3_s1 ppo_margin3_s2 mappo_s0 mappo_s1 mappo_s2 residual_ppo_s0 residual_ppo_s1 residual_ppo_s2"}
 EP=${EPISODES:-100}
 for shield in "" "--shield"; do
   for m in $MODELS; do

@@ -10,13 +10,15 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-runs/protocol}
 SEEDS=${SEEDS:-"0 1 2"}
-METHODS=${METHODS:-"ppo mappo dagger residual"}
+METHODS=${METHODS:-"ppo ppo_margin3 mappo dagger residual"}
 mkdir -p "$OUT"
 for s in $SEEDS; do
   for m in $METHODS; do
     case $m in
       ppo) python3 baselines/train_ppo.py --conflict-features --timesteps 1500000 --worlds 16 --seed "$s" \
              --eval-shield --out "$OUT/ppo_s$s" --no-progress ;;
+      ppo_margin3) python3 baselines/train_ppo.py --conflict-features --reward obstacle_margin_m=3 --timesteps 3000000 \
+             --worlds 16 --seed "$s" --eval-shield --name ppo_margin3 --out "$OUT/ppo_margin3_s$s" --no-progress ;;
       mappo) python3 baselines/train_ppo.py --critic state --conflict-features --timesteps 1500000 --worlds 16 \
              --seed "$s" --eval-shield --out "$OUT/mappo_s$s" --no-progress ;;
       dagger) python3 baselines/train_dagger.py --conflict-features --rounds 10 --round-steps 240 --val-steps 240 \
@@ -29,7 +31,7 @@ for s in $SEEDS; do
   done
 done
 python3 baselines/aggregate.py \
-  "PPO=$OUT/ppo_s*/eval_ppo.json" "MAPPO=$OUT/mappo_s*/eval_mappo.json" \
+  "PPO=$OUT/ppo_s*/eval_ppo.json" "PPO, training reward margin 3 m=$OUT/ppo_margin3_s*/eval_ppo_margin3.json" "MAPPO=$OUT/mappo_s*/eval_mappo.json" \
   "DAgger=$OUT/dagger_s*/eval_dagger.json" "residual PPO=$OUT/residual_s*/eval_residual_ppo.json" \
   "PPO + shield=$OUT/ppo_s*/eval_ppo_shielded.json" "MAPPO + shield=$OUT/mappo_s*/eval_mappo_shielded.json" \
   "DAgger + shield=$OUT/dagger_s*/eval_dagger_shielded.json" \

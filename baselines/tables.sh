@@ -8,16 +8,19 @@
 # baselines/eval_hard.sh (`hard`).
 #
 #   bash baselines/tables.sh
+#   EVALUATE=0 bash baselines/tables.sh   # only the aggregation, from the committed expert rows
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EP=${EPISODES:-100}
 OUT=docs/results/heldout
-for p in pso-mpc pso-mpc-legacy pso-mpc-paper no-prediction no-pso repulsion random; do
-  swarm-env evaluate --policy "$p" --scenario random --episodes "$EP" --quiet --out "$OUT" >/dev/null
-done
-for p in pso-mpc pso-mpc-legacy; do
-  swarm-env evaluate --policy "$p" --scenario hard --episodes "$EP" --quiet --out "$OUT" >/dev/null
-done
+if [ "${EVALUATE:-1}" != "0" ]; then
+  for p in pso-mpc pso-mpc-legacy pso-mpc-paper no-prediction no-pso repulsion random; do
+    swarm-env evaluate --policy "$p" --scenario random --episodes "$EP" --quiet --out "$OUT" >/dev/null
+  done
+  for p in pso-mpc pso-mpc-legacy; do
+    swarm-env evaluate --policy "$p" --scenario hard --episodes "$EP" --quiet --out "$OUT" >/dev/null
+  done
+fi
 
 R="random_${EP}ep_seed1000000"
 H="hard_${EP}ep_seed1000000"
@@ -29,10 +32,14 @@ python3 baselines/aggregate.py \
   "repulsion-only=$OUT/eval_repulsion_$R.json" \
   "random=$OUT/eval_random_$R.json" \
   "PPO (shared critic)=$L/ppo_s*/eval_ppo.json" \
+  "PPO, 3 M steps=$L/ppo_3m_s*/eval_ppo_3m.json" \
+  "PPO, 6 M steps=$L/ppo_6m_s*/eval_ppo_6m.json" \
+  "PPO, training reward margin 3 m=$L/ppo_margin3_s*/eval_ppo_margin3.json" \
   "MAPPO (centralised critic)=$L/mappo_s*/eval_mappo.json" \
   "DAgger=$L/dagger_s*/eval_dagger.json" \
   "residual PPO over the expert=$L/residual_ppo_s*/eval_residual_ppo.json" \
   "PPO + shield=$L/ppo_s*/eval_ppo_shielded.json" \
+  "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_shielded.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_shielded.json" \
   "DAgger + shield=$L/dagger_s*/eval_dagger_shielded.json" \
   "residual PPO + shield=$L/residual_ppo_s*/eval_residual_ppo_shielded.json" \
@@ -41,9 +48,11 @@ python3 baselines/aggregate.py \
   "adaptive expert (\`pso-mpc\`)=$OUT/eval_pso-mpc_$H.json" \
   "adaptive expert before issue 8 (\`pso-mpc-legacy\`)=$OUT/eval_pso-mpc-legacy_$H.json" \
   "PPO=$L/ppo_s*/eval_ppo_s?_$H.json" \
+  "PPO, training reward margin 3 m=$L/ppo_margin3_s*/eval_ppo_margin3_s?_$H.json" \
   "MAPPO=$L/mappo_s*/eval_mappo_s?_$H.json" \
   "residual PPO=$L/residual_ppo_s*/eval_residual_ppo_s?_$H.json" \
   "PPO + shield=$L/ppo_s*/eval_ppo_s?_shielded_$H.json" \
+  "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_s?_shielded_$H.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_s?_shielded_$H.json" \
   "residual PPO + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$H.json" \
   --json docs/results/learned_hard_summary.json
