@@ -18,7 +18,12 @@ from swarm_env.sb3_policy import write_sidecar
 
 def base_parser(description: str, out_default: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--scenario", choices=["paper", "random"], default="random", help="training scenario")
+    p.add_argument(
+        "--scenario",
+        choices=["paper", "random", "hard"],
+        default="random",
+        help="training scenario (the final evaluation flies the held-out scenarios of `hard` for hard, else of `random`)",
+    )
     p.add_argument(
         "--seed",
         type=int,
@@ -28,7 +33,9 @@ def base_parser(description: str, out_default: str) -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default=out_default, help="output directory (model, curve, evaluation)")
     p.add_argument("--tensorboard", default=None, metavar="DIR", help="write TensorBoard logs here")
-    p.add_argument("--eval-episodes", type=int, default=100, help="final evaluation episodes (random scenarios)")
+    p.add_argument(
+        "--eval-episodes", type=int, default=100, help="final evaluation episodes (held-out random or hard scenarios)"
+    )
     p.add_argument(
         "--eval-seed", type=int, default=protocol.EVAL_SEED_BASE, help="first seed of the final (held-out) evaluation"
     )
@@ -82,6 +89,12 @@ def scenario(args: argparse.Namespace):
     if reward:
         cfg = dataclasses.replace(cfg, reward=dataclasses.replace(cfg.reward, **reward))
     return cfg
+
+
+def eval_scenario(args: argparse.Namespace) -> str:
+    """The preset of the final evaluation: ``hard`` for a model trained on it (its 5 obstacle
+    slots), else ``random`` (the paper scenario is a single world)."""
+    return "hard" if args.scenario == "hard" else "random"
 
 
 def world_seeds(args: argparse.Namespace, num_worlds: int, offset: int = 0) -> list[int]:
@@ -217,7 +230,7 @@ def finish(
         for suffix, shield in variants:
             rows = ev.evaluate(
                 f"sb3:{path}",
-                "random",
+                eval_scenario(args),
                 episodes=args.eval_episodes,
                 seed=args.eval_seed,
                 progress=not args.no_progress,

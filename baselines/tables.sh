@@ -55,4 +55,8 @@ python3 baselines/aggregate.py \
   "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_s?_shielded_$H.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_s?_shielded_$H.json" \
   "residual PPO + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$H.json" \
+  "PPO trained on hard=$L/ppo_hard_s*/eval_ppo_hard.json" \
+  "PPO trained on hard, reward margin 3 m=$L/ppo_hard_margin3_s*/eval_ppo_hard_margin3.json" \
+  "PPO trained on hard + shield=$L/ppo_hard_s*/eval_ppo_hard_shielded.json" \
+  "PPO trained on hard, reward margin 3 m + shield=$L/ppo_hard_margin3_s*/eval_ppo_hard_margin3_shielded.json" \
   --json docs/results/learned_hard_summary.json

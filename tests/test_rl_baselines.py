@@ -366,3 +366,13 @@ def test_ppo_shaping_and_checkpoint_flags(tmp_path):
     from stable_baselines3 import PPO
 
     assert float(PPO.load(out / "ppo.zip", device="cpu").policy.log_std.detach().mean()) < -0.5
+
+
+def test_ppo_trains_and_evaluates_on_hard(tmp_path):
+    """--scenario hard: 5 obstacle slots in training, and the final evaluation flies `hard`."""
+    common = ["--timesteps", "1500", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    r = run("train_ppo.py", *common, "--scenario", "hard", "--eval-episodes", "1", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((tmp_path / "ppo.swarm.json").read_text())
+    assert meta["scenario"] == "hard" and meta["local_obs_dim"] == 7 + 3 + 7 * 4 + 10 * 5
+    assert json.loads((tmp_path / "eval_ppo.json").read_text())["episodes"] == 1
