@@ -4,7 +4,7 @@
 # swarm_env.policy_runner.NearestObstacles), unshielded and shielded, on seeds 1,000,000–1,000,099,
 # then the experts on the same seeds and the aggregate tables (baselines/tables.sh).
 #
-#   bash baselines/eval_hard.sh                      # PPO, MAPPO, residual PPO × seeds 0 1 2
+#   bash baselines/eval_hard.sh                      # PPO, PPO margin 3 m, MAPPO, residual PPO × seeds 0 1 2
 #   MODELS="ppo_s0" bash baselines/eval_hard.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -10,7 +10,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-runs/protocol}
 SEEDS=${SEEDS:-"0 1 2"}
-METHODS=${METHODS:-"ppo ppo_margin3 mappo dagger residual"}
+# dagger and residual use the legacy expert (pso-mpc-legacy), as the committed models did;
+# residual_v2 is the residual over the current expert.
+METHODS=${METHODS:-"ppo ppo_margin3 mappo dagger residual residual_v2"}
 mkdir -p "$OUT"
 for s in $SEEDS; do
   for m in $METHODS; do
@@ -23,17 +25,22 @@ for s in $SEEDS; do
              --seed "$s" --eval-shield --out "$OUT/mappo_s$s" --no-progress ;;
       dagger) python3 baselines/train_dagger.py --conflict-features --rounds 10 --round-steps 240 --val-steps 240 \
              --worlds 16 --val-worlds 4 --fit-steps 500 --net 256 256 --batch-size 2048 --seed "$s" --eval-shield \
-             --out "$OUT/dagger_s$s" --no-progress ;;
-      residual) python3 baselines/train_ppo.py --residual pso-mpc --residual-scale 0.3 --conflict-features \
+             --expert pso-mpc-legacy --out "$OUT/dagger_s$s" --no-progress ;;
+      residual) python3 baselines/train_ppo.py --residual pso-mpc-legacy --residual-scale 0.3 --conflict-features \
              --timesteps 500000 --worlds 16 --seed "$s" --eval-shield --out "$OUT/residual_s$s" --no-progress ;;
+      residual_v2) python3 baselines/train_ppo.py --residual pso-mpc --residual-scale 0.3 --conflict-features \
+             --timesteps 500000 --worlds 16 --seed "$s" --eval-shield --name residual_ppo_v2 \
+             --out "$OUT/residual_v2_s$s" --no-progress ;;
       *) echo "unknown method $m" >&2; exit 2 ;;
     esac
   done
 done
 python3 baselines/aggregate.py \
-  "PPO=$OUT/ppo_s*/eval_ppo.json" "PPO, training reward margin 3 m=$OUT/ppo_margin3_s*/eval_ppo_margin3.json" "MAPPO=$OUT/mappo_s*/eval_mappo.json" \
+  "PPO=$OUT/ppo_s[0-9]*/eval_ppo.json" "PPO, training reward margin 3 m=$OUT/ppo_margin3_s*/eval_ppo_margin3.json" "MAPPO=$OUT/mappo_s*/eval_mappo.json" \
   "DAgger=$OUT/dagger_s*/eval_dagger.json" "residual PPO=$OUT/residual_s*/eval_residual_ppo.json" \
   "PPO + shield=$OUT/ppo_s*/eval_ppo_shielded.json" "MAPPO + shield=$OUT/mappo_s*/eval_mappo_shielded.json" \
   "DAgger + shield=$OUT/dagger_s*/eval_dagger_shielded.json" \
   "residual PPO + shield=$OUT/residual_s*/eval_residual_ppo_shielded.json" \
+  "residual PPO over the current expert=$OUT/residual_v2_s*/eval_residual_ppo_v2.json" \
+  "residual PPO over the current expert + shield=$OUT/residual_v2_s*/eval_residual_ppo_v2_shielded.json" \
   --json "$OUT/learned_summary.json"

@@ -31,7 +31,7 @@ python3 baselines/aggregate.py \
   "paper expert (\`pso-mpc-paper\`)=$OUT/eval_pso-mpc-paper_$R.json" \
   "repulsion-only=$OUT/eval_repulsion_$R.json" \
   "random=$OUT/eval_random_$R.json" \
-  "PPO (shared critic)=$L/ppo_s*/eval_ppo.json" \
+  "PPO (shared critic)=$L/ppo_s[0-9]*/eval_ppo.json" \
   "PPO, 3 M steps=$L/ppo_3m_s*/eval_ppo_3m.json" \
   "PPO, 6 M steps=$L/ppo_6m_s*/eval_ppo_6m.json" \
   "PPO, training reward margin 3 m=$L/ppo_margin3_s*/eval_ppo_margin3.json" \
@@ -39,7 +39,7 @@ python3 baselines/aggregate.py \
   "DAgger=$L/dagger_s*/eval_dagger.json" \
   "residual PPO over the expert=$L/residual_ppo_s*/eval_residual_ppo.json" \
   "residual PPO over the current expert=$L/residual_ppo_v2_s*/eval_residual_ppo_v2.json" \
-  "PPO + shield=$L/ppo_s*/eval_ppo_shielded.json" \
+  "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_shielded.json" \
   "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_shielded.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_shielded.json" \
   "DAgger + shield=$L/dagger_s*/eval_dagger_shielded.json" \
@@ -49,11 +49,11 @@ python3 baselines/aggregate.py \
 python3 baselines/aggregate.py \
   "adaptive expert (\`pso-mpc\`)=$OUT/eval_pso-mpc_$H.json" \
   "adaptive expert before issue 8 (\`pso-mpc-legacy\`)=$OUT/eval_pso-mpc-legacy_$H.json" \
-  "PPO=$L/ppo_s*/eval_ppo_s?_$H.json" \
+  "PPO=$L/ppo_s[0-9]*/eval_ppo_s?_$H.json" \
   "PPO, training reward margin 3 m=$L/ppo_margin3_s*/eval_ppo_margin3_s?_$H.json" \
   "MAPPO=$L/mappo_s*/eval_mappo_s?_$H.json" \
   "residual PPO=$L/residual_ppo_s*/eval_residual_ppo_s?_$H.json" \
-  "PPO + shield=$L/ppo_s*/eval_ppo_s?_shielded_$H.json" \
+  "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_s?_shielded_$H.json" \
   "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_s?_shielded_$H.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_s?_shielded_$H.json" \
   "residual PPO + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$H.json" \

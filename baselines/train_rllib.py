@@ -318,6 +318,7 @@ def main(argv=None) -> int:
         "eval_seeds_first": args.eval_seed,
         "scenario": args.scenario,
         "observation": {"conflict_features": bool(args.conflict_features)},
+        **({"training_reward": common.reward_overrides(args)} if common.reward_overrides(args) else {}),
         "command": "python3 baselines/train_rllib.py " + " ".join(sys.argv[1:] if argv is None else argv),
         "timesteps": steps,
         "iterations": it,
@@ -346,7 +347,11 @@ def main(argv=None) -> int:
         from swarm_env import evaluate as ev
 
         rows = ev.evaluate(
-            f"rllib:{ckpt}", "random", episodes=args.eval_episodes, seed=args.eval_seed, progress=not args.no_progress
+            f"rllib:{ckpt}",
+            common.eval_scenario(args),
+            episodes=args.eval_episodes,
+            seed=args.eval_seed,
+            progress=not args.no_progress,
         )
         s = ev.summarize(rows)
         print(ev.format_summary("rllib (PPO, shared)", s))

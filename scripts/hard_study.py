@@ -442,11 +442,12 @@ TUNE_SEED_BASE = 2_000_000
 
 def cmd_tune(args: argparse.Namespace) -> int:
     """Colliding episodes, mean formation RMS and min distance of the adaptive expert
-    (``adaptive_legacy()`` plus ``--overrides``, JSON of ExpertConfig fields) on the tuning
-    seeds, and the paper scenario."""
+    (``adaptive_legacy()``, or today's defaults with ``--on defaults``, plus ``--overrides``,
+    JSON of ExpertConfig fields) on the tuning seeds, and the paper scenario."""
     from swarm_env.expert import ExpertConfig, evaluate_expert
 
-    # On top of the expert before issue 8's mechanisms (each field off), as the tuning ran.
+    # On top of the expert before issue 8's mechanisms (each field off), as the tuning ran
+    # (--on legacy, the default), or of today's defaults (--on defaults).
     base = ExpertConfig.adaptive_legacy if args.on == "legacy" else ExpertConfig.adaptive
     cfg = base(**json.loads(args.overrides))
     out: dict[str, Any] = {"on": args.on, "overrides": json.loads(args.overrides)}

@@ -269,8 +269,8 @@ def mpc_objective(params: dict[str, Any], x0: np.ndarray, x_ref: np.ndarray, u: 
 def bench_cvxpy_mpc(policy: str = "pso-mpc", seeds: tuple[int, ...] = (0,), limit: int = 400) -> dict[str, Any] | None:
     """The recorded paper-scenario MPC problems (the first ``limit``) solved by
     :func:`cvxpy_mpc_problem` with Clarabel through cvxpy: µs per solve (median, mean), a
-    12-solve control step, and the largest relative objective gap to the fast backend (it must
-    be ≈ 0: the same QP). ``None`` without cvxpy (``pip install swarm-env[bench]``)."""
+    12-solve control step, and the largest relative objective gap |J_fast − J_cvxpy| / |J_cvxpy|
+    (≈ 0: the same QP). ``None`` without cvxpy (``pip install swarm-env[bench]``)."""
     try:
         import cvxpy as cp
     except ImportError:
@@ -284,15 +284,19 @@ def bench_cvxpy_mpc(policy: str = "pso-mpc", seeds: tuple[int, ...] = (0,), limi
     )
     params = rec["params"]
     prob, x0, x_ref, u = cvxpy_mpc_problem(params)
+    x0.value, x_ref.value = rec["x0"][0], rec["x_ref"][0]
+    prob.solve(solver=cp.CLARABEL)  # untimed: the first call compiles the problem
     times, gaps = [], []
     for i in range(min(limit, len(rec["x0"]))):
         x0.value, x_ref.value = rec["x0"][i], rec["x_ref"][i]
         t0 = time.perf_counter()
         prob.solve(solver=cp.CLARABEL)
         times.append(time.perf_counter() - t0)
+        if prob.status != cp.OPTIMAL:
+            raise RuntimeError(f"cvxpy/Clarabel did not solve recorded MPC problem {i}: {prob.status}")
         ours = mpc_objective(params, rec["x0"][i], rec["x_ref"][i], rec["u_fast"][i])
         theirs = mpc_objective(params, rec["x0"][i], rec["x_ref"][i], np.asarray(u.value))
-        gaps.append((ours - theirs) / max(abs(theirs), 1e-9))
+        gaps.append(abs(ours - theirs) / max(abs(theirs), 1e-9))
     t = np.asarray(times) * 1e6
     return {
         "policy": policy,
@@ -300,7 +304,7 @@ def bench_cvxpy_mpc(policy: str = "pso-mpc", seeds: tuple[int, ...] = (0,), limi
         "median_us": float(np.median(t)),
         "mean_us": float(np.mean(t)),
         "control_step_us": 12 * float(np.median(t)),
-        "max_rel_objective_gap_fast_minus_cvxpy": float(np.max(gaps)),
+        "max_rel_objective_gap": float(np.max(gaps)),
     }
 
 
@@ -414,7 +418,7 @@ def print_report(res: dict[str, Any]) -> None:
         print(
             f"\nnumpy + cvxpy reference MPC (Clarabel via cvxpy, {c['solves']} recorded {c['policy']} problems): "
             f"{c['median_us']:,.0f} µs per solve (median), {c['control_step_us']:,.0f} µs for a 12-drone step"
-            f"{ratio}; objective gap to the fast backend ≤ {c['max_rel_objective_gap_fast_minus_cvxpy']:.1e} (relative)"
+            f"{ratio}; objective gap to the fast backend ≤ {c['max_rel_objective_gap']:.1e} (relative)"
         )
     elif "cvxpy_mpc" in res:
         print("\n(cvxpy not installed: `pip install swarm-env[bench]` adds the numpy + cvxpy MPC reference)")

@@ -1,7 +1,7 @@
 """The expert's MPC QP (eq. 10–12) against an outside formulation and solver: the same problem
 written directly in cvxpy (states as variables, the cone and the box per step) and solved by
-Clarabel through cvxpy, on MPC problems recorded in closed loop (both variants, paper and
-random scenarios). The fast backend must reach the optimum (its objective no worse than
+Clarabel through cvxpy, on MPC problems recorded in closed loop (both variants on the paper
+scenario, the adaptive one on `random` and `hard`). The fast backend must reach the optimum (its objective no worse than
 cvxpy's beyond round-off) and satisfy eq. 12 exactly; the Clarabel backend must agree with
 cvxpy to interior-point tolerance."""
 

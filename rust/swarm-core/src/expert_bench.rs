@@ -114,7 +114,8 @@ pub fn time_backends(
 /// Both backends' whole optimal input sequences for `instances` (row-major `n × 3N`, each row
 /// `U = (u(0), …, u(N−1))` interleaved `[u_x, u_y, u_z]`, m/s²; zeros where a solve failed), in
 /// the recorded order with one solver per drone as in [`time_backends`]. For comparing the
-/// project's QP with an outside solver (`benchmarks/cvxpy_reference.py`).
+/// project's QP with an outside solver (`swarm_env.bench.cvxpy_mpc_problem`,
+/// `tests/test_mpc_reference.py`).
 pub fn solve_instances(
     params: &MpcParams,
     instances: &[MpcInstance],
