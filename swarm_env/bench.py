@@ -269,8 +269,8 @@ def mpc_objective(params: dict[str, Any], x0: np.ndarray, x_ref: np.ndarray, u: 
 def bench_cvxpy_mpc(policy: str = "pso-mpc", seeds: tuple[int, ...] = (0,), limit: int = 400) -> dict[str, Any] | None:
     """The recorded paper-scenario MPC problems (the first ``limit``) solved by
     :func:`cvxpy_mpc_problem` with Clarabel through cvxpy: µs per solve (median, mean), a
-    12-solve control step, and the largest relative objective gap |J_fast − J_cvxpy| / |J_cvxpy|
-    (≈ 0: the same QP). ``None`` without cvxpy (``pip install swarm-env[bench]``)."""
+    12-solve control step, and the largest relative objective gap
+    ``|J_fast − J_cvxpy| / |J_cvxpy|`` (≈ 0: the same QP). ``None`` without cvxpy (``pip install swarm-env[bench]``)."""
     try:
         import cvxpy as cp
     except ImportError:
