@@ -242,22 +242,7 @@ pub fn write_agent_obs_indexed(
                 if !visible(oc, rel) {
                     return;
                 }
-                // Insertion into the sorted top-k by (squared distance, index): the result
-                // does not depend on the order in which candidates arrive.
-                let cand = (horizontal_sq(rel), o);
-                let mut slot = if count < k {
-                    count += 1;
-                    count - 1
-                } else if cand < top[k - 1] {
-                    k - 1
-                } else {
-                    return;
-                };
-                while slot > 0 && cand < top[slot - 1] {
-                    top[slot] = top[slot - 1];
-                    slot -= 1;
-                }
-                top[slot] = cand;
+                crate::spatial::insert_top_k(top, &mut count, k, (horizontal_sq(rel), o));
             });
             for (a, &(_, o)) in top[..count].iter().enumerate() {
                 write_obstacle_slot(oc, &views[o], p, v, &mut out[at + per * a..]);

@@ -346,22 +346,29 @@ impl UniformGrid {
             if j == exclude || !keep(j) {
                 continue;
             }
-            let cand = ((self.ipos[t] - p).norm_squared(), j);
-            let mut at = if *count < k {
-                *count += 1;
-                *count - 1
-            } else if cand < out[k - 1] {
-                k - 1
-            } else {
-                continue;
-            };
-            while at > 0 && cand < out[at - 1] {
-                out[at] = out[at - 1];
-                at -= 1;
-            }
-            out[at] = cand;
+            insert_top_k(out, count, k, ((self.ipos[t] - p).norm_squared(), j));
         }
     }
+}
+
+/// Inserts `cand` into `top[..*count]`, kept sorted ascending by (key, index) and at most `k`
+/// long (`top` holds at least `k` entries): the result does not depend on the order in which
+/// candidates arrive.
+#[inline]
+pub fn insert_top_k(top: &mut [(f64, usize)], count: &mut usize, k: usize, cand: (f64, usize)) {
+    let mut at = if *count < k {
+        *count += 1;
+        *count - 1
+    } else if cand < top[k - 1] {
+        k - 1
+    } else {
+        return;
+    };
+    while at > 0 && cand < top[at - 1] {
+        top[at] = top[at - 1];
+        at -= 1;
+    }
+    top[at] = cand;
 }
 
 /// The reference: the k nearest points j ≠ `exclude` with `keep(j)` by a partial selection
