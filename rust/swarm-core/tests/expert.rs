@@ -2,17 +2,11 @@
 
 use swarm_core::config::{MotionModel, ObstacleSpec, ObstaclesConfig};
 use swarm_core::env::Status;
-use swarm_core::expert::{run_episode, Ablation, Expert, ExpertConfig, Phase, Trace};
+use swarm_core::expert::{Ablation, Expert, ExpertConfig, Phase};
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
-fn episode(cfg: ScenarioConfig, ex: ExpertConfig, seed: u64) -> (SwarmEnv, Trace) {
-    let mut env = SwarmEnv::new(cfg, seed).unwrap();
-    env.reset(Some(seed));
-    let mut expert = Expert::new(ex, &env).unwrap();
-    let mut tr = Trace::default();
-    run_episode(&mut env, &mut expert, Some(&mut tr)).unwrap();
-    (env, tr)
-}
+mod common;
+use common::episode;
 
 fn with_obstacles(obs: Vec<ObstacleSpec>) -> ScenarioConfig {
     ScenarioConfig {

@@ -7,8 +7,11 @@
 //!   so they must give the same plans, bit for bit.
 //! * On large swarms the per-subgroup method must not add collisions.
 
-use swarm_core::expert::{run_episode, Expert, ExpertConfig, PsoDecomposition, Trace};
+use swarm_core::expert::{Expert, ExpertConfig, PsoDecomposition, Trace};
 use swarm_core::{ScenarioConfig, SwarmEnv};
+
+mod common;
+use common::{assert_same_trace, episode};
 
 fn with(mut ex: ExpertConfig, d: PsoDecomposition) -> ExpertConfig {
     ex.pso_decomposition = d;
@@ -22,11 +25,7 @@ struct Flown {
 }
 
 fn fly(sc: &ScenarioConfig, ex: &ExpertConfig, seed: u64) -> Flown {
-    let mut env = SwarmEnv::new(sc.clone(), seed).unwrap();
-    env.reset(Some(seed));
-    let mut expert = Expert::new(ex.clone(), &env).unwrap();
-    let mut trace = Trace::default();
-    run_episode(&mut env, &mut expert, Some(&mut trace)).unwrap();
+    let (env, trace) = episode(sc.clone(), ex.clone(), seed);
     Flown {
         trace,
         metrics: env.metrics(),
@@ -34,25 +33,9 @@ fn fly(sc: &ScenarioConfig, ex: &ExpertConfig, seed: u64) -> Flown {
     }
 }
 
-fn bits(v: &[f64]) -> Vec<u64> {
-    v.iter().map(|x| x.to_bits()).collect()
-}
-
 fn assert_same(a: &Flown, b: &Flown, ctx: &str) {
-    assert_eq!(a.trace.steps, b.trace.steps, "{ctx}: steps");
     assert_eq!(a.pso_runs, b.pso_runs, "{ctx}: PSO runs");
-    assert_eq!(a.trace.pso_ran, b.trace.pso_ran, "{ctx}: PSO schedule");
-    assert_eq!(bits(&a.trace.shift), bits(&b.trace.shift), "{ctx}: shifts");
-    assert_eq!(
-        bits(&a.trace.accel),
-        bits(&b.trace.accel),
-        "{ctx}: accelerations"
-    );
-    assert_eq!(
-        bits(&a.trace.drones),
-        bits(&b.trace.drones),
-        "{ctx}: positions"
-    );
+    assert_same_trace(&a.trace, &b.trace, ctx);
 }
 
 #[test]

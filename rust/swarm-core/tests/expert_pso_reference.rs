@@ -6,6 +6,9 @@
 use swarm_core::expert::{run_episode, Expert, ExpertConfig, Trace};
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
+mod common;
+use common::assert_same_trace;
+
 struct Run {
     trace: Trace,
     pso_runs: usize,
@@ -38,10 +41,6 @@ fn run(sc: &ScenarioConfig, ex: &ExpertConfig, seed: u64, reference: bool) -> Ru
     }
 }
 
-fn bits(v: &[f64]) -> Vec<u64> {
-    v.iter().map(|x| x.to_bits()).collect()
-}
-
 fn compare(
     sc: &ScenarioConfig,
     ex: &ExpertConfig,
@@ -53,19 +52,7 @@ fn compare(
         let b = run(sc, ex, seed, true);
         let ctx = format!("{:?} seed {seed}", ex.variant);
         assert_eq!(a.pso_runs, b.pso_runs, "{ctx}: PSO runs");
-        assert_eq!(a.trace.steps, b.trace.steps, "{ctx}: steps");
-        assert_eq!(
-            bits(&a.trace.drones),
-            bits(&b.trace.drones),
-            "{ctx}: positions"
-        );
-        assert_eq!(
-            bits(&a.trace.accel),
-            bits(&b.trace.accel),
-            "{ctx}: accelerations"
-        );
-        assert_eq!(bits(&a.trace.shift), bits(&b.trace.shift), "{ctx}: shifts");
-        assert_eq!(a.trace.pso_ran, b.trace.pso_ran, "{ctx}: PSO schedule");
+        assert_same_trace(&a.trace, &b.trace, &ctx);
         assert_eq!(a.trace.phase, b.trace.phase, "{ctx}: phases");
         assert!(a.terms <= b.terms, "{ctx}: culling added terms");
         runs += a.pso_runs;

@@ -4,17 +4,11 @@
 //! off (or in the paper variant) nothing changes by a single bit.
 
 use swarm_core::config::{MotionModel, ObstacleSpec, ObstaclesConfig};
-use swarm_core::expert::{conflict_within, run_episode, Expert, ExpertConfig, Phase, Trace};
+use swarm_core::expert::{conflict_within, ExpertConfig, Phase, Trace};
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
-fn episode(cfg: ScenarioConfig, ex: ExpertConfig, seed: u64) -> (SwarmEnv, Trace) {
-    let mut env = SwarmEnv::new(cfg, seed).unwrap();
-    env.reset(Some(seed));
-    let mut expert = Expert::new(ex, &env).unwrap();
-    let mut tr = Trace::default();
-    run_episode(&mut env, &mut expert, Some(&mut tr)).unwrap();
-    (env, tr)
-}
+mod common;
+use common::episode;
 
 /// One constant-velocity obstacle, no sensor noise (the filter then knows the velocity after
 /// its second measurement, to rounding).
