@@ -71,7 +71,7 @@ def validate_expert_config(config_json: str) -> None:
     """Raises ``ValueError`` naming the first invalid expert field (``expert.<field>``)."""
 
 def expert_preset_json(name: str) -> str:
-    """The ``"paper"`` or ``"adaptive"`` expert preset as JSON."""
+    """The ``"paper"``, ``"adaptive"`` or ``"adaptive_legacy"`` expert preset as JSON."""
 
 def evaluate_expert(scenario_json: str, expert_json: str, seeds: list[int]) -> list[dict[str, Any]]:
     """One closed-loop expert episode per seed (GIL released, parallel); metrics in seed order."""

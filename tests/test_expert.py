@@ -162,7 +162,12 @@ def test_expert_rejects_a_non_swarm_env():
 def test_expert_defaults_match_rust():
     from swarm_env import _core
 
-    for name, cfg in (("paper", ExpertConfig.paper()), ("adaptive", ExpertConfig.adaptive())):
+    presets = (
+        ("paper", ExpertConfig.paper()),
+        ("adaptive", ExpertConfig.adaptive()),
+        ("adaptive_legacy", ExpertConfig.adaptive_legacy()),  # ISSUE8_OFF mirrors the Rust one
+    )
+    for name, cfg in presets:
         assert json.loads(cfg.to_json()) == json.loads(_core.expert_preset_json(name))
 
 

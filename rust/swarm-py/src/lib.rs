@@ -389,14 +389,15 @@ fn validate_expert_config(config_json: &str) -> PyResult<()> {
         .map_err(config_err)
 }
 
-/// The expert presets (`"paper"`, `"adaptive"`) as JSON.
+/// The expert presets (`"paper"`, `"adaptive"`, `"adaptive_legacy"`) as JSON.
 #[pyfunction]
 fn expert_preset_json(name: &str) -> PyResult<String> {
     match name {
         "paper" => Ok(ExpertConfig::paper().to_json()),
         "adaptive" => Ok(ExpertConfig::adaptive().to_json()),
+        "adaptive_legacy" => Ok(ExpertConfig::adaptive_legacy().to_json()),
         other => Err(PyValueError::new_err(format!(
-            "unknown expert preset {other:?}: expected \"paper\" or \"adaptive\""
+            "unknown expert preset {other:?}: expected \"paper\", \"adaptive\" or \"adaptive_legacy\""
         ))),
     }
 }
