@@ -457,6 +457,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         out[scenario] = {
             "collision_episodes": sum(1 for r in rows if r["collisions"] > 0),
             "drone_drone_episodes": sum(1 for r in rows if r["drone_collisions"] > 0),
+            "colliding_seeds": [s for s, r in zip(seeds, rows, strict=True) if r["collisions"] > 0],
             "formation_rms_m": float(np.mean([r["formation_rms_m"] for r in rows])),
             "min_distance_continuous_m": float(np.mean([r["min_obstacle_distance_continuous_m"] for r in rows])),
         }

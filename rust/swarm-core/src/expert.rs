@@ -39,7 +39,9 @@ use crate::repulsion;
 use crate::world::World;
 
 mod planner;
+mod turn;
 use planner::{AnyPlanner, Dims, Search, Situation};
+use turn::TurnRate;
 
 /// Swarm size from which the drone–drone repulsion uses a spatial hash instead of all pairs.
 const GRID_MIN_DRONES: usize = 48;
@@ -191,6 +193,22 @@ pub struct ExpertConfig {
     pub manoeuvre_margin_gain: f64,
     /// The cap of the manoeuvre margin, m.
     pub manoeuvre_margin_max_m: f64,
+    /// Turn-aware prediction: the trigger, the fitness and the delay compensation extrapolate
+    /// each estimate along a horizontal constant-rate turn at ω̂_j, the averaged (0.5 s)
+    /// heading rate of the filter's velocity estimate, instead of a straight line
+    /// (`expert/turn.rs`; false = off: constant velocity, eq. 4).
+    pub turn_prediction: bool,
+    /// N_s of the fitness's tracking model, steps (0 = off: the legacy model, the reference
+    /// ramping linearly to the candidate in N_h steps and the tracking error decaying
+    /// linearly). With N_s > 0 each drone's predicted path is the cubic Hermite from its
+    /// current position and velocity relative to its slot to rest at the candidate shift
+    /// N_s steps ahead: a shift takes time to start and a drone moving one way must brake
+    /// before it can dodge the other way.
+    pub settle_steps: usize,
+    /// d_sep of the fitness's subgroup-separation terms, m (0 = off): every pair of drones
+    /// of two subgroups keeps its references ≥ d_sep apart while both subgroups ramp to the
+    /// candidate shifts, so a plan cannot move a subgroup into its neighbour's space.
+    pub subgroup_separation_m: f64,
 }
 
 impl Default for ExpertConfig {
@@ -238,6 +256,9 @@ impl Default for ExpertConfig {
             replan_interval_steps: 5,
             manoeuvre_margin_gain: 2.0,
             manoeuvre_margin_max_m: 2.0,
+            turn_prediction: false,
+            settle_steps: 0,
+            subgroup_separation_m: 0.0,
         }
     }
 }
@@ -268,6 +289,9 @@ impl ExpertConfig {
             release_when_clear: false,
             replan_interval_steps: 0,
             manoeuvre_margin_gain: 0.0,
+            turn_prediction: false,
+            settle_steps: 0,
+            subgroup_separation_m: 0.0,
             ..Self::default()
         }
     }
@@ -335,6 +359,7 @@ impl ExpertConfig {
             ("trigger_time_s", self.trigger_time_s),
             ("uncertainty_margin_sigmas", self.uncertainty_margin_sigmas),
             ("manoeuvre_margin_gain", self.manoeuvre_margin_gain),
+            ("subgroup_separation_m", self.subgroup_separation_m),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(f, format!("must be finite and ≥ 0, got {v}"));
@@ -372,6 +397,12 @@ impl ExpertConfig {
             return bad(
                 "manoeuvre_margin_gain",
                 format!("must be ≤ 10, got {}", self.manoeuvre_margin_gain),
+            );
+        }
+        if self.settle_steps > 1000 {
+            return bad(
+                "settle_steps",
+                format!("must be in 0..=1000, got {}", self.settle_steps),
             );
         }
         if self.replan_interval_steps > 1000 {
@@ -593,6 +624,10 @@ pub struct Expert {
     /// averaged change of it, m/s² (`manoeuvre_margin_gain`; None before the first step).
     prev_vel: Vec<Option<Vector3<f64>>>,
     accel_est: Vec<Vector3<f64>>,
+    /// Per obstacle: the heading-rate estimator and its ω̂, rad/s (`turn_prediction`; zeros
+    /// when off).
+    turn_est: Vec<TurnRate>,
+    turn: Vec<f64>,
     last_k: Option<usize>,
     last_seed: u64,
     // -- scratch (no per-step allocation) --
@@ -663,6 +698,8 @@ impl Expert {
             last_pso_k: None,
             prev_vel: vec![None; n_obs],
             accel_est: vec![Vector3::zeros(); n_obs],
+            turn_est: vec![TurnRate::default(); n_obs],
+            turn: vec![0.0; n_obs],
             last_k: None,
             last_seed: 0,
             actions: vec![0.0; 3 * n],
@@ -700,13 +737,17 @@ impl Expert {
         }
     }
 
-    /// The obstacle's position now as the controller believes it: the estimate, moved
-    /// forward at its velocity by the known delay (`delay_steps`), m.
+    /// Obstacle j's position now as the controller believes it: the estimate, moved
+    /// forward by the known delay (`delay_steps`) at its velocity, or along its turn at ω̂_j
+    /// with `turn_prediction`, m.
     #[inline]
-    fn obstacle_now(&self, w: &World, f: &crate::kalman::CvKalman) -> Vector3<f64> {
+    fn obstacle_now(&self, w: &World, j: usize) -> Vector3<f64> {
+        let f = &w.filters[j];
+        let om = self.turn[j];
         match self.delay_steps(w) {
             0 => f.position(),
-            d => f.predict_position(d),
+            d if om == 0.0 => f.predict_position(d),
+            d => f.position() + turn::turn_displacement(f.velocity(), om, d as f64 * self.ts),
         }
     }
 
@@ -736,6 +777,8 @@ impl Expert {
         self.last_pso_k = None;
         self.prev_vel.fill(None);
         self.accel_est.fill(Vector3::zeros());
+        self.turn_est.fill(TurnRate::default());
+        self.turn.fill(0.0);
         self.planner.reset();
         // A new episode must not depend on the previous one through warm starts.
         for m in &mut self.mpcs {
@@ -861,7 +904,8 @@ impl Expert {
         let mut front_threat = false;
         for j in 0..n_obs {
             let f = &w.filters[j];
-            let est = self.obstacle_now(w, f);
+            let est = self.obstacle_now(w, j);
+            let om = self.turn[j];
             let mut inside = false;
             for i in 0..self.n {
                 if !w.alive[i] {
@@ -876,7 +920,11 @@ impl Expert {
                         hit = false;
                     }
                     if !hit && ttc > 0.0 {
-                        hit = conflict_within(rel, vrel, ttc, dconf);
+                        hit = if om == 0.0 {
+                            conflict_within(rel, vrel, ttc, dconf)
+                        } else {
+                            turn::conflict_within_turning(rel, f.velocity(), om, vc, ttc, dconf)
+                        };
                     }
                 }
                 if hit {
@@ -941,6 +989,12 @@ impl Expert {
                 self.prev_vel[j] = Some(v);
             }
         }
+        if self.cfg.variant == Variant::Adaptive && self.cfg.turn_prediction {
+            for (j, f) in w.filters.iter().enumerate() {
+                self.turn_est[j].update(f.velocity(), self.ts);
+                self.turn[j] = self.turn_est[j].omega();
+            }
+        }
 
         // (2) Trigger check and the phase machine.
         let Trigger {
@@ -979,6 +1033,7 @@ impl Expert {
                 in_zone: &self.in_zone,
                 delay: self.delay_steps(w),
                 accel: &self.accel_est,
+                turn: &self.turn,
             };
             let has_terms = self.planner.build_terms(&sit, &mut self.search);
             let held = if has_terms {
@@ -1087,8 +1142,8 @@ impl Expert {
                     self.cfg.k_rep,
                 )
             };
-            for f in &w.filters {
-                u += repulsion::push(p, self.obstacle_now(w, f), r_obs, self.cfg.k_obs);
+            for j in 0..w.filters.len() {
+                u += repulsion::push(p, self.obstacle_now(w, j), r_obs, self.cfg.k_obs);
             }
             if returning {
                 // eq. 13: u_rigid = β·(target − p), the target the slot or, by the planner,

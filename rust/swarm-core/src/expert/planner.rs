@@ -46,6 +46,9 @@ pub(super) struct Situation<'a> {
     /// Per obstacle estimate: the averaged change of its velocity estimate, m/s² (the
     /// manoeuvre margin's â; zeros when off).
     pub accel: &'a [Vector3<f64>],
+    /// Per obstacle estimate: ω̂_j, the turn rate the prediction follows, rad/s (zeros with
+    /// `turn_prediction` off: constant velocity).
+    pub turn: &'a [f64],
 }
 
 /// The PSO's problem and scratch (no per-step allocation): penalty terms, the base shift
@@ -65,6 +68,9 @@ pub(super) struct Search {
     /// Scratch of the adaptive uncertainty margin: per obstacle j and prediction step l,
     /// the scale d_min / (d_min + k·σ_j(l)) at index j·(N_p + 1) + l.
     pub margin: Vec<f64>,
+    /// The adaptive variant's subgroup-separation terms (`subgroup_separation_m`; empty
+    /// when off and for the paper variant).
+    pub sep: Separation,
     /// Test hook: evaluate the fitness with the reference code (no culling beyond the
     /// sphere test, array-of-terms loop) instead of the culled, subgroup-blocked one.
     pub reference: bool,
@@ -88,6 +94,7 @@ impl Search {
             best: vec![0.0; dim],
             near: Vec::with_capacity(n_obs),
             margin: Vec::with_capacity(n_obs * (P::fitness_steps(cfg, d.horizon) + 1)),
+            sep: Separation::with_capacity(d.n_groups, d.per_group),
             reference: false,
         }
     }
@@ -178,6 +185,41 @@ fn predict_delayed(cfg: &ExpertConfig, f: &CvKalman, l: usize, delay: usize) -> 
         (d, Ablation::NoPrediction) => f.predict_position(d),
         (d, _) => f.predict_position(l + d),
     }
+}
+
+/// [`predict_delayed`] along a horizontal constant turn at `omega` (rad/s; the adaptive
+/// variant's `turn_prediction`, `ts` the step, s). With `omega` = 0, or for `no_prediction`,
+/// exactly [`predict_delayed`].
+#[inline]
+fn predict_turning(
+    cfg: &ExpertConfig,
+    f: &CvKalman,
+    l: usize,
+    delay: usize,
+    omega: f64,
+    ts: f64,
+) -> Vector3<f64> {
+    if omega == 0.0 || cfg.ablation == Ablation::NoPrediction {
+        return predict_delayed(cfg, f, l, delay);
+    }
+    f.position() + super::turn::turn_displacement(f.velocity(), omega, (l + delay) as f64 * ts)
+}
+
+/// The adaptive fitness's tracking model with `settle_steps` = N_s > 0, at prediction step
+/// l: the cubic Hermite basis (H00, H10, H01)(τ), τ = min(l/N_s, 1), so the drone's offset
+/// from its slot is base + err·H00 + (v − v_c)·N_s·Ts·H10 + δ·H01: it starts at its position
+/// and velocity and comes to rest at the candidate shift at l = N_s (r = H01 = 3τ² − 2τ³,
+/// zero initial slope: the shift takes time to start, unlike the linear ramp's r = l/N_h).
+#[inline]
+fn settle_profile(l: usize, settle: usize) -> (f64, f64, f64) {
+    let tau = (l as f64 / settle as f64).min(1.0);
+    let t2 = tau * tau;
+    let t3 = t2 * tau;
+    (
+        2.0 * t3 - 3.0 * t2 + 1.0,
+        t3 - 2.0 * t2 + tau,
+        3.0 * t2 - 2.0 * t3,
+    )
 }
 
 /// Largest eigenvalue of a symmetric positive semi-definite 3×3 matrix (closed form, the
@@ -479,9 +521,18 @@ impl Planner for AdaptivePlanner {
                 s.base[3 * g + c] = self.ramp(g, c, k);
             }
         }
+        if cfg.subgroup_separation_m > 0.0 {
+            let [zlo, zhi] = cfg.shift_bounds_z_m;
+            let bound_rel = (8.0 * b * b + (zhi - zlo).powi(2)).sqrt();
+            s.sep
+                .build(cfg.subgroup_separation_m, w, &self.d, &s.base, bound_rel);
+        } else {
+            s.sep.clear();
+        }
         let t = w.time();
         let np = cfg.prediction_steps;
         let nh = self.d.horizon as f64;
+        let settle = cfg.settle_steps;
         let delay = sit.delay;
         // Uncertainty margin: the term of obstacle j at step l is pushed scaled by
         // s = d_min / d_j(l), d_j(l) = d_min + k·σ_j(l): max(d_min − ‖s·(d0 + r·δ)‖, 0)² =
@@ -523,9 +574,21 @@ impl Planner for AdaptivePlanner {
                 (dx * dx + dy * dy + dz * dz).sqrt()
             };
             let err = w.pos[i] - w.formation.slot(i, t) - sh;
+            // The drone's path without the candidate's part r(l)·δ: the tracking error
+            // decays linearly to 0 at l = N_h (legacy), or, with `settle_steps` N_s, the
+            // cubic Hermite from the drone's position and velocity relative to its slot to
+            // rest at the new shift at l = N_s (r(l) = 3τ² − 2τ³, τ = l/N_s; see
+            // `settle_profile`).
+            let verr_t = (w.vel[i] - w.formation.cruise) * (settle as f64 * self.d.ts);
             let pt_at = |l: usize| {
-                let decay = (1.0 - l as f64 / nh).max(0.0);
-                w.formation.slot(i, t + l as f64 * self.d.ts) + sh + err * decay
+                let slot = w.formation.slot(i, t + l as f64 * self.d.ts) + sh;
+                if settle == 0 {
+                    let decay = (1.0 - l as f64 / nh).max(0.0);
+                    slot + err * decay
+                } else {
+                    let (h00, h10, _) = settle_profile(l, settle);
+                    slot + err * h00 + verr_t * h10
+                }
             };
             // Obstacle estimates that can contribute a term for this drone. d0(l) = pt(l) −
             // prediction(l) is piecewise linear in l (slots move at the cruise velocity,
@@ -533,18 +596,47 @@ impl Planner for AdaptivePlanner {
             // at l = N_h), so its distance from the origin over l ∈ [1, N_p] is bounded
             // below by the distance of two segments. An estimate farther than the largest
             // sphere radius d_min + smax (plus a margin far above rounding) adds no term.
+            // A turning prediction (ω̂_j ≠ 0) departs from the segments' chords by at most
+            // the arc's sagitta over each segment's time span, added to the reach.
             s.near.clear();
             if s.reference {
                 s.near.extend(0..w.filters.len());
             } else {
-                let lk = (self.d.horizon).clamp(1, np);
+                let lk = (if settle == 0 { self.d.horizon } else { settle }).clamp(1, np);
                 let (p1, pk, pn) = (pt_at(1), pt_at(lk), pt_at(np));
-                let reach = (dreach + smax) * (1.0 + 1e-6) + 1e-6;
+                let mut reach = (dreach + smax) * (1.0 + 1e-6) + 1e-6;
+                if settle > 0 {
+                    // The Hermite path is cubic up to N_s: its largest departure from the
+                    // two chords at the steps where terms exist, added to the reach.
+                    let mut dev: f64 = 0.0;
+                    for l in 1..=np {
+                        let (a, b, la, lb) = if l <= lk {
+                            (p1, pk, 1, lk)
+                        } else {
+                            (pk, pn, lk, np)
+                        };
+                        let f = if lb > la {
+                            (l - la) as f64 / (lb - la) as f64
+                        } else {
+                            0.0
+                        };
+                        dev = dev.max((pt_at(l) - (a + (b - a) * f)).norm());
+                    }
+                    reach += dev * (1.0 + 1e-6) + 1e-9;
+                }
+                let ts = self.d.ts;
                 for (j, f) in w.filters.iter().enumerate() {
-                    let a = p1 - predict_delayed(cfg, f, 1, delay);
-                    let bk = pk - predict_delayed(cfg, f, lk, delay);
-                    let c = pn - predict_delayed(cfg, f, np, delay);
-                    if segment_dist2(a, bk).min(segment_dist2(bk, c)) < reach * reach {
+                    let om = sit.turn.get(j).copied().unwrap_or(0.0);
+                    let a = p1 - predict_turning(cfg, f, 1, delay, om, ts);
+                    let bk = pk - predict_turning(cfg, f, lk, delay, om, ts);
+                    let c = pn - predict_turning(cfg, f, np, delay, om, ts);
+                    let mut rj = reach;
+                    if om != 0.0 && cfg.ablation != Ablation::NoPrediction {
+                        let v = f.velocity().xy().norm();
+                        let span = (lk - 1).max(np - lk) as f64 * ts;
+                        rj += super::turn::arc_chord_deviation(v, om, span) * (1.0 + 1e-6);
+                    }
+                    if segment_dist2(a, bk).min(segment_dist2(bk, c)) < rj * rj {
                         s.near.push(j);
                     }
                 }
@@ -553,11 +645,16 @@ impl Planner for AdaptivePlanner {
                 continue;
             }
             for l in 1..=np {
-                let r = (l as f64 / nh).min(1.0);
+                let r = if settle == 0 {
+                    (l as f64 / nh).min(1.0)
+                } else {
+                    settle_profile(l, settle).2
+                };
                 let pt = pt_at(l);
                 for ni in 0..s.near.len() {
                     let j = s.near[ni];
-                    let mut d0 = pt - predict_delayed(cfg, &w.filters[j], l, delay);
+                    let om = sit.turn.get(j).copied().unwrap_or(0.0);
+                    let mut d0 = pt - predict_turning(cfg, &w.filters[j], l, delay, om, self.d.ts);
                     let mut r = r;
                     if margins {
                         let sc = s.margin[j * (np + 1) + l];
@@ -573,7 +670,7 @@ impl Planner for AdaptivePlanner {
             }
         }
         s.terms.finish(dmin, Self::DIM);
-        !s.terms.is_empty()
+        !s.terms.is_empty() || !s.sep.is_empty()
     }
 
     /// Σ_g (Δc_x² + Δc_y² + w_z·Δc_z²).
@@ -694,7 +791,7 @@ impl AnyPlanner {
 }
 
 fn plan_penalty<P: Planner>(p: &P, cfg: &ExpertConfig, s: &mut Search) -> f64 {
-    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, s.reference);
+    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, &s.sep, p.plan(), s.reference);
     f.penalty(p.plan(), &mut s.delta, 0.0, f64::INFINITY)
 }
 
@@ -708,7 +805,7 @@ fn run_pso<P: Planner>(
     k: usize,
     keep_if_same: bool,
 ) {
-    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, s.reference);
+    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, &s.sep, p.plan(), s.reference);
     let delta = &mut s.delta;
     let fitness = |x: &[f64], bound: f64| -> f64 { f.value(x, delta, bound) };
     let seeds: [&[f64]; 2] = [p.plan(), &s.zero];
@@ -745,8 +842,9 @@ fn run_pso_per_group<P: Planner>(
 ) -> usize {
     let dpg = P::DIM;
     let mut searched = 0;
-    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, s.reference);
     let plan = p.plan();
+    // Subgroup g's separation terms see the other subgroups at their held shifts.
+    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, &s.sep, plan, s.reference);
     for g in 0..s.lower.len() / dpg {
         let o = dpg * g;
         let (lo, hi) = (&s.lower[o..o + dpg], &s.upper[o..o + dpg]);
@@ -926,11 +1024,214 @@ impl Terms {
     }
 }
 
+/// The adaptive fitness's subgroup-separation terms (`subgroup_separation_m` = d_sep > 0):
+/// for every pair of drones a ∈ g, b ∈ h of two subgroups whose shifted slots can meet,
+/// max(d_sep − min_f ‖o_ab + (b_g − b_h) + f·((Δc_g − Δc_h) − (b_g − b_h))‖, 0)², f ∈ [0, 1],
+/// o_ab = slot_a − slot_b (the formation is rigid) and b the commanded shifts the ramps start
+/// from: the closest the two drones' references come while both ramp to the candidate (the
+/// ramps restart together and share their profile). Keeps a plan from moving a subgroup into
+/// its neighbour's space (issue 8: a front subgroup shifted 6 m back met the middle one).
+#[derive(Clone, Debug, Default)]
+pub(super) struct Separation {
+    dsep: f64,
+    pairs: Vec<SepPair>,
+    /// o_ab of the pairs' drone pairs, pair after pair.
+    offsets: Vec<Vector3<f64>>,
+}
+
+/// Two subgroups g < h whose drones may come within d_sep under some admissible shift.
+#[derive(Clone, Copy, Debug)]
+struct SepPair {
+    g: usize,
+    h: usize,
+    /// Centroid of g's live slots minus h's, m, and ρ_g + ρ_h + d_sep (ρ: the largest live
+    /// slot's distance from its centroid): farther centres mean every pair is ≥ d_sep.
+    centre: Vector3<f64>,
+    reach: f64,
+    /// Range of the pair's drone-pair offsets in `offsets`.
+    start: usize,
+    end: usize,
+}
+
+impl Separation {
+    fn with_capacity(groups: usize, per_group: usize) -> Self {
+        let pairs = if groups > 3 {
+            8 * groups
+        } else {
+            groups * groups
+        };
+        Self {
+            dsep: 0.0,
+            pairs: Vec::with_capacity(pairs),
+            offsets: Vec::with_capacity(pairs * per_group * per_group),
+        }
+    }
+
+    fn clear(&mut self) {
+        self.pairs.clear();
+        self.offsets.clear();
+    }
+
+    fn is_empty(&self) -> bool {
+        self.pairs.is_empty()
+    }
+
+    /// Builds the terms of this step: `dsep` (m), the live drones' slots, `max_rel` the
+    /// largest ‖(Δc_g − Δc_h) − (b_g − b_h)‖ the bounds allow plus ‖b_g − b_h‖ (pairs
+    /// farther apart than that can never meet).
+    fn build(&mut self, dsep: f64, w: &World, d: &Dims, base: &[f64], bound_rel: f64) {
+        self.clear();
+        self.dsep = dsep;
+        let t = w.time();
+        let m = d.per_group;
+        let centroid_radius = |g: usize| {
+            let mut c = Vector3::zeros();
+            let mut n = 0.0;
+            for i in g * m..(g + 1) * m {
+                if w.alive[i] {
+                    c += w.formation.slot(i, t);
+                    n += 1.0;
+                }
+            }
+            if n == 0.0 {
+                return None;
+            }
+            c /= n;
+            let mut r: f64 = 0.0;
+            for i in g * m..(g + 1) * m {
+                if w.alive[i] {
+                    r = r.max((w.formation.slot(i, t) - c).norm());
+                }
+            }
+            Some((c, r))
+        };
+        for g in 0..d.n_groups {
+            let Some((cg, rg)) = centroid_radius(g) else {
+                continue;
+            };
+            for h in g + 1..d.n_groups {
+                let Some((ch, rh)) = centroid_radius(h) else {
+                    continue;
+                };
+                let centre = cg - ch;
+                let reach = rg + rh + dsep;
+                let b = Vector3::new(
+                    base[3 * g] - base[3 * h],
+                    base[3 * g + 1] - base[3 * h + 1],
+                    base[3 * g + 2] - base[3 * h + 2],
+                );
+                if centre.norm() >= reach + bound_rel + b.norm() {
+                    continue;
+                }
+                let start = self.offsets.len();
+                for a in g * m..(g + 1) * m {
+                    for bb in h * m..(h + 1) * m {
+                        if w.alive[a] && w.alive[bb] {
+                            self.offsets
+                                .push(w.formation.slot(a, t) - w.formation.slot(bb, t));
+                        }
+                    }
+                }
+                self.pairs.push(SepPair {
+                    g,
+                    h,
+                    centre,
+                    reach: reach * (1.0 + 1e-9),
+                    start,
+                    end: self.offsets.len(),
+                });
+            }
+        }
+    }
+
+    /// Σ of one pair's terms, the relative shift ramping from `rb` to `rx`.
+    #[inline]
+    fn pair(&self, p: &SepPair, rb: Vector3<f64>, rx: Vector3<f64>) -> f64 {
+        if segment_dist2(p.centre + rb, p.centre + rx) >= p.reach * p.reach {
+            return 0.0;
+        }
+        let mut pen = 0.0;
+        for o in &self.offsets[p.start..p.end] {
+            let e = self.dsep - segment_dist2(o + rb, o + rx).sqrt();
+            if e > 0.0 {
+                pen += e * e;
+            }
+        }
+        pen
+    }
+
+    /// Σ of every term at the full candidate `x` (joint search; DIM = 3).
+    fn joint<P: Planner>(&self, x: &[f64], base: &[f64]) -> f64 {
+        let mut pen = 0.0;
+        for p in &self.pairs {
+            let (rb, rx) = rel::<P>(x, x, base, p.g, p.h);
+            pen += self.pair(p, rb, rx);
+        }
+        pen
+    }
+
+    /// Σ of the terms of subgroup g at its candidate `xg` (length DIM), the other subgroups
+    /// at `others` (the full held plan).
+    fn group<P: Planner>(&self, g: usize, xg: &[f64], others: &[f64], base: &[f64]) -> f64 {
+        let mut pen = 0.0;
+        for p in &self.pairs {
+            if p.g != g && p.h != g {
+                continue;
+            }
+            let d = P::DIM;
+            let (xa, xb): (&[f64], &[f64]) = if p.g == g {
+                (xg, &others[d * p.h..d * p.h + d])
+            } else {
+                (&others[d * p.g..d * p.g + d], xg)
+            };
+            let (rb, rx) = rel_pair::<P>(xa, xb, base, p.g, p.h);
+            pen += self.pair(p, rb, rx);
+        }
+        pen
+    }
+}
+
+/// (b_g − b_h, Δc_g − Δc_h) with g's and h's shifts read from the full vectors `xg`, `xh`.
+#[inline]
+fn rel<P: Planner>(
+    xg: &[f64],
+    xh: &[f64],
+    base: &[f64],
+    g: usize,
+    h: usize,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let d = P::DIM;
+    rel_pair::<P>(&xg[d * g..d * g + d], &xh[d * h..d * h + d], base, g, h)
+}
+
+/// (b_g − b_h, x_g − x_h) from the subgroups' own shifts `xa` (g) and `xb` (h), length DIM.
+#[inline]
+fn rel_pair<P: Planner>(
+    xa: &[f64],
+    xb: &[f64],
+    base: &[f64],
+    g: usize,
+    h: usize,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let d = P::DIM;
+    let mut rb = Vector3::zeros();
+    let mut rx = Vector3::zeros();
+    for c in 0..d.min(3) {
+        rb[c] = base[d * g + c] - base[d * h + c];
+        rx[c] = xa[c] - xb[c];
+    }
+    (rb, rx)
+}
+
 /// The PSO fitness: Σ_g (Δc_x² + Δc_y² [+ w_z·Δc_z²]) + W·Σ_terms max(d_min − ‖…‖, 0)²
 /// (eq. 7 and its adaptive reading).
 struct Fitness<'a, P> {
     terms: &'a Terms,
     base: &'a [f64],
+    /// The subgroup-separation terms, and the shifts of the other subgroups they use in a
+    /// per-subgroup evaluation (the held plan).
+    sep: &'a Separation,
+    others: &'a [f64],
     dmin: f64,
     w: f64,
     wz: f64,
@@ -941,10 +1242,19 @@ struct Fitness<'a, P> {
 }
 
 impl<'a, P: Planner> Fitness<'a, P> {
-    fn new(cfg: &ExpertConfig, terms: &'a Terms, base: &'a [f64], reference: bool) -> Self {
+    fn new(
+        cfg: &ExpertConfig,
+        terms: &'a Terms,
+        base: &'a [f64],
+        sep: &'a Separation,
+        others: &'a [f64],
+        reference: bool,
+    ) -> Self {
         Self {
             terms,
             base,
+            sep,
+            others,
             dmin: cfg.d_min_m,
             w: cfg.penalty_weight,
             wz: cfg.vertical_cost_weight,
@@ -995,7 +1305,11 @@ impl<'a, P: Planner> Fitness<'a, P> {
         } else {
             self.group_penalty(g, [sx, sy, sz], c, 0.0, bound).0
         };
-        self.w * pen
+        if self.sep.is_empty() {
+            self.w * pen
+        } else {
+            self.w * pen + self.w * self.sep.group::<P>(g, x, self.others, self.base)
+        }
     }
 
     /// W·Σ of subgroup g's terms at its shift `x`, exact.
@@ -1025,12 +1339,19 @@ impl<'a, P: Planner> Fitness<'a, P> {
     }
 
     /// `W·Σ` of the penalty terms; stops early once `c + W·partial ≥ bound`.
+    /// With separation terms their W·Σ is added after the obstacle terms (so the early exit
+    /// stays sound: every part is ≥ 0).
     #[inline]
     fn penalty(&self, x: &[f64], delta: &mut [f64], c: f64, bound: f64) -> f64 {
-        if self.reference {
+        let pen = if self.reference {
             self.penalty_reference(x, delta, c, bound)
         } else {
             self.penalty_blocked(x, c, bound)
+        };
+        if self.sep.is_empty() {
+            pen
+        } else {
+            pen + self.w * self.sep.joint::<P>(x, self.base)
         }
     }
 

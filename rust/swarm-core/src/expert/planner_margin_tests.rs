@@ -35,6 +35,7 @@ fn penalty(ex: &ExpertConfig, init_vel_std: f64, accel: f64, dz: f64) -> f64 {
         in_zone: &[true],
         delay: 0,
         accel: &acc,
+        turn: &[0.0],
     };
     if !planner.build_terms(&sit, &mut s) {
         return 0.0;
