@@ -155,13 +155,13 @@ class ExpertConfig:
     """Turn-aware prediction: the trigger, the fitness and the delay compensation extrapolate
     each estimate along a horizontal constant-rate turn at ω̂, the averaged (0.5 s) heading rate
     of the filter's velocity estimate, instead of a straight line (False = off)."""
-    settle_steps: int = 0
+    settle_steps: int = 20
     """N_s of the fitness's tracking model, steps (0 = off: the reference ramps linearly to the
     candidate shift in N_h steps and the tracking error decays linearly). With N_s > 0 each
     drone's predicted path is the cubic Hermite from its position and velocity relative to its
     slot to rest at the candidate shift N_s steps ahead: a shift takes time to start, and a drone
     moving one way must brake before it dodges the other way."""
-    subgroup_separation_m: float = 0.0
+    subgroup_separation_m: float = 2.5
     """d_sep of the fitness's subgroup-separation terms, m (0 = off): every pair of drones of two
     subgroups keeps its references ≥ d_sep apart while both subgroups ramp to the candidate
     shifts, so a plan cannot move a subgroup into its neighbour's space."""

@@ -32,12 +32,14 @@ def residual_expert_config(residual: dict[str, Any]) -> ExpertConfig:
     sidecar's ``"expert_config"`` (written since issue 8 changed the adaptive defaults); a
     sidecar without one predates that change, so its expert is the named policy with issue 8's
     mechanisms off (:meth:`~swarm_env.expert.ExpertConfig.adaptive_legacy`), the only adaptive
-    expert there was."""
-    from swarm_env.expert import EXPERT_POLICIES, ExpertConfig, PsoConfig
+    expert there was. A field the pinned config lacks was added to the expert after the model
+    was trained: it takes its "off" value (``ISSUE8_OFF``), the behaviour from before it, not
+    today's default."""
+    from swarm_env.expert import EXPERT_POLICIES, ISSUE8_OFF, ExpertConfig, PsoConfig
 
     fields = residual.get("expert_config")
     if fields is not None:
-        return ExpertConfig(**{**fields, "pso": PsoConfig(**fields["pso"])})
+        return ExpertConfig(**{**ISSUE8_OFF, **fields, "pso": PsoConfig(**fields["pso"])})
     name = residual["expert"]
     if name not in EXPERT_POLICIES:
         raise ValueError(f"residual.expert must be one of {sorted(EXPERT_POLICIES)}, got {name!r}")

@@ -179,6 +179,14 @@ def test_residual_sidecar_pins_the_expert_config():
     )
     with pytest.raises(ValueError, match=r"residual\.expert"):
         residual_expert_config({**old, "expert": "nope"})
+    # A pinned config written before a field existed gets that field's "off" value (the
+    # behaviour it was trained with), not today's default.
+    pinned = json.loads(ExpertConfig.adaptive().to_json())
+    for f in ("settle_steps", "subgroup_separation_m", "turn_prediction"):
+        del pinned[f]
+    got = residual_expert_config({**spec, "expert_config": pinned})
+    assert (got.settle_steps, got.subgroup_separation_m, got.turn_prediction) == (0, 0.0, False)
+    assert got.trigger_time_s == ExpertConfig.adaptive().trigger_time_s
 
 
 def test_numpy_actor_equals_sb3_predict_and_mappo_actor_ignores_the_state():

@@ -9,7 +9,8 @@
 //! 30 → 120, 300 → 1,200; `large` is `ScenarioConfig::large_with(groups)`, the grid of
 //! diamonds with scaled obstacles, 300 groups by default). `SWARM_REFERENCE_FITNESS=1` uses
 //! the reference PSO fitness; `SWARM_PSO_DECOMPOSITION=joint|per_group|auto` sets
-//! `ExpertConfig::pso_decomposition` (default `auto`). Also prints the episodes' collisions,
+//! `ExpertConfig::pso_decomposition` (default `auto`); `SWARM_EXPERT_OVERRIDES='{"settle_steps": 0}'`
+//! sets any other fields. Also prints the episodes' collisions,
 //! smallest drone–obstacle distance and mean formation RMS (to compare decompositions).
 use swarm_core::expert::{run_episode, Expert, ExpertConfig};
 use swarm_core::metrics::percentiles;
@@ -33,6 +34,15 @@ fn main() {
     if let Ok(m) = std::env::var("SWARM_PSO_DECOMPOSITION") {
         ex.pso_decomposition = serde_json::from_value(serde_json::Value::String(m))
             .expect("SWARM_PSO_DECOMPOSITION: joint, per_group or auto");
+    }
+    if let Ok(j) = std::env::var("SWARM_EXPERT_OVERRIDES") {
+        // JSON of ExpertConfig fields on top of the variant's, e.g. '{"settle_steps": 0}'.
+        let mut v = serde_json::to_value(&ex).unwrap();
+        let o: serde_json::Value = serde_json::from_str(&j).expect("SWARM_EXPERT_OVERRIDES: JSON");
+        for (k, x) in o.as_object().expect("SWARM_EXPERT_OVERRIDES: an object") {
+            v[k] = x.clone();
+        }
+        ex = serde_json::from_value(v).expect("SWARM_EXPERT_OVERRIDES: ExpertConfig fields");
     }
     let episodes: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(5);
     if groups > 0 {

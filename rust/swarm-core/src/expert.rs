@@ -256,9 +256,12 @@ impl Default for ExpertConfig {
             replan_interval_steps: 5,
             manoeuvre_margin_gain: 2.0,
             manoeuvre_margin_max_m: 2.0,
+            // Chosen on 6,000 + 6,000 tuning episodes (docs/results/hard/README.md): colliding
+            // episodes 2 + 11 of 3,000 + 3,000 before, 0 + 2 of 6,000 + 6,000 with both;
+            // turn_prediction measured no further gain on top and stays off.
             turn_prediction: false,
-            settle_steps: 0,
-            subgroup_separation_m: 0.0,
+            settle_steps: 20,
+            subgroup_separation_m: 2.5,
         }
     }
 }

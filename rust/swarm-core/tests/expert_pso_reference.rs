@@ -104,3 +104,23 @@ fn culled_fitness_is_bit_identical_for_a_larger_swarm_and_no_prediction() {
     let (runs, _, _) = compare(&ScenarioConfig::random(), &ex, 0..8);
     assert!(runs > 10, "PSO barely ran ({runs})");
 }
+
+#[test]
+fn culled_fitness_is_bit_identical_with_turn_prediction_and_the_legacy_model() {
+    // `hard` has constant-turn crossers: the culling's sagitta bound is exercised.
+    let turn = ExpertConfig {
+        turn_prediction: true,
+        ..ExpertConfig::adaptive()
+    };
+    let (runs, fast, reference) = compare(&ScenarioConfig::hard(), &turn, 0..12);
+    assert!(runs > 20, "PSO barely ran ({runs})");
+    assert!(fast < reference);
+    // The legacy tracking model and no separation terms.
+    let (runs, fast, reference) = compare(
+        &ScenarioConfig::random(),
+        &ExpertConfig::adaptive_legacy(),
+        0..8,
+    );
+    assert!(runs > 10, "PSO barely ran ({runs})");
+    assert!(fast < reference);
+}

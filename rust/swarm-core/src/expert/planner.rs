@@ -1035,8 +1035,16 @@ impl Terms {
 pub(super) struct Separation {
     dsep: f64,
     pairs: Vec<SepPair>,
-    /// o_ab of the pairs' drone pairs, pair after pair.
+    /// o_ab of the pairs' drone pairs, pair after pair, each pair's sorted by u·o_ab (u its
+    /// SepPair's), and those projections.
     offsets: Vec<Vector3<f64>>,
+    proj: Vec<f64>,
+    /// Per subgroup g, the indices of the pairs it is in: `by_group[group_start[g]..
+    /// group_start[g + 1]]` (G + 1 entries).
+    group_start: Vec<usize>,
+    by_group: Vec<usize>,
+    /// Scratch: per subgroup its live slots' centroid and radius (None: no live drone).
+    centres: Vec<Option<(Vector3<f64>, f64)>>,
 }
 
 /// Two subgroups g < h whose drones may come within d_sep under some admissible shift.
@@ -1048,6 +1056,12 @@ struct SepPair {
     /// slot's distance from its centroid): farther centres mean every pair is ≥ d_sep.
     centre: Vector3<f64>,
     reach: f64,
+    /// u = centre/‖centre‖ and ‖centre‖ + u·(b_g − b_h): every point of the ramp is at
+    /// least ‖centre‖ + min(u·(b_g − b_h), u·(Δc_g − Δc_h)) from the other centroid along u,
+    /// the cheap first test.
+    u: Vector3<f64>,
+    ub: f64,
+    cn: f64,
     /// Range of the pair's drone-pair offsets in `offsets`.
     start: usize,
     end: usize,
@@ -1055,36 +1069,42 @@ struct SepPair {
 
 impl Separation {
     fn with_capacity(groups: usize, per_group: usize) -> Self {
-        let pairs = if groups > 3 {
-            8 * groups
-        } else {
-            groups * groups
-        };
+        // Subgroup pairs within reach: all of them for a few subgroups, a neighbourhood of
+        // ≈ 16 per subgroup in a large grid (more only grows the buffers once).
+        let pairs = (groups * groups.saturating_sub(1) / 2).min(16 * groups);
         Self {
             dsep: 0.0,
             pairs: Vec::with_capacity(pairs),
             offsets: Vec::with_capacity(pairs * per_group * per_group),
+            proj: Vec::with_capacity(pairs * per_group * per_group),
+            group_start: vec![0; groups + 1],
+            by_group: Vec::with_capacity(2 * pairs),
+            centres: Vec::with_capacity(groups),
         }
     }
 
     fn clear(&mut self) {
         self.pairs.clear();
         self.offsets.clear();
+        self.proj.clear();
+        self.by_group.clear();
+        self.group_start.fill(0);
     }
 
     fn is_empty(&self) -> bool {
         self.pairs.is_empty()
     }
 
-    /// Builds the terms of this step: `dsep` (m), the live drones' slots, `max_rel` the
-    /// largest ‖(Δc_g − Δc_h) − (b_g − b_h)‖ the bounds allow plus ‖b_g − b_h‖ (pairs
+    /// Builds the terms of this step: `dsep` (m), the live drones' slots, `bound_rel` the
+    /// largest ‖Δc_g − Δc_h‖ the bounds allow (with ‖b_g − b_h‖ added, pairs of subgroups
     /// farther apart than that can never meet).
     fn build(&mut self, dsep: f64, w: &World, d: &Dims, base: &[f64], bound_rel: f64) {
         self.clear();
         self.dsep = dsep;
         let t = w.time();
         let m = d.per_group;
-        let centroid_radius = |g: usize| {
+        self.centres.clear();
+        for g in 0..d.n_groups {
             let mut c = Vector3::zeros();
             let mut n = 0.0;
             for i in g * m..(g + 1) * m {
@@ -1094,7 +1114,8 @@ impl Separation {
                 }
             }
             if n == 0.0 {
-                return None;
+                self.centres.push(None);
+                continue;
             }
             c /= n;
             let mut r: f64 = 0.0;
@@ -1103,14 +1124,14 @@ impl Separation {
                     r = r.max((w.formation.slot(i, t) - c).norm());
                 }
             }
-            Some((c, r))
-        };
+            self.centres.push(Some((c, r)));
+        }
         for g in 0..d.n_groups {
-            let Some((cg, rg)) = centroid_radius(g) else {
+            let Some((cg, rg)) = self.centres[g] else {
                 continue;
             };
             for h in g + 1..d.n_groups {
-                let Some((ch, rh)) = centroid_radius(h) else {
+                let Some((ch, rh)) = self.centres[h] else {
                     continue;
                 };
                 let centre = cg - ch;
@@ -1123,6 +1144,12 @@ impl Separation {
                 if centre.norm() >= reach + bound_rel + b.norm() {
                     continue;
                 }
+                let cn = centre.norm();
+                let u = if cn > 0.0 {
+                    centre / cn
+                } else {
+                    Vector3::zeros()
+                };
                 let start = self.offsets.len();
                 for a in g * m..(g + 1) * m {
                     for bb in h * m..(h + 1) * m {
@@ -1132,40 +1159,105 @@ impl Separation {
                         }
                     }
                 }
+                // Nearest along u first (in place, no allocation).
+                self.offsets[start..].sort_unstable_by(|a, b| u.dot(a).total_cmp(&u.dot(b)));
+                for i in start..self.offsets.len() {
+                    self.proj.push(u.dot(&self.offsets[i]));
+                }
                 self.pairs.push(SepPair {
                     g,
                     h,
                     centre,
                     reach: reach * (1.0 + 1e-9),
+                    u,
+                    ub: cn + u.dot(&b),
+                    cn,
                     start,
                     end: self.offsets.len(),
                 });
             }
         }
+        // The per-subgroup index (a counting sort of the pairs by each of their subgroups).
+        for p in &self.pairs {
+            self.group_start[p.g + 1] += 1;
+            self.group_start[p.h + 1] += 1;
+        }
+        for g in 0..d.n_groups {
+            self.group_start[g + 1] += self.group_start[g];
+        }
+        self.by_group.resize(2 * self.pairs.len(), 0);
+        for (i, p) in self.pairs.iter().enumerate() {
+            for q in [p.g, p.h] {
+                // group_start[q] is the next free slot of q until the pass ends …
+                self.by_group[self.group_start[q]] = i;
+                self.group_start[q] += 1;
+            }
+        }
+        // … after which it is q's end: shift back by one subgroup.
+        for g in (1..=d.n_groups).rev() {
+            self.group_start[g] = self.group_start[g - 1];
+        }
+        self.group_start[0] = 0;
     }
 
-    /// Σ of one pair's terms, the relative shift ramping from `rb` to `rx`.
+    /// Σ of one pair's terms, the relative shift ramping from `rb` to `rx`: per drone pair
+    /// the distance of the segment [o + rb, o + rx] from the origin (every segment has the
+    /// direction rx − rb).
     #[inline]
-    fn pair(&self, p: &SepPair, rb: Vector3<f64>, rx: Vector3<f64>) -> f64 {
-        if segment_dist2(p.centre + rb, p.centre + rx) >= p.reach * p.reach {
+    fn pair<P: Planner>(&self, p: &SepPair, xa: &[f64], xb: &[f64], base: &[f64]) -> f64 {
+        // Projection test first (a lower bound of every distance below, with 1e-9 relative
+        // slack far above rounding).
+        let mut ux = 0.0;
+        for c in 0..P::DIM.min(3) {
+            ux += p.u[c] * (xa[c] - xb[c]);
+        }
+        // min over the ramp of u·(relative shift).
+        let mproj = (p.ub - p.cn).min(ux);
+        if p.cn + mproj >= p.reach {
             return 0.0;
         }
+        let (rb, rx) = rel_pair::<P>(xa, xb, base, p.g, p.h);
+        let ab = rx - rb;
+        let l2 = ab.norm_squared();
+        let inv = if l2 > 0.0 { 1.0 / l2 } else { 0.0 };
+        let dist2 = |a: Vector3<f64>| {
+            let t = (-a.dot(&ab) * inv).clamp(0.0, 1.0);
+            (a + ab * t).norm_squared()
+        };
+        if dist2(p.centre + rb) >= p.reach * p.reach {
+            return 0.0;
+        }
+        let d2 = self.dsep * self.dsep;
+        // Each offset's distance is ≥ u·o + mproj: once that reaches d_sep (the offsets
+        // ascend in u·o) no later one is within d_sep.
+        let stop = self.dsep * (1.0 + 1e-9) - mproj;
         let mut pen = 0.0;
-        for o in &self.offsets[p.start..p.end] {
-            let e = self.dsep - segment_dist2(o + rb, o + rx).sqrt();
-            if e > 0.0 {
+        for (o, &uo) in self.offsets[p.start..p.end]
+            .iter()
+            .zip(&self.proj[p.start..p.end])
+        {
+            if uo >= stop {
+                break;
+            }
+            let q = dist2(o + rb);
+            if q < d2 {
+                let e = self.dsep - q.sqrt();
                 pen += e * e;
             }
         }
         pen
     }
 
-    /// Σ of every term at the full candidate `x` (joint search; DIM = 3).
-    fn joint<P: Planner>(&self, x: &[f64], base: &[f64]) -> f64 {
+    /// Σ of every term at the full candidate `x` (joint search), exact while below `stop`
+    /// (else a partial sum ≥ it: the terms are ≥ 0).
+    fn joint<P: Planner>(&self, x: &[f64], base: &[f64], stop: f64) -> f64 {
+        let d = P::DIM;
         let mut pen = 0.0;
         for p in &self.pairs {
-            let (rb, rx) = rel::<P>(x, x, base, p.g, p.h);
-            pen += self.pair(p, rb, rx);
+            pen += self.pair::<P>(p, &x[d * p.g..d * p.g + d], &x[d * p.h..d * p.h + d], base);
+            if pen >= stop {
+                break;
+            }
         }
         pen
     }
@@ -1173,35 +1265,19 @@ impl Separation {
     /// Σ of the terms of subgroup g at its candidate `xg` (length DIM), the other subgroups
     /// at `others` (the full held plan).
     fn group<P: Planner>(&self, g: usize, xg: &[f64], others: &[f64], base: &[f64]) -> f64 {
+        let d = P::DIM;
         let mut pen = 0.0;
-        for p in &self.pairs {
-            if p.g != g && p.h != g {
-                continue;
-            }
-            let d = P::DIM;
+        for &pi in &self.by_group[self.group_start[g]..self.group_start[g + 1]] {
+            let p = &self.pairs[pi];
             let (xa, xb): (&[f64], &[f64]) = if p.g == g {
                 (xg, &others[d * p.h..d * p.h + d])
             } else {
                 (&others[d * p.g..d * p.g + d], xg)
             };
-            let (rb, rx) = rel_pair::<P>(xa, xb, base, p.g, p.h);
-            pen += self.pair(p, rb, rx);
+            pen += self.pair::<P>(p, xa, xb, base);
         }
         pen
     }
-}
-
-/// (b_g − b_h, Δc_g − Δc_h) with g's and h's shifts read from the full vectors `xg`, `xh`.
-#[inline]
-fn rel<P: Planner>(
-    xg: &[f64],
-    xh: &[f64],
-    base: &[f64],
-    g: usize,
-    h: usize,
-) -> (Vector3<f64>, Vector3<f64>) {
-    let d = P::DIM;
-    rel_pair::<P>(&xg[d * g..d * g + d], &xh[d * h..d * h + d], base, g, h)
 }
 
 /// (b_g − b_h, x_g − x_h) from the subgroups' own shifts `xa` (g) and `xb` (h), length DIM.
@@ -1305,7 +1381,7 @@ impl<'a, P: Planner> Fitness<'a, P> {
         } else {
             self.group_penalty(g, [sx, sy, sz], c, 0.0, bound).0
         };
-        if self.sep.is_empty() {
+        if self.sep.is_empty() || c + self.w * pen >= bound {
             self.w * pen
         } else {
             self.w * pen + self.w * self.sep.group::<P>(g, x, self.others, self.base)
@@ -1339,8 +1415,8 @@ impl<'a, P: Planner> Fitness<'a, P> {
     }
 
     /// `W·Σ` of the penalty terms; stops early once `c + W·partial ≥ bound`.
-    /// With separation terms their W·Σ is added after the obstacle terms (so the early exit
-    /// stays sound: every part is ≥ 0).
+    /// With separation terms their W·Σ is added after the obstacle terms, unless the sum is
+    /// already ≥ `bound` (every part is ≥ 0, so the early exit stays sound).
     #[inline]
     fn penalty(&self, x: &[f64], delta: &mut [f64], c: f64, bound: f64) -> f64 {
         let pen = if self.reference {
@@ -1348,10 +1424,13 @@ impl<'a, P: Planner> Fitness<'a, P> {
         } else {
             self.penalty_blocked(x, c, bound)
         };
-        if self.sep.is_empty() {
+        if self.sep.is_empty() || c + pen >= bound {
             pen
         } else {
-            pen + self.w * self.sep.joint::<P>(x, self.base)
+            pen + self.w
+                * self
+                    .sep
+                    .joint::<P>(x, self.base, (bound - c - pen) / self.w)
         }
     }
 
@@ -1499,3 +1578,7 @@ fn segment_dist2(a: Vector3<f64>, b: Vector3<f64>) -> f64 {
 #[cfg(test)]
 #[path = "planner_margin_tests.rs"]
 mod margin_tests;
+
+#[cfg(test)]
+#[path = "planner_model_tests.rs"]
+mod model_tests;

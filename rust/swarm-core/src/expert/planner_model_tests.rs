@@ -1,0 +1,133 @@
+//! The adaptive fitness's tracking model (`settle_steps`) and subgroup separation
+//! (`subgroup_separation_m`), by behaviour, on the paper scenario's formation (three diamonds
+//! of ±3 m, 10 m apart along track: 4 m between neighbouring subgroups).
+
+use nalgebra::Vector3;
+
+use super::*;
+use crate::config::{ObstaclesConfig, ScenarioConfig};
+use crate::kalman::CvKalman;
+
+fn world(obstacles: Vec<Vector3<f64>>) -> (World, Dims) {
+    let sc = ScenarioConfig {
+        obstacles: ObstaclesConfig::Explicit { obstacles: vec![] },
+        ..ScenarioConfig::paper()
+    };
+    let mut w = World::new(sc.clone(), 0);
+    w.filters = obstacles
+        .into_iter()
+        .map(|p| CvKalman::new(p, sc.ts, 0.5, 0.05, 0.1))
+        .collect();
+    let d = Dims {
+        n: w.n_drones(),
+        n_groups: 3,
+        per_group: 4,
+        horizon: sc.horizon,
+        ts: sc.ts,
+    };
+    (w, d)
+}
+
+/// The fitness's penalty of the plan `plan` (3·G; adopted at step 0, so the ramps start at
+/// no shift) in world `w`.
+fn plan_penalty_of(ex: &ExpertConfig, w: &World, d: Dims, plan: &[f64]) -> f64 {
+    let n_obs = w.filters.len();
+    let (mut planner, mut s) = AnyPlanner::new(ex, d, n_obs.max(1));
+    if let AnyPlanner::Adaptive(p) = &mut planner {
+        p.adopt(0, plan);
+    }
+    let in_zone = vec![true; n_obs];
+    let acc = vec![Vector3::zeros(); n_obs];
+    let turn = vec![0.0; n_obs];
+    let sit = Situation {
+        cfg: ex,
+        w,
+        k: 0,
+        climb: 0.0,
+        in_zone: &in_zone,
+        delay: 0,
+        accel: &acc,
+        turn: &turn,
+    };
+    if !planner.build_terms(&sit, &mut s) {
+        return 0.0;
+    }
+    planner.plan_penalty(ex, &mut s)
+}
+
+fn shift_front_x(x: f64) -> Vec<f64> {
+    let mut p = vec![0.0; 9];
+    p[0] = x;
+    p
+}
+
+#[test]
+fn separation_penalises_a_subgroup_moved_into_its_neighbour() {
+    let (w, d) = world(vec![]);
+    // The geometry the numbers below rely on: the front subgroup's rear drone is 4 m ahead
+    // of the middle subgroup's front drone.
+    let t = w.time();
+    let gap = (0..4)
+        .flat_map(|a| (4..8).map(move |b| (a, b)))
+        .map(|(a, b)| (w.formation.slot(a, t) - w.formation.slot(b, t)).norm())
+        .fold(f64::INFINITY, f64::min);
+    assert!((gap - 4.0).abs() < 1e-9, "nominal gap {gap}");
+    let on = ExpertConfig::adaptive();
+    assert_eq!(on.subgroup_separation_m, 2.5);
+    let off = ExpertConfig {
+        subgroup_separation_m: 0.0,
+        ..on.clone()
+    };
+    assert_eq!(plan_penalty_of(&on, &w, d, &[0.0; 9]), 0.0);
+    // Back 1 m: 3 m left, ≥ d_sep. Back 3 m: 1 m left. Back 7 m: the ramp passes through.
+    assert_eq!(plan_penalty_of(&on, &w, d, &shift_front_x(-1.0)), 0.0);
+    let close = plan_penalty_of(&on, &w, d, &shift_front_x(-3.0));
+    let through = plan_penalty_of(&on, &w, d, &shift_front_x(-7.0));
+    // W·(2.5 − 1)² for the one pair within d_sep.
+    assert!((close - 1000.0 * 1.5f64.powi(2)).abs() < 1e-6, "{close}");
+    assert!(through > close, "{through} vs {close}");
+    // Moving away, or all subgroups together, keeps the spacing.
+    assert_eq!(plan_penalty_of(&on, &w, d, &shift_front_x(5.0)), 0.0);
+    let together = [-5.0, 2.0, 1.0, -5.0, 2.0, 1.0, -5.0, 2.0, 1.0];
+    assert_eq!(plan_penalty_of(&on, &w, d, &together), 0.0);
+    // Off: no term.
+    assert_eq!(plan_penalty_of(&off, &w, d, &shift_front_x(-7.0)), 0.0);
+}
+
+#[test]
+fn the_settling_model_carries_the_drones_velocity() {
+    // Drone 0 climbs at 4 m/s relative to its slot. An estimate waits 3.4 m above where its
+    // slot will be 0.6 s ahead (every other drone passes ≥ 3.4 m below it): the legacy model (the error decays, the
+    // velocity is ignored) keeps 3.4 m > d_min; the settling model sees the drift (≈ 1.2 m
+    // at its peak with N_s = 20) and penalises the no-shift plan.
+    let (mut w, d) = world(vec![]);
+    w.vel[0] += Vector3::new(0.0, 0.0, 4.0);
+    let t = w.time();
+    let p = w.formation.slot(0, t + 0.6) + Vector3::new(0.0, 0.0, 3.4);
+    w.filters = vec![CvKalman::new(p, w.cfg.ts, 0.5, 0.05, 0.1)];
+    let legacy = ExpertConfig::adaptive_legacy();
+    let settle = ExpertConfig {
+        settle_steps: 20,
+        ..legacy.clone()
+    };
+    assert_eq!(plan_penalty_of(&legacy, &w, d, &[0.0; 9]), 0.0);
+    assert!(plan_penalty_of(&settle, &w, d, &[0.0; 9]) > 0.0);
+    // Drifting the other way, the settling model keeps clear too.
+    w.vel[0] -= Vector3::new(0.0, 0.0, 8.0);
+    assert_eq!(plan_penalty_of(&settle, &w, d, &[0.0; 9]), 0.0);
+}
+
+#[test]
+fn the_settling_profile_is_a_hermite_basis() {
+    for n in [1usize, 10, 20] {
+        let (h00, h10, h01) = settle_profile(0, n);
+        assert_eq!((h00, h10, h01), (1.0, 0.0, 0.0));
+        assert_eq!(settle_profile(n, n), (0.0, 0.0, 1.0));
+        assert_eq!(settle_profile(3 * n, n), (0.0, 0.0, 1.0));
+        for l in 0..=n {
+            let (a, _, c) = settle_profile(l, n);
+            assert!((a + c - 1.0).abs() < 1e-12);
+            assert!((0.0..=1.0).contains(&c));
+        }
+    }
+}
