@@ -38,13 +38,13 @@ python3 baselines/aggregate.py \
   "MAPPO (centralised critic)=$L/mappo_s*/eval_mappo.json" \
   "DAgger=$L/dagger_s*/eval_dagger.json" \
   "residual PPO over the expert=$L/residual_ppo_s*/eval_residual_ppo.json" \
-  "residual PPO over the current expert=$L/residual_ppo_v2_s*/eval_residual_ppo_v2.json" \
+  "residual PPO over issue 8's first-round expert=$L/residual_ppo_v2_s*/eval_residual_ppo_v2.json" \
   "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_shielded.json" \
   "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_shielded.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_shielded.json" \
   "DAgger + shield=$L/dagger_s*/eval_dagger_shielded.json" \
   "residual PPO + shield=$L/residual_ppo_s*/eval_residual_ppo_shielded.json" \
-  "residual PPO over the current expert + shield=$L/residual_ppo_v2_s*/eval_residual_ppo_v2_shielded.json" \
+  "residual PPO over issue 8's first-round expert + shield=$L/residual_ppo_v2_s*/eval_residual_ppo_v2_shielded.json" \
   --json docs/results/learned_summary.json
 python3 baselines/aggregate.py \
   "adaptive expert (\`pso-mpc\`)=$OUT/eval_pso-mpc_$H.json" \
