@@ -843,11 +843,15 @@ fn run_pso_per_group<P: Planner>(
     let dpg = P::DIM;
     let mut searched = 0;
     let plan = p.plan();
-    // Subgroup g's separation terms see the other subgroups at their held shifts.
-    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, &s.sep, plan, s.reference);
     for g in 0..s.lower.len() / dpg {
         let o = dpg * g;
         let (lo, hi) = (&s.lower[o..o + dpg], &s.upper[o..o + dpg]);
+        // Subgroup g's separation terms see the other subgroups at their held shifts.
+        // (Not in the reference fitness, which the culled one is tested against.)
+        if !s.sep.is_empty() && !s.reference {
+            s.sep.activate::<P>(g, lo, hi, plan);
+        }
+        let f = Fitness::<P>::new(cfg, &s.terms, &s.base, &s.sep, plan, s.reference);
         let zero = &mut s.zero[o..o + dpg];
         for c in 0..dpg {
             zero[c] = 0.0f64.clamp(lo[c], hi[c]);
@@ -1045,6 +1049,10 @@ pub(super) struct Separation {
     by_group: Vec<usize>,
     /// Scratch: per subgroup its live slots' centroid and radius (None: no live drone).
     centres: Vec<Option<(Vector3<f64>, f64)>>,
+    /// A per-subgroup search's pairs ([`Separation::activate`]): those of subgroup
+    /// `active_for` that some shift within its bounds can bring within d_sep.
+    active: Vec<usize>,
+    active_for: Option<usize>,
 }
 
 /// Two subgroups g < h whose drones may come within d_sep under some admissible shift.
@@ -1080,6 +1088,8 @@ impl Separation {
             group_start: vec![0; groups + 1],
             by_group: Vec::with_capacity(2 * pairs),
             centres: Vec::with_capacity(groups),
+            active: Vec::with_capacity(pairs),
+            active_for: None,
         }
     }
 
@@ -1089,6 +1099,8 @@ impl Separation {
         self.proj.clear();
         self.by_group.clear();
         self.group_start.fill(0);
+        self.active.clear();
+        self.active_for = None;
     }
 
     fn is_empty(&self) -> bool {
@@ -1262,12 +1274,45 @@ impl Separation {
         pen
     }
 
+    /// Restricts subgroup g's terms, for a search of its shift within [`lo`, `hi`] (length
+    /// DIM) with the others at `others`, to the pairs such a shift can bring within d_sep
+    /// (the projection bound of [`Separation::pair`] minimised over the box). Exact: a pair
+    /// left out is 0 for every shift in the box.
+    fn activate<P: Planner>(&mut self, g: usize, lo: &[f64], hi: &[f64], others: &[f64]) {
+        let d = P::DIM;
+        self.active.clear();
+        for &pi in &self.by_group[self.group_start[g]..self.group_start[g + 1]] {
+            let p = &self.pairs[pi];
+            // min over the box of u·(shift of p.g − shift of p.h).
+            let mut m = 0.0;
+            for c in 0..d.min(3) {
+                let (a, b) = (p.u[c] * lo[c], p.u[c] * hi[c]);
+                if p.g == g {
+                    m += a.min(b) - p.u[c] * others[d * p.h + c];
+                } else {
+                    m += p.u[c] * others[d * p.g + c] - a.max(b);
+                }
+            }
+            // 1e-9 relative slack: the box minimum is rounded differently from pair()'s sum.
+            if (p.ub.min(p.cn + m)) < p.reach * (1.0 + 1e-9) + 1e-9 {
+                self.active.push(pi);
+            }
+        }
+        self.active_for = Some(g);
+    }
+
     /// Σ of the terms of subgroup g at its candidate `xg` (length DIM), the other subgroups
-    /// at `others` (the full held plan).
+    /// at `others` (the full held plan); over [`Separation::activate`]'s pairs when it was
+    /// called for g.
     fn group<P: Planner>(&self, g: usize, xg: &[f64], others: &[f64], base: &[f64]) -> f64 {
         let d = P::DIM;
         let mut pen = 0.0;
-        for &pi in &self.by_group[self.group_start[g]..self.group_start[g + 1]] {
+        let pairs = if self.active_for == Some(g) {
+            &self.active[..]
+        } else {
+            &self.by_group[self.group_start[g]..self.group_start[g + 1]]
+        };
+        for &pi in pairs {
             let p = &self.pairs[pi];
             let (xa, xb): (&[f64], &[f64]) = if p.g == g {
                 (xg, &others[d * p.h..d * p.h + d])
