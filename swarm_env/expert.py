@@ -70,8 +70,10 @@ class ExpertConfig:
     pso: PsoConfig = field(default_factory=PsoConfig)
     """The PSO's settings."""
     pso_decomposition: str = "auto"
-    """How the PSO searches the subgroup shifts. The fitness is a sum of one independent part
-    per subgroup, so ``"per_group"`` runs one PSO per subgroup in conflict (a subgroup whose
+    """How the PSO searches the subgroup shifts. Without separation terms the fitness is a sum
+    of one independent part per subgroup (with ``subgroup_separation_m`` > 0 a subgroup's part
+    sees the subgroups searched before it at their new shifts, the later ones at their held
+    shifts: one Gauss–Seidel sweep), so ``"per_group"`` runs one PSO per subgroup in conflict (a subgroup whose
     part is 0 at no shift takes no shift, its exact optimum; one whose held shift is
     conflict-free keeps it unless an obstacle newly entered the zone): linear in the number of
     subgroups in conflict. ``"joint"`` is one PSO over every subgroup's shift (the paper's).

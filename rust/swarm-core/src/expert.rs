@@ -69,7 +69,11 @@ pub enum PsoDecomposition {
     /// One PSO over all DIM·G coordinates (the paper's reading; its 30 × 40 budget was set for
     /// 6–9 dimensions and does not grow with G).
     Joint,
-    /// The trigger rule applied to each subgroup's own problem. On a PSO step, subgroup g with
+    /// The trigger rule applied to each subgroup's own problem (exact without separation
+    /// terms, where the fitness is a sum of one part per subgroup; with a positive
+    /// `subgroup_separation_m` a subgroup's part sees the subgroups searched before it at their new shifts and the
+    /// later ones at their held shifts: one Gauss–Seidel sweep, an approximation of the joint
+    /// search). On a PSO step, subgroup g with
     /// f_g(0) = 0 (no penalty term, or none active at 0) takes Δc_g = 0, f_g's exact
     /// minimiser; otherwise, on an onset or when its held Δc_g is in conflict (f_g's penalty >
     /// 0), it gets its own PSO run (same settings, seeded with its held Δc_g and 0, subgroups
@@ -400,6 +404,12 @@ impl ExpertConfig {
             return bad(
                 "manoeuvre_margin_gain",
                 format!("must be ≤ 10, got {}", self.manoeuvre_margin_gain),
+            );
+        }
+        if self.subgroup_separation_m > 100.0 {
+            return bad(
+                "subgroup_separation_m",
+                format!("must be ≤ 100 m, got {}", self.subgroup_separation_m),
             );
         }
         if self.settle_steps > 1000 {
@@ -902,6 +912,7 @@ impl Expert {
         let release = adaptive && self.cfg.release_when_clear;
         let dconf = self.cfg.trigger_conflict_distance_m;
         let vc = w.formation.cruise;
+        let delay = self.delay_steps(w);
         let mut onset = false;
         let mut any_zone = false;
         let mut front_threat = false;
@@ -926,7 +937,9 @@ impl Expert {
                         hit = if om == 0.0 {
                             conflict_within(rel, vrel, ttc, dconf)
                         } else {
-                            turn::conflict_within_turning(rel, f.velocity(), om, vc, ttc, dconf)
+                            // The velocity now: the estimate's, turned on by the delay.
+                            let v = turn::rotate_xy(f.velocity(), om * delay as f64 * self.ts);
+                            turn::conflict_within_turning(rel, v, om, vc, ttc, dconf)
                         };
                     }
                 }

@@ -1,5 +1,6 @@
 //! The culled, subgroup-blocked PSO fitness against the reference fitness (the code before it,
-//! kept behind `Expert::use_reference_fitness`): closed-loop episodes must be bit-identical —
+//! kept behind `Expert::use_reference_fitness`; its subgroup-separation terms keep every pair
+//! of subgroups and drones, no culling): closed-loop episodes must be bit-identical —
 //! every drone position, applied acceleration, commanded shift and PSO decision of every step —
 //! while the culled version evaluates fewer penalty terms.
 
@@ -114,6 +115,15 @@ fn culled_fitness_is_bit_identical_with_turn_prediction_and_the_legacy_model() {
     };
     let (runs, fast, reference) = compare(&ScenarioConfig::hard(), &turn, 0..12);
     assert!(runs > 20, "PSO barely ran ({runs})");
+    assert!(fast < reference);
+    // Issue 8's first-round defaults (the expert the `residual_ppo_v2` models replay on).
+    let first = ExpertConfig {
+        settle_steps: 0,
+        subgroup_separation_m: 0.0,
+        ..ExpertConfig::adaptive()
+    };
+    let (runs, fast, reference) = compare(&ScenarioConfig::hard(), &first, 0..8);
+    assert!(runs > 10, "PSO barely ran ({runs})");
     assert!(fast < reference);
     // The legacy tracking model and no separation terms.
     let (runs, fast, reference) = compare(

@@ -71,6 +71,9 @@ pub(super) struct Search {
     /// The adaptive variant's subgroup-separation terms (`subgroup_separation_m`; empty
     /// when off and for the paper variant).
     pub sep: Separation,
+    /// Scratch of a per-subgroup search: the shifts the separation terms see (those already
+    /// chosen this step, then the held ones).
+    pub mixed: Vec<f64>,
     /// Test hook: evaluate the fitness with the reference code (no culling beyond the
     /// sphere test, array-of-terms loop) instead of the culled, subgroup-blocked one.
     pub reference: bool,
@@ -94,7 +97,12 @@ impl Search {
             best: vec![0.0; dim],
             near: Vec::with_capacity(n_obs),
             margin: Vec::with_capacity(n_obs * (P::fitness_steps(cfg, d.horizon) + 1)),
-            sep: Separation::with_capacity(d.n_groups, d.per_group),
+            sep: Separation::with_capacity(
+                d.n_groups,
+                d.per_group,
+                P::DIM == 3 && cfg.subgroup_separation_m > 0.0,
+            ),
+            mixed: vec![0.0; dim],
             reference: false,
         }
     }
@@ -524,8 +532,14 @@ impl Planner for AdaptivePlanner {
         if cfg.subgroup_separation_m > 0.0 {
             let [zlo, zhi] = cfg.shift_bounds_z_m;
             let bound_rel = (8.0 * b * b + (zhi - zlo).powi(2)).sqrt();
-            s.sep
-                .build(cfg.subgroup_separation_m, w, &self.d, &s.base, bound_rel);
+            s.sep.build(
+                cfg.subgroup_separation_m,
+                w,
+                &self.d,
+                &s.base,
+                bound_rel,
+                s.reference,
+            );
         } else {
             s.sep.clear();
         }
@@ -843,15 +857,17 @@ fn run_pso_per_group<P: Planner>(
     let dpg = P::DIM;
     let mut searched = 0;
     let plan = p.plan();
+    // Subgroup g's separation terms see the subgroups before it at the shifts chosen this
+    // step and those after it at their held shifts (one Gauss–Seidel sweep).
+    s.mixed.copy_from_slice(plan);
     for g in 0..s.lower.len() / dpg {
         let o = dpg * g;
         let (lo, hi) = (&s.lower[o..o + dpg], &s.upper[o..o + dpg]);
-        // Subgroup g's separation terms see the other subgroups at their held shifts.
         // (Not in the reference fitness, which the culled one is tested against.)
         if !s.sep.is_empty() && !s.reference {
-            s.sep.activate::<P>(g, lo, hi, plan);
+            s.sep.activate::<P>(g, lo, hi, &s.mixed);
         }
-        let f = Fitness::<P>::new(cfg, &s.terms, &s.base, &s.sep, plan, s.reference);
+        let f = Fitness::<P>::new(cfg, &s.terms, &s.base, &s.sep, &s.mixed, s.reference);
         let zero = &mut s.zero[o..o + dpg];
         for c in 0..dpg {
             zero[c] = 0.0f64.clamp(lo[c], hi[c]);
@@ -859,13 +875,14 @@ fn run_pso_per_group<P: Planner>(
         let zero = &s.zero[o..o + dpg];
         if f.group_value(g, zero, f64::INFINITY) == 0.0 {
             s.best[o..o + dpg].copy_from_slice(zero);
+            s.mixed[o..o + dpg].copy_from_slice(zero);
             continue;
         }
         let held = &plan[o..o + dpg];
         if !onset && f.group_penalty_at(g, held) == 0.0 {
             // The held shift is conflict-free.
             s.best[o..o + dpg].copy_from_slice(held);
-            continue;
+            continue; // s.mixed already holds it
         }
         let fitness = |x: &[f64], bound: f64| -> f64 { f.group_value(g, x, bound) };
         let seeds: [&[f64]; 2] = [held, zero];
@@ -873,6 +890,7 @@ fn run_pso_per_group<P: Planner>(
             Ok(r) => s.best[o..o + dpg].copy_from_slice(r.best_position),
             Err(_) => return searched, // dimensions are fixed at construction: cannot happen
         }
+        s.mixed[o..o + dpg].copy_from_slice(&s.best[o..o + dpg]);
         searched += 1;
     }
     if keep_if_same && s.best == p.plan() {
@@ -1043,6 +1061,11 @@ pub(super) struct Separation {
     /// SepPair's), and those projections.
     offsets: Vec<Vector3<f64>>,
     proj: Vec<f64>,
+    /// Per drone pair its threshold min(d_sep, ‖o_ab‖): a formation whose subgroups sit
+    /// closer than d_sep is not penalised for its own nominal spacing.
+    thr: Vec<f64>,
+    /// Every pair of subgroups and every drone pair, no culling (the reference fitness).
+    exhaustive: bool,
     /// Per subgroup g, the indices of the pairs it is in: `by_group[group_start[g]..
     /// group_start[g + 1]]` (G + 1 entries).
     group_start: Vec<usize>,
@@ -1076,15 +1099,23 @@ struct SepPair {
 }
 
 impl Separation {
-    fn with_capacity(groups: usize, per_group: usize) -> Self {
+    /// Buffers for `groups` subgroups of `per_group` drones (none unless `enabled`).
+    fn with_capacity(groups: usize, per_group: usize, enabled: bool) -> Self {
         // Subgroup pairs within reach: all of them for a few subgroups, a neighbourhood of
-        // ≈ 16 per subgroup in a large grid (more only grows the buffers once).
-        let pairs = (groups * groups.saturating_sub(1) / 2).min(16 * groups);
+        // ≈ 15–21 per subgroup in the `large` grid (up to ±8 m shifts; more only grows the
+        // buffers once).
+        let pairs = if enabled {
+            (groups * groups.saturating_sub(1) / 2).min(32 * groups)
+        } else {
+            0
+        };
         Self {
             dsep: 0.0,
             pairs: Vec::with_capacity(pairs),
             offsets: Vec::with_capacity(pairs * per_group * per_group),
             proj: Vec::with_capacity(pairs * per_group * per_group),
+            thr: Vec::with_capacity(pairs * per_group * per_group),
+            exhaustive: false,
             group_start: vec![0; groups + 1],
             by_group: Vec::with_capacity(2 * pairs),
             centres: Vec::with_capacity(groups),
@@ -1097,6 +1128,7 @@ impl Separation {
         self.pairs.clear();
         self.offsets.clear();
         self.proj.clear();
+        self.thr.clear();
         self.by_group.clear();
         self.group_start.fill(0);
         self.active.clear();
@@ -1109,10 +1141,19 @@ impl Separation {
 
     /// Builds the terms of this step: `dsep` (m), the live drones' slots, `bound_rel` the
     /// largest ‖Δc_g − Δc_h‖ the bounds allow (with ‖b_g − b_h‖ added, pairs of subgroups
-    /// farther apart than that can never meet).
-    fn build(&mut self, dsep: f64, w: &World, d: &Dims, base: &[f64], bound_rel: f64) {
+    /// farther apart than that can never meet); `exhaustive`: keep every pair (reference).
+    fn build(
+        &mut self,
+        dsep: f64,
+        w: &World,
+        d: &Dims,
+        base: &[f64],
+        bound_rel: f64,
+        exhaustive: bool,
+    ) {
         self.clear();
         self.dsep = dsep;
+        self.exhaustive = exhaustive;
         let t = w.time();
         let m = d.per_group;
         self.centres.clear();
@@ -1153,7 +1194,9 @@ impl Separation {
                     base[3 * g + 1] - base[3 * h + 1],
                     base[3 * g + 2] - base[3 * h + 2],
                 );
-                if centre.norm() >= reach + bound_rel + b.norm() {
+                if !exhaustive
+                    && centre.norm() >= (reach + bound_rel + b.norm()) * (1.0 + 1e-9) + 1e-9
+                {
                     continue;
                 }
                 let cn = centre.norm();
@@ -1174,7 +1217,9 @@ impl Separation {
                 // Nearest along u first (in place, no allocation).
                 self.offsets[start..].sort_unstable_by(|a, b| u.dot(a).total_cmp(&u.dot(b)));
                 for i in start..self.offsets.len() {
-                    self.proj.push(u.dot(&self.offsets[i]));
+                    let o = self.offsets[i];
+                    self.proj.push(u.dot(&o));
+                    self.thr.push(dsep.min(o.norm()));
                 }
                 self.pairs.push(SepPair {
                     g,
@@ -1225,7 +1270,8 @@ impl Separation {
         }
         // min over the ramp of u·(relative shift).
         let mproj = (p.ub - p.cn).min(ux);
-        if p.cn + mproj >= p.reach {
+        let cull = !self.exhaustive;
+        if cull && p.cn + mproj >= p.reach {
             return 0.0;
         }
         let (rb, rx) = rel_pair::<P>(xa, xb, base, p.g, p.h);
@@ -1236,42 +1282,55 @@ impl Separation {
             let t = (-a.dot(&ab) * inv).clamp(0.0, 1.0);
             (a + ab * t).norm_squared()
         };
-        if dist2(p.centre + rb) >= p.reach * p.reach {
+        if cull && dist2(p.centre + rb) >= p.reach * p.reach {
             return 0.0;
         }
-        let d2 = self.dsep * self.dsep;
-        // Each offset's distance is ≥ u·o + mproj: once that reaches d_sep (the offsets
-        // ascend in u·o) no later one is within d_sep.
+        // Each offset's distance is ≥ u·o + mproj: once that reaches d_sep (≥ every
+        // threshold; the offsets ascend in u·o) no later one is within its threshold.
         let stop = self.dsep * (1.0 + 1e-9) - mproj;
         let mut pen = 0.0;
-        for (o, &uo) in self.offsets[p.start..p.end]
+        for ((o, &uo), &thr) in self.offsets[p.start..p.end]
             .iter()
             .zip(&self.proj[p.start..p.end])
+            .zip(&self.thr[p.start..p.end])
         {
-            if uo >= stop {
+            if cull && uo >= stop {
                 break;
             }
             let q = dist2(o + rb);
-            if q < d2 {
-                let e = self.dsep - q.sqrt();
+            if q < thr * thr {
+                let e = thr - q.sqrt();
                 pen += e * e;
             }
         }
         pen
     }
 
-    /// Σ of every term at the full candidate `x` (joint search), exact while below `stop`
-    /// (else a partial sum ≥ it: the terms are ≥ 0).
-    fn joint<P: Planner>(&self, x: &[f64], base: &[f64], stop: f64) -> f64 {
+    /// Σ of every term at the full candidate `x` (joint search). The fitness is then
+    /// c + (pen + w·Σ): exact while that is below `bound`, else a partial sum for which it is
+    /// already ≥ `bound` (the terms are ≥ 0).
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "the candidate and the early exit's terms"
+    )]
+    fn joint<P: Planner>(
+        &self,
+        x: &[f64],
+        base: &[f64],
+        c: f64,
+        pen: f64,
+        w: f64,
+        bound: f64,
+    ) -> f64 {
         let d = P::DIM;
-        let mut pen = 0.0;
+        let mut sep = 0.0;
         for p in &self.pairs {
-            pen += self.pair::<P>(p, &x[d * p.g..d * p.g + d], &x[d * p.h..d * p.h + d], base);
-            if pen >= stop {
+            sep += self.pair::<P>(p, &x[d * p.g..d * p.g + d], &x[d * p.h..d * p.h + d], base);
+            if c + (pen + w * sep) >= bound {
                 break;
             }
         }
-        pen
+        sep
     }
 
     /// Restricts subgroup g's terms, for a search of its shift within [`lo`, `hi`] (length
@@ -1472,10 +1531,7 @@ impl<'a, P: Planner> Fitness<'a, P> {
         if self.sep.is_empty() || c + pen >= bound {
             pen
         } else {
-            pen + self.w
-                * self
-                    .sep
-                    .joint::<P>(x, self.base, (bound - c - pen) / self.w)
+            pen + self.w * self.sep.joint::<P>(x, self.base, c, pen, self.w, bound)
         }
     }
 

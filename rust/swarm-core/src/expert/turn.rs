@@ -35,6 +35,17 @@ pub fn turn_displacement(v: Vector3<f64>, omega: f64, tau: f64) -> Vector3<f64> 
     Vector3::new(a * v.x - b * v.y, b * v.x + a * v.y, tau * v.z)
 }
 
+/// `v` with its horizontal part rotated by `angle` (rad, counter-clockwise seen from +z): the
+/// velocity of a constant turn `angle/ω` seconds on.
+#[inline]
+pub fn rotate_xy(v: Vector3<f64>, angle: f64) -> Vector3<f64> {
+    if angle == 0.0 {
+        return v;
+    }
+    let (s, c) = angle.sin_cos();
+    Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
+}
+
 /// Largest distance of a constant-turn path (horizontal speed `speed_xy`, rate `omega`) over
 /// a time span `dt` from the chord joining its end points, m: the sagitta R·(1 − cos(θ/2)),
 /// R = v/|ω|, θ = |ω|·dt, for θ ≤ π; 2R (the circle's diameter) beyond. The vertical part is
@@ -224,6 +235,24 @@ mod tests {
         let (rel, v) = (Vector3::new(30.0, 0.5, 0.0), Vector3::new(0.0, 0.0, 0.0));
         assert!(conflict_within_turning(rel, v, 0.0, vc, 3.0, 1.0));
         assert!(!conflict_within_turning(rel, v, 0.0, vc, 2.5, 1.0));
+    }
+
+    /// A turn continued from a point `d` on (position moved along the arc, velocity rotated
+    /// by ω·d) is the same arc: what the trigger does after the delay compensation.
+    #[test]
+    fn a_turn_continued_after_a_delay_is_the_same_arc() {
+        let v = Vector3::new(13.0, -4.0, 0.2);
+        for w in [0.25, -0.2] {
+            let d = 0.1;
+            let p_d = turn_displacement(v, w, d);
+            let v_d = rotate_xy(v, w * d);
+            for k in 0..30 {
+                let t = k as f64 * 0.1;
+                let a = p_d + turn_displacement(v_d, w, t);
+                let b = turn_displacement(v, w, d + t);
+                assert!((a - b).norm() < 1e-9, "ω {w} t {t}: {a} vs {b}");
+            }
+        }
     }
 
     /// The estimator converges to the turn rate of a rotating velocity, is 0 for a straight
