@@ -131,3 +131,128 @@ fn the_settling_profile_is_a_hermite_basis() {
         }
     }
 }
+
+/// A filter that has tracked a point moving at `v` to end at `p` (m, m/s).
+fn moving_estimate(p: Vector3<f64>, v: Vector3<f64>, ts: f64) -> CvKalman {
+    let n = 40;
+    let start = p - v * (n as f64 * ts);
+    let mut f = CvKalman::new(start, ts, 0.5, 0.05, 0.1);
+    for k in 1..=n {
+        f.step(start + v * (k as f64 * ts));
+    }
+    f
+}
+
+/// The fitness's penalty of `plan`, culled and reference, with turn rates `turn`.
+fn both(ex: &ExpertConfig, w: &World, d: Dims, plan: &[f64], turn: &[f64]) -> (f64, f64) {
+    let n_obs = w.filters.len();
+    let mut out = [0.0; 2];
+    for (slot, reference) in out.iter_mut().zip([false, true]) {
+        let (mut planner, mut s) = AnyPlanner::new(ex, d, n_obs.max(1));
+        s.reference = reference;
+        let in_zone = vec![true; n_obs];
+        let acc = vec![Vector3::zeros(); n_obs];
+        let sit = Situation {
+            cfg: ex,
+            w,
+            k: 0,
+            climb: 0.0,
+            in_zone: &in_zone,
+            delay: 1,
+            accel: &acc,
+            turn,
+        };
+        // The terms are built for the plan held now (the ramps start at 0).
+        if let AnyPlanner::Adaptive(p) = &mut planner {
+            p.adopt(0, &[0.0; 9]);
+        }
+        if planner.build_terms(&sit, &mut s) {
+            let f = Fitness::<AdaptivePlanner>::new(ex, &s.terms, &s.base, &s.sep, plan, reference);
+            let mut delta = vec![0.0; 9];
+            *slot = f.penalty(plan, &mut delta, 0.0, f64::INFINITY);
+        }
+    }
+    (out[0], out[1])
+}
+
+/// The culling with the settling model and turning predictions keeps every term that can be
+/// non-zero: obstacles placed around the culling radius of drones drifting fast, random
+/// turn rates, and candidate plans across the whole box (corners included) give the same
+/// penalty, bit for bit, as the reference without culling. Half the trials have tiny shift
+/// bounds and no margins, so the culling radius is ≈ d_min and the Hermite path's slack in
+/// it decides (with the default bounds the radius d_min + smax is only reached at r = 1,
+/// l ≥ N_s, where the chords are exact).
+#[test]
+fn culling_is_exact_with_settling_and_turning_predictions() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let wide = ExpertConfig {
+        turn_prediction: true,
+        ..ExpertConfig::adaptive()
+    };
+    // Tiny shift bounds and no margins: the reach is ≈ d_min, so the slack decides.
+    let tight = ExpertConfig {
+        shift_bound_xy_m: 1e-3,
+        shift_bounds_z_m: [0.0, 1e-3],
+        uncertainty_margin_sigmas: 0.0,
+        manoeuvre_margin_gain: 0.0,
+        ..wide.clone()
+    };
+    let (mut nonzero, mut trials) = (0, 0);
+    for trial in 0..800 {
+        let ex = if trial % 2 == 0 { &wide } else { &tight };
+        let (lo, hi) = {
+            let mut lo = vec![0.0; 9];
+            let mut hi = vec![0.0; 9];
+            AdaptivePlanner::bounds(ex, &mut lo, &mut hi);
+            (lo, hi)
+        };
+        let near = if trial % 2 == 0 { 8.0..20.0 } else { 0.5..6.0 };
+        let (mut w, d) = world(vec![]);
+        for i in 0..w.n_drones() {
+            w.vel[i] += Vector3::new(
+                rng.random_range(-8.0..8.0),
+                rng.random_range(-8.0..8.0),
+                rng.random_range(-3.0..3.0),
+            );
+        }
+        let t = w.time();
+        let i = rng.random_range(0..w.n_drones());
+        let l = rng.random_range(1..=ex.prediction_steps) as f64;
+        let dir = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-0.3..0.3),
+        )
+        .normalize();
+        let p = w.formation.slot(i, t + l * w.cfg.ts) + dir * rng.random_range(near);
+        let v = Vector3::new(
+            rng.random_range(-15.0..15.0),
+            rng.random_range(-15.0..15.0),
+            0.0,
+        );
+        w.filters = vec![moving_estimate(p, v, w.cfg.ts)];
+        let turn = [rng.random_range(-0.6..0.6)];
+        for _ in 0..40 {
+            let plan: Vec<f64> = (0..9)
+                .map(|c| match rng.random_range(0..4) {
+                    0 => lo[c],
+                    1 => hi[c],
+                    _ => rng.random_range(lo[c]..=hi[c]),
+                })
+                .collect();
+            let (culled, reference) = both(ex, &w, d, &plan, &turn);
+            assert_eq!(
+                culled.to_bits(),
+                reference.to_bits(),
+                "{culled} vs {reference}"
+            );
+            trials += 1;
+            nonzero += usize::from(reference > 0.0);
+        }
+    }
+    assert!(
+        nonzero > trials / 20,
+        "too few penalised plans: {nonzero} of {trials}"
+    );
+}
