@@ -388,41 +388,38 @@ impl ExpertConfig {
                 format!("must be in 1..=1000, got {}", self.prediction_steps),
             );
         }
-        if self.trigger_time_s > 60.0 {
-            return bad(
-                "trigger_time_s",
-                format!("must be ≤ 60 s, got {}", self.trigger_time_s),
-            );
-        }
-        if self.uncertainty_margin_sigmas > 10.0 {
-            return bad(
+        for (f, v, max, unit) in [
+            ("trigger_time_s", self.trigger_time_s, 60.0, " s"),
+            (
                 "uncertainty_margin_sigmas",
-                format!("must be ≤ 10, got {}", self.uncertainty_margin_sigmas),
-            );
-        }
-        if self.manoeuvre_margin_gain > 10.0 {
-            return bad(
+                self.uncertainty_margin_sigmas,
+                10.0,
+                "",
+            ),
+            (
                 "manoeuvre_margin_gain",
-                format!("must be ≤ 10, got {}", self.manoeuvre_margin_gain),
-            );
-        }
-        if self.subgroup_separation_m > 100.0 {
-            return bad(
+                self.manoeuvre_margin_gain,
+                10.0,
+                "",
+            ),
+            (
                 "subgroup_separation_m",
-                format!("must be ≤ 100 m, got {}", self.subgroup_separation_m),
-            );
+                self.subgroup_separation_m,
+                100.0,
+                " m",
+            ),
+        ] {
+            if v > max {
+                return bad(f, format!("must be ≤ {max}{unit}, got {v}"));
+            }
         }
-        if self.settle_steps > 1000 {
-            return bad(
-                "settle_steps",
-                format!("must be in 0..=1000, got {}", self.settle_steps),
-            );
-        }
-        if self.replan_interval_steps > 1000 {
-            return bad(
-                "replan_interval_steps",
-                format!("must be in 0..=1000, got {}", self.replan_interval_steps),
-            );
+        for (f, v) in [
+            ("settle_steps", self.settle_steps),
+            ("replan_interval_steps", self.replan_interval_steps),
+        ] {
+            if v > 1000 {
+                return bad(f, format!("must be in 0..=1000, got {v}"));
+            }
         }
         if self.return_threshold_steps == 0 {
             return bad("return_threshold_steps", "must be ≥ 1".into());
@@ -681,14 +678,7 @@ impl Expert {
             Mpc::build_sharing(cfg.mpc_solver, &params, n, model).map_err(|e| mpc_err(&e))?
         };
         let n_obs = sc.max_obstacle_count();
-        let dims = Dims {
-            n,
-            n_groups: g,
-            per_group: sc.swarm.drones_per_group,
-            horizon: sc.horizon,
-            ts: sc.ts,
-        };
-        let (planner, search) = AnyPlanner::new(&cfg, dims, n_obs);
+        let (planner, search) = AnyPlanner::new(&cfg, Dims::of(sc), n_obs);
         // Per subgroup: one DIM-dimensional optimiser reused for every subgroup's run.
         let per_group = cfg.pso_decomposition.per_group(g);
         let pso_dim = planner.dim() * if per_group { 1 } else { g };

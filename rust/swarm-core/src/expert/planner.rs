@@ -30,6 +30,19 @@ pub(super) struct Dims {
     pub ts: f64,
 }
 
+impl Dims {
+    /// The constants of scenario `sc`.
+    pub fn of(sc: &crate::ScenarioConfig) -> Self {
+        Self {
+            n: sc.n_drones(),
+            n_groups: sc.swarm.n_groups,
+            per_group: sc.swarm.drones_per_group,
+            horizon: sc.horizon,
+            ts: sc.ts,
+        }
+    }
+}
+
 /// What a planner reads to build this step's fitness.
 pub(super) struct Situation<'a> {
     pub cfg: &'a ExpertConfig,
@@ -65,6 +78,9 @@ pub(super) struct Search {
     pub best: Vec<f64>,
     /// Scratch of the adaptive terms: obstacle estimates that may come within reach of a drone.
     pub near: Vec<usize>,
+    /// Scratch of the adaptive terms: one drone's path pt(l), l = 0..=N_p, without the
+    /// candidate's part (computed once, read by the culling and the terms).
+    pub path: Vec<Vector3<f64>>,
     /// Scratch of the adaptive uncertainty margin: per obstacle j and prediction step l,
     /// the scale d_min / (d_min + k·σ_j(l)) at index j·(N_p + 1) + l.
     pub margin: Vec<f64>,
@@ -96,6 +112,7 @@ impl Search {
             zero: vec![0.0; dim],
             best: vec![0.0; dim],
             near: Vec::with_capacity(n_obs),
+            path: Vec::with_capacity(P::fitness_steps(cfg, d.horizon) + 1),
             margin: Vec::with_capacity(n_obs * (P::fitness_steps(cfg, d.horizon) + 1)),
             sep: Separation::with_capacity(
                 d.n_groups,
@@ -604,6 +621,9 @@ impl Planner for AdaptivePlanner {
                     slot + err * h00 + verr_t * h10
                 }
             };
+            s.path.clear();
+            s.path.extend((0..=np).map(pt_at));
+            let path = &s.path;
             // Obstacle estimates that can contribute a term for this drone. d0(l) = pt(l) −
             // prediction(l) is piecewise linear in l (slots move at the cruise velocity,
             // the prediction is constant-velocity, the tracking error decays linearly to 0
@@ -617,13 +637,13 @@ impl Planner for AdaptivePlanner {
                 s.near.extend(0..w.filters.len());
             } else {
                 let lk = (if settle == 0 { self.d.horizon } else { settle }).clamp(1, np);
-                let (p1, pk, pn) = (pt_at(1), pt_at(lk), pt_at(np));
+                let (p1, pk, pn) = (path[1], path[lk], path[np]);
                 let mut reach = (dreach + smax) * (1.0 + 1e-6) + 1e-6;
                 if settle > 0 {
                     // The Hermite path is cubic up to N_s: its largest departure from the
                     // two chords at the steps where terms exist, added to the reach.
                     let mut dev: f64 = 0.0;
-                    for l in 1..=np {
+                    for (l, &pl) in path.iter().enumerate().skip(1) {
                         let (a, b, la, lb) = if l <= lk {
                             (p1, pk, 1, lk)
                         } else {
@@ -634,7 +654,7 @@ impl Planner for AdaptivePlanner {
                         } else {
                             0.0
                         };
-                        dev = dev.max((pt_at(l) - (a + (b - a) * f)).norm());
+                        dev = dev.max((pl - (a + (b - a) * f)).norm());
                     }
                     reach += dev * (1.0 + 1e-6) + 1e-9;
                 }
@@ -664,7 +684,7 @@ impl Planner for AdaptivePlanner {
                 } else {
                     settle_profile(l, settle).2
                 };
-                let pt = pt_at(l);
+                let pt = s.path[l];
                 for ni in 0..s.near.len() {
                     let j = s.near[ni];
                     let om = sit.turn.get(j).copied().unwrap_or(0.0);

@@ -18,13 +18,7 @@ fn penalty(ex: &ExpertConfig, init_vel_std: f64, accel: f64, dz: f64) -> f64 {
     // Drone 0 reaches x + 15 m in 1 s (l = 10); the estimate waits there, dz above it.
     let p = w.pos[0] + Vector3::new(15.0, 0.0, dz);
     w.filters = vec![CvKalman::new(p, sc.ts, 0.5, 0.05, init_vel_std)];
-    let d = Dims {
-        n: w.n_drones(),
-        n_groups: 3,
-        per_group: 4,
-        horizon: sc.horizon,
-        ts: sc.ts,
-    };
+    let d = Dims::of(&sc);
     let (planner, mut s) = AnyPlanner::new(ex, d, 1);
     let acc = [Vector3::new(0.0, accel, 0.0)];
     let sit = Situation {

@@ -18,13 +18,7 @@ fn world(obstacles: Vec<Vector3<f64>>) -> (World, Dims) {
         .into_iter()
         .map(|p| CvKalman::new(p, sc.ts, 0.5, 0.05, 0.1))
         .collect();
-    let d = Dims {
-        n: w.n_drones(),
-        n_groups: 3,
-        per_group: 4,
-        horizon: sc.horizon,
-        ts: sc.ts,
-    };
+    let d = Dims::of(&sc);
     (w, d)
 }
 
