@@ -4,6 +4,7 @@
     nice -n 10 python scripts/hard_study.py evaluate --episodes 1000   # summaries + CSVs
     nice -n 10 python scripts/hard_study.py collisions                 # traces + analysis
     python scripts/hard_study.py table                                 # README table
+    python scripts/hard_study.py evaluate --seed 3000000 --out docs/results/hard/fresh  # a second set
     python scripts/hard_study.py tune --overrides '{"trigger_time_s": 3}'  # tuning seeds 2,000,000+
     python scripts/hard_study.py tune --on defaults --overrides '{"shift_bound_xy_m": 2}' --episodes 3000
 
@@ -88,14 +89,15 @@ def summarize_study(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    OUT.mkdir(parents=True, exist_ok=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     for scenario in args.scenarios:
         for policy in args.policies:
             rows = evaluate(policy, scenario, episodes=args.episodes, seed=args.seed, progress=False)
             s = summarize_study(rows)
             s["command"] = " ".join(sys.argv)
             s["scenario"], s["policy"] = scenario, policy
-            write_results(rows, s, OUT, f"{scenario}_{policy}")
+            write_results(rows, s, out, f"{scenario}_{policy}")
             print(
                 f"{scenario:>6} {policy:<14} collisions {s['collision_episodes']}/{s['episodes']} "
                 f"[{s['collision_rate_wilson95'][0]:.4f}, {s['collision_rate_wilson95'][1]:.4f}]  "
@@ -319,10 +321,11 @@ def avoidable_from(
 
 
 def cmd_collisions(args: argparse.Namespace) -> int:
-    (OUT / "traces").mkdir(parents=True, exist_ok=True)
+    out = Path(args.out)
+    (out / "traces").mkdir(parents=True, exist_ok=True)
     records = []
     for scenario in args.scenarios:
-        summary = json.loads((OUT / f"{scenario}_{args.policy}.json").read_text())
+        summary = json.loads((out / f"{scenario}_{args.policy}.json").read_text())
         cfg = swarm_env.make_config(scenario)
         for seed in summary["colliding_seeds"]:
             m, tr = _trace(scenario, args.policy, seed)
@@ -376,11 +379,11 @@ def cmd_collisions(args: argparse.Namespace) -> int:
                 "encounter_start_s": m["encounter_start_s"],
                 "contacts": contacts,
             }
-            (OUT / "traces" / f"{scenario}_{seed}.json").write_text(json.dumps(small, default=_json_default))
+            (out / "traces" / f"{scenario}_{seed}.json").write_text(json.dumps(small, default=_json_default))
     counts: dict[str, int] = {}
     for c in records:
         counts[c["verdict"]] = counts.get(c["verdict"], 0) + 1
-    (OUT / "collisions.json").write_text(
+    (out / "collisions.json").write_text(
         json.dumps(
             {"command": " ".join(sys.argv), "counts": counts, "contacts": records}, indent=1, default=_json_default
         )
@@ -420,7 +423,7 @@ def cmd_table(args: argparse.Namespace) -> int:
     ]
     for scenario in SCENARIOS:
         for policy in POLICIES:
-            f = OUT / f"{scenario}_{policy}.json"
+            f = Path(args.out) / f"{scenario}_{policy}.json"
             if not f.exists():
                 continue
             s = json.loads(f.read_text())
@@ -494,6 +497,8 @@ def main() -> int:
     u.set_defaults(func=cmd_tune)
     t = sub.add_parser("table")
     t.set_defaults(func=cmd_table)
+    for sp in (e, c, t):
+        sp.add_argument("--out", default=str(OUT), help="directory of the summaries, traces and analysis")
     args = p.parse_args()
     return args.func(args)
 

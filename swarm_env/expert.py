@@ -153,7 +153,7 @@ class ExpertConfig:
     drift of the constant-velocity prediction from a turning obstacle (0 = off)."""
     manoeuvre_margin_max_m: float = 2.0
     """The cap of the manoeuvre margin, m."""
-    turn_prediction: bool = False
+    turn_prediction: bool = True
     """Turn-aware prediction: the trigger, the fitness and the delay compensation extrapolate
     each estimate along a horizontal constant-rate turn at ω̂, the averaged (0.5 s) heading rate
     of the filter's velocity estimate, instead of a straight line (False = off)."""
@@ -167,6 +167,12 @@ class ExpertConfig:
     """d_sep of the fitness's subgroup-separation terms, m (0 = off): every pair of drones of two
     subgroups keeps its references ≥ d_sep apart while both subgroups ramp to the candidate
     shifts, so a plan cannot move a subgroup into its neighbour's space."""
+    coast_through_dropouts: bool = True
+    """Dropout-aware tracking: while an obstacle's measurements are lost (the scenario's sensor
+    dropouts; the tracker knows when a detection is missing), its manoeuvre estimates (â and ω̂)
+    are held at their values of the last measurement instead of decaying with the filter's
+    frozen velocity, and with ``turn_prediction`` its prediction continues the turn from the
+    estimate at that measurement instead of the filter's straight line (False = off)."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -216,6 +222,7 @@ ISSUE8_OFF: dict[str, Any] = {
     "turn_prediction": False,
     "settle_steps": 0,
     "subgroup_separation_m": 0.0,
+    "coast_through_dropouts": False,
 }
 """The "off" values of issue 8's adaptive-variant fields: :meth:`ExpertConfig.adaptive_legacy`."""
 

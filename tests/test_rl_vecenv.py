@@ -182,10 +182,15 @@ def test_residual_sidecar_pins_the_expert_config():
     # A pinned config written before a field existed gets that field's "off" value (the
     # behaviour it was trained with), not today's default.
     pinned = json.loads(ExpertConfig.adaptive().to_json())
-    for f in ("settle_steps", "subgroup_separation_m", "turn_prediction"):
+    for f in ("settle_steps", "subgroup_separation_m", "turn_prediction", "coast_through_dropouts"):
         del pinned[f]
     got = residual_expert_config({**spec, "expert_config": pinned})
-    assert (got.settle_steps, got.subgroup_separation_m, got.turn_prediction) == (0, 0.0, False)
+    assert (got.settle_steps, got.subgroup_separation_m, got.turn_prediction, got.coast_through_dropouts) == (
+        0,
+        0.0,
+        False,
+        False,
+    )
     assert got.trigger_time_s == ExpertConfig.adaptive().trigger_time_s
 
 

@@ -41,7 +41,7 @@ use crate::world::World;
 mod planner;
 mod turn;
 use planner::{AnyPlanner, Dims, Search, Situation};
-use turn::TurnRate;
+use turn::{TurnAnchor, TurnRate};
 
 /// Swarm size from which the drone–drone repulsion uses a spatial hash instead of all pairs.
 const GRID_MIN_DRONES: usize = 48;
@@ -213,6 +213,13 @@ pub struct ExpertConfig {
     /// of two subgroups keeps its references ≥ d_sep apart while both subgroups ramp to the
     /// candidate shifts, so a plan cannot move a subgroup into its neighbour's space.
     pub subgroup_separation_m: f64,
+    /// Dropout-aware tracking: while an obstacle's measurements are lost (the scenario's
+    /// `sensor` dropouts; the tracker knows when a detection is missing), its manoeuvre
+    /// estimates â_j and ω̂_j are held at their values of the last measurement instead of
+    /// decaying to 0 with the filter's frozen velocity, and with `turn_prediction` its
+    /// prediction continues the turn from the estimate at that measurement instead of from
+    /// the filter's straight-line prediction (`expert/turn.rs`, `TurnAnchor`; false = off).
+    pub coast_through_dropouts: bool,
 }
 
 impl Default for ExpertConfig {
@@ -261,11 +268,14 @@ impl Default for ExpertConfig {
             manoeuvre_margin_gain: 2.0,
             manoeuvre_margin_max_m: 2.0,
             // Chosen on 6,000 + 6,000 tuning episodes (docs/results/hard/README.md): colliding
-            // episodes 2 + 11 of 3,000 + 3,000 before, 0 + 2 of 6,000 + 6,000 with both;
-            // turn_prediction measured no further gain on top and stays off.
-            turn_prediction: false,
+            // episodes 2 + 11 of 3,000 + 3,000 before, 0 + 2 of 6,000 + 6,000 with both.
             settle_steps: 20,
             subgroup_separation_m: 2.5,
+            // Third round, on 12,000 + 12,000 fresh tuning episodes (seeds 2,006,000+): 0 + 23
+            // colliding without them (nearly all of them constant-turn crossers, most during
+            // a dropout), 0 + 7 with both.
+            turn_prediction: true,
+            coast_through_dropouts: true,
         }
     }
 }
@@ -299,6 +309,7 @@ impl ExpertConfig {
             turn_prediction: false,
             settle_steps: 0,
             subgroup_separation_m: 0.0,
+            coast_through_dropouts: false,
             ..Self::default()
         }
     }
@@ -638,6 +649,12 @@ pub struct Expert {
     /// when off).
     turn_est: Vec<TurnRate>,
     turn: Vec<f64>,
+    /// Per obstacle: where its turn prediction starts (this step's estimate, or with
+    /// `coast_through_dropouts` the one of its last measurement), and the lost measurements
+    /// since the last one fed to â, ω̂ and the anchor (None before the first; 0 unless
+    /// coasting).
+    anchor: Vec<TurnAnchor>,
+    gap: Vec<Option<usize>>,
     last_k: Option<usize>,
     last_seed: u64,
     // -- scratch (no per-step allocation) --
@@ -703,6 +720,8 @@ impl Expert {
             accel_est: vec![Vector3::zeros(); n_obs],
             turn_est: vec![TurnRate::default(); n_obs],
             turn: vec![0.0; n_obs],
+            anchor: vec![TurnAnchor::default(); n_obs],
+            gap: vec![None; n_obs],
             last_k: None,
             last_seed: 0,
             actions: vec![0.0; 3 * n],
@@ -747,10 +766,11 @@ impl Expert {
     fn obstacle_now(&self, w: &World, j: usize) -> Vector3<f64> {
         let f = &w.filters[j];
         let om = self.turn[j];
+        let a = &self.anchor[j];
         match self.delay_steps(w) {
-            0 => f.position(),
+            0 if om == 0.0 || a.lag == 0 => f.position(),
             d if om == 0.0 => f.predict_position(d),
-            d => f.position() + turn::turn_displacement(f.velocity(), om, d as f64 * self.ts),
+            d => a.predict(om, d, self.ts),
         }
     }
 
@@ -782,6 +802,8 @@ impl Expert {
         self.accel_est.fill(Vector3::zeros());
         self.turn_est.fill(TurnRate::default());
         self.turn.fill(0.0);
+        self.anchor.fill(TurnAnchor::default());
+        self.gap.fill(None);
         self.planner.reset();
         // A new episode must not depend on the previous one through warm starts.
         for m in &mut self.mpcs {
@@ -928,7 +950,7 @@ impl Expert {
                             conflict_within(rel, vrel, ttc, dconf)
                         } else {
                             // The velocity now: the estimate's, turned on by the delay.
-                            let v = turn::rotate_xy(f.velocity(), om * delay as f64 * self.ts);
+                            let v = self.anchor[j].velocity(om, delay, self.ts);
                             turn::conflict_within_turning(rel, v, om, vc, ttc, dconf)
                         };
                     }
@@ -982,23 +1004,51 @@ impl Expert {
         let k = w.k;
         let mode = self.cfg.ablation;
 
-        // Manoeuvre estimate: â ← â + α·(Δv̂/Ts − â), α = Ts/0.5 s.
-        if self.cfg.variant == Variant::Adaptive && self.cfg.manoeuvre_margin_gain > 0.0 {
-            let alpha = (self.ts / 0.5).min(1.0);
+        // Which estimates carry a measurement of this step: all, unless
+        // `coast_through_dropouts` (then a lost one is not fed to â and ω̂, and its anchor
+        // ages by a step).
+        let adaptive = self.cfg.variant == Variant::Adaptive;
+        let coast = adaptive && self.cfg.coast_through_dropouts;
+        for (j, f) in w.filters.iter().enumerate() {
+            let lost = coast && w.disturbance.dropped.get(j).copied().unwrap_or(false);
+            if let (true, Some(g)) = (lost, self.gap[j].as_mut()) {
+                *g += 1;
+                self.anchor[j].lag += 1;
+            } else {
+                self.anchor[j] = TurnAnchor::at(f.position(), f.velocity());
+            }
+        }
+        // Manoeuvre estimate: â ← â + α·(Δv̂/Δt − â), α = Δt/0.5 s, Δt = Ts (or the time
+        // since the last measurement fed, when coasting).
+        if adaptive && self.cfg.manoeuvre_margin_gain > 0.0 {
             for (j, f) in w.filters.iter().enumerate() {
+                if self.anchor[j].lag > 0 {
+                    continue;
+                }
+                let dt = self.ts * (self.gap[j].unwrap_or(0) + 1) as f64;
+                let alpha = (dt / 0.5).min(1.0);
                 let v = f.velocity();
                 if let Some(pv) = self.prev_vel[j] {
-                    let a = (v - pv) / self.ts;
+                    let a = (v - pv) / dt;
                     let prev = self.accel_est[j];
                     self.accel_est[j] = prev + (a - prev) * alpha;
                 }
                 self.prev_vel[j] = Some(v);
             }
         }
-        if self.cfg.variant == Variant::Adaptive && self.cfg.turn_prediction {
+        if adaptive && self.cfg.turn_prediction {
             for (j, f) in w.filters.iter().enumerate() {
-                self.turn_est[j].update(f.velocity(), self.ts);
+                if self.anchor[j].lag > 0 {
+                    continue;
+                }
+                let steps = self.gap[j].unwrap_or(0) + 1;
+                self.turn_est[j].update_after(f.velocity(), self.ts, steps);
                 self.turn[j] = self.turn_est[j].omega();
+            }
+        }
+        for (j, g) in self.gap.iter_mut().enumerate() {
+            if self.anchor[j].lag == 0 {
+                *g = Some(0);
             }
         }
 
@@ -1040,6 +1090,7 @@ impl Expert {
                 delay: self.delay_steps(w),
                 accel: &self.accel_est,
                 turn: &self.turn,
+                anchor: &self.anchor,
             };
             let has_terms = self.planner.build_terms(&sit, &mut self.search);
             let held = if has_terms {
@@ -1179,6 +1230,13 @@ impl Expert {
             }
             _ => self.planner.ref_shift(g, k, l, climb),
         }
+    }
+
+    /// Obstacle j's position now as the last control step believed it (the estimate moved by
+    /// the known delay, along its turn, from its anchor while coasting), m; test hook.
+    #[doc(hidden)]
+    pub fn believed_obstacle_position(&self, env: &SwarmEnv, j: usize) -> Vector3<f64> {
+        self.obstacle_now(&env.world, j)
     }
 
     /// Number of penalty terms of the fitness built in the last control step (0 when none was

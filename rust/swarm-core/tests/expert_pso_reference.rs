@@ -108,19 +108,30 @@ fn culled_fitness_is_bit_identical_for_a_larger_swarm_and_no_prediction() {
 
 #[test]
 fn culled_fitness_is_bit_identical_with_turn_prediction_and_the_legacy_model() {
-    // `hard` has constant-turn crossers: the culling's sagitta bound is exercised.
+    // `hard` has constant-turn crossers and sensor dropouts: the culling's sagitta bound is
+    // exercised, on predictions from anchors that coast through the dropouts.
     let turn = ExpertConfig {
         turn_prediction: true,
+        coast_through_dropouts: true,
         ..ExpertConfig::adaptive()
     };
     let (runs, fast, reference) = compare(&ScenarioConfig::hard(), &turn, 0..12);
     assert!(runs > 20, "PSO barely ran ({runs})");
     assert!(fast < reference);
+    // Issue 8's second-round defaults (straight-line prediction).
+    let second = ExpertConfig {
+        turn_prediction: false,
+        coast_through_dropouts: false,
+        ..ExpertConfig::adaptive()
+    };
+    let (runs, fast, reference) = compare(&ScenarioConfig::hard(), &second, 0..8);
+    assert!(runs > 10, "PSO barely ran ({runs})");
+    assert!(fast < reference);
     // Issue 8's first-round defaults (the expert the `residual_ppo_v2` models replay on).
     let first = ExpertConfig {
         settle_steps: 0,
         subgroup_separation_m: 0.0,
-        ..ExpertConfig::adaptive()
+        ..second
     };
     let (runs, fast, reference) = compare(&ScenarioConfig::hard(), &first, 0..8);
     assert!(runs > 10, "PSO barely ran ({runs})");

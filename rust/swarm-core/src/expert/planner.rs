@@ -13,6 +13,7 @@
 
 use nalgebra::Vector3;
 
+use super::turn::TurnAnchor;
 use super::{Ablation, ExpertConfig, Variant};
 use crate::kalman::CvKalman;
 use crate::pso::Pso;
@@ -62,6 +63,9 @@ pub(super) struct Situation<'a> {
     /// Per obstacle estimate: ω̂_j, the turn rate the prediction follows, rad/s (zeros with
     /// `turn_prediction` off: constant velocity).
     pub turn: &'a [f64],
+    /// Per obstacle estimate: where its turning prediction starts (this step's estimate, or
+    /// its last measured one while coasting through a dropout; used where ω̂_j ≠ 0).
+    pub anchor: &'a [TurnAnchor],
 }
 
 /// The PSO's problem and scratch (no per-step allocation): penalty terms, the base shift
@@ -213,12 +217,14 @@ fn predict_delayed(cfg: &ExpertConfig, f: &CvKalman, l: usize, delay: usize) -> 
 }
 
 /// [`predict_delayed`] along a horizontal constant turn at `omega` (rad/s; the adaptive
-/// variant's `turn_prediction`, `ts` the step, s). With `omega` = 0, or for `no_prediction`,
+/// variant's `turn_prediction`, `ts` the step, s) from the anchor `a` (the estimate `f` of
+/// this step unless coasting through a dropout). With `omega` = 0, or for `no_prediction`,
 /// exactly [`predict_delayed`].
 #[inline]
 fn predict_turning(
     cfg: &ExpertConfig,
     f: &CvKalman,
+    a: &TurnAnchor,
     l: usize,
     delay: usize,
     omega: f64,
@@ -227,7 +233,7 @@ fn predict_turning(
     if omega == 0.0 || cfg.ablation == Ablation::NoPrediction {
         return predict_delayed(cfg, f, l, delay);
     }
-    f.position() + super::turn::turn_displacement(f.velocity(), omega, (l + delay) as f64 * ts)
+    a.predict(omega, l + delay, ts)
 }
 
 /// The adaptive fitness's tracking model with `settle_steps` = N_s > 0, at prediction step
@@ -661,12 +667,13 @@ impl Planner for AdaptivePlanner {
                 let ts = self.d.ts;
                 for (j, f) in w.filters.iter().enumerate() {
                     let om = sit.turn.get(j).copied().unwrap_or(0.0);
-                    let a = p1 - predict_turning(cfg, f, 1, delay, om, ts);
-                    let bk = pk - predict_turning(cfg, f, lk, delay, om, ts);
-                    let c = pn - predict_turning(cfg, f, np, delay, om, ts);
+                    let an = &sit.anchor[j];
+                    let a = p1 - predict_turning(cfg, f, an, 1, delay, om, ts);
+                    let bk = pk - predict_turning(cfg, f, an, lk, delay, om, ts);
+                    let c = pn - predict_turning(cfg, f, an, np, delay, om, ts);
                     let mut rj = reach;
                     if om != 0.0 && cfg.ablation != Ablation::NoPrediction {
-                        let v = f.velocity().xy().norm();
+                        let v = an.vel.xy().norm();
                         let span = (lk - 1).max(np - lk) as f64 * ts;
                         rj += super::turn::arc_chord_deviation(v, om, span) * (1.0 + 1e-6);
                     }
@@ -688,7 +695,9 @@ impl Planner for AdaptivePlanner {
                 for ni in 0..s.near.len() {
                     let j = s.near[ni];
                     let om = sit.turn.get(j).copied().unwrap_or(0.0);
-                    let mut d0 = pt - predict_turning(cfg, &w.filters[j], l, delay, om, self.d.ts);
+                    let an = &sit.anchor[j];
+                    let mut d0 =
+                        pt - predict_turning(cfg, &w.filters[j], an, l, delay, om, self.d.ts);
                     let mut r = r;
                     if margins {
                         let sc = s.margin[j * (np + 1) + l];

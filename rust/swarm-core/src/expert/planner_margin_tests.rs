@@ -30,6 +30,7 @@ fn penalty(ex: &ExpertConfig, init_vel_std: f64, accel: f64, dz: f64) -> f64 {
         delay: 0,
         accel: &acc,
         turn: &[0.0],
+        anchor: &super::model_tests::anchors(&w),
     };
     if !planner.build_terms(&sit, &mut s) {
         return 0.0;

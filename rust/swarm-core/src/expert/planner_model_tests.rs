@@ -8,6 +8,14 @@ use super::*;
 use crate::config::{ObstaclesConfig, ScenarioConfig};
 use crate::kalman::CvKalman;
 
+/// Each filter's estimate of this step as its turning prediction's anchor (no dropout).
+pub(super) fn anchors(w: &World) -> Vec<TurnAnchor> {
+    w.filters
+        .iter()
+        .map(|f| TurnAnchor::at(f.position(), f.velocity()))
+        .collect()
+}
+
 fn world(obstacles: Vec<Vector3<f64>>) -> (World, Dims) {
     let sc = ScenarioConfig {
         obstacles: ObstaclesConfig::Explicit { obstacles: vec![] },
@@ -42,6 +50,7 @@ fn plan_penalty_of(ex: &ExpertConfig, w: &World, d: Dims, plan: &[f64]) -> f64 {
         delay: 0,
         accel: &acc,
         turn: &turn,
+        anchor: &anchors(w),
     };
     if !planner.build_terms(&sit, &mut s) {
         return 0.0;
@@ -155,6 +164,7 @@ fn both(ex: &ExpertConfig, w: &World, d: Dims, plan: &[f64], turn: &[f64]) -> (f
             delay: 1,
             accel: &acc,
             turn,
+            anchor: &anchors(w),
         };
         // The terms are built for the plan held now (the ramps start at 0).
         if let AnyPlanner::Adaptive(p) = &mut planner {

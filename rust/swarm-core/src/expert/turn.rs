@@ -109,14 +109,18 @@ pub struct TurnRate {
 }
 
 impl TurnRate {
-    /// Feeds this step's velocity estimate `v` (m/s); `ts`: the control period, s.
-    pub fn update(&mut self, v: Vector3<f64>, ts: f64) {
+    /// Feeds the velocity estimate `v` (m/s) of a measurement `steps` ≥ 1 control periods
+    /// `ts` (s) after the one fed before (1: every step; more when the measurements between
+    /// were lost and not fed, `coast_through_dropouts`): the heading change is spread over
+    /// that time and the average weighs it by it.
+    pub fn update_after(&mut self, v: Vector3<f64>, ts: f64, steps: usize) {
+        let dt = ts * steps as f64;
         if let Some(p) = self.prev {
             let cross = p.x * v.y - p.y * v.x;
             let dot = p.x * v.x + p.y * v.y;
             let slow = p.xy().norm() < MIN_TURN_SPEED_MPS || v.xy().norm() < MIN_TURN_SPEED_MPS;
-            let inst = if slow { 0.0 } else { cross.atan2(dot) / ts };
-            let alpha = (ts / TURN_RATE_TIME_CONSTANT_S).min(1.0);
+            let inst = if slow { 0.0 } else { cross.atan2(dot) / dt };
+            let alpha = (dt / TURN_RATE_TIME_CONSTANT_S).min(1.0);
             self.omega = (self.omega + (inst - self.omega) * alpha)
                 .clamp(-MAX_TURN_RATE_RAD_S, MAX_TURN_RATE_RAD_S);
         }
@@ -127,6 +131,40 @@ impl TurnRate {
     #[inline]
     pub fn omega(&self) -> f64 {
         self.omega
+    }
+}
+
+/// Where the turn prediction of one obstacle starts: the filter's estimate (position, m;
+/// velocity, m/s) after its latest measurement, and `lag`, the control steps since. The
+/// prediction l steps ahead is `pos + turn_displacement(vel, ω̂, (l + delay + lag)·Ts)`.
+/// `lag` is 0 (the estimate of this step) unless `coast_through_dropouts` holds the anchor
+/// while an obstacle's measurements are lost: the filter then only predicts, along a straight
+/// line, while the prediction from the anchor keeps following the turn.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TurnAnchor {
+    pub pos: Vector3<f64>,
+    pub vel: Vector3<f64>,
+    pub lag: usize,
+}
+
+impl TurnAnchor {
+    /// The anchor at this step's estimate (lag 0).
+    #[inline]
+    pub fn at(pos: Vector3<f64>, vel: Vector3<f64>) -> Self {
+        Self { pos, vel, lag: 0 }
+    }
+
+    /// Predicted position `steps` control periods of `ts` (s) after the estimate of this
+    /// step, along the turn at `omega` (rad/s), m.
+    #[inline]
+    pub fn predict(&self, omega: f64, steps: usize, ts: f64) -> Vector3<f64> {
+        self.pos + turn_displacement(self.vel, omega, (steps + self.lag) as f64 * ts)
+    }
+
+    /// The predicted velocity `steps` control periods after this step's estimate, m/s.
+    #[inline]
+    pub fn velocity(&self, omega: f64, steps: usize, ts: f64) -> Vector3<f64> {
+        rotate_xy(self.vel, omega * (steps + self.lag) as f64 * ts)
     }
 }
 
@@ -265,9 +303,10 @@ mod tests {
             for k in 0..60 {
                 let th = w * k as f64 * 0.1;
                 let (s, c) = th.sin_cos();
-                t.update(
+                t.update_after(
                     Vector3::new(v0.x * c - v0.y * s, v0.x * s + v0.y * c, 0.0),
                     0.1,
+                    1,
                 );
             }
             assert!((t.omega() - w).abs() < 1e-6, "ω {w}: {}", t.omega());
@@ -275,14 +314,58 @@ mod tests {
         let mut t = TurnRate::default();
         for k in 0..60 {
             let th = 3.0 * k as f64 * 0.1;
-            t.update(Vector3::new(10.0 * th.cos(), 10.0 * th.sin(), 0.0), 0.1);
+            t.update_after(Vector3::new(10.0 * th.cos(), 10.0 * th.sin(), 0.0), 0.1, 1);
         }
         assert_eq!(t.omega(), MAX_TURN_RATE_RAD_S);
         let mut t = TurnRate::default();
         for k in 0..60 {
             let th = 0.5 * k as f64 * 0.1;
-            t.update(Vector3::new(0.5 * th.cos(), 0.5 * th.sin(), 0.0), 0.1);
+            t.update_after(Vector3::new(0.5 * th.cos(), 0.5 * th.sin(), 0.0), 0.1, 1);
         }
         assert_eq!(t.omega(), 0.0);
+    }
+
+    /// Measurements fed with gaps (every third of them lost) give the same ω̂ as every
+    /// measurement of a constant turn: the heading change is spread over the elapsed time.
+    #[test]
+    fn turn_rate_over_gaps_matches_the_turn() {
+        let w = 0.22;
+        let mut t = TurnRate::default();
+        let v0 = Vector3::new(11.0, 3.0, 0.5);
+        let mut last = 0;
+        for k in (0..90).filter(|k| k % 3 != 1) {
+            let v = rotate_xy(v0, w * k as f64 * 0.1);
+            t.update_after(v, 0.1, (k - last).max(1));
+            last = k;
+        }
+        assert!((t.omega() - w).abs() < 1e-9, "ω̂ {}", t.omega());
+    }
+
+    /// The anchor's prediction after `lag` lost steps is the constant-turn integration from
+    /// the anchored state, and its velocity the turned one.
+    #[test]
+    fn anchor_continues_the_turn_through_a_gap() {
+        let mut rng = stream_rng(3, Stream::Motion);
+        let w = -0.2;
+        let mut o = turning(w);
+        let mut a = TurnAnchor::at(o.pos, o.vel);
+        for lag in 1..=12 {
+            o.step(0.1, &mut rng);
+            a.lag = lag;
+            // Now (0 steps ahead) and 3 steps ahead of now.
+            assert!((a.predict(w, 0, 0.1) - o.pos).norm() < 1e-7, "lag {lag}");
+            assert!((a.velocity(w, 0, 0.1) - o.vel).norm() < 1e-9, "lag {lag}");
+            let mut ahead = o.clone();
+            for _ in 0..3 {
+                ahead.step(0.1, &mut rng);
+            }
+            assert!(
+                (a.predict(w, 3, 0.1) - ahead.pos).norm() < 1e-7,
+                "lag {lag}"
+            );
+        }
+        // Lag 0 is this step's estimate, 0 steps ahead exactly.
+        let b = TurnAnchor::at(o.pos, o.vel);
+        assert_eq!(b.predict(w, 0, 0.1), o.pos);
     }
 }
