@@ -101,10 +101,13 @@ class ExpertConfig:
     """Adaptive: top speed of the return ramp of the commanded shift back to 0, m/s."""
     return_tolerance_m: float = 0.5
     """The return ends when every drone is within this distance of its nominal slot, m."""
-    k_rep: float = 8.0
-    """Drone–drone repulsion gain, m/s² per m of intrusion."""
-    repulsion_distance_m: float = 1.5
-    """Drone–drone distance below which the repulsion acts, m."""
+    k_rep: float = 30.0
+    """Drone–drone repulsion gain, m/s² per m of intrusion (SPEC §4.1's 8 for the paper variant
+    and ``adaptive_legacy``; 30 for the adaptive variant since issue 8's third round)."""
+    repulsion_distance_m: float = 3.0
+    """Drone–drone distance below which the repulsion acts, m (1.5 m for the paper variant and
+    ``adaptive_legacy``, 3 m for the adaptive variant), but at most 0.9 × the formation's
+    smallest nominal drone spacing (a formation is not pushed apart by its own spacing)."""
     k_obs: float = 15.0
     """Drone–obstacle (estimate) repulsion gain, m/s² per m of intrusion."""
     obstacle_margin_m: float = 2.0
@@ -173,6 +176,10 @@ class ExpertConfig:
     are held at their values of the last measurement instead of decaying with the filter's
     frozen velocity, and with ``turn_prediction`` its prediction continues the turn from the
     estimate at that measurement instead of the filter's straight line (False = off)."""
+    plan_consistency_weight: float = 1.0
+    """κ of the plan-consistency cost (0 = off): when the held plan has come into conflict and
+    the PSO searches again, a candidate also costs κ·Σ_g ‖Δc_g − held_g‖² (weighted like the
+    shift cost), so the plan changes course only when that is better by more than its cost."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -194,7 +201,7 @@ class ExpertConfig:
     @classmethod
     def paper(cls, **overrides: Any) -> ExpertConfig:
         """The paper variant: eq. 7 with d_min = 2 m."""
-        return cls(variant="paper", d_min_m=2.0, **overrides)
+        return cls(**{**PAPER_FIELDS, **overrides})
 
     @classmethod
     def adaptive(cls, **overrides: Any) -> ExpertConfig:
@@ -212,6 +219,9 @@ class ExpertConfig:
         return json.dumps(d)
 
 
+PAPER_FIELDS: dict[str, Any] = {"variant": "paper", "d_min_m": 2.0, "k_rep": 8.0, "repulsion_distance_m": 1.5}
+"""The paper variant's fields that differ from the defaults (:meth:`ExpertConfig.paper`)."""
+
 ISSUE8_OFF: dict[str, Any] = {
     "trigger_time_s": 0.0,
     "uncertainty_margin_sigmas": 0.0,
@@ -223,6 +233,9 @@ ISSUE8_OFF: dict[str, Any] = {
     "settle_steps": 0,
     "subgroup_separation_m": 0.0,
     "coast_through_dropouts": False,
+    "plan_consistency_weight": 0.0,
+    "k_rep": 8.0,
+    "repulsion_distance_m": 1.5,
 }
 """The "off" values of issue 8's adaptive-variant fields: :meth:`ExpertConfig.adaptive_legacy`."""
 
@@ -236,7 +249,7 @@ def _pair(name: str, v: Any) -> tuple[float, float]:
 EXPERT_POLICIES: dict[str, dict[str, Any]] = {
     "pso-mpc": {"variant": "adaptive"},
     "pso-mpc-legacy": {"variant": "adaptive", **ISSUE8_OFF},
-    "pso-mpc-paper": {"variant": "paper", "d_min_m": 2.0},
+    "pso-mpc-paper": PAPER_FIELDS,
     "no-prediction": {"variant": "adaptive", "ablation": "no_prediction"},
     "no-pso": {"variant": "adaptive", "ablation": "no_pso"},
     "repulsion": {"variant": "adaptive", "ablation": "repulsion_only"},

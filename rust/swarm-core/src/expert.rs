@@ -43,6 +43,20 @@ mod turn;
 use planner::{AnyPlanner, Dims, Search, Situation};
 use turn::{TurnAnchor, TurnRate};
 
+/// The smallest distance between two drones' nominal slots, m (∞ for a single drone). The
+/// formation is rigid, so the slots at t = 0 give it; O(N²) once per expert.
+fn nominal_min_spacing(env: &SwarmEnv) -> f64 {
+    let f = &env.world.formation;
+    let slots: Vec<Vector3<f64>> = (0..f.n_drones()).map(|i| f.slot(i, 0.0)).collect();
+    let mut m2 = f64::INFINITY;
+    for (i, a) in slots.iter().enumerate() {
+        for b in &slots[i + 1..] {
+            m2 = m2.min((a - b).norm_squared());
+        }
+    }
+    m2.sqrt()
+}
+
 /// Swarm size from which the drone–drone repulsion uses a spatial hash instead of all pairs.
 const GRID_MIN_DRONES: usize = 48;
 
@@ -142,7 +156,12 @@ pub struct ExpertConfig {
     pub return_shift_rate_mps: f64,
     /// The return ends when every drone is within this distance of its nominal slot, m.
     pub return_tolerance_m: f64,
-    /// Drone–drone repulsion: k_rep, and the distance below which it acts, m.
+    /// Drone–drone repulsion: k_rep, and the distance below which it acts, m (SPEC §4.1:
+    /// 8 and 1.5 m, the paper variant's and `adaptive_legacy`'s values; the adaptive
+    /// variant's defaults are 30 and 3 m, issue 8's third round — subgroups dodging at
+    /// different rates on different axes can pass through each other's space, which the
+    /// fitness's separation terms see only in the references). The repulsion acts below at
+    /// most 0.9 × the formation's smallest nominal drone spacing.
     pub k_rep: f64,
     pub repulsion_distance_m: f64,
     /// Drone–obstacle repulsion: k_obs, and the margin beyond the safety radius, m.
@@ -220,6 +239,12 @@ pub struct ExpertConfig {
     /// prediction continues the turn from the estimate at that measurement instead of from
     /// the filter's straight-line prediction (`expert/turn.rs`, `TurnAnchor`; false = off).
     pub coast_through_dropouts: bool,
+    /// κ of the plan-consistency cost (0 = off): when the held plan has come into conflict
+    /// and the PSO searches again, a candidate also costs κ·Σ_g ‖Δc_g − held_g‖² (weighted
+    /// like the shift cost), so the plan leaves the held dodge for another (the other side,
+    /// a climb) only when that is better by more than the cost of changing course — the
+    /// fitness's settling model alone makes any reversal look as cheap as going on.
+    pub plan_consistency_weight: f64,
 }
 
 impl Default for ExpertConfig {
@@ -245,8 +270,9 @@ impl Default for ExpertConfig {
             return_gain: 0.5,
             return_shift_rate_mps: 3.0,
             return_tolerance_m: 0.5,
-            k_rep: 8.0,
-            repulsion_distance_m: 1.5,
+            // Issue 8's third round (SPEC §4.1's 8 and 1.5 m for paper and legacy).
+            k_rep: 30.0,
+            repulsion_distance_m: 3.0,
             k_obs: 15.0,
             obstacle_margin_m: 2.0,
             q_pos: 10.0,
@@ -276,6 +302,9 @@ impl Default for ExpertConfig {
             // a dropout), 0 + 7 with both.
             turn_prediction: true,
             coast_through_dropouts: true,
+            // Third round too, with the repulsion above: 0 + 5 → 0 + 1 (and with the repulsion
+            // alone 0 + 7 → 0 + 5, its drone–drone contacts gone) on the same seeds.
+            plan_consistency_weight: 1.0,
         }
     }
 }
@@ -286,6 +315,8 @@ impl ExpertConfig {
         Self {
             variant: Variant::Paper,
             d_min_m: 2.0,
+            k_rep: 8.0,
+            repulsion_distance_m: 1.5,
             ..Self::default()
         }
     }
@@ -310,6 +341,9 @@ impl ExpertConfig {
             settle_steps: 0,
             subgroup_separation_m: 0.0,
             coast_through_dropouts: false,
+            plan_consistency_weight: 0.0,
+            k_rep: 8.0,
+            repulsion_distance_m: 1.5,
             ..Self::default()
         }
     }
@@ -378,6 +412,7 @@ impl ExpertConfig {
             ("uncertainty_margin_sigmas", self.uncertainty_margin_sigmas),
             ("manoeuvre_margin_gain", self.manoeuvre_margin_gain),
             ("subgroup_separation_m", self.subgroup_separation_m),
+            ("plan_consistency_weight", self.plan_consistency_weight),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(f, format!("must be finite and ≥ 0, got {v}"));
@@ -418,6 +453,12 @@ impl ExpertConfig {
                 self.subgroup_separation_m,
                 100.0,
                 " m",
+            ),
+            (
+                "plan_consistency_weight",
+                self.plan_consistency_weight,
+                1000.0,
+                "",
             ),
         ] {
             if v > max {
@@ -663,6 +704,13 @@ pub struct Expert {
     xref: Vec<[f64; 6]>,
     /// Spatial hash of the drones for the repulsion of large swarms.
     grid: repulsion::NeighbourGrid,
+    /// The distance the drone–drone repulsion acts below, m: `repulsion_distance_m`, but at
+    /// most 0.9 × the formation's smallest nominal drone spacing (a formation of many drones
+    /// per subgroup has sides shorter than 2.5 m; it must not be pushed apart by its own
+    /// spacing).
+    repulsion_distance: f64,
+    /// The formation `repulsion_distance` was computed for.
+    spacing_of: crate::config::SwarmConfig,
     pub info: StepInfo,
     /// Figures of the last control step.
     step: StepReport,
@@ -728,6 +776,8 @@ impl Expert {
             accel: vec![Vector3::zeros(); n],
             xref: vec![[0.0; 6]; sc.horizon],
             grid: repulsion::NeighbourGrid::with_capacity(n),
+            repulsion_distance: cfg.repulsion_distance_m.min(0.9 * nominal_min_spacing(env)),
+            spacing_of: sc.swarm.clone(),
             info: StepInfo {
                 pso_ran: false,
                 onset: false,
@@ -886,6 +936,14 @@ impl Expert {
         }
         if k == 0 || self.last_k.is_none_or(|lk| lk + 1 != k) || self.last_seed != seed {
             self.reset_state();
+            // (The env may differ from the one the expert was built for in its spacing.)
+            if env.config().swarm != self.spacing_of {
+                self.spacing_of = env.config().swarm.clone();
+                self.repulsion_distance = self
+                    .cfg
+                    .repulsion_distance_m
+                    .min(0.9 * nominal_min_spacing(env));
+            }
         }
         self.last_k = Some(k);
         self.last_seed = seed;
@@ -1109,6 +1167,14 @@ impl Expert {
                 && self.planner.plan().iter().any(|&x| x != 0.0)
                 && self.last_pso_k.is_none_or(|lk| k >= lk + every);
             if onset || held > 0.0 || replan {
+                // A held plan in conflict is re-searched with the consistency cost: another
+                // basin must beat it by more than the cost of changing course.
+                self.search.consistency =
+                    if self.cfg.variant == Variant::Adaptive && held > 0.0 && !onset && !replan {
+                        self.cfg.plan_consistency_weight
+                    } else {
+                        0.0
+                    };
                 let t0 = Instant::now();
                 let per_group = self.cfg.pso_decomposition.per_group(self.n_groups);
                 self.step.pso_searches = self.planner.run_pso(
@@ -1146,8 +1212,7 @@ impl Expert {
         // bit) from GRID_MIN_DRONES on, where all pairs would make the step O(N²).
         let use_grid = self.n >= GRID_MIN_DRONES;
         if use_grid {
-            self.grid
-                .rebuild(&w.pos, &w.alive, self.cfg.repulsion_distance_m);
+            self.grid.rebuild(&w.pos, &w.alive, self.repulsion_distance);
         }
         for i in 0..self.n {
             if !w.alive[i] {
@@ -1189,15 +1254,9 @@ impl Expert {
             };
             u += if use_grid {
                 self.grid
-                    .from_drones(i, &w.pos, self.cfg.repulsion_distance_m, self.cfg.k_rep)
+                    .from_drones(i, &w.pos, self.repulsion_distance, self.cfg.k_rep)
             } else {
-                repulsion::from_drones(
-                    i,
-                    &w.pos,
-                    &w.alive,
-                    self.cfg.repulsion_distance_m,
-                    self.cfg.k_rep,
-                )
+                repulsion::from_drones(i, &w.pos, &w.alive, self.repulsion_distance, self.cfg.k_rep)
             };
             for j in 0..w.filters.len() {
                 u += repulsion::push(p, self.obstacle_now(w, j), r_obs, self.cfg.k_obs);

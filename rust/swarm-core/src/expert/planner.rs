@@ -88,12 +88,23 @@ pub(super) struct Search {
     /// Scratch of the adaptive uncertainty margin: per obstacle j and prediction step l,
     /// the scale d_min / (d_min + k·σ_j(l)) at index j·(N_p + 1) + l.
     pub margin: Vec<f64>,
+    /// Scratch of the adaptive terms: per obstacle j and prediction step l, its predicted
+    /// position (`predict_turning`) at index j·(N_p + 1) + l, computed once per step for
+    /// every drone (it does not depend on the drone).
+    pub pred: Vec<Vector3<f64>>,
+    /// Per obstacle: the culling's slack for its turning prediction (the arc's sagitta over
+    /// the longer chord's span; 0 for a straight one), m.
+    pub arc: Vec<f64>,
     /// The adaptive variant's subgroup-separation terms (`subgroup_separation_m`; empty
     /// when off and for the paper variant).
     pub sep: Separation,
     /// Scratch of a per-subgroup search: the shifts the separation terms see (those already
     /// chosen this step, then the held ones).
     pub mixed: Vec<f64>,
+    /// κ of this run's plan-consistency cost κ·Σ_g ‖Δc_g − held_g‖² (weighted like the shift
+    /// cost), set by the controller per run: `plan_consistency_weight` when the held plan is
+    /// in conflict, else 0.
+    pub consistency: f64,
     /// Test hook: evaluate the fitness with the reference code (no culling beyond the
     /// sphere test, array-of-terms loop) instead of the culled, subgroup-blocked one.
     pub reference: bool,
@@ -118,12 +129,15 @@ impl Search {
             near: Vec::with_capacity(n_obs),
             path: Vec::with_capacity(P::fitness_steps(cfg, d.horizon) + 1),
             margin: Vec::with_capacity(n_obs * (P::fitness_steps(cfg, d.horizon) + 1)),
+            pred: Vec::with_capacity(n_obs * (P::fitness_steps(cfg, d.horizon) + 1)),
+            arc: Vec::with_capacity(n_obs),
             sep: Separation::with_capacity(
                 d.n_groups,
                 d.per_group,
                 P::DIM == 3 && cfg.subgroup_separation_m > 0.0,
             ),
             mixed: vec![0.0; dim],
+            consistency: 0.0,
             reference: false,
         }
     }
@@ -190,6 +204,21 @@ pub(super) trait Planner {
     fn build_terms(&self, sit: &Situation<'_>, s: &mut Search) -> bool;
     /// The shift cost of the fitness, Σ_g ‖Δc_g‖² (weighted), of candidate `x`.
     fn shift_cost(x: &[f64], wz: f64) -> f64;
+    /// Σ_g ‖Δc_g − held_g‖² weighted like [`Planner::shift_cost`] (`held` as long as `x`).
+    #[inline]
+    fn change_cost(x: &[f64], held: &[f64], wz: f64) -> f64 {
+        let mut c = 0.0;
+        for g in 0..x.len() / Self::DIM {
+            let o = Self::DIM * g;
+            let (dx, dy) = (x[o] - held[o], x[o + 1] - held[o + 1]);
+            c += dx * dx + dy * dy;
+            if Self::DIM > 2 {
+                let dz = x[o + 2] - held[o + 2];
+                c += wz * dz * dz;
+            }
+        }
+        c
+    }
     /// The z component of Δc_g − base_g at offset `o = DIM·g` (0 without a z shift).
     fn dz(x: &[f64], base: &[f64], o: usize) -> f64;
 }
@@ -580,6 +609,24 @@ impl Planner for AdaptivePlanner {
         let cman = cfg.manoeuvre_margin_gain;
         let margins = ksig > 0.0 || cman > 0.0;
         let mut dreach = dmin;
+        // The obstacles' predictions and their culling slack, once for every drone.
+        let lk = (if settle == 0 { self.d.horizon } else { settle }).clamp(1, np);
+        s.pred.clear();
+        s.arc.clear();
+        for (j, f) in w.filters.iter().enumerate() {
+            let om = sit.turn.get(j).copied().unwrap_or(0.0);
+            let an = &sit.anchor[j];
+            s.pred
+                .extend((0..=np).map(|l| predict_turning(cfg, f, an, l, delay, om, self.d.ts)));
+            s.arc
+                .push(if om != 0.0 && cfg.ablation != Ablation::NoPrediction {
+                    let v = an.vel.xy().norm();
+                    let span = (lk - 1).max(np - lk) as f64 * self.d.ts;
+                    super::turn::arc_chord_deviation(v, om, span) * (1.0 + 1e-6)
+                } else {
+                    0.0
+                });
+        }
         s.margin.clear();
         if margins {
             for (j, f) in w.filters.iter().enumerate() {
@@ -642,7 +689,6 @@ impl Planner for AdaptivePlanner {
             if s.reference {
                 s.near.extend(0..w.filters.len());
             } else {
-                let lk = (if settle == 0 { self.d.horizon } else { settle }).clamp(1, np);
                 let (p1, pk, pn) = (path[1], path[lk], path[np]);
                 let mut reach = (dreach + smax) * (1.0 + 1e-6) + 1e-6;
                 if settle > 0 {
@@ -664,19 +710,12 @@ impl Planner for AdaptivePlanner {
                     }
                     reach += dev * (1.0 + 1e-6) + 1e-9;
                 }
-                let ts = self.d.ts;
-                for (j, f) in w.filters.iter().enumerate() {
-                    let om = sit.turn.get(j).copied().unwrap_or(0.0);
-                    let an = &sit.anchor[j];
-                    let a = p1 - predict_turning(cfg, f, an, 1, delay, om, ts);
-                    let bk = pk - predict_turning(cfg, f, an, lk, delay, om, ts);
-                    let c = pn - predict_turning(cfg, f, an, np, delay, om, ts);
-                    let mut rj = reach;
-                    if om != 0.0 && cfg.ablation != Ablation::NoPrediction {
-                        let v = an.vel.xy().norm();
-                        let span = (lk - 1).max(np - lk) as f64 * ts;
-                        rj += super::turn::arc_chord_deviation(v, om, span) * (1.0 + 1e-6);
-                    }
+                for j in 0..w.filters.len() {
+                    let pj = &s.pred[j * (np + 1)..(j + 1) * (np + 1)];
+                    let a = p1 - pj[1];
+                    let bk = pk - pj[lk];
+                    let c = pn - pj[np];
+                    let rj = reach + s.arc[j];
                     if segment_dist2(a, bk).min(segment_dist2(bk, c)) < rj * rj {
                         s.near.push(j);
                     }
@@ -694,10 +733,7 @@ impl Planner for AdaptivePlanner {
                 let pt = s.path[l];
                 for ni in 0..s.near.len() {
                     let j = s.near[ni];
-                    let om = sit.turn.get(j).copied().unwrap_or(0.0);
-                    let an = &sit.anchor[j];
-                    let mut d0 =
-                        pt - predict_turning(cfg, &w.filters[j], an, l, delay, om, self.d.ts);
+                    let mut d0 = pt - s.pred[j * (np + 1) + l];
                     let mut r = r;
                     if margins {
                         let sc = s.margin[j * (np + 1) + l];
@@ -834,7 +870,15 @@ impl AnyPlanner {
 }
 
 fn plan_penalty<P: Planner>(p: &P, cfg: &ExpertConfig, s: &mut Search) -> f64 {
-    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, &s.sep, p.plan(), s.reference);
+    let f = Fitness::<P>::new(
+        cfg,
+        &s.terms,
+        &s.base,
+        &s.sep,
+        p.plan(),
+        s.consistency,
+        s.reference,
+    );
     f.penalty(p.plan(), &mut s.delta, 0.0, f64::INFINITY)
 }
 
@@ -848,7 +892,15 @@ fn run_pso<P: Planner>(
     k: usize,
     keep_if_same: bool,
 ) {
-    let f = Fitness::<P>::new(cfg, &s.terms, &s.base, &s.sep, p.plan(), s.reference);
+    let f = Fitness::<P>::new(
+        cfg,
+        &s.terms,
+        &s.base,
+        &s.sep,
+        p.plan(),
+        s.consistency,
+        s.reference,
+    );
     let delta = &mut s.delta;
     let fitness = |x: &[f64], bound: f64| -> f64 { f.value(x, delta, bound) };
     let seeds: [&[f64]; 2] = [p.plan(), &s.zero];
@@ -896,13 +948,24 @@ fn run_pso_per_group<P: Planner>(
         if !s.sep.is_empty() && !s.reference {
             s.sep.activate::<P>(g, lo, hi, &s.mixed);
         }
-        let f = Fitness::<P>::new(cfg, &s.terms, &s.base, &s.sep, &s.mixed, s.reference);
+        let f = Fitness::<P>::new(
+            cfg,
+            &s.terms,
+            &s.base,
+            &s.sep,
+            &s.mixed,
+            s.consistency,
+            s.reference,
+        );
         let zero = &mut s.zero[o..o + dpg];
         for c in 0..dpg {
             zero[c] = 0.0f64.clamp(lo[c], hi[c]);
         }
         let zero = &s.zero[o..o + dpg];
-        if f.group_value(g, zero, f64::INFINITY) == 0.0 {
+        // (Without the consistency cost: a conflict-free 0 is what the return flies anyway.)
+        if P::shift_cost(zero, cfg.vertical_cost_weight) == 0.0
+            && f.group_penalty_at(g, zero) == 0.0
+        {
             s.best[o..o + dpg].copy_from_slice(zero);
             s.mixed[o..o + dpg].copy_from_slice(zero);
             continue;
@@ -1441,6 +1504,9 @@ struct Fitness<'a, P> {
     /// per-subgroup evaluation (the held plan).
     sep: &'a Separation,
     others: &'a [f64],
+    /// κ of the plan-consistency cost; the held plan is `others` (in a per-subgroup run the
+    /// subgroup's own entries are still its held shift while it is searched).
+    kc: f64,
     dmin: f64,
     w: f64,
     wz: f64,
@@ -1457,6 +1523,7 @@ impl<'a, P: Planner> Fitness<'a, P> {
         base: &'a [f64],
         sep: &'a Separation,
         others: &'a [f64],
+        kc: f64,
         reference: bool,
     ) -> Self {
         Self {
@@ -1464,6 +1531,7 @@ impl<'a, P: Planner> Fitness<'a, P> {
             base,
             sep,
             others,
+            kc,
             dmin: cfg.d_min_m,
             w: cfg.penalty_weight,
             wz: cfg.vertical_cost_weight,
@@ -1478,7 +1546,10 @@ impl<'a, P: Planner> Fitness<'a, P> {
     /// gets the same answer). Allocates nothing (`delta` is scratch of length `dim`).
     #[inline]
     fn value(&self, x: &[f64], delta: &mut [f64], bound: f64) -> f64 {
-        let c = P::shift_cost(x, self.wz);
+        let mut c = P::shift_cost(x, self.wz);
+        if self.kc > 0.0 {
+            c += self.kc * P::change_cost(x, self.others, self.wz);
+        }
         if c >= bound {
             return c;
         }
@@ -1490,7 +1561,11 @@ impl<'a, P: Planner> Fitness<'a, P> {
     /// reference switch on, the same sum term by term without the blocks' boxes.
     #[inline]
     fn group_value(&self, g: usize, x: &[f64], bound: f64) -> f64 {
-        let c = P::shift_cost(x, self.wz);
+        let mut c = P::shift_cost(x, self.wz);
+        if self.kc > 0.0 {
+            let o = P::DIM * g;
+            c += self.kc * P::change_cost(x, &self.others[o..o + P::DIM], self.wz);
+        }
         if c >= bound {
             return c;
         }

@@ -146,8 +146,16 @@ fn moving_estimate(p: Vector3<f64>, v: Vector3<f64>, ts: f64) -> CvKalman {
     f
 }
 
-/// The fitness's penalty of `plan`, culled and reference, with turn rates `turn`.
-fn both(ex: &ExpertConfig, w: &World, d: Dims, plan: &[f64], turn: &[f64]) -> (f64, f64) {
+/// The fitness's penalty of `plan`, culled and reference, with turn rates `turn` from the
+/// anchors `anchor` (None: this step's estimates).
+fn both(
+    ex: &ExpertConfig,
+    w: &World,
+    d: Dims,
+    plan: &[f64],
+    turn: &[f64],
+    anchor: Option<&[TurnAnchor]>,
+) -> (f64, f64) {
     let n_obs = w.filters.len();
     let mut out = [0.0; 2];
     for (slot, reference) in out.iter_mut().zip([false, true]) {
@@ -155,6 +163,7 @@ fn both(ex: &ExpertConfig, w: &World, d: Dims, plan: &[f64], turn: &[f64]) -> (f
         s.reference = reference;
         let in_zone = vec![true; n_obs];
         let acc = vec![Vector3::zeros(); n_obs];
+        let own = anchors(w);
         let sit = Situation {
             cfg: ex,
             w,
@@ -164,14 +173,16 @@ fn both(ex: &ExpertConfig, w: &World, d: Dims, plan: &[f64], turn: &[f64]) -> (f
             delay: 1,
             accel: &acc,
             turn,
-            anchor: &anchors(w),
+            anchor: anchor.unwrap_or(&own),
         };
         // The terms are built for the plan held now (the ramps start at 0).
         if let AnyPlanner::Adaptive(p) = &mut planner {
             p.adopt(0, &[0.0; 9]);
         }
         if planner.build_terms(&sit, &mut s) {
-            let f = Fitness::<AdaptivePlanner>::new(ex, &s.terms, &s.base, &s.sep, plan, reference);
+            let f = Fitness::<AdaptivePlanner>::new(
+                ex, &s.terms, &s.base, &s.sep, plan, 0.0, reference,
+            );
             let mut delta = vec![0.0; 9];
             *slot = f.penalty(plan, &mut delta, 0.0, f64::INFINITY);
         }
@@ -185,7 +196,8 @@ fn both(ex: &ExpertConfig, w: &World, d: Dims, plan: &[f64], turn: &[f64]) -> (f
 /// penalty, bit for bit, as the reference without culling. Half the trials have tiny shift
 /// bounds and no margins, so the culling radius is ≈ d_min and the Hermite path's slack in
 /// it decides (with the default bounds the radius d_min + smax is only reached at r = 1,
-/// l ≥ N_s, where the chords are exact).
+/// l ≥ N_s, where the chords are exact). A third of the trials predict from an anchor that
+/// has coasted through a dropout (lag 1–15 steps, its state off the filter's).
 #[test]
 fn culling_is_exact_with_settling_and_turning_predictions() {
     use rand::{RngExt, SeedableRng};
@@ -237,6 +249,19 @@ fn culling_is_exact_with_settling_and_turning_predictions() {
         );
         w.filters = vec![moving_estimate(p, v, w.cfg.ts)];
         let turn = [rng.random_range(-0.6..0.6)];
+        let coasted = (trial % 3 == 0).then(|| {
+            let lag = rng.random_range(1..=15);
+            [TurnAnchor {
+                pos: p - v * (lag as f64 * w.cfg.ts)
+                    + Vector3::new(
+                        rng.random_range(-2.0..2.0),
+                        rng.random_range(-2.0..2.0),
+                        0.0,
+                    ),
+                vel: super::super::turn::rotate_xy(v, rng.random_range(-0.5..0.5)),
+                lag,
+            }]
+        });
         for _ in 0..40 {
             let plan: Vec<f64> = (0..9)
                 .map(|c| match rng.random_range(0..4) {
@@ -245,7 +270,8 @@ fn culling_is_exact_with_settling_and_turning_predictions() {
                     _ => rng.random_range(lo[c]..=hi[c]),
                 })
                 .collect();
-            let (culled, reference) = both(ex, &w, d, &plan, &turn);
+            let (culled, reference) =
+                both(ex, &w, d, &plan, &turn, coasted.as_ref().map(|a| &a[..]));
             assert_eq!(
                 culled.to_bits(),
                 reference.to_bits(),
@@ -259,4 +285,63 @@ fn culling_is_exact_with_settling_and_turning_predictions() {
         nonzero > trials / 20,
         "too few penalised plans: {nonzero} of {trials}"
     );
+}
+
+/// The plan-consistency cost: κ·Σ_g ‖Δc_g − held_g‖² (z weighted like the shift cost) on
+/// top of the fitness, in the joint and the per-subgroup value, and nothing with κ = 0.
+#[test]
+fn consistency_cost_is_the_weighted_change_from_the_held_plan() {
+    let (w, d) = world(vec![Vector3::new(20.0, 0.0, 10.0)]);
+    let ex = ExpertConfig {
+        vertical_cost_weight: 2.0,
+        ..ExpertConfig::adaptive()
+    };
+    let n_obs = w.filters.len();
+    let (mut planner, mut s) = AnyPlanner::new(&ex, d, n_obs);
+    let held = [1.0, -2.0, 0.5, 0.0, 0.0, 0.0, -3.0, 4.0, 2.0];
+    if let AnyPlanner::Adaptive(p) = &mut planner {
+        p.adopt(0, &held);
+    }
+    let in_zone = vec![true; n_obs];
+    let acc = vec![Vector3::zeros(); n_obs];
+    let turn = vec![0.0; n_obs];
+    let sit = Situation {
+        cfg: &ex,
+        w: &w,
+        k: 0,
+        climb: 0.0,
+        in_zone: &in_zone,
+        delay: 0,
+        accel: &acc,
+        turn: &turn,
+        anchor: &anchors(&w),
+    };
+    assert!(planner.build_terms(&sit, &mut s));
+    let x = [2.0, 1.0, 3.0, -1.0, 0.5, 0.0, -3.0, 4.0, 0.0];
+    // Σ: (1² + 3² + 2·2.5²) + (1² + 0.5² + 0) + (0 + 0 + 2·2²).
+    let change = (1.0 + 9.0 + 12.5) + 1.25 + 8.0;
+    let mut delta = vec![0.0; 9];
+    let f0 = Fitness::<AdaptivePlanner>::new(&ex, &s.terms, &s.base, &s.sep, &held, 0.0, false);
+    let f3 = Fitness::<AdaptivePlanner>::new(&ex, &s.terms, &s.base, &s.sep, &held, 3.0, false);
+    let (v0, v3) = (
+        f0.value(&x, &mut delta, f64::INFINITY),
+        f3.value(&x, &mut delta, f64::INFINITY),
+    );
+    assert!(
+        v0 > AdaptivePlanner::shift_cost(&x, 2.0),
+        "a penalised candidate"
+    );
+    assert!((v3 - v0 - 3.0 * change).abs() < 1e-9 * v3, "{v3} − {v0}");
+    // Per subgroup: subgroup 0's part.
+    let (g0, g3) = (
+        f0.group_value(0, &x[..3], f64::INFINITY),
+        f3.group_value(0, &x[..3], f64::INFINITY),
+    );
+    assert!((g3 - g0 - 3.0 * 22.5).abs() < 1e-9 * g3, "{g3} − {g0}");
+    // The held plan itself costs nothing more.
+    let (h0, h3) = (
+        f0.value(&held, &mut delta, f64::INFINITY),
+        f3.value(&held, &mut delta, f64::INFINITY),
+    );
+    assert_eq!(h0, h3);
 }

@@ -86,6 +86,14 @@ pub fn conflict_within_turning(
     let pieces = (horizon / CONFLICT_PIECE_S).ceil().max(1.0);
     let dt = horizon / pieces;
     let slack = arc_chord_deviation(v.xy().norm(), omega, dt);
+    // Every point of the relative path (and of its chords, the ball being convex) is within
+    // (‖v‖ + ‖v_c‖)·horizon of `rel`: farther than that plus the grown distance, no piece
+    // can conflict (with a margin far above rounding). Most drone–obstacle pairs of a large
+    // swarm end here.
+    let reach = ((v.norm() + vc.norm()) * horizon + dist + slack) * (1.0 + 1e-9) + 1e-9;
+    if rel.norm_squared() > reach * reach {
+        return false;
+    }
     let at = |t: f64| rel + turn_displacement(v, omega, t) - vc * t;
     let mut a = at(0.0);
     for m in 1..=pieces as usize {
@@ -257,7 +265,14 @@ mod tests {
                 rng.random_range(-15.0..15.0),
                 0.0,
             );
-            let w = rng.random_range(-0.3..0.3);
+            // Up to the estimator's clamp, and far pairs the reach bound ends early for.
+            let w = rng.random_range(-MAX_TURN_RATE_RAD_S..MAX_TURN_RATE_RAD_S);
+            let rel = rel
+                * if rng.random_range(0..4) == 0 {
+                    1.6
+                } else {
+                    1.0
+                };
             let dense = (0..=3000).any(|i| {
                 let t = 3.0 * i as f64 / 3000.0;
                 (rel + turn_displacement(v, w, t) - vc * t).norm() < 5.0
