@@ -106,8 +106,7 @@ class ExpertConfig:
     and ``adaptive_legacy``; 30 for the adaptive variant since issue 8's third round)."""
     repulsion_distance_m: float = 3.0
     """Drone–drone distance below which the repulsion acts, m (1.5 m for the paper variant and
-    ``adaptive_legacy``, 3 m for the adaptive variant), but at most 0.9 × the formation's
-    smallest nominal drone spacing (a formation is not pushed apart by its own spacing)."""
+    ``adaptive_legacy``, 3 m for the adaptive variant; see ``clamp_repulsion_to_spacing``)."""
     k_obs: float = 15.0
     """Drone–obstacle (estimate) repulsion gain, m/s² per m of intrusion."""
     obstacle_margin_m: float = 2.0
@@ -179,7 +178,13 @@ class ExpertConfig:
     plan_consistency_weight: float = 1.0
     """κ of the plan-consistency cost (0 = off): when the held plan has come into conflict and
     the PSO searches again, a candidate also costs κ·Σ_g ‖Δc_g − held_g‖² (weighted like the
-    shift cost), so the plan changes course only when that is better by more than its cost."""
+    shift cost), so the plan changes course only when that is better by more than its cost
+    (not on an onset or a re-plan)."""
+    clamp_repulsion_to_spacing: bool = True
+    """The drone–drone repulsion acts below min(``repulsion_distance_m``, 0.9 × the formation's
+    smallest nominal drone spacing), so a formation is never pushed apart by its own spacing
+    (False = off: ``repulsion_distance_m`` as given, the paper variant's and
+    ``adaptive_legacy``'s)."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -200,7 +205,7 @@ class ExpertConfig:
 
     @classmethod
     def paper(cls, **overrides: Any) -> ExpertConfig:
-        """The paper variant: eq. 7 with d_min = 2 m."""
+        """The paper variant: eq. 7 with d_min = 2 m, SPEC §4.1's repulsion (k_rep 8, 1.5 m, unclamped)."""
         return cls(**{**PAPER_FIELDS, **overrides})
 
     @classmethod
@@ -219,7 +224,13 @@ class ExpertConfig:
         return json.dumps(d)
 
 
-PAPER_FIELDS: dict[str, Any] = {"variant": "paper", "d_min_m": 2.0, "k_rep": 8.0, "repulsion_distance_m": 1.5}
+PAPER_FIELDS: dict[str, Any] = {
+    "variant": "paper",
+    "d_min_m": 2.0,
+    "k_rep": 8.0,
+    "repulsion_distance_m": 1.5,
+    "clamp_repulsion_to_spacing": False,
+}
 """The paper variant's fields that differ from the defaults (:meth:`ExpertConfig.paper`)."""
 
 ISSUE8_OFF: dict[str, Any] = {
@@ -236,6 +247,7 @@ ISSUE8_OFF: dict[str, Any] = {
     "plan_consistency_weight": 0.0,
     "k_rep": 8.0,
     "repulsion_distance_m": 1.5,
+    "clamp_repulsion_to_spacing": False,
 }
 """The "off" values of issue 8's adaptive-variant fields: :meth:`ExpertConfig.adaptive_legacy`."""
 
@@ -249,7 +261,7 @@ def _pair(name: str, v: Any) -> tuple[float, float]:
 EXPERT_POLICIES: dict[str, dict[str, Any]] = {
     "pso-mpc": {"variant": "adaptive"},
     "pso-mpc-legacy": {"variant": "adaptive", **ISSUE8_OFF},
-    "pso-mpc-paper": PAPER_FIELDS,
+    "pso-mpc-paper": dict(PAPER_FIELDS),
     "no-prediction": {"variant": "adaptive", "ablation": "no_prediction"},
     "no-pso": {"variant": "adaptive", "ablation": "no_pso"},
     "repulsion": {"variant": "adaptive", "ablation": "repulsion_only"},

@@ -43,20 +43,6 @@ mod turn;
 use planner::{AnyPlanner, Dims, Search, Situation};
 use turn::{TurnAnchor, TurnRate};
 
-/// The smallest distance between two drones' nominal slots, m (∞ for a single drone). The
-/// formation is rigid, so the slots at t = 0 give it; O(N²) once per expert.
-fn nominal_min_spacing(env: &SwarmEnv) -> f64 {
-    let f = &env.world.formation;
-    let slots: Vec<Vector3<f64>> = (0..f.n_drones()).map(|i| f.slot(i, 0.0)).collect();
-    let mut m2 = f64::INFINITY;
-    for (i, a) in slots.iter().enumerate() {
-        for b in &slots[i + 1..] {
-            m2 = m2.min((a - b).norm_squared());
-        }
-    }
-    m2.sqrt()
-}
-
 /// Swarm size from which the drone–drone repulsion uses a spatial hash instead of all pairs.
 const GRID_MIN_DRONES: usize = 48;
 
@@ -240,11 +226,16 @@ pub struct ExpertConfig {
     /// the filter's straight-line prediction (`expert/turn.rs`, `TurnAnchor`; false = off).
     pub coast_through_dropouts: bool,
     /// κ of the plan-consistency cost (0 = off): when the held plan has come into conflict
-    /// and the PSO searches again, a candidate also costs κ·Σ_g ‖Δc_g − held_g‖² (weighted
+    /// (not on an onset, not in a re-plan) and the PSO searches again, a candidate also costs κ·Σ_g ‖Δc_g − held_g‖² (weighted
     /// like the shift cost), so the plan leaves the held dodge for another (the other side,
     /// a climb) only when that is better by more than the cost of changing course — the
     /// fitness's settling model alone makes any reversal look as cheap as going on.
     pub plan_consistency_weight: f64,
+    /// The drone–drone repulsion acts below min(`repulsion_distance_m`, 0.9 × the formation's
+    /// smallest nominal drone spacing), so a formation is never pushed apart by its own
+    /// spacing (a polygon of 8 drones at 3 m has 2.3 m sides; false = off:
+    /// `repulsion_distance_m` as given, the paper variant's and `adaptive_legacy`'s).
+    pub clamp_repulsion_to_spacing: bool,
 }
 
 impl Default for ExpertConfig {
@@ -305,18 +296,21 @@ impl Default for ExpertConfig {
             // Third round too, with the repulsion above: 0 + 5 → 0 + 1 (and with the repulsion
             // alone 0 + 7 → 0 + 5, its drone–drone contacts gone) on the same seeds.
             plan_consistency_weight: 1.0,
+            clamp_repulsion_to_spacing: true,
         }
     }
 }
 
 impl ExpertConfig {
-    /// The paper variant (SPEC §4.2): eq. 7 with d_min = 2 m.
+    /// The paper variant (SPEC §4.2): eq. 7 with d_min = 2 m, SPEC §4.1's drone–drone repulsion
+    /// (k_rep 8, 1.5 m, unclamped).
     pub fn paper() -> Self {
         Self {
             variant: Variant::Paper,
             d_min_m: 2.0,
             k_rep: 8.0,
             repulsion_distance_m: 1.5,
+            clamp_repulsion_to_spacing: false,
             ..Self::default()
         }
     }
@@ -344,7 +338,19 @@ impl ExpertConfig {
             plan_consistency_weight: 0.0,
             k_rep: 8.0,
             repulsion_distance_m: 1.5,
+            clamp_repulsion_to_spacing: false,
             ..Self::default()
+        }
+    }
+
+    /// The distance the drone–drone repulsion acts below in `env`'s formation, m
+    /// (`clamp_repulsion_to_spacing`).
+    pub fn repulsion_distance(&self, env: &SwarmEnv) -> f64 {
+        if self.clamp_repulsion_to_spacing {
+            self.repulsion_distance_m
+                .min(0.9 * env.world.formation.min_slot_distance())
+        } else {
+            self.repulsion_distance_m
         }
     }
 
@@ -682,8 +688,9 @@ pub struct Expert {
     quiet_steps: usize,
     /// Step of the last PSO run this episode (for `replan_interval_steps`).
     last_pso_k: Option<usize>,
-    /// Per obstacle: the filter's velocity estimate at the previous step, m/s, and the
-    /// averaged change of it, m/s² (`manoeuvre_margin_gain`; None before the first step).
+    /// Per obstacle: the filter's velocity estimate at the last step fed (every step, or the
+    /// last measurement while coasting), m/s, and the averaged change of it, m/s²
+    /// (`manoeuvre_margin_gain`; None before the first).
     prev_vel: Vec<Option<Vector3<f64>>>,
     accel_est: Vec<Vector3<f64>>,
     /// Per obstacle: the heading-rate estimator and its ω̂, rad/s (`turn_prediction`; zeros
@@ -704,10 +711,8 @@ pub struct Expert {
     xref: Vec<[f64; 6]>,
     /// Spatial hash of the drones for the repulsion of large swarms.
     grid: repulsion::NeighbourGrid,
-    /// The distance the drone–drone repulsion acts below, m: `repulsion_distance_m`, but at
-    /// most 0.9 × the formation's smallest nominal drone spacing (a formation of many drones
-    /// per subgroup has sides shorter than 2.5 m; it must not be pushed apart by its own
-    /// spacing).
+    /// The distance the drone–drone repulsion acts below, m
+    /// ([`ExpertConfig::repulsion_distance`]).
     repulsion_distance: f64,
     /// The formation `repulsion_distance` was computed for.
     spacing_of: crate::config::SwarmConfig,
@@ -776,7 +781,7 @@ impl Expert {
             accel: vec![Vector3::zeros(); n],
             xref: vec![[0.0; 6]; sc.horizon],
             grid: repulsion::NeighbourGrid::with_capacity(n),
-            repulsion_distance: cfg.repulsion_distance_m.min(0.9 * nominal_min_spacing(env)),
+            repulsion_distance: cfg.repulsion_distance(env),
             spacing_of: sc.swarm.clone(),
             info: StepInfo {
                 pso_ran: false,
@@ -811,7 +816,8 @@ impl Expert {
 
     /// Obstacle j's position now as the controller believes it: the estimate, moved
     /// forward by the known delay (`delay_steps`) at its velocity, or along its turn at ω̂_j
-    /// with `turn_prediction`, m.
+    /// with `turn_prediction` from its anchor (this step's estimate, or the last measured one
+    /// `lag` steps back while coasting through a dropout), m.
     #[inline]
     fn obstacle_now(&self, w: &World, j: usize) -> Vector3<f64> {
         let f = &w.filters[j];
@@ -939,10 +945,7 @@ impl Expert {
             // (The env may differ from the one the expert was built for in its spacing.)
             if env.config().swarm != self.spacing_of {
                 self.spacing_of = env.config().swarm.clone();
-                self.repulsion_distance = self
-                    .cfg
-                    .repulsion_distance_m
-                    .min(0.9 * nominal_min_spacing(env));
+                self.repulsion_distance = self.cfg.repulsion_distance(env);
             }
         }
         self.last_k = Some(k);
@@ -1007,7 +1010,8 @@ impl Expert {
                         hit = if om == 0.0 {
                             conflict_within(rel, vrel, ttc, dconf)
                         } else {
-                            // The velocity now: the estimate's, turned on by the delay.
+                            // The velocity now: the anchor's, turned on by the delay and
+                            // the anchor's lag.
                             let v = self.anchor[j].velocity(om, delay, self.ts);
                             turn::conflict_within_turning(rel, v, om, vc, ttc, dconf)
                         };
@@ -1292,7 +1296,8 @@ impl Expert {
     }
 
     /// Obstacle j's position now as the last control step believed it (the estimate moved by
-    /// the known delay, along its turn, from its anchor while coasting), m; test hook.
+    /// the known delay, along its turn, from its anchor while coasting), m; test hook, valid
+    /// between [`Expert::act`] and the env's step.
     #[doc(hidden)]
     pub fn believed_obstacle_position(&self, env: &SwarmEnv, j: usize) -> Vector3<f64> {
         self.obstacle_now(&env.world, j)

@@ -16,7 +16,8 @@ pub fn push(p: Vector3<f64>, q: Vector3<f64>, d0: f64, k: f64) -> Vector3<f64> {
     dir * (k * (d0 - d))
 }
 
-/// Drone–drone repulsion on drone `i` from every other live drone within `d0` (k_rep, 1.5 m).
+/// Drone–drone repulsion on drone `i` from every other live drone within `d0`, gain `k`
+/// (SPEC §4.1: 8 and 1.5 m).
 pub fn from_drones(
     i: usize,
     pos: &[Vector3<f64>],

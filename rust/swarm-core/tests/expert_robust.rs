@@ -287,9 +287,9 @@ fn bad_values_name_the_field() {
 }
 
 /// The adaptive variant's drone–drone repulsion (3 m since issue 8's third round) acts below
-/// at most 0.9 × the formation's smallest nominal spacing: an octagon subgroup (sides
-/// 2·3·sin(π/8) ≈ 2.3 m) cruises in formation instead of being pushed apart by its own
-/// spacing (unclamped, 30·(3 − 2.3) ≈ 21 m/s² would push every neighbour pair).
+/// at most 0.9 × the formation's smallest nominal spacing (`clamp_repulsion_to_spacing`): an
+/// octagon subgroup (sides 2·3·sin(π/8) ≈ 2.3 m) cruises in formation instead of being pushed
+/// apart by its own spacing; unclamped, 30·(3 − 2.3) ≈ 21 m/s² pushes every neighbour pair.
 #[test]
 fn repulsion_does_not_push_a_tight_formation_apart() {
     let mut sc = ScenarioConfig {
@@ -298,23 +298,36 @@ fn repulsion_does_not_push_a_tight_formation_apart() {
     };
     sc.swarm.drones_per_group = 8;
     sc.validate().unwrap();
-    let mut env = SwarmEnv::new(sc, 0).unwrap();
-    env.reset(Some(0));
-    let t0 = env.world.time();
-    let side = (env.world.formation.slot(0, t0) - env.world.formation.slot(1, t0)).norm();
-    assert!(side < 2.5, "the octagon's side {side} m");
-    let ex = ExpertConfig::adaptive();
-    assert!(ex.repulsion_distance_m > side);
-    let mut expert = Expert::new(ex, &env).unwrap();
-    let mut actions = vec![0.0f32; 3 * env.n_drones()];
-    let mut worst: f64 = 0.0;
-    for _ in 0..60 {
-        actions.copy_from_slice(expert.act(&mut env).unwrap());
-        env.step(&actions).unwrap();
-        let t = env.world.time();
-        for i in 0..env.n_drones() {
-            worst = worst.max((env.world.pos[i] - env.world.formation.slot(i, t)).norm());
+    let worst = |ex: ExpertConfig| {
+        let mut env = SwarmEnv::new(sc.clone(), 0).unwrap();
+        env.reset(Some(0));
+        let t0 = env.world.time();
+        let side = (env.world.formation.slot(0, t0) - env.world.formation.slot(1, t0)).norm();
+        assert!(
+            side < 2.5 && ex.repulsion_distance_m > side,
+            "side {side} m"
+        );
+        let mut expert = Expert::new(ex, &env).unwrap();
+        let mut actions = vec![0.0f32; 3 * env.n_drones()];
+        let mut worst: f64 = 0.0;
+        for _ in 0..60 {
+            actions.copy_from_slice(expert.act(&mut env).unwrap());
+            env.step(&actions).unwrap();
+            let t = env.world.time();
+            for i in 0..env.n_drones() {
+                worst = worst.max((env.world.pos[i] - env.world.formation.slot(i, t)).norm());
+            }
         }
-    }
-    assert!(worst < 0.05, "a drone left its slot by {worst} m");
+        worst
+    };
+    let on = worst(ExpertConfig::adaptive());
+    assert!(on < 0.05, "a drone left its slot by {on} m");
+    let off = worst(ExpertConfig {
+        clamp_repulsion_to_spacing: false,
+        ..ExpertConfig::adaptive()
+    });
+    assert!(
+        off > 0.5,
+        "unclamped, the formation should be pushed apart: {off} m"
+    );
 }

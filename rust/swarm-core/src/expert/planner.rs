@@ -915,8 +915,9 @@ fn run_pso<P: Planner>(
 }
 
 /// [`run_pso`] decomposed by subgroup (the fitness is Σ_g f_g(Δc_g), see
-/// [`super::PsoDecomposition::PerGroup`]): subgroup g with f_g(0) = 0 takes Δc_g = 0 (f_g ≥ 0,
-/// so 0 is its exact minimiser); otherwise, on an `onset` or when its held Δc_g has a
+/// [`super::PsoDecomposition::PerGroup`]): subgroup g whose shift cost and penalty are 0 at
+/// Δc_g = 0 takes it (f_g ≥ 0, so 0 is its exact minimiser without the consistency cost,
+/// and what the return flies anyway); otherwise, on an `onset` or when its held Δc_g has a
 /// penalty, it gets its own PSO run over DIM coordinates, seeded with its held Δc_g and 0,
 /// subgroups in order on the one random stream; otherwise it keeps its held Δc_g. Returns the
 /// number of subgroups searched.
