@@ -146,8 +146,9 @@ pub struct ExpertConfig {
     /// 8 and 1.5 m, the paper variant's and `adaptive_legacy`'s values; the adaptive
     /// variant's defaults are 30 and 3 m, issue 8's third round — subgroups dodging at
     /// different rates on different axes can pass through each other's space, which the
-    /// fitness's separation terms see only in the references). The repulsion acts below at
-    /// most 0.9 × the formation's smallest nominal drone spacing.
+    /// fitness's separation terms see only in the references). With
+    /// `clamp_repulsion_to_spacing` it acts below at most 0.9 × the formation's smallest
+    /// nominal drone spacing.
     pub k_rep: f64,
     pub repulsion_distance_m: f64,
     /// Drone–obstacle repulsion: k_obs, and the margin beyond the safety radius, m.
@@ -226,10 +227,11 @@ pub struct ExpertConfig {
     /// the filter's straight-line prediction (`expert/turn.rs`, `TurnAnchor`; false = off).
     pub coast_through_dropouts: bool,
     /// κ of the plan-consistency cost (0 = off): when the held plan has come into conflict
-    /// (not on an onset, not in a re-plan) and the PSO searches again, a candidate also costs κ·Σ_g ‖Δc_g − held_g‖² (weighted
-    /// like the shift cost), so the plan leaves the held dodge for another (the other side,
-    /// a climb) only when that is better by more than the cost of changing course — the
-    /// fitness's settling model alone makes any reversal look as cheap as going on.
+    /// (not on an onset, not in a re-plan) and the PSO searches again, a candidate also
+    /// costs κ·Σ_g ‖Δc_g − held_g‖² (weighted like the shift cost), so the plan leaves the
+    /// held dodge for another (the other side, a climb) only when that is better by more
+    /// than the cost of changing course — the fitness's settling model alone makes any
+    /// reversal look as cheap as going on.
     pub plan_consistency_weight: f64,
     /// The drone–drone repulsion acts below min(`repulsion_distance_m`, 0.9 × the formation's
     /// smallest nominal drone spacing), so a formation is never pushed apart by its own
