@@ -30,9 +30,10 @@ fn world(obstacles: Vec<Vector3<f64>>) -> (World, Dims) {
     (w, d)
 }
 
-/// The fitness's penalty of the plan `plan` (3·G; adopted at step 0, so the ramps start at
-/// no shift) in world `w`.
-fn plan_penalty_of(ex: &ExpertConfig, w: &World, d: Dims, plan: &[f64]) -> f64 {
+/// The planner holding `plan` (3·G; adopted at step 0, so the ramps start at no shift) and
+/// the fitness it builds in world `w` (every estimate in the zone, no manoeuvre, no turn),
+/// or None when there is nothing to penalise.
+fn built(ex: &ExpertConfig, w: &World, d: Dims, plan: &[f64]) -> Option<(AnyPlanner, Search)> {
     let n_obs = w.filters.len();
     let (mut planner, mut s) = AnyPlanner::new(ex, d, n_obs.max(1));
     if let AnyPlanner::Adaptive(p) = &mut planner {
@@ -52,10 +53,16 @@ fn plan_penalty_of(ex: &ExpertConfig, w: &World, d: Dims, plan: &[f64]) -> f64 {
         turn: &turn,
         anchor: &anchors(w),
     };
-    if !planner.build_terms(&sit, &mut s) {
-        return 0.0;
+    let has_terms = planner.build_terms(&sit, &mut s);
+    has_terms.then_some((planner, s))
+}
+
+/// The fitness's penalty of the plan `plan` (see [`built`]) in world `w`.
+fn plan_penalty_of(ex: &ExpertConfig, w: &World, d: Dims, plan: &[f64]) -> f64 {
+    match built(ex, w, d, plan) {
+        Some((planner, mut s)) => planner.plan_penalty(ex, &mut s),
+        None => 0.0,
     }
-    planner.plan_penalty(ex, &mut s)
 }
 
 fn shift_front_x(x: f64) -> Vec<f64> {
@@ -296,27 +303,8 @@ fn consistency_cost_is_the_weighted_change_from_the_held_plan() {
         vertical_cost_weight: 2.0,
         ..ExpertConfig::adaptive()
     };
-    let n_obs = w.filters.len();
-    let (mut planner, mut s) = AnyPlanner::new(&ex, d, n_obs);
     let held = [1.0, -2.0, 0.5, 0.0, 0.0, 0.0, -3.0, 4.0, 2.0];
-    if let AnyPlanner::Adaptive(p) = &mut planner {
-        p.adopt(0, &held);
-    }
-    let in_zone = vec![true; n_obs];
-    let acc = vec![Vector3::zeros(); n_obs];
-    let turn = vec![0.0; n_obs];
-    let sit = Situation {
-        cfg: &ex,
-        w: &w,
-        k: 0,
-        climb: 0.0,
-        in_zone: &in_zone,
-        delay: 0,
-        accel: &acc,
-        turn: &turn,
-        anchor: &anchors(&w),
-    };
-    assert!(planner.build_terms(&sit, &mut s));
+    let (_, s) = built(&ex, &w, d, &held).expect("the estimate is within reach");
     let x = [2.0, 1.0, 3.0, -1.0, 0.5, 0.0, -3.0, 4.0, 0.0];
     // Σ: (1² + 3² + 2·2.5²) + (1² + 0.5² + 0) + (0 + 0 + 2·2²).
     let change = (1.0 + 9.0 + 12.5) + 1.25 + 8.0;
