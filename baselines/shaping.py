@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-#: Cap of the conflict features' time to closest approach, s (observation.rs CONFLICT_TIME_CAP_S).
+#: Cap of the conflict features' time to closest approach, s (env/observation.rs CONFLICT_TIME_CAP_S).
 T_CAP_S = 5.0
-#: Scale of the predicted miss vector, m (observation.rs CONFLICT_MISS_SCALE).
+#: Scale of the predicted miss vector, m (env/observation.rs CONFLICT_MISS_SCALE).
 MISS_SCALE_M = 10.0
 
 

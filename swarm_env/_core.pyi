@@ -159,7 +159,7 @@ def shield_default_config_json() -> str:
     """The default shield configuration as JSON."""
 
 class Shield:
-    """The safety shield (``swarm_core::shield``) for the drones of a ``CoreEnv``."""
+    """The safety shield (``swarm_core::control::shield``) for the drones of a ``CoreEnv``."""
 
     def __init__(self, config_json: str, env: CoreEnv) -> None: ...
     def config_json(self) -> str: ...

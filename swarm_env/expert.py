@@ -1,6 +1,6 @@
 """The hybrid PSO-MPC expert of Sineglazov & Taranov as a policy over swarm-env.
 
-The controller is implemented once, in Rust (``rust/swarm-core/src/expert.rs``); this module
+The controller is implemented once, in Rust (``rust/swarm-core/src/control/expert/mod.rs``); this module
 is its typed configuration and its Python face:
 
 * :class:`PsoMpcExpert` — a policy: ``expert.act()`` returns every live drone's action in the

@@ -4,7 +4,7 @@ Each step the shield minimally changes the proposed normalised actions of every 
 that the predicted separation from the obstacle *estimates* (the Kalman filters, never the
 true obstacle states) and from neighbouring drones stays above a margin over a short
 look-ahead. It is one small convex QP per drone that needs it (Clarabel, in Rust,
-``rust/swarm-core/src/shield.rs``, whose module docs give the formulation); a safe proposal
+``rust/swarm-core/src/control/shield.rs``, whose module docs give the formulation); a safe proposal
 passes through bit-unchanged and no solver runs.
 
 * :class:`ShieldConfig` — the parameters (validated by the Rust core; errors name

@@ -4,9 +4,9 @@
 //! (`groups` diamonds of 4 drones: 3 → 12 drones, 30 → 120, 300 → 1,200). The env resets
 //! when its episode is done, as `swarm-env bench` does. With `batch worlds` > 0 a
 //! `BatchEnv` of that many worlds is stepped instead (sequentially, on this thread).
-use swarm_core::batch::BatchEnv;
+use swarm_core::env::batch::BatchEnv;
 use swarm_core::env::Status;
-use swarm_core::spatial::PairSearch;
+use swarm_core::world::spatial::PairSearch;
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 /// This thread's CPU time, s (Linux: /proc/thread-self/schedstat, ns resolution).

@@ -12,8 +12,8 @@
 //! `ExpertConfig::pso_decomposition` (default `auto`); `SWARM_EXPERT_OVERRIDES='{"settle_steps": 0}'`
 //! sets any other fields. Also prints the episodes' collisions,
 //! smallest drone–obstacle distance and mean formation RMS (to compare decompositions).
-use swarm_core::expert::{run_episode, Expert, ExpertConfig};
-use swarm_core::metrics::percentiles;
+use swarm_core::control::expert::{run_episode, Expert, ExpertConfig};
+use swarm_core::env::metrics::percentiles;
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 fn main() {

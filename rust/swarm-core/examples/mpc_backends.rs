@@ -1,8 +1,8 @@
 //! Times both MPC backends on the MPC problems of closed-loop episodes.
 //! `cargo run --release --example mpc_backends -- [paper|random] [paper|adaptive] [episodes]`
-use swarm_core::expert::ExpertConfig;
-use swarm_core::expert_bench::{record_instances, time_backends};
-use swarm_core::mpc::MpcSolverKind;
+use swarm_core::control::expert::bench::{record_instances, time_backends};
+use swarm_core::control::expert::ExpertConfig;
+use swarm_core::control::mpc::MpcSolverKind;
 use swarm_core::ScenarioConfig;
 
 fn main() {

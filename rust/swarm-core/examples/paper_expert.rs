@@ -1,6 +1,6 @@
 //! Runs the paper scenario with the expert and prints the metrics.
 //! `cargo run --release --example paper_expert -- [paper|adaptive] [seed]`
-use swarm_core::expert::{run_episode, Expert, ExpertConfig};
+use swarm_core::control::expert::{run_episode, Expert, ExpertConfig};
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 fn main() {

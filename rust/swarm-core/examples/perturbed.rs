@@ -3,7 +3,7 @@
 //! `cargo run --release --example perturbed -- [runs] [adaptive d_min] [adaptive N_p]`
 use rand::SeedableRng;
 use swarm_core::config::ObstaclesConfig;
-use swarm_core::expert::{run_episode, Expert, ExpertConfig, Variant};
+use swarm_core::control::expert::{run_episode, Expert, ExpertConfig, Variant};
 use swarm_core::rng::uniform;
 use swarm_core::{ScenarioConfig, SwarmEnv};
 

@@ -4,8 +4,8 @@ use std::time::Instant;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use swarm_core::control::shield::{SafetyShield, ShieldConfig};
 use swarm_core::env::Status;
-use swarm_core::shield::{SafetyShield, ShieldConfig};
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 fn main() {

@@ -7,6 +7,7 @@
 //!
 //! Frames: x forward (direction of flight), y left, z up; SI units throughout.
 
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
@@ -62,6 +63,68 @@ impl SwarmConfig {
     /// [`ScenarioConfig::validate`] rejects products above [`MAX_DRONES`]).
     pub fn n_drones(&self) -> usize {
         self.n_groups.saturating_mul(self.drones_per_group)
+    }
+
+    // The nominal formation geometry (SPEC §1) is a pure function of this configuration;
+    // `world::formation::Formation` holds it and moves it at v_c.
+
+    /// Offset of each drone's slot from its subgroup centre, m, for drone i = g·M + j (slot j
+    /// of subgroup g): M = 4 gives the paper's diamond (+a,0,0), (0,+a,0), (−a,0,0), (0,−a,0);
+    /// in general a regular M-gon of circumradius a = `slot_spacing_m` in the horizontal
+    /// plane, first vertex on +x (M = 1: the centre itself). N entries.
+    pub fn slot_offsets(&self) -> Vec<Vector3<f64>> {
+        let (g_n, m) = (self.n_groups, self.drones_per_group);
+        let a = self.slot_spacing_m;
+        let base: Vec<Vector3<f64>> = (0..m)
+            .map(|j| {
+                if m == 1 {
+                    return Vector3::zeros();
+                }
+                let th = 2.0 * std::f64::consts::PI * j as f64 / m as f64;
+                // Exact zeros for the diamond's axis-aligned vertices.
+                let (s, c) = th.sin_cos();
+                let snap = |x: f64| if x.abs() < 1e-12 { 0.0 } else { x };
+                Vector3::new(snap(a * c), snap(a * s), 0.0)
+            })
+            .collect();
+        (0..g_n).flat_map(|_| base.iter().copied()).collect()
+    }
+
+    /// Initial centre c_g(0) of each subgroup, m: c_g(0) = front_center − g·group_spacing·x̂
+    /// with one column; with C columns, row r = g / C behind the front and column g mod C
+    /// from the left (+y), the columns `column_spacing_m` apart and centred on the front
+    /// centre's y. G entries.
+    pub fn initial_centers(&self) -> Vec<Vector3<f64>> {
+        let front = Vector3::from(self.front_center_m);
+        (0..self.n_groups)
+            .map(|g| {
+                let c = self.columns.max(1);
+                if c == 1 {
+                    return front - Vector3::new(g as f64 * self.group_spacing_m, 0.0, 0.0);
+                }
+                // Row r = g / C behind the front, column g mod C from the left (+y).
+                let (r, col) = (g / c, g % c);
+                let y = (0.5 * (c - 1) as f64 - col as f64) * self.column_spacing_m;
+                front + Vector3::new(-(r as f64) * self.group_spacing_m, y, 0.0)
+            })
+            .collect()
+    }
+
+    /// Smallest distance between two nominal slots, m (an "impossible formation" has it ≤
+    /// the collision distance). The slots' distances do not change in time (every centre
+    /// moves at v_c), so this is the one at t = 0.
+    pub fn min_slot_distance(&self) -> f64 {
+        let (offsets, centers) = (self.slot_offsets(), self.initial_centers());
+        let m = self.drones_per_group;
+        let slot = |i: usize| centers[i / m] + offsets[i];
+        let n = offsets.len();
+        let mut best = f64::INFINITY;
+        for i in 0..n {
+            for j in (i + 1)..n {
+                best = best.min((slot(i) - slot(j)).norm());
+            }
+        }
+        best
     }
 }
 
@@ -133,7 +196,7 @@ pub struct RandomObstaclesConfig {
     /// and y, m.
     pub converge_point_jitter_m: f64,
     /// An obstacle drawn closer than this to any nominal slot at t = 0 is drawn again (up to
-    /// [`crate::obstacles::MAX_REDRAWS`] times), m. A constant-turn obstacle rewound over a
+    /// [`crate::world::obstacles::MAX_REDRAWS`] times), m. A constant-turn obstacle rewound over a
     /// long crossing time can otherwise start curled up next to the swarm (8.5 m from a drone
     /// in one of 400 `hard` episodes before this option), with no approach to detect.
     /// 0 = off (the `random` preset; no extra draws).
@@ -371,7 +434,7 @@ impl Default for RewardConfig {
     }
 }
 
-/// What each agent observes (SPEC §6; the layout is documented in `observation.rs`).
+/// What each agent observes (SPEC §6; the layout is documented in `env/observation.rs`).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObservationConfig {
@@ -382,7 +445,7 @@ pub struct ObservationConfig {
     /// Horizontal range within which an obstacle's estimate is visible to a drone, m.
     pub obstacle_range_m: f64,
     /// Adds per obstacle slot the time to closest approach and the predicted miss vector
-    /// (see `observation.rs`); off by default (the v0 layout).
+    /// (see `env/observation.rs`); off by default (the v0 layout).
     pub conflict_features: bool,
     /// Which obstacle each slot holds: scenario order (the v0 layout, the default) or the
     /// nearest visible ones (O(1) per drone for scenarios with many obstacles).
@@ -393,7 +456,7 @@ pub struct ObservationConfig {
 }
 
 /// Which obstacle each of the `max_obstacles` observation slots holds (layout in
-/// `observation.rs`).
+/// `env/observation.rs`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ObstacleSlots {
@@ -433,15 +496,25 @@ impl SubgroupFeature {
     }
 }
 
+// The observation layout's sizes are this configuration's contract; the layout itself (which
+// feature sits where) is written by `env::observation`.
 impl ObservationConfig {
-    /// D, the length of one agent's observation for `n_groups` subgroups.
+    /// Entries per obstacle slot: 10, or 14 with `conflict_features`.
+    pub fn per_obstacle(&self) -> usize {
+        if self.conflict_features {
+            14
+        } else {
+            10
+        }
+    }
+
+    /// D, the length of one agent's observation for `n_groups` subgroups:
+    /// 7 + W + 7·K + P·O with W the subgroup feature's width ([`SubgroupFeature::width`]),
+    /// K = `k_neighbors`, P = [`ObservationConfig::per_obstacle`], O = `max_obstacles`.
     pub fn obs_dim(&self, n_groups: usize) -> usize {
-        crate::observation::obs_dim(
-            self.subgroup_feature.width(n_groups),
-            self.k_neighbors,
-            self.max_obstacles,
-            self.conflict_features,
-        )
+        7 + self.subgroup_feature.width(n_groups)
+            + 7 * self.k_neighbors
+            + self.per_obstacle() * self.max_obstacles
     }
 }
 
@@ -473,7 +546,7 @@ pub struct ScenarioConfig {
     /// Radius of the per-encounter "conflict zone", m: an obstacle's encounter runs from the
     /// first step any live drone is within this horizontal distance of the obstacle's
     /// estimate to the last step one is (the expert's trigger zone with its default
-    /// d_trig = 22 m; see [`crate::metrics::EpisodeMetrics::encounter_time_s`]).
+    /// d_trig = 22 m; see [`crate::env::metrics::EpisodeMetrics::encounter_time_s`]).
     pub encounter_radius_m: f64,
     /// Ts, sampling period, s.
     pub ts: f64,
@@ -626,6 +699,12 @@ impl ScenarioConfig {
         self.observation
             .max_obstacles
             .max(self.max_obstacle_count())
+    }
+
+    /// S, the length of the global state: 7·N + 13·O_s + 1 with O_s =
+    /// [`ScenarioConfig::state_obstacle_slots`] (layout in `env::observation`).
+    pub fn state_dim(&self) -> usize {
+        7 * self.n_drones() + 13 * self.state_obstacle_slots() + 1
     }
 
     /// Parses JSON (unknown fields are rejected) and validates.
@@ -837,8 +916,7 @@ impl ScenarioConfig {
         }
 
         // Impossible formations: slots closer than the collision distance.
-        let f = crate::formation::Formation::new(s);
-        let min_d = f.min_slot_distance();
+        let min_d = s.min_slot_distance();
         if min_d <= self.drone_collision_distance_m {
             return Err(ConfigError::new(
                 "swarm.slot_spacing_m",

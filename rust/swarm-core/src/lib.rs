@@ -4,31 +4,22 @@
 //! Sineglazov & Taranov) flying in formation through moving obstacles that are sensed with
 //! noise and tracked by constant-velocity Kalman filters.
 //!
-//! The seam follows PettingZoo MPE / VMAS: [`world`] knows physics and estimation,
-//! [`config`] is the scenario as data, and [`env`] turns a world into observations, rewards
-//! and terminations. Frames: x forward, y left, z up; SI units.
+//! The modules follow the pipeline, one stage each (the seam follows PettingZoo MPE / VMAS):
+//! - [`world`]: physics — formation, drone dynamics, obstacles, collisions, the spatial grid;
+//! - [`sensing`]: estimation — the obstacle measurements' Kalman filters;
+//! - [`control`]: the controllers — MPC, PSO, repulsion, the PSO-MPC expert, the safety shield;
+//! - [`env`](mod@env): the environment — observations, rewards, terminations, metrics, the batch;
+//! - [`config`]: the scenario as data, read by every stage; [`render`]: frames of an episode.
+//!
+//! [`rng`] and [`error`] serve them all. Frames: x forward, y left, z up; SI units.
 
-pub mod batch;
-pub mod collision;
 pub mod config;
-pub mod dynamics;
+pub mod control;
 pub mod env;
 pub mod error;
-pub mod expert;
-pub mod expert_bench;
-pub mod formation;
-pub mod kalman;
-pub mod metrics;
-pub mod mpc;
-pub mod mpc_fast;
-pub mod observation;
-pub mod obstacles;
-pub mod pso;
 pub mod render;
-pub mod repulsion;
 pub mod rng;
-pub mod shield;
-pub mod spatial;
+pub mod sensing;
 pub mod world;
 
 pub use config::ScenarioConfig;

@@ -3,8 +3,8 @@
 
 use nalgebra::Vector3;
 use swarm_core::config::{ObstacleSpec, ObstaclesConfig, RandomObstaclesConfig, WindConfig};
-use swarm_core::dynamics::closed_form;
-use swarm_core::kalman::CvKalman;
+use swarm_core::sensing::kalman::CvKalman;
+use swarm_core::world::dynamics::closed_form;
 use swarm_core::world::World;
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
@@ -378,7 +378,7 @@ fn encounter_metrics_match_the_geometry() {
 
 #[test]
 fn encounter_pso_runs_are_attributed_by_time() {
-    use swarm_core::expert::{run_episode, Expert, ExpertConfig};
+    use swarm_core::control::expert::{run_episode, Expert, ExpertConfig};
     for ex in [ExpertConfig::paper(), ExpertConfig::adaptive()] {
         let mut env = SwarmEnv::new(ScenarioConfig::paper(), 0).unwrap();
         env.reset(Some(0));

@@ -1,8 +1,8 @@
 //! The hybrid PSO-MPC expert in closed loop: schedule, return, safety, fallback, config.
 
 use swarm_core::config::{MotionModel, ObstacleSpec, ObstaclesConfig};
+use swarm_core::control::expert::{Ablation, Expert, ExpertConfig, Phase};
 use swarm_core::env::Status;
-use swarm_core::expert::{Ablation, Expert, ExpertConfig, Phase};
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 mod common;
@@ -136,7 +136,7 @@ fn conflict_free_zone_entry_returns_exactly_zero_shift() {
         let (env, tr) = episode(cfg.clone(), ex.clone(), 0);
         let c = env.metrics().controller.unwrap();
         assert!(c.pso_runs >= 1);
-        if ex.variant == swarm_core::expert::Variant::Paper {
+        if ex.variant == swarm_core::control::expert::Variant::Paper {
             // Δc is horizontal; the paper's climb rule still lifts the front subgroup.
             assert!(tr.shift.chunks(3).all(|s| s[0] == 0.0 && s[1] == 0.0));
         } else {
@@ -175,8 +175,8 @@ fn head_on_pso_finds_a_clearing_shift() {
         // that keeps flying hits the middle/rear subgroups; the adaptive variant avoids it.
         let m = env.metrics();
         match ex.variant {
-            swarm_core::expert::Variant::Adaptive => assert_eq!(m.collisions, 0, "{m:?}"),
-            swarm_core::expert::Variant::Paper => {
+            swarm_core::control::expert::Variant::Adaptive => assert_eq!(m.collisions, 0, "{m:?}"),
+            swarm_core::control::expert::Variant::Paper => {
                 let dead_front = (0..4).filter(|&i| !env.alive()[i]).count();
                 assert_eq!(dead_front, 0, "the front subgroup is protected by eq. 7");
             }
@@ -271,7 +271,7 @@ fn bad_expert_configs_name_the_field() {
         ),
         (
             ExpertConfig {
-                pso: swarm_core::pso::PsoParams {
+                pso: swarm_core::control::pso::PsoParams {
                     particles: 0,
                     ..Default::default()
                 },
@@ -321,7 +321,10 @@ fn unparsable_expert_json_names_the_field() {
     }
     // Valid JSON still parses (missing fields take their defaults).
     let ok = ExpertConfig::from_json(r#"{"mpc_solver": "clarabel"}"#).unwrap();
-    assert_eq!(ok.mpc_solver, swarm_core::mpc::MpcSolverKind::Clarabel);
+    assert_eq!(
+        ok.mpc_solver,
+        swarm_core::control::mpc::MpcSolverKind::Clarabel
+    );
 }
 
 #[test]
@@ -344,7 +347,7 @@ fn experts_share_one_fast_mpc_model_when_it_fits() {
     assert!(!Arc::ptr_eq(c.fast_model().unwrap(), &m));
     // Clarabel has none.
     let cl = ExpertConfig {
-        mpc_solver: swarm_core::mpc::MpcSolverKind::Clarabel,
+        mpc_solver: swarm_core::control::mpc::MpcSolverKind::Clarabel,
         ..ExpertConfig::adaptive()
     };
     assert!(Expert::new_sharing(cl, &env, Some(&m))

@@ -5,9 +5,9 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
+use swarm_core::control::expert::{Expert, ExpertConfig};
+use swarm_core::control::mpc::MpcSolverKind;
 use swarm_core::env::Status;
-use swarm_core::expert::{Expert, ExpertConfig};
-use swarm_core::mpc::MpcSolverKind;
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 struct Counting;

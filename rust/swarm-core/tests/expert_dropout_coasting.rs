@@ -3,7 +3,7 @@
 //! it the belief is the filter's straight-line prediction and ω̂ decays to 0.
 
 use swarm_core::config::{MotionModel, ObstacleSpec, ObstaclesConfig};
-use swarm_core::expert::{Expert, ExpertConfig};
+use swarm_core::control::expert::{Expert, ExpertConfig};
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 /// One obstacle turning at 0.25 rad/s at 12 m/s far to the side of the swarm (no avoidance),

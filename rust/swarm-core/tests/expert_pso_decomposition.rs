@@ -7,7 +7,7 @@
 //!   so they must give the same plans, bit for bit.
 //! * On large swarms the per-subgroup method must not add collisions.
 
-use swarm_core::expert::{Expert, ExpertConfig, PsoDecomposition, Trace};
+use swarm_core::control::expert::{Expert, ExpertConfig, PsoDecomposition, Trace};
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 mod common;
@@ -20,7 +20,7 @@ fn with(mut ex: ExpertConfig, d: PsoDecomposition) -> ExpertConfig {
 
 struct Flown {
     trace: Trace,
-    metrics: swarm_core::metrics::EpisodeMetrics,
+    metrics: swarm_core::env::metrics::EpisodeMetrics,
     pso_runs: usize,
 }
 

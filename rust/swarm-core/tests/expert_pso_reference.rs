@@ -4,7 +4,7 @@
 //! every drone position, applied acceleration, commanded shift and PSO decision of every step —
 //! while the culled version evaluates fewer penalty terms.
 
-use swarm_core::expert::{run_episode, Expert, ExpertConfig, Trace};
+use swarm_core::control::expert::{run_episode, Expert, ExpertConfig, Trace};
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 mod common;
@@ -99,7 +99,7 @@ fn culled_fitness_is_bit_identical_for_a_larger_swarm_and_no_prediction() {
     assert!(runs > 5, "PSO barely ran ({runs})");
     assert!(fast < reference);
     let ex = ExpertConfig {
-        ablation: swarm_core::expert::Ablation::NoPrediction,
+        ablation: swarm_core::control::expert::Ablation::NoPrediction,
         ..ExpertConfig::adaptive()
     };
     let (runs, _, _) = compare(&ScenarioConfig::random(), &ex, 0..8);

@@ -4,7 +4,7 @@
 //! off (or in the paper variant) nothing changes by a single bit.
 
 use swarm_core::config::{MotionModel, ObstacleSpec, ObstaclesConfig};
-use swarm_core::expert::{conflict_within, Expert, ExpertConfig, Phase, Trace};
+use swarm_core::control::expert::{conflict_within, Expert, ExpertConfig, Phase, Trace};
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 mod common;

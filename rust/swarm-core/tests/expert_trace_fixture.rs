@@ -13,8 +13,8 @@
 //! recorded at main `68a55e1` (before the PSO culling, the batched PSO draws and the per-step
 //! report) with `SWARM_RECORD_EXPERT_FIXTURE=fast`.
 
-use swarm_core::expert::{run_episode, Ablation, Expert, ExpertConfig, Trace};
-use swarm_core::mpc::MpcSolverKind;
+use swarm_core::control::expert::{run_episode, Ablation, Expert, ExpertConfig, Trace};
+use swarm_core::control::mpc::MpcSolverKind;
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 const FIXTURE: &str = concat!(

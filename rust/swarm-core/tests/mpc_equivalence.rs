@@ -34,8 +34,8 @@
 use nalgebra::{DMatrix, DVector};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use swarm_core::expert::{run_episode, Expert, ExpertConfig, MpcInstance};
-use swarm_core::mpc::{DroneMpc, Mpc, MpcParams, MpcSolver, MpcSolverKind, MpcStatus};
+use swarm_core::control::expert::{run_episode, Expert, ExpertConfig, MpcInstance};
+use swarm_core::control::mpc::{DroneMpc, Mpc, MpcParams, MpcSolver, MpcSolverKind, MpcStatus};
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 fn simulate(p: &MpcParams, x0: &[f64; 6], u: &[f64]) -> Vec<[f64; 6]> {
@@ -335,7 +335,7 @@ fn fast_backend_matches_clarabel_on_recorded_and_random_instances() {
 /// * PSO runs within ±5 per episode (measured max 2).
 #[test]
 fn closed_loop_random_scenarios_same_outcome_with_either_backend() {
-    use swarm_core::expert::evaluate_seeds;
+    use swarm_core::control::expert::evaluate_seeds;
     let sc = ScenarioConfig::random();
     let seeds: Vec<u64> = (0..100).collect();
     // The tolerances below were measured on the adaptive expert before issue 8's defaults;

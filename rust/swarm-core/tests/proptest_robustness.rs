@@ -7,10 +7,10 @@
 //! failure too.
 
 use proptest::prelude::*;
-use swarm_core::batch::BatchEnv;
 use swarm_core::config::{
     MotionModel, ObstacleSpec, ObstaclesConfig, RandomObstaclesConfig, ScenarioConfig,
 };
+use swarm_core::env::batch::BatchEnv;
 use swarm_core::SwarmEnv;
 
 fn cases() -> u32 {

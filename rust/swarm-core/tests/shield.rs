@@ -1,11 +1,11 @@
 //! Closed-loop and interface tests of the safety shield.
 
 use nalgebra::Vector3;
-use swarm_core::batch::BatchEnv;
 use swarm_core::config::{MotionModel, ObstacleSpec, ObstaclesConfig};
+use swarm_core::control::shield::{BatchShield, SafetyShield, ShieldConfig};
+use swarm_core::env::batch::BatchEnv;
 use swarm_core::env::Status;
-use swarm_core::kalman::CvKalman;
-use swarm_core::shield::{BatchShield, SafetyShield, ShieldConfig};
+use swarm_core::sensing::kalman::CvKalman;
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 /// The paper swarm with explicit obstacles.
@@ -29,7 +29,7 @@ fn cv(p: [f64; 3], v: [f64; 3]) -> ObstacleSpec {
 fn zero_episode(
     cfg: &ScenarioConfig,
     shield: Option<&mut SafetyShield>,
-) -> (swarm_core::metrics::EpisodeMetrics, Vec<f32>) {
+) -> (swarm_core::env::metrics::EpisodeMetrics, Vec<f32>) {
     let mut env = SwarmEnv::new(cfg.clone(), 7).unwrap();
     env.reset(Some(7));
     let zero = vec![0.0f32; 3 * env.n_drones()];

@@ -5,7 +5,7 @@
 use swarm_core::config::{ObstaclesConfig, ScenarioConfig};
 use swarm_core::env::{Status, SwarmEnv};
 use swarm_core::rng::{stream_rng, uniform, Stream};
-use swarm_core::spatial::PairSearch;
+use swarm_core::world::spatial::PairSearch;
 
 /// FNV-1a, 64 bit: a hash that never changes between Rust releases.
 struct Fnv(u64);

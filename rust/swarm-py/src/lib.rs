@@ -11,11 +11,11 @@ use pyo3::types::{PyBytes, PyDict};
 
 use numpy::PyReadwriteArray1;
 use numpy::PyReadwriteArray2;
-use swarm_core::batch::{BatchEnv, BatchExpert};
+use swarm_core::control::expert::{self, BatchExpert, Expert, ExpertConfig, Trace};
+use swarm_core::control::shield::{BatchShield, SafetyShield, ShieldConfig, ShieldStats};
+use swarm_core::env::batch::BatchEnv;
 use swarm_core::env::{Status, SwarmEnv};
 use swarm_core::error::{ConfigError, EnvError};
-use swarm_core::expert::{self, Expert, ExpertConfig, Trace};
-use swarm_core::shield::{BatchShield, SafetyShield, ShieldConfig, ShieldStats};
 use swarm_core::ScenarioConfig;
 
 fn config_err(e: ConfigError) -> PyErr {
@@ -34,7 +34,7 @@ fn env_err(e: EnvError) -> PyErr {
 /// `response_delay_s` when there was no trigger / no response) become `None`.
 fn metrics_dict<'py>(
     py: Python<'py>,
-    m: &swarm_core::metrics::EpisodeMetrics,
+    m: &swarm_core::env::metrics::EpisodeMetrics,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let val = serde_json::to_value(m).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
@@ -204,15 +204,15 @@ impl CoreEnv {
     #[getter]
     fn pair_search(&self) -> &'static str {
         match self.inner.pair_search() {
-            swarm_core::spatial::PairSearch::Grid => "grid",
-            swarm_core::spatial::PairSearch::AllPairs => "all_pairs",
+            swarm_core::world::spatial::PairSearch::Grid => "grid",
+            swarm_core::world::spatial::PairSearch::AllPairs => "all_pairs",
         }
     }
     /// Selects the pair search (`"grid"` or `"all_pairs"`).
     fn set_pair_search(&mut self, v: &str) -> PyResult<()> {
         let s = match v {
-            "grid" => swarm_core::spatial::PairSearch::Grid,
-            "all_pairs" => swarm_core::spatial::PairSearch::AllPairs,
+            "grid" => swarm_core::world::spatial::PairSearch::Grid,
+            "all_pairs" => swarm_core::world::spatial::PairSearch::AllPairs,
             other => {
                 return Err(PyValueError::new_err(format!(
                     "pair_search must be \"grid\" or \"all_pairs\", got {other:?}"
@@ -448,8 +448,9 @@ fn bench_mpc_backends(
     }
     let res = py
         .detach(|| {
-            let (params, inst) = swarm_core::expert_bench::record_instances(&sc, &ex, &seeds)?;
-            swarm_core::expert_bench::time_backends(&params, &inst, repeats)
+            let (params, inst) =
+                swarm_core::control::expert::bench::record_instances(&sc, &ex, &seeds)?;
+            swarm_core::control::expert::bench::time_backends(&params, &inst, repeats)
         })
         .map_err(config_err)?;
     serde_json::to_string(&res).map_err(|e| PyRuntimeError::new_err(e.to_string()))
@@ -477,8 +478,9 @@ fn record_mpc_problems<'py>(
     }
     let (params, inst, [u_fast, u_clarabel]) = py
         .detach(|| {
-            let (params, inst) = swarm_core::expert_bench::record_instances(&sc, &ex, &seeds)?;
-            let sols = swarm_core::expert_bench::solve_instances(&params, &inst)?;
+            let (params, inst) =
+                swarm_core::control::expert::bench::record_instances(&sc, &ex, &seeds)?;
+            let sols = swarm_core::control::expert::bench::solve_instances(&params, &inst)?;
             Ok::<_, ConfigError>((params, inst, sols))
         })
         .map_err(config_err)?;
@@ -615,7 +617,7 @@ impl PyExpert {
 }
 
 /// E worlds stepped in one call (GIL released), auto-reset inside Rust. Rows are drones:
-/// row e·N + i is drone i of world e. See `swarm_core::batch` for the episode-end rule.
+/// row e·N + i is drone i of world e. See `swarm_core::env::batch` for the episode-end rule.
 #[pyclass(module = "swarm_env._core", name = "BatchEnv")]
 struct PyBatchEnv {
     inner: BatchEnv,
@@ -963,7 +965,7 @@ type ShieldOut<'py> = (
     Bound<'py, PyArray1<bool>>,
 );
 
-/// The safety shield (swarm_core::shield) for the drones of a `CoreEnv`: minimally changes
+/// The safety shield (swarm_core::control::shield) for the drones of a `CoreEnv`: minimally changes
 /// proposed normalised actions so the predicted separation from the obstacle estimates and
 /// the neighbours stays above a margin over a short look-ahead.
 #[pyclass(module = "swarm_env._core", name = "Shield")]

@@ -1,7 +1,7 @@
 //! Helpers shared by the expert's integration tests (each test binary uses a subset).
 #![allow(dead_code)]
 
-use swarm_core::expert::{run_episode, Expert, ExpertConfig, Trace};
+use swarm_core::control::expert::{run_episode, Expert, ExpertConfig, Trace};
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 /// One traced closed-loop episode of `ex` on `cfg` from `seed`: the env after it and the trace.

@@ -74,10 +74,10 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::batch::BatchEnv;
-use crate::dynamics::action_to_accel;
+use crate::env::batch::BatchEnv;
 use crate::env::{Status, SwarmEnv};
 use crate::error::{ConfigError, EnvError};
+use crate::world::dynamics::action_to_accel;
 
 /// One world's share of a batched filter: its index, its shield, its output actions and its
 /// intervention / infeasibility flags.

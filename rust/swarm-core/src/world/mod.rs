@@ -1,16 +1,26 @@
 //! The world: true drone and obstacle states, sensing and estimation, advanced one step at a
 //! time. It knows physics and estimation only; what agents observe and how they are scored
-//! lives in `observation.rs`, `reward.rs` and `env.rs`.
+//! is the env's (the `env` stage: observations, rewards, terminations).
+//!
+//! The world and physics stage: [`formation`] (the nominal slots), [`dynamics`] (the drones'
+//! double integrator), [`obstacles`] (motion models), [`collision`] (continuous closest
+//! approach) and [`spatial`] (the grid behind every pairwise computation); the [`World`] here
+//! owns their state and the obstacle filters of [`crate::sensing`].
+
+pub mod collision;
+pub mod dynamics;
+pub mod formation;
+pub mod obstacles;
+pub mod spatial;
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::config::ScenarioConfig;
-use crate::dynamics;
-use crate::formation::Formation;
-use crate::kalman::CvKalman;
-use crate::obstacles::{self, Obstacle};
 use crate::rng::{normal, EpisodeRngs};
+use crate::sensing::kalman::CvKalman;
+use formation::Formation;
+use obstacles::Obstacle;
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct World {

@@ -6,7 +6,7 @@
 //! prediction within 1.5 s; along the arc the prediction follows it.
 //!
 //! Units: m, s, rad; world frame; ω > 0 turns counter-clockwise seen from +z (the sign of
-//! [`crate::obstacles::MotionModel::ConstantTurn`]).
+//! [`crate::world::obstacles::MotionModel::ConstantTurn`]).
 
 use nalgebra::Vector3;
 
@@ -180,8 +180,8 @@ impl TurnAnchor {
 mod tests {
     use super::*;
     use crate::config::MotionModel;
-    use crate::obstacles::Obstacle;
     use crate::rng::{stream_rng, Stream};
+    use crate::world::obstacles::Obstacle;
 
     fn turning(w: f64) -> Obstacle {
         Obstacle {

@@ -241,7 +241,7 @@ mod tests {
     fn sane_on_a_manoeuvring_track() {
         // A constant-turn target (ω = 0.2 rad/s, 8 m/s): the CV filter lags but stays bounded.
         use crate::config::MotionModel;
-        use crate::obstacles::Obstacle;
+        use crate::world::obstacles::Obstacle;
         let mut o = Obstacle {
             pos: Vector3::new(0.0, 0.0, 10.0),
             vel: Vector3::new(8.0, 0.0, 0.0),

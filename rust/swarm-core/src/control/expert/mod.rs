@@ -8,7 +8,7 @@
 //! the true obstacle states.
 //!
 //! What differs between the two variants (`variant`) is a `Planner`
-//! (`PaperPlanner`, `AdaptivePlanner`, in `expert/planner.rs`): the dimension and bounds of
+//! (`PaperPlanner`, `AdaptivePlanner`, in `control/expert/planner.rs`): the dimension and bounds of
 //! Δc, the PSO fitness, how the plan becomes references and where the return pulls to. The
 //! controller below runs the steps once for both, through the `AnyPlanner` enum (static
 //! dispatch). Variants and ablations (`ablation`) are selected by configuration:
@@ -28,18 +28,22 @@ use std::time::Instant;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::dynamics::saturate;
+use crate::control::mpc::{
+    FastMpcModel, Mpc, MpcError, MpcParams, MpcSolver, MpcSolverKind, MpcStatus,
+};
+use crate::control::pso::{Pso, PsoError, PsoParams};
+use crate::control::repulsion;
+use crate::env::metrics::ControllerReport;
 use crate::env::{Status, SwarmEnv};
 use crate::error::{ConfigError, EnvError};
-use crate::metrics::ControllerReport;
-use crate::mpc::{Mpc, MpcError, MpcParams, MpcSolver, MpcSolverKind, MpcStatus};
-use crate::mpc_fast::FastMpcModel;
-use crate::pso::{Pso, PsoError, PsoParams};
-use crate::repulsion;
+use crate::world::dynamics::saturate;
 use crate::world::World;
 
+mod batch;
+pub mod bench;
 mod planner;
 mod turn;
+pub use batch::BatchExpert;
 use planner::{AnyPlanner, Dims, Search, Situation};
 use turn::{TurnAnchor, TurnRate};
 
@@ -163,7 +167,7 @@ pub struct ExpertConfig {
     pub pd_kd: f64,
     /// Commanded u_z above which the front subgroup counts as responding, m/s².
     pub response_threshold_mps2: f64,
-    /// MPC backend: `"fast"` (default, exact structure-exploiting solver, [`crate::mpc_fast`])
+    /// MPC backend: `"fast"` (default, exact structure-exploiting solver, [`crate::control::mpc::fast`])
     /// or `"clarabel"` (the interior-point reference). Both solve the same QP (eq. 10–12).
     pub mpc_solver: MpcSolverKind,
     // -- Adaptive variant only (issue 8); the paper variant ignores these fields. Each has an
@@ -206,7 +210,7 @@ pub struct ExpertConfig {
     /// Turn-aware prediction: the trigger, the fitness and the delay compensation extrapolate
     /// each estimate along a horizontal constant-rate turn at ω̂_j, the averaged (0.5 s)
     /// heading rate of the filter's velocity estimate, instead of a straight line
-    /// (`expert/turn.rs`; false = off: constant velocity, eq. 4).
+    /// (`control/expert/turn.rs`; false = off: constant velocity, eq. 4).
     pub turn_prediction: bool,
     /// N_s of the fitness's tracking model, steps (0 = off: the legacy model, the reference
     /// ramping linearly to the candidate in N_h steps and the tracking error decaying
@@ -224,7 +228,7 @@ pub struct ExpertConfig {
     /// estimates â_j and ω̂_j are held at their values of the last measurement instead of
     /// decaying to 0 with the filter's frozen velocity, and with `turn_prediction` its
     /// prediction continues the turn from the estimate at that measurement instead of from
-    /// the filter's straight-line prediction (`expert/turn.rs`, `TurnAnchor`; false = off).
+    /// the filter's straight-line prediction (`control/expert/turn.rs`, `TurnAnchor`; false = off).
     pub coast_through_dropouts: bool,
     /// κ of the plan-consistency cost (0 = off): when the held plan has come into conflict
     /// (not on an onset, not in a re-plan) and the PSO searches again, a candidate also
@@ -350,7 +354,7 @@ impl ExpertConfig {
     pub fn repulsion_distance(&self, env: &SwarmEnv) -> f64 {
         if self.clamp_repulsion_to_spacing {
             self.repulsion_distance_m
-                .min(0.9 * env.world.formation.min_slot_distance())
+                .min(0.9 * env.config().swarm.min_slot_distance())
         } else {
             self.repulsion_distance_m
         }
@@ -370,7 +374,7 @@ impl ExpertConfig {
     }
 
     /// The per-drone MPC's parameters (eq. 10–12) for scenario `sc`.
-    pub fn mpc_params(&self, sc: &crate::ScenarioConfig) -> MpcParams {
+    pub fn mpc_params(&self, sc: &crate::config::ScenarioConfig) -> MpcParams {
         MpcParams {
             ts: sc.ts,
             horizon: sc.horizon,
@@ -680,7 +684,7 @@ pub struct Expert {
     max_acc_z: f64,
     mpcs: Vec<Mpc>,
     pso: Pso,
-    /// The variant's planning layer (Δc, fitness, references; `expert/planner.rs`).
+    /// The variant's planning layer (Δc, fitness, references; `control/expert/planner.rs`).
     planner: AnyPlanner,
     /// The PSO's problem of the current step and its scratch.
     search: Search,
@@ -1401,10 +1405,10 @@ pub fn run_episode(
 /// `reset(Some(seed))`, expert in the loop to the end. Timing figures are wall-clock and
 /// include contention between the parallel episodes.
 pub fn evaluate_seeds(
-    scenario: &crate::ScenarioConfig,
+    scenario: &crate::config::ScenarioConfig,
     expert: &ExpertConfig,
     seeds: &[u64],
-) -> Result<Vec<crate::metrics::EpisodeMetrics>, ConfigError> {
+) -> Result<Vec<crate::env::metrics::EpisodeMetrics>, ConfigError> {
     use rayon::prelude::*;
     scenario.validate()?;
     expert.validate()?;

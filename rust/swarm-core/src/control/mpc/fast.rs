@@ -1,8 +1,8 @@
 //! The structure-exploiting MPC backend (`mpc_solver = "fast"`): the same QP as
-//! [`crate::mpc::DroneMpc`] (eq. 10–12), solved exactly without a general-purpose solver.
+//! [`super::clarabel::DroneMpc`] (eq. 10–12), solved exactly without a general-purpose solver.
 //!
 //! # Structure
-//! In the condensed form `J(U) = Uᵀ P U + 2 qᵀ U` (see [`crate::mpc`]) the Hessian only couples
+//! In the condensed form `J(U) = Uᵀ P U + 2 qᵀ U` (see [`super::problem`]) the Hessian only couples
 //! equal axes: `P = H ⊗ I₃` for one `N × N` block `H` (Γ of one axis, `Q`, `R`), the same for x,
 //! y and z, every drone, step and world. The limits of eq. 12 are per step: a disc on
 //! `(u_x(l), u_y(l))` and an interval on `u_z(l)`. So the problem splits into two independent
@@ -49,7 +49,7 @@
 
 use std::sync::Arc;
 
-use crate::mpc::{MpcError, MpcParams, MpcSolution, MpcStatus};
+use super::problem::{MpcError, MpcParams, MpcSolution, MpcSolver, MpcStatus};
 
 /// Newton iterations per group (xy, z) before the solve counts as failed. The recorded
 /// closed-loop problems need ≤ 21 (both groups), random saturating ones ≤ 31
@@ -175,7 +175,7 @@ impl FastMpcModel {
         &self.params
     }
 
-    /// `H` (`N × N`, row-major): `P = H ⊗ I₃` in the interleaved layout of [`crate::mpc`].
+    /// `H` (`N × N`, row-major): `P = H ⊗ I₃` in the interleaved layout of [`super::problem`].
     pub fn hessian_block(&self) -> &[f64] {
         &self.h
     }
@@ -283,7 +283,7 @@ impl FastMpc {
         self.max_iterations = cap;
     }
 
-    /// Solves eq. 10–12 (same contract as [`crate::mpc::DroneMpc::solve`]). `iterations` is
+    /// Solves eq. 10–12 (same contract as [`super::clarabel::DroneMpc::solve`]). `iterations` is
     /// the number of dual Newton iterations over both groups: 0 means the unconstrained
     /// optimum was feasible.
     pub fn solve(&mut self, x0: &[f64; 6], x_ref: &[[f64; 6]]) -> MpcSolution {
@@ -606,10 +606,27 @@ fn dual_newton(
     None
 }
 
+impl MpcSolver for FastMpc {
+    fn solve(&mut self, x0: &[f64; 6], x_ref: &[[f64; 6]]) -> MpcSolution {
+        FastMpc::solve(self, x0, x_ref)
+    }
+    fn solve_full(&mut self, x0: &[f64; 6], x_ref: &[[f64; 6]], u_out: &mut [f64]) -> MpcSolution {
+        FastMpc::solve_full(self, x0, x_ref, u_out)
+    }
+    fn reset_warm_start(&mut self) {
+        FastMpc::reset_warm_start(self)
+    }
+    fn force_failure_for_test(&mut self, on: bool) {
+        FastMpc::force_failure_for_test(self, on)
+    }
+    fn last_was_unconstrained(&self) -> bool {
+        FastMpc::last_was_unconstrained(self)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mpc::MpcStatus;
 
     #[test]
     fn cholesky_solves_a_known_system() {

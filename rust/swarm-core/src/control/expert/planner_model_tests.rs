@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 
 use super::*;
 use crate::config::{ObstaclesConfig, ScenarioConfig};
-use crate::kalman::CvKalman;
+use crate::sensing::kalman::CvKalman;
 
 /// Each filter's estimate of this step as its turning prediction's anchor (no dropout).
 pub(super) fn anchors(w: &World) -> Vec<TurnAnchor> {

@@ -15,8 +15,8 @@ use nalgebra::Vector3;
 
 use super::turn::TurnAnchor;
 use super::{Ablation, ExpertConfig, Variant};
-use crate::kalman::CvKalman;
-use crate::pso::Pso;
+use crate::control::pso::Pso;
+use crate::sensing::kalman::CvKalman;
 use crate::world::World;
 
 /// Scenario constants a planner needs (fixed for an expert's life).
@@ -33,7 +33,7 @@ pub(super) struct Dims {
 
 impl Dims {
     /// The constants of scenario `sc`.
-    pub fn of(sc: &crate::ScenarioConfig) -> Self {
+    pub fn of(sc: &crate::config::ScenarioConfig) -> Self {
         Self {
             n: sc.n_drones(),
             n_groups: sc.swarm.n_groups,

@@ -10,8 +10,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{MotionModel, ObstacleSpec, ObstaclesConfig, RandomObstaclesConfig};
-use crate::formation::Formation;
 use crate::rng::{normal, uniform};
+use crate::world::formation::Formation;
 
 /// The true state of one obstacle.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]

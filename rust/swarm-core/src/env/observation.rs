@@ -44,7 +44,7 @@
 use nalgebra::Vector3;
 
 use crate::config::{ObservationConfig, ObstacleSlots, SubgroupFeature};
-use crate::spatial::UniformGrid;
+use crate::world::spatial::UniformGrid;
 use crate::world::World;
 
 pub const OWN_POS_SCALE: f64 = 10.0;
@@ -59,26 +59,6 @@ pub const CONFLICT_TIME_CAP_S: f64 = 5.0;
 /// Scale of the predicted miss vector, m.
 pub const CONFLICT_MISS_SCALE: f64 = 10.0;
 
-/// Entries per obstacle slot.
-pub fn per_obstacle(conflict_features: bool) -> usize {
-    if conflict_features {
-        14
-    } else {
-        10
-    }
-}
-
-/// Length of one agent's observation with `group_width` subgroup entries (G for the one-hot,
-/// 2 for the grid position: [`SubgroupFeature::width`]).
-pub fn obs_dim(
-    group_width: usize,
-    k: usize,
-    max_obstacles: usize,
-    conflict_features: bool,
-) -> usize {
-    7 + group_width + 7 * k + per_obstacle(conflict_features) * max_obstacles
-}
-
 /// Time to closest approach (clamped to [0, cap]) and the relative position then, for a
 /// relative position `rel` and relative velocity `w` (constant-velocity motion of both).
 pub fn closest_approach(rel: Vector3<f64>, w: Vector3<f64>, cap: f64) -> (f64, Vector3<f64>) {
@@ -89,12 +69,6 @@ pub fn closest_approach(rel: Vector3<f64>, w: Vector3<f64>, cap: f64) -> (f64, V
         0.0
     };
     (t, rel + t * w)
-}
-
-/// Length of the global state with `obstacle_slots` obstacle slots
-/// ([`crate::config::ScenarioConfig::state_obstacle_slots`]).
-pub fn state_dim(n_drones: usize, obstacle_slots: usize) -> usize {
-    7 * n_drones + 13 * obstacle_slots + 1
 }
 
 #[inline]
@@ -122,7 +96,7 @@ pub struct ObstacleView {
 
 impl ObstacleView {
     #[inline]
-    pub fn of(f: &crate::kalman::CvKalman, horizon: usize) -> Self {
+    pub fn of(f: &crate::sensing::kalman::CvKalman, horizon: usize) -> Self {
         Self {
             est: f.position(),
             vel: f.velocity(),
@@ -147,7 +121,7 @@ pub fn write_agent_obs(
     scratch: &mut [(f64, usize)],
     out: &mut [f32],
 ) {
-    let k = crate::spatial::knn_all_pairs(
+    let k = crate::world::spatial::knn_all_pairs(
         &w.pos,
         w.pos[i],
         i,
@@ -164,13 +138,7 @@ pub fn write_agent_obs(
             for o in 0..w.filters.len().min(oc.max_obstacles) {
                 let ob = view(o);
                 if visible(oc, ob.est - p) {
-                    write_obstacle_slot(
-                        oc,
-                        &ob,
-                        p,
-                        v,
-                        &mut out[at + per_obstacle(oc.conflict_features) * o..],
-                    );
+                    write_obstacle_slot(oc, &ob, p, v, &mut out[at + oc.per_obstacle() * o..]);
                 }
             }
         }
@@ -194,7 +162,7 @@ pub fn write_agent_obs(
                 }
                 cand.swap(a, best);
             }
-            let per = per_obstacle(oc.conflict_features);
+            let per = oc.per_obstacle();
             for (a, &(_, o)) in cand[..k].iter().enumerate() {
                 write_obstacle_slot(oc, &view(o), p, v, &mut out[at + per * a..]);
             }
@@ -224,7 +192,7 @@ pub fn write_agent_obs_indexed(
     let at = write_own_and_neighbors(w, i, progress, neighbors, out);
     let oc = &w.cfg.observation;
     let (p, v) = (w.pos[i], w.vel[i]);
-    let per = per_obstacle(oc.conflict_features);
+    let per = oc.per_obstacle();
     // Visible means a horizontal distance < R: within the query square of half-side R.
     match oc.obstacle_slots {
         ObstacleSlots::ScenarioOrder => {
@@ -242,7 +210,7 @@ pub fn write_agent_obs_indexed(
                 if !visible(oc, rel) {
                     return;
                 }
-                crate::spatial::insert_top_k(top, &mut count, k, (horizontal_sq(rel), o));
+                crate::world::spatial::insert_top_k(top, &mut count, k, (horizontal_sq(rel), o));
             });
             for (a, &(_, o)) in top[..count].iter().enumerate() {
                 write_obstacle_slot(oc, &views[o], p, v, &mut out[at + per * a..]);

@@ -5,21 +5,30 @@
 //! (drones, obstacles, measurement, Kalman update) → continuous collision checks → rewards →
 //! terminations (crashed drones leave the episode) → truncation at the time limit →
 //! observations.
+//!
+//! The env stage: [`observation`] (the agent observations and the global state),
+//! [`metrics`] (per-episode figures), [`batch`] (E worlds stepped in one call, with
+//! auto-reset); rewards and terminations are computed here. It reads the world and the
+//! filters' estimates, never a controller.
+
+pub mod batch;
+pub mod metrics;
+pub mod observation;
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::collision::segment_min_distance;
 use crate::config::{ScenarioConfig, MAX_OBSTACLES};
-use crate::dynamics::action_to_accel;
 use crate::error::{ConfigError, EnvError};
-use crate::metrics::{ControllerReport, EpisodeMetrics, MetricsAccumulator};
-use crate::observation::{
-    obstacle_views, state_dim, write_agent_obs, write_agent_obs_indexed, write_state, ObstacleView,
-};
 use crate::rng::EpisodeSeeder;
-use crate::spatial::{slack, PairSearch, UniformGrid};
+use crate::world::collision::segment_min_distance;
+use crate::world::dynamics::action_to_accel;
+use crate::world::spatial::{slack, PairSearch, UniformGrid};
 use crate::world::World;
+use metrics::{ControllerReport, EpisodeMetrics, MetricsAccumulator};
+use observation::{
+    obstacle_views, write_agent_obs, write_agent_obs_indexed, write_state, ObstacleView,
+};
 
 /// Why a drone left the episode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -132,7 +141,7 @@ impl SwarmEnv {
         cfg.validate()?;
         let n = cfg.n_drones();
         let od = cfg.observation.obs_dim(cfg.swarm.n_groups);
-        let sd = state_dim(n, cfg.state_obstacle_slots());
+        let sd = cfg.state_dim();
         let ring = (cfg.horizon + 1) * cfg.max_obstacle_count();
         let mut seeder = EpisodeSeeder::new(seed);
         let episode_seed = seeder.next_seed();
@@ -728,18 +737,14 @@ impl SwarmEnv {
         let n = cfg.n_drones();
         let o_max = cfg.max_obstacle_count();
         let od = cfg.observation.obs_dim(cfg.swarm.n_groups);
-        if w.formation != crate::formation::Formation::new(&cfg.swarm) {
+        if w.formation != crate::world::formation::Formation::new(&cfg.swarm) {
             return Err(bad(
                 "world.formation",
                 "does not match the swarm configuration".into(),
             ));
         }
         len("obs_dim", self.obs_dim, od)?;
-        len(
-            "state_dim",
-            self.state_dim,
-            state_dim(n, cfg.state_obstacle_slots()),
-        )?;
+        len("state_dim", self.state_dim, cfg.state_dim())?;
         for (what, got) in [
             ("world.pos", w.pos.len()),
             ("world.vel", w.vel.len()),

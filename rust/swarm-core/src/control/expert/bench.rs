@@ -5,11 +5,12 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use super::{run_episode, Expert, ExpertConfig, MpcInstance};
+use crate::config::ScenarioConfig;
+use crate::control::mpc::{Mpc, MpcParams, MpcSolver, MpcSolverKind, MpcStatus};
+use crate::env::metrics::percentiles;
+use crate::env::SwarmEnv;
 use crate::error::ConfigError;
-use crate::expert::{run_episode, Expert, ExpertConfig, MpcInstance};
-use crate::metrics::percentiles;
-use crate::mpc::{Mpc, MpcParams, MpcSolver, MpcSolverKind, MpcStatus};
-use crate::{ScenarioConfig, SwarmEnv};
 
 /// Per-solve timing of one MPC backend over a set of recorded problems.
 #[derive(Clone, Debug, Serialize)]

@@ -1,10 +1,11 @@
 //! Formation geometry (SPEC §1): G subgroups of M drones around nominal centres that move at
 //! the cruise velocity v_c. Drone i = g·M + j sits in slot j of subgroup g (g = 0 is the front).
 //!
-//! Slot offsets: M = 4 gives the paper's diamond (+a,0,0), (0,+a,0), (−a,0,0), (0,−a,0); in
-//! general a regular M-gon of circumradius a in the horizontal plane, first vertex on +x
-//! (M = 1: the centre itself). Centres: c_g(0) = front_center − g·group_spacing·x̂,
-//! c_g(k) = c_g(0) + k·Ts·v_c.
+//! The nominal geometry is a pure function of the swarm's configuration: the slot offsets
+//! ([`SwarmConfig::slot_offsets`]: the paper's diamond for M = 4, a regular M-gon in general),
+//! the initial centres c_g(0) ([`SwarmConfig::initial_centers`]) and the smallest slot
+//! distance ([`SwarmConfig::min_slot_distance`]). A [`Formation`] holds them and moves the
+//! centres: c_g(k) = c_g(0) + k·Ts·v_c.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -33,38 +34,13 @@ fn one() -> usize {
 }
 
 impl Formation {
+    /// The formation of `cfg` (its geometry is the configuration's: see the module docs).
     pub fn new(cfg: &SwarmConfig) -> Self {
-        let (g_n, m) = (cfg.n_groups, cfg.drones_per_group);
-        let a = cfg.slot_spacing_m;
-        let base: Vec<Vector3<f64>> = (0..m)
-            .map(|j| {
-                if m == 1 {
-                    return Vector3::zeros();
-                }
-                let th = 2.0 * std::f64::consts::PI * j as f64 / m as f64;
-                // Exact zeros for the diamond's axis-aligned vertices.
-                let (s, c) = th.sin_cos();
-                let snap = |x: f64| if x.abs() < 1e-12 { 0.0 } else { x };
-                Vector3::new(snap(a * c), snap(a * s), 0.0)
-            })
-            .collect();
-        let front = Vector3::from(cfg.front_center_m);
         Self {
-            n_groups: g_n,
-            per_group: m,
-            offsets: (0..g_n).flat_map(|_| base.iter().copied()).collect(),
-            centers0: (0..g_n)
-                .map(|g| {
-                    let c = cfg.columns.max(1);
-                    if c == 1 {
-                        return front - Vector3::new(g as f64 * cfg.group_spacing_m, 0.0, 0.0);
-                    }
-                    // Row r = g / C behind the front, column g mod C from the left (+y).
-                    let (r, col) = (g / c, g % c);
-                    let y = (0.5 * (c - 1) as f64 - col as f64) * cfg.column_spacing_m;
-                    front + Vector3::new(-(r as f64) * cfg.group_spacing_m, y, 0.0)
-                })
-                .collect(),
+            n_groups: cfg.n_groups,
+            per_group: cfg.drones_per_group,
+            offsets: cfg.slot_offsets(),
+            centers0: cfg.initial_centers(),
             columns: cfg.columns.max(1),
             cruise: Vector3::from(cfg.cruise_velocity_mps),
         }
@@ -115,18 +91,6 @@ impl Formation {
         let s: Vector3<f64> = self.centers0.iter().sum();
         s / self.n_groups as f64 + self.cruise * t
     }
-
-    /// Smallest distance between two slots (an "impossible formation" has it ≤ collision distance).
-    pub fn min_slot_distance(&self) -> f64 {
-        let n = self.n_drones();
-        let mut best = f64::INFINITY;
-        for i in 0..n {
-            for j in (i + 1)..n {
-                best = best.min((self.slot(i, 0.0) - self.slot(j, 0.0)).norm());
-            }
-        }
-        best
-    }
 }
 
 #[cfg(test)]
@@ -135,7 +99,8 @@ mod tests {
 
     #[test]
     fn paper_diamond_and_cruise() {
-        let f = Formation::new(&SwarmConfig::default());
+        let cfg = SwarmConfig::default();
+        let f = Formation::new(&cfg);
         assert_eq!(f.n_drones(), 12);
         let a = 3.0;
         let expect = [[a, 0.0], [0.0, a], [-a, 0.0], [0.0, -a]];
@@ -149,7 +114,7 @@ mod tests {
         assert!((f.center(2, 16.0) - Vector3::new(240.0, 0.0, 10.0)).norm() < 1e-12);
         assert_eq!(f.group_of(5), 1);
         // Rear slot of one diamond to the front slot of the next: 10 − 2·3 = 4 m (< 3√2).
-        assert!((f.min_slot_distance() - 4.0).abs() < 1e-12);
+        assert!((cfg.min_slot_distance() - 4.0).abs() < 1e-12);
     }
 
     #[test]

@@ -18,10 +18,9 @@
 use rayon::prelude::*;
 
 use crate::config::ScenarioConfig;
+use crate::env::metrics::EpisodeMetrics;
 use crate::env::{Cause, Status, SwarmEnv};
 use crate::error::{ConfigError, EnvError};
-use crate::expert::{Expert, ExpertConfig};
-use crate::metrics::EpisodeMetrics;
 
 /// Figures of a finished episode of one world.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -194,6 +193,16 @@ impl BatchEnv {
     pub fn world(&self, e: usize) -> &SwarmEnv {
         &self.slots[e].env
     }
+    /// The worlds' envs in order, mutably, for a controller acting on every world (the
+    /// expert records its figures into an env's report and draws from its random stream:
+    /// `control::expert::BatchExpert`). Step and reset the worlds through the batch.
+    pub fn worlds_mut(&mut self) -> impl ExactSizeIterator<Item = &mut SwarmEnv> {
+        self.slots.iter_mut().map(|s| &mut s.env)
+    }
+    /// [`BatchEnv::worlds_mut`] as a parallel iterator (rayon).
+    pub fn par_worlds_mut(&mut self) -> impl IndexedParallelIterator<Item = &mut SwarmEnv> {
+        self.slots.par_iter_mut().map(|s| &mut s.env)
+    }
 
     /// Resets every world: `Some(seeds)` reseeds world e with `seeds[e]`, `None` continues
     /// each world's seed sequence.
@@ -295,52 +304,6 @@ impl BatchEnv {
     /// Why each drone of world e left in the last step of the episode that ended.
     pub fn final_causes(&self, e: usize) -> &[Cause] {
         &self.slots[e].final_causes
-    }
-}
-
-/// One expert per world, acting on a [`BatchEnv`] (in parallel over worlds).
-pub struct BatchExpert {
-    experts: Vec<Expert>,
-    actions: Vec<f32>,
-}
-
-impl BatchExpert {
-    pub fn new(cfg: &ExpertConfig, batch: &BatchEnv) -> Result<Self, ConfigError> {
-        // One fast-MPC model for all worlds (same scenario), not one per world.
-        let mut experts: Vec<Expert> = Vec::with_capacity(batch.slots.len());
-        for s in &batch.slots {
-            let model = experts.first().and_then(|e| e.fast_model().cloned());
-            experts.push(Expert::new_sharing(cfg.clone(), &s.env, model.as_ref())?);
-        }
-        Ok(Self {
-            actions: vec![0.0; 3 * batch.rows()],
-            experts,
-        })
-    }
-
-    /// The expert's actions for every row (rows × 3) for the batch's current state.
-    pub fn act(&mut self, batch: &mut BatchEnv) -> Result<&[f32], EnvError> {
-        let n3 = 3 * batch.n;
-        let run =
-            |((ex, slot), out): ((&mut Expert, &mut Slot), &mut [f32])| -> Result<(), EnvError> {
-                out.copy_from_slice(ex.act(&mut slot.env)?);
-                Ok(())
-            };
-        // A control step costs ~1 ms per world (12 MPC solves): parallel pays from 2 worlds.
-        if self.experts.len() >= 2 {
-            self.experts
-                .par_iter_mut()
-                .zip(batch.slots.par_iter_mut())
-                .zip(self.actions.par_chunks_mut(n3))
-                .try_for_each(run)?;
-        } else {
-            self.experts
-                .iter_mut()
-                .zip(batch.slots.iter_mut())
-                .zip(self.actions.chunks_mut(n3))
-                .try_for_each(run)?;
-        }
-        Ok(&self.actions)
     }
 }
 

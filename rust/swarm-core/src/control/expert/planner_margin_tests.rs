@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 
 use super::*;
 use crate::config::{ObstaclesConfig, ScenarioConfig};
-use crate::kalman::CvKalman;
+use crate::sensing::kalman::CvKalman;
 
 fn penalty(ex: &ExpertConfig, init_vel_std: f64, accel: f64, dz: f64) -> f64 {
     let sc = ScenarioConfig {
