@@ -13,7 +13,7 @@ import numpy as np
 
 from swarm_env import evaluate as ev
 from swarm_env import protocol
-from swarm_env.sb3_policy import write_sidecar
+from swarm_env.integrations.sb3 import write_sidecar
 
 
 def base_parser(description: str, out_default: str) -> argparse.ArgumentParser:

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Held-out `hard` evaluation of the committed models trained on `random` (3 obstacle slots;
 # `hard` has 5): each sees the 3 nearest visible obstacle estimates (--obstacle-slots nearest,
-# swarm_env.policy_runner.NearestObstacles), unshielded and shielded, on seeds 1,000,000–1,000,099,
+# swarm_env.integrations.policy_runner.NearestObstacles), unshielded and shielded, on seeds 1,000,000–1,000,099,
 # then the experts on the same seeds and the aggregate tables (baselines/tables.sh).
 #
 #   bash baselines/eval_hard.sh                      # PPO, PPO margin 3 m, MAPPO, residual PPO × seeds 0 1 2

@@ -135,7 +135,7 @@ def main(argv=None) -> int:
 
     from swarm_env import _core
     from swarm_env.expert import expert_config
-    from swarm_env.sb3_policy import NumpyActor
+    from swarm_env.integrations.sb3 import NumpyActor
     from swarm_env.vector import SwarmVecEnv
 
     torch.set_num_threads(args.torch_threads)

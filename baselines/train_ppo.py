@@ -9,7 +9,7 @@
 Writes <out>/ppo.zip (+ .swarm.json), <out>/ppo_curve.png, the final evaluation table
 (<out>/eval_ppo.{csv,json}) on 100 held-out random scenarios, and optional TensorBoard logs.
 
-``--critic state`` trains swarm_env.mappo.CentralCriticPolicy: the shared actor reads each drone's
+``--critic state`` trains swarm_env.integrations.sb3_mappo.CentralCriticPolicy: the shared actor reads each drone's
 own observation, the critic the world's global state as well (rows of SwarmVecEnv with
 observe_state=True). ``--residual EXPERT`` makes the learner output a bounded correction
 (``--residual-scale``) on top of the batched expert's action.
@@ -91,7 +91,7 @@ def main(argv=None) -> int:
     policy: object = "MlpPolicy"
     policy_kwargs: dict = {"net_arch": list(args.net), "log_std_init": args.log_std_init}
     if args.critic == "state":
-        from swarm_env.mappo import CentralCriticPolicy
+        from swarm_env.integrations.sb3_mappo import CentralCriticPolicy
 
         policy = CentralCriticPolicy
         policy_kwargs["local_obs_dim"] = raw.local_obs_dim

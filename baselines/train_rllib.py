@@ -8,7 +8,7 @@
 
 One RLModule ``"shared"`` flies every drone (``policy_mapping_fn`` → ``"shared"``). Env runners
 (``--env-runners``, Ray actors placed anywhere in the cluster) each step ``--envs-per-runner``
-worlds: ``--adapter batch`` (default) steps the Rust batch (swarm_env.rllib_env.SwarmBatchEnvRunner),
+worlds: ``--adapter batch`` (default) steps the Rust batch (swarm_env.integrations.rllib.SwarmBatchEnvRunner),
 ``--adapter pettingzoo`` RLlib's MultiAgentEnvRunner over ParallelPettingZooEnv. The learner
 (PPO updates) runs in this driver process, or with ``--num-learners L`` in L learner actors
 (one CPU each, anywhere in the cluster, ``--learner-resource`` pins them) that train
@@ -211,7 +211,7 @@ def main(argv=None) -> int:
 
     prior: dict = {}
     if args.resume:
-        from swarm_env.rllib_policy import read_sidecar
+        from swarm_env.integrations.rllib_policy import read_sidecar
 
         if not Path(args.resume).is_dir():
             p.error(f"--resume {args.resume!r}: no checkpoint directory there")
@@ -230,14 +230,14 @@ def main(argv=None) -> int:
 
     from ray.rllib.algorithms.algorithm import Algorithm
 
-    from swarm_env import rllib_env
-    from swarm_env.rllib_policy import write_sidecar
+    from swarm_env.integrations import rllib
+    from swarm_env.integrations.rllib_policy import write_sidecar
 
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     logdir = Path(args.tensorboard).resolve() if args.tensorboard else out / "logs"
     logdir.mkdir(parents=True, exist_ok=True)
-    cfg = rllib_env.ppo_config(
+    cfg = rllib.ppo_config(
         args.adapter,
         common.scenario(args),
         training_seed=args.seed,
@@ -288,7 +288,7 @@ def main(argv=None) -> int:
             curve.append((steps, ret / 12.0, int(er.get("num_episodes", 0) or 0), crash))
             sampled = sum(er.get("num_agent_steps_sampled", {}).values()) if er.get("num_agent_steps_sampled") else 0
             dt = time.perf_counter() - t0
-            lrn = r.get("learners", {}).get(rllib_env.SHARED, {})
+            lrn = r.get("learners", {}).get(rllib.SHARED, {})
             print(
                 f"iter {it:4d}  agent-steps {steps:>10,}  return/drone {ret / 12.0:8.2f}  crash {crash:5.2f}  "
                 f"vf_loss {float(lrn.get('vf_loss', float('nan'))):8.3f}  {dt:5.1f} s  "
@@ -311,7 +311,7 @@ def main(argv=None) -> int:
         "algo": "PPO (RLlib)",
         "mode": "shared",
         "obs": "local",
-        "module_id": rllib_env.SHARED,
+        "module_id": rllib.SHARED,
         "adapter": args.adapter,
         "training_seed": args.seed,
         "train_world_seeds": protocol.seed_ranges(train_seeds),

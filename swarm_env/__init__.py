@@ -12,6 +12,9 @@ Quick start::
 
     import gymnasium as gym
     genv = gym.make("swarm_env/Swarm-v0")                  # centralised Gymnasium env
+
+The trainer integrations (stable-baselines3, Ray RLlib) are in :mod:`swarm_env.integrations`,
+each behind its extra; importing ``swarm_env`` imports none of them.
 """
 
 from __future__ import annotations

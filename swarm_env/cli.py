@@ -254,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
         choices=["nearest"],
         default=None,
         help="a model trained with fewer obstacle slots than the scenario's (e.g. random's 3 on hard's 5) "
-        "sees the nearest visible obstacle estimates, nearest first (swarm_env.policy_runner.NearestObstacles)",
+        "sees the nearest visible obstacle estimates, nearest first (swarm_env.integrations.policy_runner.NearestObstacles)",
     )
     e.add_argument("--out", default="out", help="directory for the CSV (per episode) and JSON (summary)")
     e.add_argument("--quiet", action="store_true", help="no progress bar")

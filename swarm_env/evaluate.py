@@ -84,13 +84,13 @@ def evaluate(
     """Per-episode metrics of ``policy`` over seeds ``seed … seed+episodes−1``.
 
     ``policy`` is an expert name (:data:`swarm_env.expert.EXPERT_POLICIES`), ``"random"``,
-    ``"sb3:PATH.zip"``, ``"rllib:CHECKPOINT"`` (:mod:`swarm_env.rllib_policy`), or anything else together with ``episode_fn(cfg, seed) -> metrics``.
+    ``"sb3:PATH.zip"``, ``"rllib:CHECKPOINT"`` (:mod:`swarm_env.integrations.rllib_policy`), or anything else together with ``episode_fn(cfg, seed) -> metrics``.
     The default seeds are the held-out evaluation scenarios of :mod:`swarm_env.protocol`; an
     SB3 model whose sidecar names training worlds among ``seeds`` is refused (``ValueError``).
     ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters an SB3 policy's actions.
     ``obstacle_slots="nearest"`` lets an sb3:/rllib: model trained with fewer obstacle slots
     than the scenario has see the nearest visible ones
-    (:class:`swarm_env.policy_runner.NearestObstacles`); without it such a model is refused."""
+    (:class:`swarm_env.integrations.policy_runner.NearestObstacles`); without it such a model is refused."""
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ValueError(f"episodes must be an int ≥ 1, got {episodes!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -116,13 +116,13 @@ def evaluate(
             if fn is None and policy == "random":
                 fn = run_random_policy
             elif fn is None and policy.startswith("sb3:"):
-                from swarm_env.sb3_policy import SB3Policy
+                from swarm_env.integrations.sb3 import SB3Policy
 
                 pol = SB3Policy(policy[4:], shield=shield, obstacle_slots=obstacle_slots)
                 check_disjoint(pol.meta, seeds, f"model {policy[4:]}")
                 fn = pol
             elif fn is None and policy.startswith("rllib:"):
-                from swarm_env.rllib_policy import RllibPolicy
+                from swarm_env.integrations.rllib_policy import RllibPolicy
 
                 rpol = RllibPolicy(policy[6:], shield=shield, obstacle_slots=obstacle_slots)
                 check_disjoint(rpol.meta, seeds, f"checkpoint {policy[6:]}")

@@ -19,7 +19,7 @@ observation, so an actor that reads only those is a decentralised policy):
 
 * ``observe_state=True`` appends the world's global state (``S`` entries, the env's
   ``state()``): the input of a centralised critic (MAPPO-style; see
-  :class:`swarm_env.mappo.CentralCriticPolicy`, whose actor reads the first ``D`` entries only).
+  :class:`swarm_env.integrations.sb3_mappo.CentralCriticPolicy`, whose actor reads the first ``D`` entries only).
 * ``residual="pso-mpc"`` (any expert policy name) makes the learner's action a bounded
   correction of the expert's: the batched expert runs alongside, the applied action is
   ``clip(a_expert + residual_scale · a, −1, 1)`` and the expert's action (3 entries) is

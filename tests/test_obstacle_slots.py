@@ -1,4 +1,4 @@
-"""The nearest-obstacle adapter (swarm_env.policy_runner.NearestObstacles): a model trained with
+"""The nearest-obstacle adapter (swarm_env.integrations.policy_runner.NearestObstacles): a model trained with
 fewer obstacle slots than the scenario sees the nearest visible estimates (the core's
 ObservationConfig(obstacle_slots="nearest")), checked by value against a Python ranking of the
 scenario-order layout, counts the decisions with more visible obstacles than its slots, and is
@@ -9,7 +9,7 @@ import pytest
 
 import swarm_env
 from swarm_env.config import ObservationConfig, ObstacleSpec, ScenarioConfig
-from swarm_env.policy_runner import NearestObstacles
+from swarm_env.integrations.policy_runner import NearestObstacles
 
 PREFIX = 7 + 3 + 7 * 4
 

@@ -165,7 +165,7 @@ def test_residual_applies_expert_plus_bounded_correction():
 def test_residual_sidecar_pins_the_expert_config():
     """A residual model replays on the expert it trained with, even after the defaults change."""
     from swarm_env.expert import ExpertConfig, expert_config
-    from swarm_env.sb3_policy import residual_expert_config
+    from swarm_env.integrations.sb3 import residual_expert_config
 
     spec = SwarmVecEnv(num_worlds=1, residual="pso-mpc").model_spec()["residual"]
     assert residual_expert_config(spec) == expert_config("pso-mpc")
@@ -197,8 +197,8 @@ def test_residual_sidecar_pins_the_expert_config():
 def test_numpy_actor_equals_sb3_predict_and_mappo_actor_ignores_the_state():
     import torch
 
-    from swarm_env.mappo import CentralCriticPolicy
-    from swarm_env.sb3_policy import NumpyActor
+    from swarm_env.integrations.sb3 import NumpyActor
+    from swarm_env.integrations.sb3_mappo import CentralCriticPolicy
 
     venv = SwarmVecEnv(num_worlds=1, scenario="random", seed=2)
     model = PPO("MlpPolicy", venv, device="cpu", policy_kwargs={"net_arch": [32, 16]}, seed=0)

@@ -34,7 +34,7 @@ else:
 pytest.importorskip("ray.rllib", reason="ray without the rllib extra")
 
 import swarm_env
-from swarm_env import rllib_env
+from swarm_env.integrations import rllib
 from swarm_env.protocol import train_world_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -82,7 +82,7 @@ def test_parallel_adapter_ends_an_episode_whose_last_step_mixes_terminated_and_t
     assert any(per_agent) and not all(per_agent)  # a mixed last step …
     assert not term["__all__"] and not trunc["__all__"]  # … that RLlib's wrapper does not end
 
-    ours = rllib_env.SwarmRllibParallelEnv(
+    ours = rllib.SwarmRllibParallelEnv(
         {"scenario_json": cfg.to_json(), "training_seed": 0, "num_envs_per_env_runner": 1}
     )
     ours._first_seed = None  # reset with the test's seed instead of the protocol's key
@@ -95,10 +95,10 @@ def test_parallel_adapter_ends_an_episode_whose_last_step_mixes_terminated_and_t
 
 
 def test_parallel_adapter_keys_copies_with_protocol_seeds():
-    base = {**rllib_env.env_config("random", training_seed=3), "num_envs_per_env_runner": 2}
-    rllib_env.SwarmRllibParallelEnv._copies.clear()
-    a = rllib_env.SwarmRllibParallelEnv({**base, "worker_index": 2})
-    b = rllib_env.SwarmRllibParallelEnv({**base, "worker_index": 2})
+    base = {**rllib.env_config("random", training_seed=3), "num_envs_per_env_runner": 2}
+    rllib.SwarmRllibParallelEnv._copies.clear()
+    a = rllib.SwarmRllibParallelEnv({**base, "worker_index": 2})
+    b = rllib.SwarmRllibParallelEnv({**base, "worker_index": 2})
     assert [a._first_seed, b._first_seed] == train_world_seeds(3, 4)[2:4]
     obs_a, _ = a.reset(seed=123)  # RLlib's seed is ignored: the protocol key wins
     ref = swarm_env.parallel_env("random")
@@ -110,7 +110,7 @@ def test_parallel_adapter_keys_copies_with_protocol_seeds():
 
 
 def _local_config(**kw):
-    return rllib_env.ppo_config("batch", num_env_runners=0, **kw)
+    return rllib.ppo_config("batch", num_env_runners=0, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -129,7 +129,7 @@ def test_batch_runner_episodes_replay_exactly_on_swarmvecenv(local_ray):
     from swarm_env.vector import SwarmVecEnv
 
     E, T = 2, 120
-    runner = rllib_env.SwarmBatchEnvRunner(config=_local_config(envs_per_runner=E, training_seed=5))
+    runner = rllib.SwarmBatchEnvRunner(config=_local_config(envs_per_runner=E, training_seed=5))
     assert runner.world_seeds == train_world_seeds(5, E)
     n, rows = runner.n_drones, runner.rows
     eps = runner.sample(num_timesteps=T * rows)
@@ -138,7 +138,7 @@ def test_batch_runner_episodes_replay_exactly_on_swarmvecenv(local_ray):
     per_row: dict[int, list] = {r: [] for r in range(rows)}
     for e in eps:
         world = int(e.multi_agent_episode_id.rsplit("-w", 1)[1])
-        assert e.module_id == rllib_env.SHARED
+        assert e.module_id == rllib.SHARED
         per_row[world * n + int(e.agent_id.split("_")[1])].append(e)
     actions = np.stack([np.concatenate([e.get_actions() for e in per_row[r]]) for r in range(rows)], axis=1)
     assert actions.shape == (T, rows, 3)
@@ -182,9 +182,9 @@ def test_batch_runner_episodes_replay_exactly_on_swarmvecenv(local_ray):
 def test_batch_runner_logp_matches_the_module_distribution(local_ray):
     import torch
 
-    runner = rllib_env.SwarmBatchEnvRunner(config=_local_config(envs_per_runner=1))
+    runner = rllib.SwarmBatchEnvRunner(config=_local_config(envs_per_runner=1))
     eps = runner.sample(num_timesteps=4 * runner.rows)
-    mod = runner.module[rllib_env.SHARED]
+    mod = runner.module[rllib.SHARED]
     e = eps[0]
     obs = torch.from_numpy(np.asarray(e.get_observations()[:-1]))
     with torch.no_grad():
@@ -197,13 +197,13 @@ def test_batch_runner_logp_matches_the_module_distribution(local_ray):
 def test_ppo_trains_through_the_pettingzoo_adapter(local_ray):
     """RLlib's own MultiAgentEnvRunner over SwarmRllibParallelEnv: a PPO iteration with the
     shared module (random-action-like early policies end episodes with mixed last steps)."""
-    cfg = rllib_env.ppo_config(
+    cfg = rllib.ppo_config(
         "pettingzoo", num_env_runners=0, envs_per_runner=1, train_batch=2048, minibatch=512, epochs=1
     )
     algo = cfg.build_algo()
     try:
         r = algo.train()
-        learned = r["learners"][rllib_env.SHARED]
+        learned = r["learners"][rllib.SHARED]
         assert learned["num_module_steps_trained"] >= 2048
         assert np.isfinite(learned["policy_loss"]) and np.isfinite(learned["vf_loss"])
         assert set(r["env_runners"]["num_agent_steps_sampled"]) <= {f"drone_{i}" for i in range(12)}
@@ -214,17 +214,17 @@ def test_ppo_trains_through_the_pettingzoo_adapter(local_ray):
 
 def test_config_rejects_bad_values():
     with pytest.raises(ValueError, match="adapter"):
-        rllib_env.ppo_config("vector")
+        rllib.ppo_config("vector")
     with pytest.raises(ValueError, match="envs_per_runner"):
-        rllib_env.ppo_config(envs_per_runner=0)
+        rllib.ppo_config(envs_per_runner=0)
     with pytest.raises(ValueError, match="num_learners"):
-        rllib_env.ppo_config(num_learners=-1)
+        rllib.ppo_config(num_learners=-1)
     with pytest.raises(ValueError, match="num_learners"):
-        rllib_env.ppo_config(num_learners=4, minibatch=2)
+        rllib.ppo_config(num_learners=4, minibatch=2)
     with pytest.raises(ValueError, match="reward_scale"):
-        rllib_env.env_config(reward_scale=float("nan"))
+        rllib.env_config(reward_scale=float("nan"))
     with pytest.raises(ValueError, match="training seed"):
-        rllib_env.env_config(training_seed=100)
+        rllib.env_config(training_seed=100)
 
 
 @pytest.mark.parametrize("name", ["rllib_s0", "rllib_3m_s0", "rllib_3m_s1", "rllib_3m_s2"])
@@ -288,7 +288,7 @@ def test_unreachable_address_fails_fast_with_a_clear_message(tmp_path):
 
 def test_resume_refuses_a_checkpoint_of_another_training_seed(tmp_path):
     """Its training worlds would be recorded under the wrong seed: refused before Ray starts."""
-    from swarm_env.rllib_policy import write_sidecar
+    from swarm_env.integrations.rllib_policy import write_sidecar
 
     write_sidecar(tmp_path, training_seed=0, timesteps=10, train_seconds=1.0)
     bad = subprocess.run(
@@ -429,7 +429,7 @@ def test_cluster_has_two_nodes_with_a_runner_slot_each(cluster):
 
 
 def _cluster_config():
-    return rllib_env.ppo_config(
+    return rllib.ppo_config(
         "batch",
         num_env_runners=2,
         envs_per_runner=2,
@@ -450,15 +450,15 @@ def test_shared_ppo_samples_on_both_nodes_and_restores_from_a_checkpoint(cluster
     from ray.rllib.algorithms.algorithm import Algorithm
 
     from swarm_env import evaluate as ev
+    from swarm_env.integrations.rllib_policy import RllibPolicy, write_sidecar
     from swarm_env.protocol import seed_ranges
-    from swarm_env.rllib_policy import RllibPolicy, write_sidecar
 
     algo = _cluster_config().build_algo()
     try:
         before = {k: v.copy() for k, v in _module_weights(algo).items()}
         for _ in range(2):
             result = algo.train()
-        assert result["learners"][rllib_env.SHARED]["num_module_steps_trained"] > 0
+        assert result["learners"][rllib.SHARED]["num_module_steps_trained"] > 0
         after = _module_weights(algo)
         assert any(not np.array_equal(before[k], after[k]) for k in before), "PPO did not update the module"
         # Samples came from both nodes: each remote runner sampled, and they live on 2 nodes.
@@ -501,7 +501,7 @@ def test_shared_ppo_samples_on_both_nodes_and_restores_from_a_checkpoint(cluster
 def test_learners_on_both_nodes_train_data_parallel(cluster):
     """``num_learners=2`` pinned one per node: both learner actors take half of every batch,
     DDP keeps their modules identical after the update, and the update changed the module."""
-    cfg = rllib_env.ppo_config(
+    cfg = rllib.ppo_config(
         "batch",
         num_env_runners=0,
         envs_per_runner=2,
@@ -532,7 +532,7 @@ def test_learners_on_both_nodes_train_data_parallel(cluster):
         after = snapshot()
     finally:
         algo.stop()
-    assert r["learners"][rllib_env.SHARED]["num_module_steps_trained"] >= 2 * 12 * 32
+    assert r["learners"][rllib.SHARED]["num_module_steps_trained"] >= 2 * 12 * 32
     assert len(after) == 2
     assert {node for node, _ in after} == {n["NodeID"] for n in ray.nodes() if n["Alive"]}
     (_, w0), (_, w1) = after

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm_env.policy_runner import Decide, EpisodeRunner, Layers, numpy_forward, numpy_layers
+from swarm_env.integrations.policy_runner import Decide, EpisodeRunner, Layers, numpy_forward, numpy_layers
 
 SIDECAR = "swarm.json"
 MODULE_SUBDIR = ("learner_group", "learner", "rl_module")
@@ -85,7 +85,7 @@ class NumpyModuleActor:
 
 class RllibPolicy(EpisodeRunner):
     """Callable episode runner for :func:`swarm_env.evaluate.evaluate` (``episode_fn``), the
-    RLlib counterpart of :class:`swarm_env.sb3_policy.SB3Policy`: one ParallelEnv episode, a
+    RLlib counterpart of :class:`swarm_env.integrations.sb3.SB3Policy`: one ParallelEnv episode, a
     crash ends that drone, the others fly on; ``shield`` filters the actions when given."""
 
     def __init__(self, checkpoint: str | Path, shield: Any = None, obstacle_slots: str | None = None) -> None:

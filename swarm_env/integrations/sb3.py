@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from swarm_env.policy_runner import Decide, EpisodeRunner, Layers, numpy_forward, numpy_layers
+from swarm_env.integrations.policy_runner import Decide, EpisodeRunner, Layers, numpy_forward, numpy_layers
 
 if TYPE_CHECKING:
     from swarm_env.expert import ExpertConfig
@@ -82,7 +82,7 @@ def load_model(model_path: str | Path) -> tuple[Any, dict[str, Any]]:
 
 class NumpyActor:
     """The deterministic action of an SB3 ``ActorCriticPolicy`` MLP (PPO/A2C ``MlpPolicy``
-    or :class:`swarm_env.mappo.CentralCriticPolicy`) evaluated with numpy: the Gaussian's
+    or :class:`swarm_env.integrations.sb3_mappo.CentralCriticPolicy`) evaluated with numpy: the Gaussian's
     mean, clipped to the action space — what ``model.predict(obs, deterministic=True)``
     returns, at a fraction of its per-call cost. Raises ``TypeError`` for other policies."""
 
@@ -114,7 +114,7 @@ class SB3Policy(EpisodeRunner):
     Flies one ParallelEnv episode: a crash ends that drone, the others fly on (as the expert
     is evaluated). ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters the actions
     when given; the metrics then carry the shield's intervention counts. ``obstacle_slots``:
-    see :class:`swarm_env.policy_runner.EpisodeRunner`."""
+    see :class:`swarm_env.integrations.policy_runner.EpisodeRunner`."""
 
     def __init__(self, model_path: str | Path, shield: Any = None, obstacle_slots: str | None = None) -> None:
         self.model, self.meta = load_model(model_path)

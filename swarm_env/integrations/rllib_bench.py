@@ -1,6 +1,6 @@
 """Sampling throughput of the RLlib adapters next to SwarmVecEnv, on the same worlds.
 
-    python -m swarm_env.rllib_bench --worlds 16 --seconds 5 [--json out.json]
+    python -m swarm_env.integrations.rllib_bench --worlds 16 --seconds 5 [--json out.json]
 
 One process, one env runner (RLlib's local runner, no Ray actors; each ``sample()`` collects
 what one training iteration's does, 128 steps of every row): agent-steps per second
@@ -10,7 +10,7 @@ by the protocol's training seeds, for
 * ``SwarmVecEnv`` alone (uniform random actions): the Rust batch's ceiling;
 * ``SwarmVecEnv`` + the shared policy's forward pass every step (the same torch MLP RLlib
   builds, sampling actions from its Gaussian): what any trainer's sampler must at least pay;
-* ``SwarmBatchEnvRunner.sample()`` (:mod:`swarm_env.rllib_env`): the Rust batch inside RLlib,
+* ``SwarmBatchEnvRunner.sample()`` (:mod:`swarm_env.integrations.rllib`): the Rust batch inside RLlib,
   with the RLModule's exploration pass, log-probabilities and the episode objects;
 * RLlib's ``MultiAgentEnvRunner.sample()`` over ``SwarmRllibParallelEnv`` (the PettingZoo path,
   ``--worlds`` env copies in RLlib's vector env).
@@ -50,7 +50,7 @@ def run(worlds: int = 16, seconds: float = 5.0, repeats: int = 3, pettingzoo: bo
     import ray
     import torch
 
-    from swarm_env.rllib_env import SHARED, SwarmBatchEnvRunner, ppo_config
+    from swarm_env.integrations.rllib import SHARED, SwarmBatchEnvRunner, ppo_config
     from swarm_env.vector import SwarmVecEnv
 
     torch.set_num_threads(1)

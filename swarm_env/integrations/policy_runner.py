@@ -5,7 +5,7 @@ evaluated (a crash ends that drone, the others fly on), optionally through a saf
 and returns the episode's metrics with the inference time per step (and the shield's
 intervention counts). :class:`EpisodeRunner` is the base of the callable episode runners
 :func:`swarm_env.evaluate.evaluate` takes as ``episode_fn``
-(:class:`swarm_env.sb3_policy.SB3Policy`, :class:`swarm_env.rllib_policy.RllibPolicy`).
+(:class:`swarm_env.integrations.sb3.SB3Policy`, :class:`swarm_env.integrations.rllib_policy.RllibPolicy`).
 """
 
 from __future__ import annotations
