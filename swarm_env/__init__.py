@@ -21,9 +21,11 @@ from __future__ import annotations
 
 from swarm_env import _core
 from swarm_env.config import (
+    DynamicsConfig,
     FilterConfig,
     ObservationConfig,
     ObstacleSpec,
+    QuadrotorParams,
     RandomObstacles,
     RewardConfig,
     ScenarioConfig,
@@ -41,11 +43,13 @@ from swarm_env.swarm_v0 import env, parallel_env, raw_env
 __version__ = _core.__version__
 
 __all__ = [
+    "DynamicsConfig",
     "ExpertConfig",
     "FilterConfig",
     "ObservationConfig",
     "ObstacleSpec",
     "PsoMpcExpert",
+    "QuadrotorParams",
     "RandomObstacles",
     "RewardConfig",
     "SafetyShield",
@@ -75,6 +79,7 @@ def _register() -> None:
         ("swarm_env/Swarm-v0", "paper"),
         ("swarm_env/SwarmRandom-v0", "random"),
         ("swarm_env/SwarmHard-v0", "hard"),
+        ("swarm_env/SwarmQuadrotor-v0", "quadrotor"),
     )
     for env_id, scenario in ids:
         if env_id not in gymnasium.registry:

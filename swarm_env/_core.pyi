@@ -11,8 +11,18 @@ def validate_config(config_json: str) -> None:
     """Raises ``ValueError`` naming the first invalid field (dotted path)."""
 
 def preset_config_json(name: str, n_groups: int | None = None) -> str:
-    """The ``"paper"``, ``"random"``, ``"hard"`` or ``"large"`` preset as JSON; ``n_groups``
-    sizes the ``large`` grid of diamonds (default 300 = 1,200 drones)."""
+    """The ``"paper"``, ``"random"``, ``"hard"``, ``"quadrotor"`` or ``"large"`` preset as JSON;
+    ``n_groups`` sizes the ``large`` grid of diamonds (default 300 = 1,200 drones)."""
+
+def quadrotor_preset_json(name: str) -> str:
+    """A quadrotor parameter preset (``"px4_sih_quadx"``, ``"crazyflie"``) as JSON."""
+
+def quadrotor_rollout(
+    params_json: str, dt: float, state0: npt.NDArray[np.float64], rotor_speed_commands: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
+    """One quadrotor's rigid body alone: from ``state0`` (p, v, q = (w, x, y, z), ω, η; 17
+    values), one RK4 step of ``dt`` s per row of ``rotor_speed_commands`` (K, 4) rad/s, each
+    held over its step. Returns the states (K + 1, 17)."""
 
 class CoreEnv:
     """One world of N drones; see ``swarm_env.SwarmParallelEnv`` for the semantics."""
@@ -22,6 +32,9 @@ class CoreEnv:
     def n_drones(self) -> int: ...
     @property
     def obs_dim(self) -> int: ...
+    @property
+    def action_dim(self) -> int:
+        """Entries of one drone's action (3, or 4 at the quadrotor's other action levels)."""
     @property
     def state_dim(self) -> int: ...
     @property
@@ -111,6 +124,8 @@ class BatchEnv:
     def n_drones(self) -> int: ...
     @property
     def obs_dim(self) -> int: ...
+    @property
+    def action_dim(self) -> int: ...
     @property
     def rows(self) -> int: ...
     def set_parallel(self, on: bool) -> None: ...

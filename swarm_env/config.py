@@ -29,6 +29,9 @@ IntRange = tuple[int, int]
 MOTION_MODELS = ("constant_velocity", "constant_turn", "random_accel")
 OBSTACLE_SLOTS = ("scenario_order", "nearest")
 SUBGROUP_FEATURES = ("one_hot", "grid_position")
+DYNAMICS_MODELS = ("point_mass", "quadrotor")
+ACTION_LEVELS = ("acceleration", "attitude_thrust", "body_rates_thrust", "motor_speeds")
+QUADROTOR_PRESETS = ("px4_sih_quadx", "crazyflie")
 
 
 def _num(name: str, value: Any, kind: type) -> Any:
@@ -363,6 +366,111 @@ Obstacles = tuple[ObstacleSpec, ...] | RandomObstacles
 
 
 @dataclass(frozen=True)
+class QuadrotorParams:
+    """A rigid-body quadrotor in the X layout and the gains of its onboard flight controller
+    (docs: *Quadrotor dynamics*). Body frame: x forward, y left, z up; rotor 1 front-left, 2
+    front-right, 3 rear-right, 4 rear-left, rotors 1 and 3 with a +z reaction torque. The
+    defaults are :meth:`px4_sih_quadx`; :meth:`crazyflie` is the other preset."""
+
+    mass_kg: float = 1.0
+    """m, kg."""
+    inertia_kgm2: Vec3 = (0.025, 0.025, 0.030)
+    """Diagonal of the inertia tensor (Jxx, Jyy, Jzz), body frame, kg·m²."""
+    arm_length_m: float = 0.17 * math.sqrt(2.0)
+    """Centre of mass to each rotor hub, m."""
+    thrust_coefficient: float = 5e-6
+    """k_η: rotor thrust k_η·η², N/(rad/s)²."""
+    torque_coefficient: float = 1e-7
+    """k_m: rotor reaction torque k_m·η² about body z, N·m/(rad/s)²."""
+    motor_time_constant_s: float = 0.05
+    """τ_m of the first-order motor lag η̇ = (η_cmd − η)/τ_m, s."""
+    rotor_speed_limits_radps: Range = (0.0, 1000.0)
+    """[η_min, η_max], rad/s."""
+    drag_linear: Vec3 = (0.0, 0.0, 0.0)
+    """Linear body drag −diag(c)·v_b, N/(m/s), body axes."""
+    drag_quadratic: Vec3 = (0.01, 0.01, 0.01)
+    """Quadratic body drag −‖v_b‖·diag(c)·v_b, N/(m/s)², body axes (RotorPy's c_D)."""
+    gravity_mps2: float = 9.81
+    """g, m/s²."""
+    inner_rate_hz: float = 200.0
+    """Rate of the RK4 integrator and the flight controller inside each control step (≥ 200), Hz."""
+    attitude_p: Vec3 = (100.0, 100.0, 36.0)
+    """k_R of the attitude loop τ = J·(−k_R ⊙ e_R − k_ω ⊙ ω) + ω × Jω, per body axis, 1/s²."""
+    attitude_d: Vec3 = (20.0, 20.0, 12.0)
+    """k_ω of the attitude loop, 1/s."""
+    rate_p: Vec3 = (20.0, 20.0, 12.0)
+    """Body-rate loop τ = J·k ⊙ (ω_cmd − ω) + ω × Jω (``body_rates_thrust``), 1/s."""
+    max_tilt_deg: float = 50.0
+    """Largest tilt the ``acceleration`` and ``attitude_thrust`` levels command, deg."""
+    max_body_rate_radps: Vec3 = (6.0, 6.0, 3.0)
+    """Body rates a ``body_rates_thrust`` action of ±1 commands (roll, pitch, yaw), rad/s."""
+
+    def __post_init__(self) -> None:
+        _coerce(self, "dynamics.quadrotor.")
+
+    @classmethod
+    def preset(cls, name: str) -> QuadrotorParams:
+        """A parameter preset of the Rust core (``"px4_sih_quadx"``, ``"crazyflie"``; sources in
+        the docs)."""
+        if name not in QUADROTOR_PRESETS:
+            raise ValueError(f"quadrotor preset must be one of {QUADROTOR_PRESETS}, got {name!r}")
+        return cls.from_core(json.loads(_core.quadrotor_preset_json(name)))
+
+    @classmethod
+    def px4_sih_quadx(cls) -> QuadrotorParams:
+        """1 kg, PX4's SIH quadx airframe (thrust-to-weight 2.04)."""
+        return cls.preset("px4_sih_quadx")
+
+    @classmethod
+    def crazyflie(cls) -> QuadrotorParams:
+        """A Crazyflie 2.x, 30 g (RotorPy's system-identified parameters)."""
+        return cls.preset("crazyflie")
+
+    @classmethod
+    def from_core(cls, d: dict[str, Any]) -> QuadrotorParams:
+        return cls(**d)
+
+    def to_core(self) -> dict[str, Any]:
+        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+
+@dataclass(frozen=True)
+class DynamicsConfig:
+    """How the drones move and what an action commands.
+
+    ``model``: ``"point_mass"`` (the paper's double integrator, eq. 2–6; the default) or
+    ``"quadrotor"`` (a rigid body with motors and an onboard flight controller,
+    :class:`QuadrotorParams`). ``action``: ``"acceleration"`` (3 entries, both models; on the
+    quadrotor tracked by the onboard geometric controller, yaw held at 0),
+    ``"attitude_thrust"``, ``"body_rates_thrust"`` or ``"motor_speeds"`` (4 entries each,
+    quadrotor only). Every entry is normalised to [−1, 1]."""
+
+    model: str = "point_mass"
+    action: str = "acceleration"
+    quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
+    """The quadrotor's parameters (read when ``model == "quadrotor"``)."""
+
+    def __post_init__(self) -> None:
+        if self.model not in DYNAMICS_MODELS:
+            raise ValueError(f"dynamics.model must be one of {DYNAMICS_MODELS}, got {self.model!r}")
+        if self.action not in ACTION_LEVELS:
+            raise ValueError(f"dynamics.action must be one of {ACTION_LEVELS}, got {self.action!r}")
+        q = self.quadrotor
+        if isinstance(q, dict):
+            object.__setattr__(self, "quadrotor", QuadrotorParams(**q))
+        elif not isinstance(q, QuadrotorParams):
+            raise TypeError(f"dynamics.quadrotor must be a QuadrotorParams, got {q!r}")
+
+    @property
+    def action_dim(self) -> int:
+        """Entries of one drone's action."""
+        return 3 if self.action == "acceleration" else 4
+
+    def to_core(self) -> dict[str, Any]:
+        return {"model": self.model, "action": self.action, "quadrotor": self.quadrotor.to_core()}
+
+
+@dataclass(frozen=True)
 class ScenarioConfig:
     """A complete scenario; validated by the Rust core on construction.
 
@@ -384,6 +492,8 @@ class ScenarioConfig:
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     wind: WindConfig = field(default_factory=WindConfig)
     """Wind on the drones (off by default)."""
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    """How the drones move and what an action commands (the point mass by default)."""
     encounter_radius_m: float = 22.0
     """Radius of the per-encounter conflict zone, m: an obstacle's encounter runs from the first
     step a live drone is within this horizontal distance of its filter estimate to the step it
@@ -412,6 +522,7 @@ class ScenarioConfig:
             ("reward", RewardConfig),
             ("observation", ObservationConfig),
             ("wind", WindConfig),
+            ("dynamics", DynamicsConfig),
         ]:
             if not isinstance(getattr(self, name), kind):
                 raise TypeError(f"{name} must be a {kind.__name__}, got {getattr(self, name)!r}")
@@ -452,6 +563,14 @@ class ScenarioConfig:
         )
 
     @classmethod
+    def quadrotor(cls) -> ScenarioConfig:
+        """The ``quadrotor`` preset: :meth:`random` flown by rigid-body quadrotors
+        (:meth:`QuadrotorParams.px4_sih_quadx`, 1 kg, with motors and an onboard geometric
+        flight controller) at the ``acceleration`` action level: every policy of the point mass
+        runs unchanged; the observation has 9 more entries (attitude and body rates)."""
+        return cls(obstacles=RandomObstacles(), dynamics=DynamicsConfig(model="quadrotor"))
+
+    @classmethod
     def large(cls, n_groups: int = 300) -> ScenarioConfig:
         """``n_groups`` paper diamonds in a grid (⌊√(0.75·G)⌋ columns and rows 10 m apart; the
         default 300 = 15 columns × 20 rows = 1,200 drones) with random crossing obstacles
@@ -473,6 +592,11 @@ class ScenarioConfig:
     def n_drones(self) -> int:
         return self.swarm.n_drones
 
+    @property
+    def action_dim(self) -> int:
+        """Entries of one drone's action (3, or 4 at the quadrotor's other action levels)."""
+        return self.dynamics.action_dim
+
     def to_core(self) -> dict[str, Any]:
         d: dict[str, Any] = {}
         for f in dataclasses.fields(self):
@@ -483,6 +607,8 @@ class ScenarioConfig:
                     if isinstance(v, RandomObstacles)
                     else {"kind": "explicit", "obstacles": [o.to_core() for o in v]}
                 )
+            elif isinstance(v, DynamicsConfig):
+                d[f.name] = v.to_core()
             elif dataclasses.is_dataclass(v):
                 d[f.name] = {g.name: _plain(getattr(v, g.name)) for g in dataclasses.fields(v)}
             else:
@@ -502,6 +628,7 @@ class ScenarioConfig:
             "reward": RewardConfig,
             "observation": ObservationConfig,
             "wind": WindConfig,
+            "dynamics": DynamicsConfig,
         }
         kw: dict[str, Any] = {}
         for k, v in d.items():
@@ -524,7 +651,7 @@ def _plain(v: Any) -> Any:
     return list(v) if isinstance(v, tuple) else v
 
 
-PRESETS = ("paper", "random", "hard", "large")
+PRESETS = ("paper", "random", "hard", "quadrotor", "large")
 
 
 def make_config(scenario: str | ScenarioConfig = "paper", **overrides: Any) -> ScenarioConfig:
@@ -540,6 +667,8 @@ def make_config(scenario: str | ScenarioConfig = "paper", **overrides: Any) -> S
         base = ScenarioConfig.random()
     elif scenario == "hard":
         base = ScenarioConfig.hard()
+    elif scenario == "quadrotor":
+        base = ScenarioConfig.quadrotor()
     elif scenario == "large":
         base = ScenarioConfig.large()
     else:

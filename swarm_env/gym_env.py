@@ -23,9 +23,10 @@ class SwarmGymEnv(RenderMixin, gym.Env[npt.NDArray[np.float32], npt.NDArray[np.f
     sensing and per-drone features), with one agent that commands all N drones.
 
     ## Action Space
-    ``Box(-1, 1, (3N,), float32)``: drone i's normalised acceleration in ``action[3i:3i+3]``
-    (u_xy = a_xy·6 m/s² projected on the disc, u_z = a_z·3 m/s²; finite values outside
-    [-1, 1] are clipped, NaN/inf raise ``ValueError``).
+    ``Box(-1, 1, (A·N,), float32)``: drone i's normalised action in ``action[A·i:A·i+A]`` —
+    with the default ``acceleration`` level (A = 3) u_xy = a_xy·6 m/s² projected on the disc,
+    u_z = a_z·3 m/s²; the quadrotor's other levels take A = 4 (see the ParallelEnv's action
+    table). Finite values outside [-1, 1] are clipped, NaN/inf raise ``ValueError``.
 
     ## Observation Space
     ``Box(-1, 1, (N·D,), float32)``: the N per-drone observations of the ParallelEnv,
@@ -73,7 +74,8 @@ class SwarmGymEnv(RenderMixin, gym.Env[npt.NDArray[np.float32], npt.NDArray[np.f
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.config.ts}
         self.n_drones = self._core.n_drones
         d = self._core.obs_dim
-        self.action_space = spaces.Box(-1.0, 1.0, (3 * self.n_drones,), np.float32)
+        self.action_dim = self._core.action_dim
+        self.action_space = spaces.Box(-1.0, 1.0, (self.action_dim * self.n_drones,), np.float32)
         self.observation_space = spaces.Box(-1.0, 1.0, (self.n_drones * d,), np.float32)
         self._ended = True
 
@@ -91,7 +93,7 @@ class SwarmGymEnv(RenderMixin, gym.Env[npt.NDArray[np.float32], npt.NDArray[np.f
         return obs.reshape(-1), {}
 
     def step(self, action: Any) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        """Applies the flat ``(3N,)`` action: ``(observation, reward, terminated, truncated,
+        """Applies the flat ``(A·N,)`` action (A = 3, or 4 at the quadrotor's other levels): ``(observation, reward, terminated, truncated,
         info)`` as described in the class docstring (``info["metrics"]`` at the end)."""
         if self._ended:
             raise RuntimeError("step() called before reset() or after the episode ended; call reset()")
@@ -101,7 +103,7 @@ class SwarmGymEnv(RenderMixin, gym.Env[npt.NDArray[np.float32], npt.NDArray[np.f
             raise ValueError(f"action is not a numeric array: {action!r}") from e
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        obs, rew, term, trunc, acting, causes = self._core.step(a.reshape(self.n_drones, 3))
+        obs, rew, term, trunc, acting, causes = self._core.step(a.reshape(self.n_drones, self.action_dim))
         n_act = sum(acting)
         reward = float(sum(r for r, on in zip(rew, acting) if on) / max(n_act, 1))
         terminated = bool(any(term))

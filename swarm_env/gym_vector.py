@@ -72,7 +72,8 @@ class SwarmVectorEnv(VectorEnv[Array, Array, Array]):
         n, d = self._batch.n_drones, self._batch.obs_dim
         self.n_drones = n
         self.single_observation_space = spaces.Box(-1.0, 1.0, (n * d,), np.float32)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (3 * n,), np.float32)
+        self._action_dim = self._batch.action_dim
+        self.single_action_space = spaces.Box(-1.0, 1.0, (self._action_dim * n,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
@@ -101,7 +102,7 @@ class SwarmVectorEnv(VectorEnv[Array, Array, Array]):
         if not np.isfinite(a).all():
             e = int(np.argmax(~np.isfinite(a).all(axis=1)))
             raise ValueError(f"actions of env {e} are not finite")
-        obs, rew, term, trunc, ended = self._batch.step(a.reshape(-1, 3))
+        obs, rew, term, trunc, ended = self._batch.step(a.reshape(-1, self._action_dim))
         n = self.n_drones
         rewards = rew.reshape(self.num_envs, n).mean(axis=1).astype(np.float64)
         terminated = np.asarray(term.reshape(self.num_envs, n).any(axis=1))

@@ -37,14 +37,23 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     dropouts and delay). Every step each obstacle's position is measured with Gaussian noise and
     tracked by a constant-velocity Kalman filter; agents observe the filters' estimates and
     predictions, never the true obstacle states. Dynamics are the double integrator of
-    Sineglazov & Taranov (eq. 2–6): p ← p + Ts·v, v ← v + Ts·u, with Ts = 0.1 s. Simulation,
-    sensing, observations and rewards run in Rust (``swarm_env._core``).
+    Sineglazov & Taranov (eq. 2–6): p ← p + Ts·v, v ← v + Ts·u, with Ts = 0.1 s — or, with
+    ``DynamicsConfig(model="quadrotor")`` (``scenario="quadrotor"``), a rigid-body quadrotor with
+    motors and an onboard flight controller, integrated by RK4 at 200 Hz (docs: *Quadrotor
+    dynamics*). Simulation, sensing, observations and rewards run in Rust (``swarm_env._core``).
 
     Agents: ``drone_0 … drone_{N-1}``; drone i belongs to subgroup i // M (0 = front).
 
     ## Action Space
-    ``Box(-1, 1, (3,), float32)`` per agent: a normalised acceleration. u_xy = a_xy·max_acc
-    projected onto the disc ‖u_xy‖ ≤ max_acc (6 m/s²), u_z = a_z·max_acc_z (3 m/s²).
+    ``Box(-1, 1, (A,), float32)`` per agent, by ``DynamicsConfig.action``:
+
+    | level                    | A | meaning                                                       |
+    |--------------------------|---|---------------------------------------------------------------|
+    | ``acceleration`` (default) | 3 | u_xy = a_xy·max_acc projected onto the disc ‖u_xy‖ ≤ max_acc (6 m/s²), u_z = a_z·max_acc_z (3 m/s²); on the quadrotor tracked by its flight controller |
+    | ``attitude_thrust``      | 4 | quadrotor: roll, pitch ±max_tilt, yaw ±π (rad), thrust (a₃+1)/2·T_max |
+    | ``body_rates_thrust``    | 4 | quadrotor: body rates ±max_body_rate (rad/s), thrust (a₃+1)/2·T_max |
+    | ``motor_speeds``         | 4 | quadrotor: rotor speeds η_min + (a_i+1)/2·(η_max − η_min)    |
+
     Finite values outside [-1, 1] are clipped; NaN/inf raise ``ValueError``.
 
     ## Observation Space
@@ -81,11 +90,16 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     velocity) and the estimate (at its estimated velocity), clamped to [0, 5 s] (scale 5 s),
     and the estimate's position relative to the drone then (3, scale 10 m): D = 7 + W + 7·K + 14·O.
 
+    On the quadrotor every observation has 9 more entries at its end: the first two columns
+    of the drone's attitude R (body x and y axes in the world frame, 6, scale 1) and its body
+    rates (3, rad/s, scale 10) — D = 77 for ``scenario="quadrotor"``.
+
     ``state()`` (``state_space``: ``Box(-1, 1, (7N + 13·O_s + 1,))``; O_s = max(O, the most
     obstacles the scenario can have)) holds, relative to the swarm's nominal centre: every
     drone's position (/100 m), velocity − v_c (/20 m/s), alive flag; every obstacle's (in
     scenario order) true position and velocity, estimated position and velocity, present flag;
-    and the episode progress.
+    and the episode progress; on the quadrotor 13·N more at the end (per drone R's first two
+    columns, body rates /10 rad/s, rotor speeds / η_max).
 
     ## Rewards
     Per agent and step (weights in :class:`~swarm_env.config.RewardConfig`):
@@ -93,8 +107,10 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     and −100 on the step the drone crashes. d is the true 3-D distance.
 
     ## Starting State
-    Every drone in its nominal slot with velocity v_c; obstacles at their start (paper) or as
-    drawn (random); the filters initialised from a first noisy measurement (velocity unknown).
+    Every drone in its nominal slot with velocity v_c (a quadrotor trimmed for that cruise:
+    thrust axis against weight and drag, yaw 0, no body rates); obstacles at their start
+    (paper) or as drawn (random); the filters initialised from a first noisy measurement
+    (velocity unknown).
 
     ## Episode End
     A drone is **terminated** (and leaves ``agents`` in that step) when it touches an obstacle
@@ -107,7 +123,8 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     ## Arguments
     ``SwarmParallelEnv(scenario="paper", render_mode=None, *, seed=None, render_size=(800, 400), **overrides)``
 
-    * ``scenario``: ``"paper"``, ``"random"``, ``"hard"`` or a :class:`~swarm_env.config.ScenarioConfig`.
+    * ``scenario``: ``"paper"``, ``"random"``, ``"hard"``, ``"quadrotor"`` or a
+      :class:`~swarm_env.config.ScenarioConfig`.
     * ``render_mode``: ``None``, ``"rgb_array"`` (H×W×3 uint8: top view left, side view right)
       or ``"human"`` (the same frames in a matplotlib window).
     * ``seed``: seed used if the first ``reset()`` has none (default: random).
@@ -120,8 +137,9 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
 
     ## Version History
     The ids (``swarm_env/Swarm-v0``, ``swarm_env/SwarmRandom-v0``, ``swarm_env/SwarmHard-v0``
-    — the last added after 0.1.0, with the disturbance options that are off by default elsewhere —,
-    module ``swarm_v0``) carry
+    — added after 0.1.0, with the disturbance options that are off by default elsewhere —,
+    ``swarm_env/SwarmQuadrotor-v0`` — added after 0.1.0: ``random`` on the rigid-body
+    quadrotor —, module ``swarm_v0``) carry
     a version that is bumped (``-v1``, ``swarm_v1``) by any change of the default observation
     (content, layout, scaling), the reward, or the dynamics (motion, sensing, filtering,
     collision and termination rules, the presets' scenarios), so that results reported
@@ -167,9 +185,10 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
         d = self._core.obs_dim
         # Typed as PettingZoo declares them (dict[agent, Space]); every value is a Box.
         self.observation_spaces = {a: spaces.Box(-1.0, 1.0, (d,), np.float32) for a in self.possible_agents}
-        self.action_spaces = {a: spaces.Box(-1.0, 1.0, (3,), np.float32) for a in self.possible_agents}
+        a_dim = self._core.action_dim
+        self.action_spaces = {a: spaces.Box(-1.0, 1.0, (a_dim,), np.float32) for a in self.possible_agents}
         self.state_space = spaces.Box(-1.0, 1.0, (self._core.state_dim,), np.float32)
-        self._actions = np.zeros((n, 3), np.float32)
+        self._actions = np.zeros((n, a_dim), np.float32)
 
     # -- spaces -----------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
@@ -239,7 +258,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
         return observations, rewards, terminations, truncations, infos
 
     def _fast_actions(self, actions: dict[str, Any], live: list[str], buf: np.ndarray) -> bool:
-        """The common case in one numpy call: exactly the live agents, each a (3,) numeric
+        """The common case in one numpy call: exactly the live agents, each an (A,) numeric
         action. False when anything is off (then :meth:`_parse_actions` names the problem)."""
         if len(actions) != len(live):
             return False
@@ -247,7 +266,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
             rows = np.asarray([actions[a] for a in live], dtype=np.float32)
         except (KeyError, TypeError, ValueError):
             return False
-        if rows.shape != (len(live), 3):
+        if rows.shape != (len(live), buf.shape[1]):
             return False
         if len(live) == len(buf):
             buf[:] = rows
@@ -270,8 +289,8 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
                 row = np.asarray(a, dtype=np.float32)
             except (TypeError, ValueError) as e:
                 raise ValueError(f"action of {agent} is not a numeric array: {a!r}") from e
-            if row.shape != (3,):
-                raise ValueError(f"action of {agent} must have shape (3,), got {row.shape}")
+            if row.shape != buf.shape[1:]:
+                raise ValueError(f"action of {agent} must have shape {buf.shape[1:]}, got {row.shape}")
             buf[i] = row
         missing = [a for a in live if a not in actions]
         if missing:

@@ -172,9 +172,15 @@ class SafetyShield(_Counting):
 
 
 def _core_of(env: Any) -> _core.CoreEnv:
+    """The env's core, which must take acceleration actions (the shield filters those)."""
     for obj in (env, getattr(env, "unwrapped", None)):
         core = getattr(obj, "core", None) if obj is not None else None
         if isinstance(core, _core.CoreEnv):
+            if core.action_dim != 3:
+                raise ValueError(
+                    'the shield filters acceleration actions: dynamics.action must be "acceleration", '
+                    f"the env's actions have {core.action_dim} entries"
+                )
             return core
     raise TypeError(f"expected a swarm_env env with a .core (CoreEnv), got {type(env).__name__}")
 

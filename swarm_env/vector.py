@@ -110,10 +110,11 @@ class SwarmVecEnv(VecEnv):
             self._expert_actions = self._expert.act(self.batch)  # a fresh array
         self.state_dim = self.batch.state_dim if self.observe_state else 0
         full = d + self.state_dim + (3 if residual is not None else 0)
+        self.action_dim = self.batch.action_dim
         super().__init__(
             num_envs=self.batch.rows,
             observation_space=spaces.Box(-1.0, 1.0, (full,), np.float32),
-            action_space=spaces.Box(-1.0, 1.0, (3,), np.float32),
+            action_space=spaces.Box(-1.0, 1.0, (self.action_dim,), np.float32),
         )
         self._actions: np.ndarray | None = None
 
@@ -150,10 +151,11 @@ class SwarmVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         a = np.asarray(actions, dtype=np.float32)
-        if a.shape == (self.num_envs * 3,):
-            a = a.reshape(self.num_envs, 3)
-        if a.shape != (self.num_envs, 3):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 3), got {a.shape}")
+        k = self.action_dim
+        if a.shape == (self.num_envs * k,):
+            a = a.reshape(self.num_envs, k)
+        if a.shape != (self.num_envs, k):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {k}), got {a.shape}")
         bad = ~np.isfinite(a).all(axis=1)
         if bad.any():
             r = int(np.argmax(bad))

@@ -11,12 +11,25 @@ from gymnasium.utils.env_checker import check_env
 import swarm_env
 
 # The registered ids, and a 120-drone grid of the large family (ScenarioConfig.large(30)).
-IDS = ["swarm_env/Swarm-v0", "swarm_env/SwarmRandom-v0", "swarm_env/SwarmHard-v0", "large-120"]
+# The quadrotor's id (acceleration level) and its other action levels.
+QUADROTOR_LEVELS = ("attitude_thrust", "body_rates_thrust", "motor_speeds")
+IDS = [
+    "swarm_env/Swarm-v0",
+    "swarm_env/SwarmRandom-v0",
+    "swarm_env/SwarmHard-v0",
+    "large-120",
+    "swarm_env/SwarmQuadrotor-v0",
+    *(f"quadrotor-{level}" for level in QUADROTOR_LEVELS),
+]
 
 
 def _make(env_id, **kw):
     if env_id == "large-120":
         return gym.make("swarm_env/Swarm-v0", scenario=swarm_env.ScenarioConfig.large(30), **kw)
+    if env_id.startswith("quadrotor-"):
+        level = env_id.removeprefix("quadrotor-")
+        dyn = swarm_env.DynamicsConfig(model="quadrotor", action=level)
+        return gym.make("swarm_env/SwarmQuadrotor-v0", dynamics=dyn, **kw)
     return gym.make(env_id, **kw)
 
 

@@ -22,12 +22,20 @@ import swarm_env
 
 # 30 diamonds in a 4-column grid with 4–10 scaled crossing obstacles (ScenarioConfig.large).
 LARGE_120 = swarm_env.ScenarioConfig.large(30)
-SCENARIOS = ["paper", "random", "hard", pytest.param(LARGE_120, id="large-120")]
+# The quadrotor preset at its default acceleration level and at the other action levels.
+QUADROTOR_LEVELS = [
+    pytest.param(
+        swarm_env.make_config("quadrotor", dynamics=swarm_env.DynamicsConfig(model="quadrotor", action=level)),
+        id=f"quadrotor-{level}",
+    )
+    for level in ("attitude_thrust", "body_rates_thrust", "motor_speeds")
+]
+SCENARIOS = ["paper", "random", "hard", pytest.param(LARGE_120, id="large-120"), "quadrotor", *QUADROTOR_LEVELS]
 
 
 def _cycles(scenario, n: int = 1000) -> int:
     """Fewer cycles for the 120-drone swarm (each cycle checks every agent): stays short."""
-    return n if isinstance(scenario, str) else n * 3 // 20
+    return n if isinstance(scenario, str) or scenario.n_drones < 100 else n * 3 // 20
 
 
 def test_large_120_is_the_120_drone_grid():

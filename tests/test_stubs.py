@@ -181,9 +181,12 @@ def _observed() -> dict[str, Any]:
     out["record_mpc_problems"] = _core.record_mpc_problems(short, adaptive, [0])
     out["validate_shield_config"] = _core.validate_shield_config(shield_json)
     out["shield_default_config_json"] = shield_json
+    out["quadrotor_preset_json"] = qp = _core.quadrotor_preset_json("px4_sih_quadx")
+    s0 = np.r_[0.0, 0.0, 10.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 700.0, 700.0, 700.0, 700.0]
+    out["quadrotor_rollout"] = _core.quadrotor_rollout(qp, 0.005, s0, np.full((3, 4), 700.0))
 
     env = _core.CoreEnv(short, 3)
-    for p in ("n_drones", "obs_dim", "state_dim", "step_index", "done", "started", "episode_seed"):
+    for p in ("n_drones", "obs_dim", "action_dim", "state_dim", "step_index", "done", "started", "episode_seed"):
         out[f"CoreEnv.{p}"] = getattr(env, p)
     out["CoreEnv.config_json"] = env.config_json()
     out["CoreEnv.pair_search"] = [env.pair_search]
@@ -222,7 +225,7 @@ def _observed() -> dict[str, Any]:
     out["Shield.reset_stats"] = shield.reset_stats()
 
     batch = _core.BatchEnv(random, [0, 1])
-    for p in ("num_worlds", "n_drones", "obs_dim", "rows", "state_dim"):
+    for p in ("num_worlds", "n_drones", "obs_dim", "action_dim", "rows", "state_dim"):
         out[f"BatchEnv.{p}"] = getattr(batch, p)
     out["BatchEnv.set_parallel"] = batch.set_parallel(False)
     out["BatchEnv.reset"] = batch.reset([0, 1])

@@ -62,7 +62,12 @@ def test_one_version_for_the_crates_the_package_and_the_changelog():
 
 def test_the_ids_are_v0_and_the_version_history_says_what_v0_is():
     ids = sorted(i for i in gym.registry if i.startswith("swarm_env/"))
-    assert ids == ["swarm_env/Swarm-v0", "swarm_env/SwarmHard-v0", "swarm_env/SwarmRandom-v0"]
+    assert ids == [
+        "swarm_env/Swarm-v0",
+        "swarm_env/SwarmHard-v0",
+        "swarm_env/SwarmQuadrotor-v0",
+        "swarm_env/SwarmRandom-v0",
+    ]
     assert swarm_env.parallel_env().metadata["name"] == "swarm_v0"
     doc = inspect.getdoc(swarm_env.SwarmParallelEnv) or ""
     history = doc.split("## Version History", 1)[1]

@@ -12,6 +12,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
 
+mod dynamics;
+pub use dynamics::{
+    ActionLevel, DynamicsConfig, DynamicsModel, QuadrotorParams, MAX_SUBSTEPS, MIN_INNER_RATE_HZ,
+};
+
 /// The swarm: G subgroups × M drones, their formation and their actuator limits (eq. 12).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -543,6 +548,8 @@ pub struct ScenarioConfig {
     pub observation: ObservationConfig,
     /// Wind on the drones (off by default).
     pub wind: WindConfig,
+    /// How the drones move and what an action commands (the point mass by default).
+    pub dynamics: DynamicsConfig,
     /// Radius of the per-encounter "conflict zone", m: an obstacle's encounter runs from the
     /// first step any live drone is within this horizontal distance of the obstacle's
     /// estimate to the last step one is (the expert's trigger zone with its default
@@ -594,6 +601,7 @@ impl ScenarioConfig {
             reward: RewardConfig::default(),
             observation: ObservationConfig::default(),
             wind: WindConfig::default(),
+            dynamics: DynamicsConfig::default(),
             encounter_radius_m: 22.0,
             ts: 0.1,
             horizon: 10,
@@ -610,6 +618,18 @@ impl ScenarioConfig {
         Self {
             obstacles: ObstaclesConfig::Random(RandomObstaclesConfig::default()),
             ..Self::paper()
+        }
+    }
+
+    /// The `quadrotor` preset: [`Self::random`] flown by rigid-body quadrotors
+    /// ([`QuadrotorParams::px4_sih_quadx`], 1 kg) at the `acceleration` action level.
+    pub fn quadrotor() -> Self {
+        Self {
+            dynamics: DynamicsConfig {
+                model: DynamicsModel::Quadrotor,
+                ..DynamicsConfig::default()
+            },
+            ..Self::random()
         }
     }
 
@@ -643,6 +663,7 @@ impl ScenarioConfig {
         match name {
             "paper" => Some(Self::paper()),
             "random" => Some(Self::random()),
+            "quadrotor" => Some(Self::quadrotor()),
             "hard" => Some(Self::hard()),
             "large" => Some(Self::large()),
             _ => None,
@@ -702,9 +723,23 @@ impl ScenarioConfig {
     }
 
     /// S, the length of the global state: 7·N + 13·O_s + 1 with O_s =
-    /// [`ScenarioConfig::state_obstacle_slots`] (layout in `env::observation`).
+    /// [`ScenarioConfig::state_obstacle_slots`], plus 13·N on the quadrotor (layout in
+    /// `env::observation`).
     pub fn state_dim(&self) -> usize {
-        7 * self.n_drones() + 13 * self.state_obstacle_slots() + 1
+        (7 + self.dynamics.state_extra_per_drone()) * self.n_drones()
+            + 13 * self.state_obstacle_slots()
+            + 1
+    }
+
+    /// D, the length of one agent's observation: [`ObservationConfig::obs_dim`] plus 9 on
+    /// the quadrotor (attitude and body rates).
+    pub fn obs_dim(&self) -> usize {
+        self.observation.obs_dim(self.swarm.n_groups) + self.dynamics.obs_extra()
+    }
+
+    /// A, the length of one drone's action.
+    pub fn action_dim(&self) -> usize {
+        self.dynamics.action_dim()
     }
 
     /// Parses JSON (unknown fields are rejected) and validates.
@@ -832,7 +867,8 @@ impl ScenarioConfig {
         }
         positive("observation.obstacle_range_m", o.obstacle_range_m)?;
         // The observation buffer holds N × D f32 (twice in a batch world): bound its size.
-        let d = o.obs_dim(s.n_groups);
+        self.dynamics.validate(self.ts)?;
+        let d = self.obs_dim();
         let values = s.n_drones().saturating_mul(d);
         if values > MAX_OBS_VALUES {
             return Err(ConfigError::new(
@@ -1065,6 +1101,7 @@ mod tests {
             ScenarioConfig::paper(),
             ScenarioConfig::random(),
             ScenarioConfig::hard(),
+            ScenarioConfig::quadrotor(),
             ScenarioConfig::large(),
         ] {
             cfg.validate().unwrap();

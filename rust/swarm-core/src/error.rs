@@ -37,8 +37,12 @@ pub enum EnvError {
     #[error("{0}")]
     NeedsReset(&'static str),
     /// An action buffer of the wrong length.
-    #[error("expected {expected} action values (3 per drone), got {got}")]
-    ActionShape { expected: usize, got: usize },
+    #[error("expected {expected} action values ({per_drone} per drone), got {got}")]
+    ActionShape {
+        expected: usize,
+        per_drone: usize,
+        got: usize,
+    },
     /// A controller built for another scenario.
     #[error("{0}")]
     Incompatible(&'static str),

@@ -1,11 +1,13 @@
 //! # swarm-core
 //!
 //! The pure-Rust core of swarm-env: a swarm of UAVs (double integrators, eq. 2–6 of
-//! Sineglazov & Taranov) flying in formation through moving obstacles that are sensed with
+//! Sineglazov & Taranov, or rigid-body quadrotors with motors and a flight controller) flying
+//! in formation through moving obstacles that are sensed with
 //! noise and tracked by constant-velocity Kalman filters.
 //!
 //! The modules follow the pipeline, one stage each (the seam follows PettingZoo MPE / VMAS):
-//! - [`world`]: physics — formation, drone dynamics, obstacles, collisions, the spatial grid;
+//! - [`world`]: physics — formation, drone dynamics (point mass, quadrotor), obstacles,
+//!   collisions, the spatial grid;
 //! - [`sensing`]: estimation — the obstacle measurements' Kalman filters;
 //! - [`control`]: the controllers — MPC, PSO, repulsion, the PSO-MPC expert, the safety shield;
 //! - [`env`](mod@env): the environment — observations, rewards, terminations, metrics, the batch;

@@ -4,18 +4,21 @@
 //! `RuntimeError` (never a panic across the FFI boundary); heavy work runs with the GIL
 //! released (`Python::detach`); arrays handed to Python are fresh copies.
 
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use nalgebra::Vector3;
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 use numpy::PyReadwriteArray1;
 use numpy::PyReadwriteArray2;
+use swarm_core::config::QuadrotorParams;
 use swarm_core::control::expert::{self, BatchExpert, Expert, ExpertConfig, Trace};
 use swarm_core::control::shield::{BatchShield, SafetyShield, ShieldConfig, ShieldStats};
 use swarm_core::env::batch::BatchEnv;
 use swarm_core::env::{Status, SwarmEnv};
 use swarm_core::error::{ConfigError, EnvError};
+use swarm_core::world::quadrotor::{Attitude, QuadModel};
 use swarm_core::ScenarioConfig;
 
 fn config_err(e: ConfigError) -> PyErr {
@@ -108,7 +111,7 @@ fn validate_config(config_json: &str) -> PyResult<()> {
         .map_err(config_err)
 }
 
-/// The built-in presets (`"paper"`, `"random"`, `"hard"`, `"large"`) as JSON: the single
+/// The built-in presets (`"paper"`, `"random"`, `"hard"`, `"quadrotor"`, `"large"`) as JSON: the single
 /// source of the defaults. `n_groups` sizes the `large` grid (default 300 diamonds = 1,200
 /// drones).
 #[pyfunction]
@@ -128,9 +131,96 @@ fn preset_config_json(name: &str, n_groups: Option<usize>) -> PyResult<String> {
         .map(|c| c.to_json())
         .ok_or_else(|| {
             PyValueError::new_err(format!(
-                "unknown scenario {name:?}: expected \"paper\", \"random\", \"hard\" or \"large\""
+                "unknown scenario {name:?}: expected \"paper\", \"random\", \"hard\", \"quadrotor\" or \"large\""
             ))
         })
+}
+
+/// A quadrotor parameter preset (`"px4_sih_quadx"`, `"crazyflie"`) as JSON.
+#[pyfunction]
+fn quadrotor_preset_json(name: &str) -> PyResult<String> {
+    let p = match name {
+        "px4_sih_quadx" => QuadrotorParams::px4_sih_quadx(),
+        "crazyflie" => QuadrotorParams::crazyflie(),
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "unknown quadrotor preset {name:?}: expected \"px4_sih_quadx\" or \"crazyflie\""
+            )))
+        }
+    };
+    serde_json::to_string(&p).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// One quadrotor's rigid-body dynamics alone (for tests against outside references): from
+/// `state0` = (p, v, q = (w, x, y, z), ω, η), 17 values, one RK4 step of `dt` seconds per row
+/// of `rotor_speed_commands` (K, 4) rad/s, each held over its step (no flight controller).
+/// Returns the states (K + 1, 17).
+#[pyfunction]
+fn quadrotor_rollout<'py>(
+    py: Python<'py>,
+    params_json: &str,
+    dt: f64,
+    state0: PyReadonlyArray1<'py, f64>,
+    rotor_speed_commands: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let params: QuadrotorParams = serde_json::from_str(params_json)
+        .map_err(|e| PyValueError::new_err(format!("params_json: cannot parse: {e}")))?;
+    let mut cfg = ScenarioConfig::quadrotor();
+    cfg.dynamics.quadrotor = params;
+    cfg.validate().map_err(config_err)?;
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "dt must be positive and finite, got {dt}"
+        )));
+    }
+    let s = state0.as_array();
+    if s.len() != 17 || !s.iter().all(|x| x.is_finite()) {
+        return Err(PyValueError::new_err(
+            "state0 must hold 17 finite values (p, v, q, ω, η)",
+        ));
+    }
+    let qn = (s[6] * s[6] + s[7] * s[7] + s[8] * s[8] + s[9] * s[9]).sqrt();
+    if (qn - 1.0).abs() > 1e-9 {
+        return Err(PyValueError::new_err(format!(
+            "state0: the quaternion must be unit, has norm {qn}"
+        )));
+    }
+    let cmds = rotor_speed_commands.as_array();
+    if cmds.ncols() != 4 || !cmds.iter().all(|x| x.is_finite()) {
+        return Err(PyValueError::new_err(
+            "rotor_speed_commands must have shape (K, 4) with finite values",
+        ));
+    }
+    let model = QuadModel::new(&cfg.dynamics.quadrotor, dt);
+    let mut p = Vector3::new(s[0], s[1], s[2]);
+    let mut v = Vector3::new(s[3], s[4], s[5]);
+    let mut att = Attitude {
+        q: [s[6], s[7], s[8], s[9]],
+        omega: Vector3::new(s[10], s[11], s[12]),
+        rotor_speeds: [s[13], s[14], s[15], s[16]],
+    };
+    let rows: Vec<[f64; 4]> = cmds
+        .rows()
+        .into_iter()
+        .map(|r| [r[0], r[1], r[2], r[3]])
+        .collect();
+    let out = py.detach(|| {
+        let mut out = Vec::with_capacity(17 * (rows.len() + 1));
+        let mut push = |p: &Vector3<f64>, v: &Vector3<f64>, a: &Attitude| {
+            out.extend(p.iter().chain(v.iter()).copied());
+            out.extend(a.q);
+            out.extend(a.omega.iter().copied());
+            out.extend(a.rotor_speeds);
+        };
+        push(&p, &v, &att);
+        for c in &rows {
+            model.rk4_step(&mut p, &mut v, &mut att, c, Vector3::zeros(), dt);
+            push(&p, &v, &att);
+        }
+        out
+    });
+    let k = rows.len() + 1;
+    Ok(PyArray1::from_vec(py, out).reshape([k, 17])?.into_any())
 }
 
 /// The multi-agent environment core: one world, N drones. The Python classes in
@@ -158,10 +248,10 @@ impl CoreEnv {
     fn new(config_json: &str, seed: u64) -> PyResult<Self> {
         let cfg = ScenarioConfig::from_json(config_json).map_err(config_err)?;
         let inner = SwarmEnv::new(cfg, seed).map_err(config_err)?;
-        let n = inner.n_drones();
+        let n = inner.n_drones() * inner.action_dim();
         Ok(Self {
             inner,
-            actions: vec![0.0; 3 * n],
+            actions: vec![0.0; n],
         })
     }
 
@@ -174,6 +264,11 @@ impl CoreEnv {
     #[getter]
     fn obs_dim(&self) -> usize {
         self.inner.obs_dim()
+    }
+    /// Length of one agent's action (3 for accelerations, 4 for the quadrotor's other levels).
+    #[getter]
+    fn action_dim(&self) -> usize {
+        self.inner.action_dim()
     }
     /// Length of the global state.
     #[getter]
@@ -234,7 +329,8 @@ impl CoreEnv {
         self.obs_array(py)
     }
 
-    /// Steps with normalised actions, shape (N, 3) float32 (rows of crashed drones ignored).
+    /// Steps with normalised actions, shape (N, A) float32 (A = `action_dim`; rows of crashed
+    /// drones ignored).
     /// Returns (obs (N, D) float32, rewards list[float], terminated list[bool],
     /// truncated list[bool], acting list[bool], causes list[int]).
     #[allow(clippy::type_complexity)]
@@ -250,11 +346,11 @@ impl CoreEnv {
         Vec<bool>,
         Vec<u8>,
     )> {
-        let n = self.inner.n_drones();
+        let (n, a) = (self.inner.n_drones(), self.inner.action_dim());
         let shape = actions.shape();
-        if shape != [n, 3] {
+        if shape != [n, a] {
             return Err(PyValueError::new_err(format!(
-                "actions must have shape ({n}, 3), got {shape:?}"
+                "actions must have shape ({n}, {a}), got {shape:?}"
             )));
         }
         match actions.as_slice() {
@@ -376,7 +472,7 @@ impl CoreEnv {
     }
     fn __setstate__(&mut self, state: &[u8]) -> PyResult<()> {
         self.inner = SwarmEnv::from_state_bytes(state).map_err(config_err)?;
-        self.actions = vec![0.0; 3 * self.inner.n_drones()];
+        self.actions = vec![0.0; self.inner.action_dim() * self.inner.n_drones()];
         Ok(())
     }
 }
@@ -626,10 +722,10 @@ struct PyBatchEnv {
 
 impl PyBatchEnv {
     fn read_actions(&mut self, actions: &PyReadonlyArray2<'_, f32>) -> PyResult<()> {
-        let rows = self.inner.rows();
-        if actions.shape() != [rows, 3] {
+        let (rows, a) = (self.inner.rows(), self.inner.action_dim());
+        if actions.shape() != [rows, a] {
             return Err(PyValueError::new_err(format!(
-                "actions must have shape ({rows}, 3), got {:?}",
+                "actions must have shape ({rows}, {a}), got {:?}",
                 actions.shape()
             )));
         }
@@ -652,7 +748,7 @@ impl PyBatchEnv {
         let cfg = ScenarioConfig::from_json(config_json).map_err(config_err)?;
         let inner = BatchEnv::new(&cfg, &seeds).map_err(config_err)?;
         Ok(Self {
-            actions: vec![0.0; 3 * inner.rows()],
+            actions: vec![0.0; inner.action_dim() * inner.rows()],
             inner,
         })
     }
@@ -667,6 +763,10 @@ impl PyBatchEnv {
     #[getter]
     fn obs_dim(&self) -> usize {
         self.inner.obs_dim()
+    }
+    #[getter]
+    fn action_dim(&self) -> usize {
+        self.inner.action_dim()
     }
     #[getter]
     fn rows(&self) -> usize {
@@ -1085,6 +1185,8 @@ impl PyBatchShield {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(validate_config, m)?)?;
+    m.add_function(wrap_pyfunction!(quadrotor_preset_json, m)?)?;
+    m.add_function(wrap_pyfunction!(quadrotor_rollout, m)?)?;
     m.add_function(wrap_pyfunction!(preset_config_json, m)?)?;
     m.add_class::<CoreEnv>()?;
     m.add_class::<PyExpert>()?;

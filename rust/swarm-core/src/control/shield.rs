@@ -360,10 +360,16 @@ impl SafetyShield {
                 "the shield needs a running episode: call reset() first",
             ));
         }
+        if env.action_dim() != 3 {
+            return Err(EnvError::Incompatible(
+                "the shield filters acceleration actions: dynamics.action must be \"acceleration\"",
+            ));
+        }
         let n = env.n_drones();
         if proposed.len() != 3 * n {
             return Err(EnvError::ActionShape {
                 expected: 3 * n,
+                per_drone: 3,
                 got: proposed.len(),
             });
         }
@@ -840,10 +846,16 @@ impl BatchShield {
                 "the batch shield was built for a batch with another number of worlds",
             ));
         }
+        if batch.action_dim() != 3 {
+            return Err(EnvError::Incompatible(
+                "the shield filters acceleration actions: dynamics.action must be \"acceleration\"",
+            ));
+        }
         let n3 = 3 * batch.n_drones();
         if proposed.len() != n3 * self.shields.len() || self.actions.len() != proposed.len() {
             return Err(EnvError::ActionShape {
                 expected: self.actions.len(),
+                per_drone: 3,
                 got: proposed.len(),
             });
         }

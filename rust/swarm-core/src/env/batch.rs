@@ -136,7 +136,7 @@ impl BatchEnv {
         cfg.validate()?;
         // Each world holds two N × D observation buffers; the caller's gathered arrays hold
         // the same again: bound the total so a large batch is an error, not an abort.
-        let d = cfg.observation.obs_dim(cfg.swarm.n_groups);
+        let d = cfg.obs_dim();
         let values = seeds
             .len()
             .checked_mul(cfg.n_drones())
@@ -221,20 +221,27 @@ impl BatchEnv {
         Ok(())
     }
 
-    /// Steps every world with `actions` (rows × 3 normalised, row-major; see
+    /// A, the length of one drone's action.
+    pub fn action_dim(&self) -> usize {
+        self.slots[0].env.action_dim()
+    }
+
+    /// Steps every world with `actions` (rows × A normalised, row-major; see
     /// [`SwarmEnv::step`]), auto-resetting the worlds whose episode ended. Everything is
     /// validated before any world moves, so a bad action changes nothing.
     pub fn step(&mut self, actions: &[f32]) -> Result<(), EnvError> {
-        let n3 = 3 * self.n;
+        let a_dim = self.action_dim();
+        let n3 = a_dim * self.n;
         if actions.len() != n3 * self.slots.len() {
             return Err(EnvError::ActionShape {
                 expected: n3 * self.slots.len(),
+                per_drone: a_dim,
                 got: actions.len(),
             });
         }
         if let Some(k) = actions.iter().position(|v| !v.is_finite()) {
             return Err(EnvError::NonFiniteAction {
-                drone: k / 3,
+                drone: k / a_dim,
                 value: actions[k],
             });
         }

@@ -18,7 +18,7 @@ pub mod observation;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{ScenarioConfig, MAX_OBSTACLES};
+use crate::config::{ActionLevel, ScenarioConfig, MAX_OBSTACLES};
 use crate::error::{ConfigError, EnvError};
 use crate::rng::EpisodeSeeder;
 use crate::world::collision::segment_min_distance;
@@ -27,7 +27,8 @@ use crate::world::spatial::{slack, PairSearch, UniformGrid};
 use crate::world::World;
 use metrics::{ControllerReport, EpisodeMetrics, MetricsAccumulator};
 use observation::{
-    obstacle_views, write_agent_obs, write_agent_obs_indexed, write_state, ObstacleView,
+    obstacle_views, write_agent_obs, write_agent_obs_indexed, write_attitude, write_state,
+    ObstacleView,
 };
 
 /// Why a drone left the episode.
@@ -66,6 +67,9 @@ pub struct SwarmEnv {
     /// Drones alive at the start of the last step (they appear in that step's outputs).
     acting: Vec<bool>,
     accel: Vec<Vector3<f64>>,
+    /// The last step's normalised actions at a level other than `acceleration` (N × A).
+    #[serde(default)]
+    actions: Vec<f32>,
     effort: Vec<f64>,
     scratch: Vec<(f64, usize)>,
     /// Ring of horizon-end predictions: slot (k mod (N_h+1))·O + o holds p̂(k+N_h) made at k.
@@ -140,7 +144,7 @@ impl SwarmEnv {
     pub fn new(cfg: ScenarioConfig, seed: u64) -> Result<Self, ConfigError> {
         cfg.validate()?;
         let n = cfg.n_drones();
-        let od = cfg.observation.obs_dim(cfg.swarm.n_groups);
+        let od = cfg.obs_dim();
         let sd = cfg.state_dim();
         let ring = (cfg.horizon + 1) * cfg.max_obstacle_count();
         let mut seeder = EpisodeSeeder::new(seed);
@@ -159,6 +163,7 @@ impl SwarmEnv {
             causes: vec![Cause::None; n],
             acting: vec![true; n],
             accel: vec![Vector3::zeros(); n],
+            actions: Vec::new(),
             effort: vec![0.0; n],
             scratch: vec![(0.0, 0); n],
             pred_ring: vec![Vector3::zeros(); ring],
@@ -225,14 +230,17 @@ impl SwarmEnv {
         self.write_observations();
     }
 
-    /// Steps with normalised actions `actions` (3 per drone, drone-major, in [−1, 1]; finite
-    /// values outside are clipped; entries of crashed drones are ignored).
+    /// Steps with normalised actions `actions` (A = [`Self::action_dim`] per drone,
+    /// drone-major, in [−1, 1]; finite values outside are clipped; entries of crashed drones
+    /// are ignored).
     pub fn step(&mut self, actions: &[f32]) -> Result<(), EnvError> {
         self.check_running()?;
         let n = self.n_drones();
-        if actions.len() != 3 * n {
+        let a_dim = self.world.cfg.action_dim();
+        if actions.len() != a_dim * n {
             return Err(EnvError::ActionShape {
-                expected: 3 * n,
+                expected: a_dim * n,
+                per_drone: a_dim,
                 got: actions.len(),
             });
         }
@@ -240,12 +248,22 @@ impl SwarmEnv {
             if !self.world.alive[i] {
                 continue;
             }
-            for c in 0..3 {
-                let v = actions[3 * i + c];
+            for c in 0..a_dim {
+                let v = actions[a_dim * i + c];
                 if !v.is_finite() {
                     return Err(EnvError::NonFiniteAction { drone: i, value: v });
                 }
             }
+        }
+        if self.world.cfg.dynamics.action != ActionLevel::Acceleration {
+            for i in 0..n {
+                let a = &actions[a_dim * i..a_dim * (i + 1)];
+                self.effort[i] = a.iter().map(|&x| (x as f64).clamp(-1.0, 1.0).powi(2)).sum();
+            }
+            self.actions.clear();
+            self.actions.extend_from_slice(actions);
+            self.advance();
+            return Ok(());
         }
         let (ma, mz) = (self.world.cfg.swarm.max_acc, self.world.cfg.swarm.max_acc_z);
         for i in 0..n {
@@ -260,6 +278,12 @@ impl SwarmEnv {
         }
         self.advance();
         Ok(())
+    }
+
+    /// A, the length of one drone's action (3 for accelerations, 4 for the quadrotor's other
+    /// levels).
+    pub fn action_dim(&self) -> usize {
+        self.world.cfg.action_dim()
     }
 
     fn check_running(&self) -> Result<(), EnvError> {
@@ -277,7 +301,11 @@ impl SwarmEnv {
         self.metrics
             .pso_runs_seen(self.world.k, self.report.pso_runs);
         self.acting.copy_from_slice(&self.world.alive);
-        self.world.step(&self.accel);
+        if self.world.cfg.dynamics.action == ActionLevel::Acceleration {
+            self.world.step(&self.accel);
+        } else {
+            self.world.step_actions(&self.actions);
+        }
         self.terminated.fill(false);
         self.truncated.fill(false);
         self.causes.fill(Cause::None);
@@ -642,6 +670,9 @@ impl SwarmEnv {
                     );
                 }
             }
+            if let Some(a) = w.attitude.get(i) {
+                write_attitude(a, &mut out[od - 9..]);
+            }
         }
         if kth_n > 0 {
             self.pairs.knn_hint = kth_sum / kth_n as f64;
@@ -736,7 +767,7 @@ impl SwarmEnv {
         let w = &self.world;
         let n = cfg.n_drones();
         let o_max = cfg.max_obstacle_count();
-        let od = cfg.observation.obs_dim(cfg.swarm.n_groups);
+        let od = cfg.obs_dim();
         if w.formation != crate::world::formation::Formation::new(&cfg.swarm) {
             return Err(bad(
                 "world.formation",
@@ -763,6 +794,22 @@ impl SwarmEnv {
             len(what, got, n)?;
         }
         len("obs", self.obs.len(), n * od)?;
+        let quad = cfg.dynamics.model == crate::config::DynamicsModel::Quadrotor;
+        len("world.attitude", w.attitude.len(), if quad { n } else { 0 })?;
+        let sane = |a: &crate::world::quadrotor::Attitude| {
+            let qn: f64 = a.q.iter().map(|x| x * x).sum();
+            a.q.iter()
+                .chain(a.omega.iter())
+                .chain(&a.rotor_speeds)
+                .all(|x| x.is_finite())
+                && (qn - 1.0).abs() < 1e-6
+        };
+        if !w.attitude.iter().all(sane) {
+            return Err(bad(
+                "world.attitude",
+                "holds a non-finite or non-unit attitude".into(),
+            ));
+        }
         len("pred_ring", self.pred_ring.len(), (cfg.horizon + 1) * o_max)?;
         let m = w.obstacles.len();
         let m_min = match &cfg.obstacles {

@@ -35,15 +35,24 @@
 //! and 2·col/(cols − 1) − 1 (column 0 = left, +y), 0 for a single row or column. Estimates
 //! are the Kalman filter's, never the true state.
 //!
+//! On the quadrotor (`dynamics.model = quadrotor`) every observation has 9 more entries at
+//! its end (D + 9): the first two columns of the attitude R (body x and body y axes in the
+//! world frame, 6, scale 1 — the continuous 6-D rotation representation of Zhou et al.
+//! 2019, which unlike a quaternion (q ≡ −q) or Euler angles (gimbal lock) has no jumps) and
+//! the body rates ω (3, scale [`BODY_RATE_SCALE`]).
+//!
 //! Global state (S = 7·N + 13·O_s + 1, O_s = max(O, the scenario's obstacle count): every
 //! obstacle, whatever `obstacle_slots`), origin at the swarm's nominal centre:
 //! per drone: position (3, scale 100 m), velocity − v_c (3, 20 m/s), alive (1);
 //! per obstacle slot: true position (3, 100 m), true velocity (3, 20 m/s), estimated position
-//! (3, 100 m), estimated velocity (3, 20 m/s), present (1); then episode progress (1).
+//! (3, 100 m), estimated velocity (3, 20 m/s), present (1); then episode progress (1). On the
+//! quadrotor 13·N more at the end: per drone R's first two columns (6), ω (3, scale
+//! [`BODY_RATE_SCALE`]) and the rotor speeds η / η_max (4).
 
 use nalgebra::Vector3;
 
 use crate::config::{ObservationConfig, ObstacleSlots, SubgroupFeature};
+use crate::world::quadrotor::Attitude;
 use crate::world::spatial::UniformGrid;
 use crate::world::World;
 
@@ -54,6 +63,8 @@ pub const NEIGHBOR_VEL_SCALE: f64 = 10.0;
 pub const OBSTACLE_VEL_SCALE: f64 = 20.0;
 pub const STATE_POS_SCALE: f64 = 100.0;
 pub const STATE_VEL_SCALE: f64 = 20.0;
+/// Scale of the quadrotor's body rates in observations and the state, rad/s.
+pub const BODY_RATE_SCALE: f64 = 10.0;
 /// Look-ahead cap and scale of the time to closest approach, s.
 pub const CONFLICT_TIME_CAP_S: f64 = 5.0;
 /// Scale of the predicted miss vector, m.
@@ -330,6 +341,26 @@ pub fn write_state(w: &World, progress: f64, out: &mut [f32]) {
         }
     }
     put(out, &mut at, progress, 1.0);
+    if !w.attitude.is_empty() {
+        let eta_max = w.cfg.dynamics.quadrotor.rotor_speed_limits_radps[1];
+        for a in &w.attitude {
+            at += write_attitude(a, &mut out[at..]);
+            for &e in &a.rotor_speeds {
+                put(out, &mut at, e, eta_max);
+            }
+        }
+    }
+}
+
+/// Writes a quadrotor's attitude block at the start of `out`: R's first two columns (6) and
+/// ω / [`BODY_RATE_SCALE`] (3). Returns 9.
+pub fn write_attitude(a: &Attitude, out: &mut [f32]) -> usize {
+    let r = a.rotation();
+    let mut at = 0;
+    put3(out, &mut at, r.column(0).into_owned(), 1.0);
+    put3(out, &mut at, r.column(1).into_owned(), 1.0);
+    put3(out, &mut at, a.omega, BODY_RATE_SCALE);
+    at
 }
 
 #[cfg(test)]

@@ -3,24 +3,28 @@
 //! is the env's (the `env` stage: observations, rewards, terminations).
 //!
 //! The world and physics stage: [`formation`] (the nominal slots), [`dynamics`] (the drones'
-//! double integrator), [`obstacles`] (motion models), [`collision`] (continuous closest
+//! double integrator), [`quadrotor`] (the rigid-body model with motors and flight controller,
+//! [`lanes`] its arithmetic over several drones at once), [`obstacles`] (motion models), [`collision`] (continuous closest
 //! approach) and [`spatial`] (the grid behind every pairwise computation); the [`World`] here
 //! owns their state and the obstacle filters of [`crate::sensing`].
 
 pub mod collision;
 pub mod dynamics;
 pub mod formation;
+pub mod lanes;
 pub mod obstacles;
+pub mod quadrotor;
 pub mod spatial;
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::config::ScenarioConfig;
+use crate::config::{DynamicsModel, ScenarioConfig};
 use crate::rng::{normal, EpisodeRngs};
 use crate::sensing::kalman::CvKalman;
 use formation::Formation;
 use obstacles::Obstacle;
+use quadrotor::{Attitude, InnerCommand, QuadModel};
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct World {
@@ -35,8 +39,14 @@ pub struct World {
     pub prev_pos: Vec<Vector3<f64>>,
     /// False once a drone has crashed; crashed drones are frozen where they crashed.
     pub alive: Vec<bool>,
-    /// The acceleration applied in the last step (after saturation), m/s².
+    /// The acceleration applied in the last step, m/s²: on the point mass the saturated
+    /// command; on the quadrotor the mean acceleration it achieved, wind excluded
+    /// ((v(k+1) − v(k))/Ts − w).
     pub applied: Vec<Vector3<f64>>,
+    /// The quadrotor's attitude, body rates and rotor speeds per drone (empty on the point
+    /// mass, and in states saved before the quadrotor existed).
+    #[serde(default)]
+    pub attitude: Vec<Attitude>,
     pub obstacles: Vec<Obstacle>,
     pub prev_obstacle_pos: Vec<Vector3<f64>>,
     /// The latest noisy measurement of each obstacle's position, m.
@@ -86,6 +96,7 @@ impl World {
             prev_pos: vec![Vector3::zeros(); n],
             alive: vec![true; n],
             applied: vec![Vector3::zeros(); n],
+            attitude: Vec::new(),
             obstacles: Vec::with_capacity(cfg.max_obstacle_count()),
             prev_obstacle_pos: Vec::with_capacity(cfg.max_obstacle_count()),
             measurements: Vec::with_capacity(cfg.max_obstacle_count()),
@@ -109,6 +120,12 @@ impl World {
             self.prev_pos[i] = self.pos[i];
             self.alive[i] = true;
             self.applied[i] = Vector3::zeros();
+        }
+        self.attitude.clear();
+        if let Some(model) = self.quadrotor_model() {
+            // Every drone starts trimmed for cruise at v_c.
+            let trim = model.trim(&self.formation.cruise);
+            self.attitude.resize(self.n_drones(), trim);
         }
         obstacles::spawn(
             &self.cfg.obstacles,
@@ -250,10 +267,44 @@ impl World {
         lost
     }
 
+    /// The quadrotor model of this scenario (`None` on the point mass).
+    pub fn quadrotor_model(&self) -> Option<QuadModel> {
+        (self.cfg.dynamics.model == DynamicsModel::Quadrotor)
+            .then(|| QuadModel::new(&self.cfg.dynamics.quadrotor, self.cfg.ts))
+    }
+
     /// Advances one step with the accelerations `accel` (m/s², one per drone; saturated here
     /// whoever produced them, eq. 12), plus the wind's acceleration when wind is on (not
-    /// saturated: an external force). Crashed drones do not move.
+    /// saturated: an external force). On the quadrotor the saturated accelerations are what
+    /// its flight controller tracks. Crashed drones do not move.
     pub fn step(&mut self, accel: &[Vector3<f64>]) {
+        let (ma, mz) = (self.cfg.swarm.max_acc, self.cfg.swarm.max_acc_z);
+        match self.quadrotor_model() {
+            None => self.step_point_mass(accel),
+            Some(model) => self.step_quadrotor(&model, |_, i| {
+                InnerCommand::Acceleration(dynamics::saturate(accel[i], ma, mz))
+            }),
+        }
+        self.step_surroundings();
+    }
+
+    /// Advances one step with normalised actions at the scenario's action level
+    /// ([`crate::config::ActionLevel`], `A` = its `dim()` entries per drone, drone-major) on
+    /// the quadrotor. Crashed drones do not move.
+    pub fn step_actions(&mut self, actions: &[f32]) {
+        let model = self
+            .quadrotor_model()
+            .expect("actions other than accelerations need the quadrotor (validated)");
+        let level = self.cfg.dynamics.action;
+        let a = level.dim();
+        self.step_quadrotor(&model, |m, i| {
+            m.command_for(level, &actions[a * i..a * (i + 1)])
+        });
+        self.step_surroundings();
+    }
+
+    /// The double integrator (eq. 2) for every live drone.
+    fn step_point_mass(&mut self, accel: &[Vector3<f64>]) {
         let ts = self.cfg.ts;
         let (ma, mz) = (self.cfg.swarm.max_acc, self.cfg.swarm.max_acc_z);
         let wind = self.cfg.wind.on().then(|| self.disturbance.wind());
@@ -274,6 +325,45 @@ impl World {
                 self.applied[i] = Vector3::zeros();
             }
         }
+    }
+
+    /// The quadrotor for every live drone, with the flight controller tracking
+    /// `command(model, i)` for drone `i`.
+    fn step_quadrotor(
+        &mut self,
+        model: &QuadModel,
+        command: impl Fn(&QuadModel, usize) -> InnerCommand,
+    ) {
+        let ts = self.cfg.ts;
+        let wind = if self.cfg.wind.on() {
+            self.disturbance.wind()
+        } else {
+            Vector3::zeros()
+        };
+        // `applied` holds v(k) until the step is done.
+        self.applied.copy_from_slice(&self.vel);
+        self.prev_pos.copy_from_slice(&self.pos);
+        model.step_all(
+            &self.alive,
+            &mut self.pos,
+            &mut self.vel,
+            &mut self.attitude,
+            |i| command(model, i),
+            wind,
+            ts,
+        );
+        for i in 0..self.n_drones() {
+            self.applied[i] = if self.alive[i] {
+                (self.vel[i] - self.applied[i]) / ts - wind
+            } else {
+                Vector3::zeros()
+            };
+        }
+    }
+
+    /// The obstacles, the gust, the delay ring and the measurements: one step.
+    fn step_surroundings(&mut self) {
+        let ts = self.cfg.ts;
         for j in 0..self.obstacles.len() {
             self.prev_obstacle_pos[j] = self.obstacles[j].pos;
             self.obstacles[j].step(ts, &mut self.rngs.motion);

@@ -745,6 +745,15 @@ impl Expert {
     ) -> Result<Self, ConfigError> {
         cfg.validate()?;
         let sc = env.config();
+        if sc.action_dim() != 3 {
+            return Err(ConfigError::new(
+                "dynamics.action",
+                format!(
+                    "the expert commands accelerations: it needs dynamics.action = \"acceleration\", got {:?}",
+                    sc.dynamics.action
+                ),
+            ));
+        }
         let n = sc.n_drones();
         let g = sc.swarm.n_groups;
         let params = cfg.mpc_params(sc);
