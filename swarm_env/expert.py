@@ -185,6 +185,14 @@ class ExpertConfig:
     smallest nominal drone spacing), so a formation is never pushed apart by its own spacing
     (False = off: ``repulsion_distance_m`` as given, the paper variant's and
     ``adaptive_legacy``'s)."""
+    quadrotor_lag_s: float = 0.15
+    """On a quadrotor scenario (``DynamicsConfig(model="quadrotor")``, whose flight controller
+    tracks the commanded accelerations with a lag): each drone's MPC starts from its state
+    predicted this far ahead with the acceleration it achieved in the last step (a Smith
+    predictor for the inner loop), s; 0 = off. Unused on the point mass."""
+    quadrotor_r: float = 1.0
+    """On a quadrotor scenario: the MPC's effort weight R in place of ``r`` (smoother commands,
+    which the attitude loop can follow). Unused on the point mass."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -230,6 +238,8 @@ PAPER_FIELDS: dict[str, Any] = {
     "k_rep": 8.0,
     "repulsion_distance_m": 1.5,
     "clamp_repulsion_to_spacing": False,
+    "quadrotor_lag_s": 0.0,
+    "quadrotor_r": 0.1,
 }
 """The paper variant's fields that differ from the defaults (:meth:`ExpertConfig.paper`)."""
 
@@ -248,6 +258,8 @@ ISSUE8_OFF: dict[str, Any] = {
     "k_rep": 8.0,
     "repulsion_distance_m": 1.5,
     "clamp_repulsion_to_spacing": False,
+    "quadrotor_lag_s": 0.0,
+    "quadrotor_r": 0.1,
 }
 """The "off" values of issue 8's adaptive-variant fields: :meth:`ExpertConfig.adaptive_legacy`."""
 

@@ -28,6 +28,7 @@ use std::time::Instant;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::config::DynamicsModel;
 use crate::control::mpc::{
     FastMpcModel, Mpc, MpcError, MpcParams, MpcSolver, MpcSolverKind, MpcStatus,
 };
@@ -242,6 +243,16 @@ pub struct ExpertConfig {
     /// spacing (a polygon of 8 drones at 3 m has 2.3 m sides; false = off:
     /// `repulsion_distance_m` as given, the paper variant's and `adaptive_legacy`'s).
     pub clamp_repulsion_to_spacing: bool,
+    /// On a quadrotor scenario (`dynamics.model = quadrotor`, which tracks the commanded
+    /// accelerations with its flight controller's lag): each drone's MPC starts from its
+    /// state predicted this far ahead with the acceleration it achieved in the last step,
+    /// relative to the references (which move on at v_c meanwhile): p + (v − v_c)·τ + a·τ²/2
+    /// and v + a·τ (a Smith predictor for the inner loop), s; 0 = off.
+    /// Unused on the point mass.
+    pub quadrotor_lag_s: f64,
+    /// On a quadrotor scenario: the MPC's effort weight R in place of `r` (smoother commands,
+    /// which the attitude loop can follow). Unused on the point mass.
+    pub quadrotor_r: f64,
 }
 
 impl Default for ExpertConfig {
@@ -303,6 +314,11 @@ impl Default for ExpertConfig {
             // alone 0 + 7 → 0 + 5, its drone–drone contacts gone) on the same seeds.
             plan_consistency_weight: 1.0,
             clamp_repulsion_to_spacing: true,
+            // Chosen on the quadrotor preset's tuning seeds 2,100,000–2,101,999 and checked on
+            // 2,102,000–2,103,999: 9 + 13 colliding episodes with neither, 3 with the effort
+            // weight alone (first set), 0 + 0 with both.
+            quadrotor_lag_s: 0.15,
+            quadrotor_r: 1.0,
         }
     }
 }
@@ -317,6 +333,8 @@ impl ExpertConfig {
             k_rep: 8.0,
             repulsion_distance_m: 1.5,
             clamp_repulsion_to_spacing: false,
+            quadrotor_lag_s: 0.0,
+            quadrotor_r: 0.1,
             ..Self::default()
         }
     }
@@ -345,6 +363,8 @@ impl ExpertConfig {
             k_rep: 8.0,
             repulsion_distance_m: 1.5,
             clamp_repulsion_to_spacing: false,
+            quadrotor_lag_s: 0.0,
+            quadrotor_r: 0.1,
             ..Self::default()
         }
     }
@@ -373,14 +393,19 @@ impl ExpertConfig {
         serde_json::to_string(self).expect("ExpertConfig serialises")
     }
 
-    /// The per-drone MPC's parameters (eq. 10–12) for scenario `sc`.
+    /// The per-drone MPC's parameters (eq. 10–12) for scenario `sc` (R = `quadrotor_r` on a
+    /// quadrotor scenario).
     pub fn mpc_params(&self, sc: &crate::config::ScenarioConfig) -> MpcParams {
         MpcParams {
             ts: sc.ts,
             horizon: sc.horizon,
             q_pos: self.q_pos,
             q_vel: self.q_vel,
-            r: self.r,
+            r: if sc.dynamics.model == DynamicsModel::Quadrotor {
+                self.quadrotor_r
+            } else {
+                self.r
+            },
             max_acc: sc.swarm.max_acc,
             max_acc_z: sc.swarm.max_acc_z,
         }
@@ -399,6 +424,7 @@ impl ExpertConfig {
             ("repulsion_distance_m", self.repulsion_distance_m),
             ("q_pos", self.q_pos),
             ("r", self.r),
+            ("quadrotor_r", self.quadrotor_r),
             (
                 "trigger_conflict_distance_m",
                 self.trigger_conflict_distance_m,
@@ -425,6 +451,7 @@ impl ExpertConfig {
             ("manoeuvre_margin_gain", self.manoeuvre_margin_gain),
             ("subgroup_separation_m", self.subgroup_separation_m),
             ("plan_consistency_weight", self.plan_consistency_weight),
+            ("quadrotor_lag_s", self.quadrotor_lag_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(f, format!("must be finite and ≥ 0, got {v}"));
@@ -720,6 +747,8 @@ pub struct Expert {
     /// The distance the drone–drone repulsion acts below, m
     /// ([`ExpertConfig::repulsion_distance`]).
     repulsion_distance: f64,
+    /// τ of [`ExpertConfig::quadrotor_lag_s`] on a quadrotor scenario, else 0, s.
+    actuation_lag: f64,
     /// The formation `repulsion_distance` was computed for.
     spacing_of: crate::config::SwarmConfig,
     pub info: StepInfo,
@@ -797,6 +826,11 @@ impl Expert {
             xref: vec![[0.0; 6]; sc.horizon],
             grid: repulsion::NeighbourGrid::with_capacity(n),
             repulsion_distance: cfg.repulsion_distance(env),
+            actuation_lag: if sc.dynamics.model == DynamicsModel::Quadrotor {
+                cfg.quadrotor_lag_s
+            } else {
+                0.0
+            },
             spacing_of: sc.swarm.clone(),
             info: StepInfo {
                 pso_ran: false,
@@ -1250,7 +1284,16 @@ impl Expert {
                     let pr = w.formation.slot(i, t + l as f64 * self.ts) + Vector3::from(s);
                     self.xref[l - 1] = [pr.x, pr.y, pr.z, vc.x, vc.y, vc.z];
                 }
-                let x0 = [p.x, p.y, p.z, v.x, v.y, v.z];
+                let x0 = if self.actuation_lag > 0.0 {
+                    // The state when this command starts to act (quadrotor_lag_s), on the
+                    // references' timeline: the slots move on by v_c·τ meanwhile.
+                    let (tau, a) = (self.actuation_lag, w.applied[i]);
+                    let pl = p + (v - vc) * tau + a * (0.5 * tau * tau);
+                    let vl = v + a * tau;
+                    [pl.x, pl.y, pl.z, vl.x, vl.y, vl.z]
+                } else {
+                    [p.x, p.y, p.z, v.x, v.y, v.z]
+                };
                 if let Some(rec) = self.recorded.as_mut() {
                     rec.push(MpcInstance {
                         drone: i,
