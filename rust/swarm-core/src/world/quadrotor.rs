@@ -268,7 +268,8 @@ impl QuadModel {
 
     /// [`Self::step`] for every drone `i` with `alive[i]`, commanded `command(i)`, [`LANES`]
     /// at a time: the same result bit for bit, several times faster. Every command must be of
-    /// the same kind (one action level per scenario).
+    /// the same kind (one action level per scenario). On x86-64 CPUs with AVX2 the lanes run
+    /// as 4-wide vector instructions (no FMA: the same roundings as the portable code).
     #[allow(clippy::too_many_arguments)]
     pub fn step_all(
         &self,
@@ -277,6 +278,44 @@ impl QuadModel {
         vel: &mut [Vector3<f64>],
         att: &mut [Attitude],
         command: impl Fn(usize) -> InnerCommand,
+        wind: Vector3<f64>,
+        ts: f64,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { self.step_all_avx2(alive, pos, vel, att, &command, wind, ts) };
+            return;
+        }
+        self.step_all_lanes(alive, pos, vel, att, &command, wind, ts);
+    }
+
+    /// [`Self::step_all_lanes`] compiled with AVX2 enabled.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn step_all_avx2(
+        &self,
+        alive: &[bool],
+        pos: &mut [Vector3<f64>],
+        vel: &mut [Vector3<f64>],
+        att: &mut [Attitude],
+        command: &dyn Fn(usize) -> InnerCommand,
+        wind: Vector3<f64>,
+        ts: f64,
+    ) {
+        self.step_all_lanes(alive, pos, vel, att, command, wind, ts);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn step_all_lanes(
+        &self,
+        alive: &[bool],
+        pos: &mut [Vector3<f64>],
+        vel: &mut [Vector3<f64>],
+        att: &mut [Attitude],
+        command: &dyn Fn(usize) -> InnerCommand,
         wind: Vector3<f64>,
         ts: f64,
     ) {
