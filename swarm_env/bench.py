@@ -132,7 +132,7 @@ def bench_batch(num_worlds: int, seconds: float, scenario: str = "random") -> di
     cfg = make_config(scenario)
     batch = _core.BatchEnv(cfg.to_json(), list(range(num_worlds)))
     rows, d = batch.rows, batch.obs_dim
-    acts = np.random.default_rng(0).uniform(-1, 1, (8, rows, 3)).astype(np.float32)
+    acts = np.random.default_rng(0).uniform(-1, 1, (8, rows, batch.action_dim)).astype(np.float32)
     obs = np.zeros((rows, d), np.float32)
     rew = np.zeros(rows, np.float32)
     term = np.zeros(rows, bool)
@@ -146,7 +146,7 @@ def bench_batch(num_worlds: int, seconds: float, scenario: str = "random") -> di
         return 8
 
     dt, steps, _ = _timeit(chunk, seconds)
-    out = {"worlds": num_worlds, "rows": rows, "engine_agent_steps_per_s": steps * rows / dt}
+    out = {"scenario": scenario, "worlds": num_worlds, "rows": rows, "engine_agent_steps_per_s": steps * rows / dt}
     try:
         from swarm_env.vector import SwarmVecEnv
     except ImportError:
@@ -185,18 +185,23 @@ def bench_demonstrations(
     return {"policy": policy, "mpc_solver": mpc_solver, "worlds": num_worlds, "demos_per_s": steps * batch.rows / dt}
 
 
-def bench_expert(policy: str, episodes: int = 5, mpc_solver: str = "fast") -> dict[str, Any]:
+def bench_expert(
+    policy: str, episodes: int = 5, mpc_solver: str = "fast", dynamics: str = "point_mass"
+) -> dict[str, Any]:
     """The expert's time per control step on the 12-drone paper scenario (closed loop, one
-    thread, seeds ``0 .. episodes - 1`` after an untimed warm-up episode), split into PSO,
+    thread, seeds ``0 .. episodes - 1`` after an untimed warm-up episode; ``dynamics``
+    ``"quadrotor"`` flies it on the quadrotor), split into PSO,
     MPC and the rest: medians over episodes of each episode's median and p95.
     ``pso_us_per_run_median`` is the median over episodes of each episode's median PSO run;
     ``target/release/examples/expert_profile paper <variant> 5`` prints the same figure as
     ``median_of_episode_medians`` next to the median over all runs pooled."""
+    from swarm_env.config import DynamicsConfig, make_config
     from swarm_env.expert import expert_config, run_expert_episode
 
     cfg = expert_config(policy, mpc_solver=mpc_solver)
-    run_expert_episode("paper", cfg, seed=0)  # warm-up
-    ms = [run_expert_episode("paper", cfg, seed=s)[0] for s in range(episodes)]
+    scenario = make_config("paper", dynamics=DynamicsConfig(model=dynamics))
+    run_expert_episode(scenario, cfg, seed=0)  # warm-up
+    ms = [run_expert_episode(scenario, cfg, seed=s)[0] for s in range(episodes)]
 
     def med(key: str) -> float:
         return float(np.median([m[key] for m in ms]))
@@ -206,6 +211,7 @@ def bench_expert(policy: str, episodes: int = 5, mpc_solver: str = "fast") -> di
     return {
         "policy": policy,
         "mpc_solver": mpc_solver,
+        "dynamics": dynamics,
         "episodes": episodes,
         "step_us_median": med("control_step_us_median"),
         "step_us_p95": med("control_step_us_p95"),
@@ -334,8 +340,9 @@ def run(seconds: float = 3.0) -> dict[str, Any]:
         rows.append(ref)
     render = bench_render(seconds)
     experts = [bench_expert(p, mpc_solver=s) for p in ("pso-mpc-paper", "pso-mpc") for s in SOLVERS]
+    experts.append(bench_expert("pso-mpc", dynamics="quadrotor"))
     solves = [r for p in ("pso-mpc-paper", "pso-mpc") for r in bench_mpc_solves(p, repeats=1 if seconds < 1 else 3)]
-    batches = [bench_batch(e, seconds) for e in (1, 16, 256)]
+    batches = [bench_batch(e, seconds) for e in (1, 16, 256)] + [bench_batch(256, seconds, "quadrotor")]
     demos = [bench_demonstrations(16, seconds, mpc_solver=s) for s in SOLVERS]
     evals = [bench_evaluate(s, episodes=4 if seconds < 1 else 16) for s in SOLVERS]
     cvx = bench_cvxpy_mpc(limit=50 if seconds < 1 else 400)
@@ -368,13 +375,14 @@ def print_report(res: dict[str, Any]) -> None:
     print(f"{r['what']}: {r['frames_per_s']:,.0f} frames/s")
     print("\nPSO-MPC expert, paper scenario (12 drones), µs per control step (median / p95):")
     print(
-        f"  {'policy':<15} {'MPC':<9} {'step':>15} {'PSO':>13} {'MPC (12 solves)':>17} {'rest':>11}"
+        f"  {'policy':<15} {'MPC':<9} {'dynamics':<10} {'step':>15} {'PSO':>13} {'MPC (12 solves)':>17} {'rest':>11}"
         "   per PSO run  per MPC solve"
     )
     for e in res.get("expert", []):
         m, p = e["split_us_median"], e["split_us_p95"]
         print(
-            f"  {e['policy']:<15} {e['mpc_solver']:<9} {e['step_us_median']:>7.0f} / {e['step_us_p95']:<5.0f} "
+            f"  {e['policy']:<15} {e['mpc_solver']:<9} {e.get('dynamics', 'point_mass'):<10} "
+            f"{e['step_us_median']:>7.0f} / {e['step_us_p95']:<5.0f} "
             f"{m['pso']:>5.0f} / {p['pso']:<5.0f} {m['mpc']:>7.0f} / {p['mpc']:<7.0f} {m['rest']:>4.0f} / {p['rest']:<4.0f}"
             f"   {e['pso_us_per_run_median']:>9.0f}  {e['mpc_us_per_solve_median']:>11.1f}"
         )
@@ -388,12 +396,13 @@ def print_report(res: dict[str, Any]) -> None:
                 f"  {r['policy']:<15} {r['backend']:<9} {r['solves']:>7} {r['mean_us']:>8.1f} {r['median_us']:>8.1f}"
                 f" {r['p95_us']:>8.1f} {r['unconstrained_share']:>13.0%}"
             )
-    print("\nBatched worlds (random scenario, random actions), agent-steps/s:")
-    print(f"  {'worlds':>6} {'rows':>6} {'engine (step_into)':>20} {'SB3 SwarmVecEnv':>17}")
+    print("\nBatched worlds (random actions), agent-steps/s:")
+    print(f"  {'scenario':<10} {'worlds':>6} {'rows':>6} {'engine (step_into)':>20} {'SB3 SwarmVecEnv':>17}")
     for b in res.get("batch", []):
         v = b.get("vecenv_agent_steps_per_s")
         print(
-            f"  {b['worlds']:>6} {b['rows']:>6} {b['engine_agent_steps_per_s']:>20,.0f} {'–' if v is None else f'{v:,.0f}':>17}"
+            f"  {b.get('scenario', 'random'):<10} {b['worlds']:>6} {b['rows']:>6} {b['engine_agent_steps_per_s']:>20,.0f}"
+            f" {'–' if v is None else f'{v:,.0f}':>17}"
         )
     for d in res.get("demonstrations", []):
         print(
@@ -432,7 +441,10 @@ def _per_drone_us(seconds: float, n: int, step: Callable[[], int]) -> float:
 
 
 def bench_scaling(
-    sizes: tuple[int, ...] = (12, 120, 1200), seconds: float = 1.0, expert: str = "pso-mpc"
+    sizes: tuple[int, ...] = (12, 120, 1200),
+    seconds: float = 1.0,
+    expert: str = "pso-mpc",
+    dynamics: str = "point_mass",
 ) -> list[dict[str, Any]]:
     """Per-drone step cost vs swarm size N on the ``large`` family of scenarios
     (``ScenarioConfig.large(N // 4)``: a grid of N/4 diamonds with obstacles scaled with its
@@ -440,23 +452,26 @@ def bench_scaling(
     obstacles), random actions: the Rust core with the
     spatial grid and with the all-pairs reference, the PettingZoo ParallelEnv, the batch
     engine (``BatchEnv.step_into``, ≈ 2,400 rows) and the batched expert (one world,
-    observation + expert action + env step per control step, from the episode start)."""
+    observation + expert action + env step per control step, from the episode start).
+    ``dynamics="quadrotor"`` flies the same scenarios on the quadrotor (acceleration level)."""
     for n in sizes:
         if n % 4 or not 4 <= n <= 4096:
             raise ValueError(f"--drones: every size must be a multiple of 4 in [4, 4096] (diamonds), got {n}")
-    return [_scaling_row(n, seconds, expert) for n in sizes]
+    return [_scaling_row(n, seconds, expert, dynamics) for n in sizes]
 
 
-def _scaling_row(n: int, seconds: float, expert: str) -> dict[str, Any]:
+def _scaling_row(n: int, seconds: float, expert: str, dynamics: str = "point_mass") -> dict[str, Any]:
+    import dataclasses
+
     from swarm_env import _core
-    from swarm_env.config import ScenarioConfig
+    from swarm_env.config import DynamicsConfig, ScenarioConfig
     from swarm_env.expert import expert_config
 
-    cfg = ScenarioConfig.large(n // 4)
+    cfg = dataclasses.replace(ScenarioConfig.large(n // 4), dynamics=DynamicsConfig(model=dynamics))
     js = cfg.to_json()
     rng = np.random.default_rng(0)
     acts = rng.uniform(-1, 1, (8, n, 3)).astype(np.float32)
-    row: dict[str, Any] = {"drones": n, "obstacles_max": cfg.observation.max_obstacles}
+    row: dict[str, Any] = {"drones": n, "dynamics": dynamics, "obstacles_max": cfg.observation.max_obstacles}
 
     for search in ("grid", "all_pairs"):
         core = _core.CoreEnv(js, 0)
@@ -532,7 +547,10 @@ SCALING_COLUMNS = (
 
 
 def print_scaling(rows: list[dict[str, Any]]) -> None:
-    print("Per-drone step cost vs swarm size (large family: grid of diamonds, random actions), µs per drone-step:")
+    dyn = rows[0].get("dynamics", "point_mass") if rows else "point_mass"
+    print(
+        f"Per-drone step cost vs swarm size (large family: grid of diamonds, random actions, {dyn}), µs per drone-step:"
+    )
     head = "".join(f"{label:>30}" for _, label in SCALING_COLUMNS)
     print(f"  {'N':>6}{head}")
     for r in rows:

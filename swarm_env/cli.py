@@ -203,7 +203,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             raise UsageError(f"--drones must be comma-separated integers, got {args.drones!r}") from None
         if not sizes or any(n % 4 or not 4 <= n <= 4096 for n in sizes):
             raise UsageError(f"--drones: every size must be a multiple of 4 in [4, 4096], got {args.drones!r}")
-        res = {"scaling": bench.bench_scaling(sizes, seconds=args.seconds)}
+        res = {"scaling": bench.bench_scaling(sizes, seconds=args.seconds, dynamics=args.dynamics)}
         bench.print_scaling(res["scaling"])
         if args.plot:
             print(f"wrote {bench.plot_scaling(res['scaling'], args.plot)}")
@@ -269,6 +269,12 @@ def main(argv: list[str] | None = None) -> int:
         "vs N of the core, the ParallelEnv, the batch and the expert on the large scenario family",
     )
     b.add_argument("--plot", default=None, help="with --drones: write the per-drone cost vs N plot to this PNG")
+    b.add_argument(
+        "--dynamics",
+        choices=["point_mass", "quadrotor"],
+        default="point_mass",
+        help="with --drones: the drones' dynamics model",
+    )
     b.set_defaults(func=cmd_bench)
     args = p.parse_args(argv)
     try:

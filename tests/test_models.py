@@ -67,3 +67,36 @@ def test_model_reproduces_its_first_hard_episodes_through_the_nearest_adapter(mo
         assert int(want["survivors"]) == have["survivors"]
         assert float(want["formation_rms_m"]) == pytest.approx(have["formation_rms_m"], rel=1e-3, abs=1e-3)
         assert float(want["obstacle_slots_dropped_rate"]) == pytest.approx(have["obstacle_slots_dropped_rate"])
+
+
+def test_a_model_without_its_sidecar_is_refused_in_the_users_terms(tmp_path):
+    """ppo_s0 was trained with conflict features (80 entries per drone); handed over without
+    its sidecar the scenario's default observation has 68: refused before the first step,
+    naming both sizes and the missing sidecar (not numpy's matmul error)."""
+    import shutil
+
+    from swarm_env.evaluate import evaluate
+
+    bare = tmp_path / "ppo_s0.zip"
+    shutil.copy(ROOT / "models" / "ppo_s0.zip", bare)
+    with pytest.raises(ValueError) as e:
+        evaluate(f"sb3:{bare}", "random", episodes=1, progress=False)
+    msg = str(e.value)
+    assert "expects 80 observation entries per drone, the scenario gives 68" in msg, msg
+    assert "sidecar" in msg and "missing" in msg and "ppo_s0.swarm.json" in msg, msg
+
+
+def test_a_model_on_another_action_level_is_refused_in_the_users_terms():
+    """A model of 3-entry acceleration actions on the quadrotor's 4-entry body-rate level."""
+    import dataclasses
+
+    import swarm_env
+    from swarm_env.evaluate import evaluate
+
+    cfg = dataclasses.replace(
+        swarm_env.make_config("quadrotor"),
+        dynamics=swarm_env.DynamicsConfig(model="quadrotor", action="body_rates_thrust"),
+    )
+    with pytest.raises(ValueError, match=r"gives 3 action entries per drone, the scenario takes 4") as e:
+        evaluate(f"sb3:{ROOT / 'models' / 'ppo_s0.zip'}", cfg, episodes=1, progress=False)
+    assert "sidecar" not in str(e.value)

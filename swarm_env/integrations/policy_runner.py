@@ -153,6 +153,8 @@ class EpisodeRunner:
     meta: dict[str, Any]
     shield: Any = None
     obstacle_slots: str | None = None
+    #: Where the sidecar should be, when the model was handed over without it.
+    missing_sidecar: str | None = None
 
     def scenario(self, cfg: ScenarioConfig) -> ScenarioConfig:
         """``cfg`` with the observation options the policy was trained with (sidecar)."""
@@ -166,9 +168,35 @@ class EpisodeRunner:
         raise NotImplementedError
 
     def model_obs_dim(self) -> int | None:
-        """Entries of the drone's own observation the model was trained on (sidecar), if known."""
+        """Entries of the drone's own observation the model was trained on (sidecar, else
+        :meth:`model_sizes`), if known."""
         d = self.meta.get("local_obs_dim")
-        return None if d is None else int(d)
+        return self.model_sizes()[0] if d is None else int(d)
+
+    def model_sizes(self) -> tuple[int | None, int | None]:
+        """(entries of the drone's own observation, of its action) the model's network takes and
+        gives, read off the model itself (None where this runner cannot tell)."""
+        return None, None
+
+    def _note(self) -> str:
+        if self.missing_sidecar is None:
+            return ""
+        return f"; its sidecar {self.missing_sidecar}, which records the observation options, is missing"
+
+    def check_actions(self, core: Any) -> None:
+        """``ValueError`` in the user's terms when the model's action size is not the scenario's."""
+        got = self.model_sizes()[1]
+        if got is not None and got != core.action_dim:
+            raise ValueError(
+                f"the model gives {got} action entries per drone, the scenario takes {core.action_dim} "
+                f"(dynamics.action = {self.action_level(core)!r}){self._note()}"
+            )
+
+    @staticmethod
+    def action_level(core: Any) -> str:
+        import json
+
+        return str(json.loads(core.config_json())["dynamics"]["action"])
 
     def __call__(self, cfg: ScenarioConfig, seed: int) -> dict[str, Any]:
         cfg = self.scenario(cfg)
@@ -179,14 +207,16 @@ class EpisodeRunner:
             )
         env = swarm_env.parallel_env(cfg)
         env_dim = int(env.core.obs_dim)
+        self.check_actions(env.core)
         if want is None or want == env_dim:
             env.reset(seed=seed)
             return fly_episode(env, self.start(env.core), self.shield)
         if self.obstacle_slots is None:
             raise ValueError(
-                f"the model observes {want} entries per drone, the scenario {env_dim} "
-                f"(observation.max_obstacles = {cfg.observation.max_obstacles}); pass "
-                f"obstacle_slots='nearest' (--obstacle-slots nearest) to show it the nearest visible obstacles"
+                f"the model expects {want} observation entries per drone, the scenario gives {env_dim} "
+                f"(observation.max_obstacles = {cfg.observation.max_obstacles}){self._note()}; "
+                f"if it was trained with fewer obstacle slots, pass obstacle_slots='nearest' "
+                f"(--obstacle-slots nearest) to show it the nearest visible obstacles"
             )
         adapt = NearestObstacles(cfg, want)
         env = swarm_env.parallel_env(adapt.scenario(cfg))

@@ -93,6 +93,8 @@ class RllibPolicy(EpisodeRunner):
         from ray.rllib.core.rl_module.rl_module import RLModule
 
         self.meta = read_sidecar(checkpoint)
+        if not any((d / SIDECAR).is_file() for d in (Path(checkpoint), *list(Path(checkpoint).parents)[:4])):
+            self.missing_sidecar = str(Path(checkpoint) / SIDECAR)
         if self.meta.get("mode", "shared") != "shared" or self.meta.get("obs", "local") != "local":
             raise ValueError(f"unsupported RLlib policy (mode {self.meta.get('mode')!r}, obs {self.meta.get('obs')!r})")
         self.module = RLModule.from_checkpoint(str(module_dir(checkpoint, self.meta.get("module_id", "shared"))))
@@ -104,6 +106,15 @@ class RllibPolicy(EpisodeRunner):
             self.actor: NumpyModuleActor | None = NumpyModuleActor(self.module)
         except TypeError:
             self.actor = None
+
+    def model_sizes(self) -> tuple[int | None, int | None]:
+        """The module's observation and action sizes per drone."""
+        obs = getattr(getattr(self.module, "observation_space", None), "shape", None)
+        act = getattr(getattr(self.module, "action_space", None), "shape", None)
+        return (
+            int(obs[0]) if obs is not None and len(obs) == 1 else None,
+            int(act[0]) if act is not None and len(act) == 1 else None,
+        )
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic actions (n, 3) for observations (n, D): the numpy copy of the actor

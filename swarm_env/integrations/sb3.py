@@ -118,6 +118,8 @@ class SB3Policy(EpisodeRunner):
 
     def __init__(self, model_path: str | Path, shield: Any = None, obstacle_slots: str | None = None) -> None:
         self.model, self.meta = load_model(model_path)
+        if not sidecar_path(model_path).exists():
+            self.missing_sidecar = str(sidecar_path(model_path))
         self.obstacle_slots = obstacle_slots
         self.mode = self.meta["mode"]
         if self.mode not in ("shared", "central"):
@@ -131,6 +133,16 @@ class SB3Policy(EpisodeRunner):
             self.actor: NumpyActor | None = NumpyActor(self.model.policy)
         except (TypeError, AttributeError):
             self.actor = None
+
+    def model_sizes(self) -> tuple[int | None, int | None]:
+        """The policy network's observation and action sizes per drone (shared models; a
+        central model's are the swarm's, not known per drone here)."""
+        if self.mode != "shared":
+            return None, None
+        obs = self.model.observation_space.shape
+        act = self.model.action_space.shape
+        local = int(obs[0]) if self.obs_mode == "local" and len(obs) == 1 else None
+        return local, int(act[0]) if len(act) == 1 else None
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         if self.actor is not None:
