@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
-# Builds the abi3 wheel with maturin, installs it (non-editable) into a fresh venv with only
-# its own dependencies, and runs `swarm-env demo` and a smoke test from outside the source
-# tree, so nothing of the repository is importable. Usage: scripts/check_wheel.sh [PYTHON]
-# (PYTHON must have maturin; scripts/test.sh passes the project venv's).
+# Builds the abi3 wheel with maturin into dist/ (one wheel for every CPython ≥ 3.11 on this
+# platform: the artefact a user installs with `pip install dist/swarm_env-*.whl`, no Rust
+# needed), installs it (non-editable, with pip, as a user would) into a fresh venv with only its
+# own dependencies, and runs `swarm-env demo` and a smoke test from outside the source tree, so
+# nothing of the repository is importable. Usage: scripts/check_wheel.sh [PYTHON]
+# (PYTHON must have maturin; scripts/test.sh passes the project venv's). SWARM_ENV_WHEEL_DIR
+# overrides dist/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${1:-python3}"
@@ -10,9 +13,16 @@ work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 maturin=$(dirname "$PY")/maturin
 [ -x "$maturin" ] || maturin=maturin
-"$maturin" build --release --locked --out "$work/dist"
-wheel=$(ls "$work"/dist/*.whl)
-echo "built $(basename "$wheel")"
+dist="${SWARM_ENV_WHEEL_DIR:-dist}"
+mkdir -p "$dist"
+dist=$(cd "$dist" && pwd)
+rm -f "$dist"/swarm_env-*.whl
+# PyO3 configured for the base interpreter, as scripts/_install.sh's editable build is: cargo
+# reuses that build instead of compiling the bindings again.
+base=$("$PY" -c 'import os, sys; print(os.path.realpath(sys._base_executable))')
+"$maturin" build --release --locked --interpreter "$base" --out "$dist"
+wheel=$(ls "$dist"/swarm_env-*.whl)
+echo "built $wheel"
 case "$(basename "$wheel")" in
   *-abi3-*) ;;
   *) echo "the wheel is not abi3: $(basename "$wheel")" >&2; exit 1 ;;

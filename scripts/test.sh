@@ -17,12 +17,14 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/_install.sh
+t0=$SECONDS
+phase() { echo "== [$((SECONDS - t0)) s] $* =="; }
 swarm_python
 # The project with its test, benchmark-reference, RL (torch comes with SB3) and docs extras.
 swarm_install "test,bench,rl,docs"
 
 # The gates (CONTRIBUTING.md, "Gates"); .pre-commit-config.yaml runs the same commands.
-echo "== gates: rustfmt, clippy, ruff check, ruff format, mypy --strict (rules in Cargo/pyproject.toml) =="
+phase "gates: rustfmt, clippy, ruff check, ruff format, mypy --strict (rules in Cargo/pyproject.toml)"
 gate_start=$SECONDS
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
@@ -32,12 +34,13 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 echo "gates passed in $((SECONDS - gate_start)) s"
 
 # The documentation site, warnings as errors (docs/_build/html).
+phase "docs"
 bash scripts/docs.sh --no-install
 
-echo "== cargo test (swarm-core) =="
+phase "cargo test (swarm-core)"
 cargo test --locked
 
-echo "== pytest =="
+phase "pytest"
 # Optional dependencies must be present here: a missing one fails instead of skipping.
 export SWARM_ENV_REQUIRE_ALL=1
 export MPLBACKEND=Agg
@@ -46,7 +49,7 @@ export HYPOTHESIS_PROFILE=ci
 run_pytest() {
   "$PY" -c 'import gymnasium, sys; print(f"== pytest with gymnasium {gymnasium.__version__} ({sys.prefix}) ==")'
   set +e
-  "$PY" -m pytest tests -q
+  "$PY" -m pytest "$@" -q
   local status=$?
   set -e
   if [ "$status" -eq 5 ]; then
@@ -57,19 +60,25 @@ run_pytest() {
     exit "$status"
   fi
 }
-run_pytest
+run_pytest tests
 
-echo "== packaging: the wheel, installed into a clean venv =="
+phase "packaging: the wheel (dist/), installed into a clean venv"
 bash scripts/check_wheel.sh "$PY"
 
 if [ "${SWARM_ENV_SKIP_RLLIB_ENV:-0}" != "1" ]; then
-  echo "== second environment: gymnasium 1.2.2 with Ray RLlib (.venv-rllib) =="
+  phase "second environment: gymnasium 1.2.2 with Ray RLlib (.venv-rllib)"
+  # One torch for both environments: the second is held to the first's version, which uv links
+  # from its cache (nothing downloaded or stored twice).
+  constraints=$(mktemp)
+  trap 'rm -f "$constraints"' EXIT
+  "$PY" -c 'import importlib.metadata as m; print("torch==" + m.version("torch"))' >"$constraints"
   swarm_rllib_python
-  swarm_install "test,bench,rl,rllib"
+  swarm_install "test,bench,rl,rllib" -c "$constraints"
   "$PY" -c 'import gymnasium; v = gymnasium.__version__; assert v.startswith("1.2."), f"expected gymnasium 1.2.x, got {v}"'
   # The RLlib tests (a real 2-node cluster) must run here: a missing ray fails them. The
   # property-based tests run their dev profile (100 examples) here: they test the Rust core,
   # which the first environment already gave ≥ 1,000 examples per strategy.
   export SWARM_ENV_REQUIRE_RLLIB=1 HYPOTHESIS_PROFILE=dev
-  run_pytest
+  run_pytest tests
 fi
+phase "all passed"
