@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from _support import require
 
 from swarm_env import cli
 
@@ -82,6 +83,7 @@ def test_bad_values_are_one_line_errors_with_exit_code_2(argv, needle, capsys, t
 
 
 def test_an_unreadable_model_is_a_one_line_error(capsys, tmp_path):
+    require("stable_baselines3")  # the rl extra: without it the error names the missing extra instead
     bad = tmp_path / "bad.zip"
     bad.write_bytes(b"not a zip")
     assert cli.main(["evaluate", "--policy", f"sb3:{bad}", "--episodes", "1", "--quiet", "--out", str(tmp_path)]) == 2

@@ -12,6 +12,7 @@ from _support import require
 
 require("stable_baselines3")
 require("torch")
+require("tensorboard")  # the rl extra: the smoke runs log with --tensorboard
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ["train_ppo.py", "train_sac.py", "train_bc.py", "train_dagger.py"]

@@ -9,6 +9,7 @@ missing ray fails). Elsewhere they are skipped with that reason.
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import shutil
@@ -23,19 +24,32 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-if os.environ.get("SWARM_ENV_REQUIRE_RLLIB") == "1":
-    import ray  # a missing ray fails here: this environment must have it
-else:
-    ray = pytest.importorskip(
-        "ray",
-        reason="ray[rllib] is not installed here (it pins gymnasium 1.2.2; scripts/test.sh runs these tests "
-        "in its second venv .venv-rllib with SWARM_ENV_REQUIRE_RLLIB=1)",
-    )
-pytest.importorskip("ray.rllib", reason="ray without the rllib extra")
 
-import swarm_env
-from swarm_env import rllib_env
-from swarm_env.protocol import train_world_seeds
+def _rllib_extra(module: str, reason: str):
+    """Imports a dependency of the rllib extra. Without it the whole module is skipped with
+    the reason — unless SWARM_ENV_REQUIRE_RLLIB=1 (scripts/test.sh's second venv), where a
+    missing one fails here: that environment must have it."""
+    if os.environ.get("SWARM_ENV_REQUIRE_RLLIB") == "1":
+        return importlib.import_module(module)
+    return pytest.importorskip(module, reason=reason)
+
+
+_EXTRA = "pip install 'swarm-env[rllib]'"
+ray = _rllib_extra(
+    "ray",
+    "ray[rllib] is not installed here (it pins gymnasium 1.2.2; scripts/test.sh runs these tests "
+    "in its second venv .venv-rllib with SWARM_ENV_REQUIRE_RLLIB=1)",
+)
+_rllib_extra("ray.rllib", f"ray without its rllib extra ({_EXTRA})")
+_rllib_extra("torch", f"RLlib's PPO needs torch ({_EXTRA})")
+# `ray start --ray-client-server-port` (the 2-node cluster's head) needs Ray's client extra.
+_rllib_extra("grpc", f"grpcio (Ray's client extra) is missing ({_EXTRA})")
+# swarm_env.vector (the batch runner's reference, SwarmVecEnv) builds on SB3's VecEnv.
+_rllib_extra("stable_baselines3", f"stable-baselines3 is missing ({_EXTRA})")
+
+import swarm_env  # noqa: E402
+from swarm_env import rllib_env  # noqa: E402
+from swarm_env.protocol import train_world_seeds  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RAY_BIN = Path(sys.executable).with_name("ray")
