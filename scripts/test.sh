@@ -1,18 +1,30 @@
 #!/usr/bin/env bash
 # Installs everything the test suite needs and runs all of it: the gates (rustfmt, clippy,
 # ruff, mypy), the documentation build, the Rust core's tests (cargo test), the Python tests
-# (pytest), including the RL extras (torch, SB3), and a packaging check (the wheel built by
-# maturin, installed into a clean venv, run from there).
+# (pytest), including the RL extras (torch, SB3), and a packaging check (the abi3 wheel built
+# by maturin into dist/, installed into a clean venv, run from there).
 # Installs into the active virtual environment, else into the project venv ./.venv (created
-# here). The first run downloads ≈ 5.8 GB (torch with its CUDA wheels) and takes ≈ 10 min
-# to install and build, plus ≈ 15 min of tests on 2 cores.
-# Then the whole pytest suite again in a second environment, ./.venv-rllib, with Ray RLlib
-# (ray[rllib] 2.61 pins gymnasium 1.2.2, the oldest gymnasium the package supports; the first
-# environment resolves the newest, 1.4): there tests/test_rllib.py (a real 2-node Ray cluster)
-# is required, in the first it is skipped with that reason. Torch comes from pip's cache (if
-# pip caches), the extension's build reuses cargo's target/. Measured: 8.7 min to install and
-# build without a pip cache, ≈ 16 min of tests on the loaded 2-core machine.
-# Set SWARM_ENV_SKIP_RLLIB_ENV=1 to skip this part.
+# here), with uv (scripts/_install.sh); needs only cargo and python3 on PATH.
+# Then a second environment, ./.venv-rllib, with Ray RLlib (ray[rllib] 2.61 pins gymnasium
+# 1.2.2, the oldest gymnasium the package supports; the first environment resolves the newest,
+# 1.4): there tests/test_rllib.py (a real 2-node Ray cluster) is required, in the first it is
+# skipped with that reason. The second venv is held to the first's torch, which uv hard-links
+# from its cache: torch and its CUDA wheels (≈ 3.1 GB) are downloaded and stored once.
+# What the second environment re-runs — the whole pytest suite, decided on measurement: the
+# Rust core is tested once, in the first (cargo test; the hypothesis properties at their
+# 1,000-example profile, 100 here); every Python test drives the envs through gymnasium's
+# spaces and PettingZoo's API, many through SB3's or Ray's wrappers, so all of them depend on
+# gymnasium's version, and the files that test nothing of it (expert, config, MPC reference,
+# docs, stubs) take < 10 s of the ≈ 2–3.5 min (test_rllib.py ≈ 50–65 s, the SB3 training
+# smoke runs ≈ 40–100 s, depending on load).
+# Measured from a fresh clone (December 22, 2026; Debian's python3 on the stock PATH, CI=true,
+# empty uv/pip/cargo caches, 2 cores shared with another engineer's Rust builds, load ≈ 3.5):
+# 3.81 GB received (eth0; uv's downloads 3.6 GB, torch's 3.1 GB of them), 7.1 GiB of venvs
+# (one du over both: 6.5 + 0.6 GiB; uv's cache shares their files), green in 14.9 min
+# (install and release build 2.0, gates 2.8, docs 0.2, cargo test 3.5, pytest 2.5, wheel 0.2,
+# second venv 3.7). Another run (empty uv and pip caches, crates cached) at load ≈ 2.5: 12.7 min.
+# Re-runs (venvs and cargo's build kept): ≈ 7 min.
+# Set SWARM_ENV_SKIP_RLLIB_ENV=1 to skip the second environment.
 # Any failure fails the script; pytest's "no tests collected" (exit 5) is a failure too.
 set -euo pipefail
 cd "$(dirname "$0")/.."
