@@ -39,7 +39,8 @@ swarm_base_python() {
 swarm_make_venv() {
   local base dir="${1:-.venv}"
   base=$(swarm_base_python)
-  echo "== creating the venv $dir with $(command -v "$base") ($("$base" --version 2>&1)) =="
+  # (named by the interpreter the venv is based on: python3 may be a venv's, first on PATH)
+  echo "== creating the venv $dir with $("$base" -c 'import sys; print(sys._base_executable)') ($("$base" --version 2>&1)) =="
   if "$base" -m venv "$dir" 2>/tmp/swarm-env-venv.err; then
     return 0
   fi
@@ -100,38 +101,38 @@ swarm_rllib_python() {
   swarm_use_env_path
 }
 
-# Sets UV to the uv that installs the dependencies (empty with SWARM_ENV_INSTALLER=pip): the one
-# already set (the first environment's, reused for the second), else the environment's own,
-# else one installed into it with pip, else one on PATH.
+# Sets SWARM_ENV_UV to the uv that installs the dependencies (empty with
+# SWARM_ENV_INSTALLER=pip): the one already set (the first environment's, reused for the
+# second), else the environment's own, else one installed into it with pip, else one on PATH.
 swarm_uv() {
   if [ "${SWARM_ENV_INSTALLER:-uv}" = pip ]; then
-    UV=""
+    SWARM_ENV_UV=""
     return 0
   fi
   # TLS certificates from the system's store, as Debian's pip uses (uv's default is its own
   # bundle, which fails behind a proxy whose CA only the system store has).
   export UV_SYSTEM_CERTS="${UV_SYSTEM_CERTS:-1}"
-  if [ -n "${UV:-}" ] && [ -x "$UV" ]; then
+  if [ -n "${SWARM_ENV_UV:-}" ] && [ -x "$SWARM_ENV_UV" ]; then
     return 0
   fi
-  UV="$(dirname "$PY")/uv"
-  if [ ! -x "$UV" ]; then
+  SWARM_ENV_UV="$(dirname "$PY")/uv"
+  if [ ! -x "$SWARM_ENV_UV" ]; then
     if "$PY" -m pip --version >/dev/null 2>&1; then
       echo "== installing uv into $(dirname "$(dirname "$PY")") (pip) =="
       "$PY" -m pip install --disable-pip-version-check "uv==0.13.*"
     elif command -v uv >/dev/null 2>&1; then
-      UV=$(command -v uv)
+      SWARM_ENV_UV=$(command -v uv)
     else
       swarm_die "$PY has neither pip nor uv: install one of them (or make the venv with python3 -m venv)"
     fi
   fi
-  export UV
+  export SWARM_ENV_UV
 }
 
 # Installs packages (pip's arguments) into PY's environment, with uv or pip.
 swarm_pip_install() {
-  if [ -n "${UV:-}" ]; then
-    "$UV" pip install --python "$PY" "$@"
+  if [ -n "${SWARM_ENV_UV:-}" ]; then
+    "$SWARM_ENV_UV" pip install --python "$PY" "$@"
   else
     "$PY" -m pip install --disable-pip-version-check "$@"
   fi
@@ -157,7 +158,7 @@ for extra in filter(None, sys.argv[1].split(",")):
 print("\n".join(deps))
 EOF
   )
-  echo "== installing ${#deps[@]} dependencies (extras: ${extras:-none}) with ${UV:-pip} =="
+  echo "== installing ${#deps[@]} dependencies (extras: ${extras:-none}) with ${SWARM_ENV_UV:-pip} =="
   swarm_pip_install "${deps[@]}" "$@"
   # The extension is an abi3 module (_core.abi3.so); an older per-version build left in the
   # tree (_core.cpython-3XX-….so) would take precedence on import: remove it.
@@ -171,6 +172,6 @@ EOF
   if "$PY" -m pip --version >/dev/null 2>&1; then
     "$PY" -m pip install --disable-pip-version-check -v --no-deps --no-build-isolation -e .
   else
-    "$UV" pip install --python "$PY" -v --no-deps --no-build-isolation -e .
+    "$SWARM_ENV_UV" pip install --python "$PY" -v --no-deps --no-build-isolation -e .
   fi
 }

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Builds the abi3 wheel with maturin into dist/ (one wheel for every CPython ≥ 3.11 on this
 # platform: the artefact a user installs with `pip install dist/swarm_env-*.whl`, no Rust
-# needed), installs it (non-editable; with pip, as a user would, or with the uv that UV names,
-# as scripts/test.sh does) into a fresh venv with only its own dependencies, and runs
-# `swarm-env demo` and a smoke test from outside the source tree, so nothing of the repository
-# is importable. Usage: scripts/check_wheel.sh [PYTHON] (PYTHON must have maturin;
-# scripts/test.sh passes the project venv's). SWARM_ENV_WHEEL_DIR overrides dist/.
+# needed), installs it (non-editable; with pip, as a user would, or with the uv that
+# SWARM_ENV_UV names, as scripts/test.sh does) into a fresh venv with only its own
+# dependencies, and runs `swarm-env demo` and a smoke test from outside the source tree, so
+# nothing of the repository is importable. Usage: scripts/check_wheel.sh [PYTHON] (PYTHON must
+# have maturin; scripts/test.sh passes the project venv's). SWARM_ENV_WHEEL_DIR overrides dist/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${1:-python3}"
@@ -28,10 +28,10 @@ case "$(basename "$wheel")" in
   *) echo "the wheel is not abi3: $(basename "$wheel")" >&2; exit 1 ;;
 esac
 "$PY" -m venv "$work/venv"
-if [ -n "${UV:-}" ] && [ -x "$UV" ]; then
+if [ -n "${SWARM_ENV_UV:-}" ] && [ -x "$SWARM_ENV_UV" ]; then
   # From scripts/test.sh: uv, so the wheel's dependencies come from the cache the project venv
   # was installed from (not downloaded again); pip still checks what it installed.
-  "$UV" pip install --python "$work/venv/bin/python" "$wheel"
+  "$SWARM_ENV_UV" pip install --python "$work/venv/bin/python" "$wheel"
 else
   "$work/venv/bin/python" -m pip install "$wheel"
 fi
