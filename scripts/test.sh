@@ -15,15 +15,17 @@
 # 1,000-example profile, 100 here); every Python test drives the envs through gymnasium's
 # spaces and PettingZoo's API, many through SB3's or Ray's wrappers, so all of them depend on
 # gymnasium's version, and the files that test nothing of it (expert, config, MPC reference,
-# docs, stubs) take < 10 s of the ≈ 2–3.5 min (test_rllib.py ≈ 50–65 s, the SB3 training
+# docs, stubs) take < 10 s of its ≈ 2–5 min (test_rllib.py ≈ 50–65 s, the SB3 training
 # smoke runs ≈ 40–100 s, depending on load).
 # Measured from a fresh clone (December 22, 2026; Debian's python3 on the stock PATH, CI=true,
 # empty uv/pip/cargo caches, 2 cores shared with another engineer's Rust builds, load ≈ 3.5):
 # 3.81 GB received (eth0; uv's downloads 3.6 GB, torch's 3.1 GB of them), 7.1 GiB of venvs
 # (one du over both: 6.5 + 0.6 GiB; uv's cache shares their files), green in 14.9 min
 # (install and release build 2.0, gates 2.8, docs 0.2, cargo test 3.5, pytest 2.5, wheel 0.2,
-# second venv 3.7). Another run (empty uv and pip caches, crates cached) at load ≈ 2.5: 12.7 min.
-# Re-runs (venvs and cargo's build kept): ≈ 7 min.
+# second venv 3.7). Four fresh-clone runs on those shared cores (load average 2.5–3.7; the
+# caches empty or warm changes < 1 min): 12.7, 14.9, 16.8 and 18.1 min — the compile steps
+# (release build, clippy, cargo test: ≈ 6–8 min) and the pytest runs scale with the load; idle
+# cores not measured. Re-runs (venvs and cargo's build kept): ≈ 7 min.
 # Set SWARM_ENV_SKIP_RLLIB_ENV=1 to skip the second environment.
 # Any failure fails the script; pytest's "no tests collected" (exit 5) is a failure too.
 set -euo pipefail
