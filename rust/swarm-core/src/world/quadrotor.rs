@@ -109,6 +109,28 @@ struct QState<T> {
     eta: [T; 4],
 }
 
+impl QState<f64> {
+    /// One drone's state.
+    fn of(pos: &Vector3<f64>, vel: &Vector3<f64>, att: &Attitude) -> Self {
+        Self {
+            p: V3(pos.x, pos.y, pos.z),
+            v: V3(vel.x, vel.y, vel.z),
+            q: att.q,
+            w: V3(att.omega.x, att.omega.y, att.omega.z),
+            eta: att.rotor_speeds,
+        }
+    }
+
+    /// Writes it back.
+    fn store(&self, pos: &mut Vector3<f64>, vel: &mut Vector3<f64>, att: &mut Attitude) {
+        *pos = Vector3::new(self.p.0, self.p.1, self.p.2);
+        *vel = Vector3::new(self.v.0, self.v.1, self.v.2);
+        att.q = self.q;
+        att.omega = Vector3::new(self.w.0, self.w.1, self.w.2);
+        att.rotor_speeds = self.eta;
+    }
+}
+
 impl<T: Real> QState<T> {
     /// self + h·d.
     #[inline(always)]
@@ -245,13 +267,7 @@ impl QuadModel {
         wind: Vector3<f64>,
         ts: f64,
     ) {
-        let mut x = QState {
-            p: V3(pos.x, pos.y, pos.z),
-            v: V3(vel.x, vel.y, vel.z),
-            q: att.q,
-            w: V3(att.omega.x, att.omega.y, att.omega.z),
-            eta: att.rotor_speeds,
-        };
+        let mut x = QState::of(pos, vel, att);
         let target = Target::of(cmd);
         let wind = V3(wind.x, wind.y, wind.z);
         let h = ts / self.substeps as f64;
@@ -259,11 +275,7 @@ impl QuadModel {
             let eta_cmd = self.rotor_command(&x, &target);
             x = self.rk4(&x, &eta_cmd, wind, h);
         }
-        *pos = Vector3::new(x.p.0, x.p.1, x.p.2);
-        *vel = Vector3::new(x.v.0, x.v.1, x.v.2);
-        att.q = x.q;
-        att.omega = Vector3::new(x.w.0, x.w.1, x.w.2);
-        att.rotor_speeds = x.eta;
+        x.store(pos, vel, att);
     }
 
     /// [`Self::step`] for every drone `i` with `alive[i]`, commanded `command(i)`, [`LANES`]
@@ -380,19 +392,9 @@ impl QuadModel {
         wind: Vector3<f64>,
         h: f64,
     ) {
-        let x = QState {
-            p: V3(pos.x, pos.y, pos.z),
-            v: V3(vel.x, vel.y, vel.z),
-            q: att.q,
-            w: V3(att.omega.x, att.omega.y, att.omega.z),
-            eta: att.rotor_speeds,
-        };
+        let x = QState::of(pos, vel, att);
         let x = self.rk4(&x, eta_cmd, V3(wind.x, wind.y, wind.z), h);
-        *pos = Vector3::new(x.p.0, x.p.1, x.p.2);
-        *vel = Vector3::new(x.v.0, x.v.1, x.v.2);
-        att.q = x.q;
-        att.omega = Vector3::new(x.w.0, x.w.1, x.w.2);
-        att.rotor_speeds = x.eta;
+        x.store(pos, vel, att);
     }
 
     /// One RK4 step of `h` seconds with the rotor-speed command `eta_cmd` held; the
