@@ -229,7 +229,9 @@ impl QuadModel {
     }
 
     /// The command a normalised action `a` (`level.dim()` entries, clipped to [−1, 1])
-    /// stands for at a level other than `acceleration` (see [`ActionLevel`]).
+    /// stands for at a level other than `acceleration` (see [`ActionLevel`]). Acceleration
+    /// actions need the swarm's limits and are mapped by
+    /// [`crate::world::dynamics::action_to_accel`]; given here, `a` is taken as m/s².
     pub fn command_for(&self, level: ActionLevel, a: &[f32]) -> InnerCommand {
         let c = |i: usize| (a[i] as f64).clamp(-1.0, 1.0);
         let p = &self.p;
