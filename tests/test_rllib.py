@@ -263,6 +263,23 @@ def test_committed_rllib_model_reproduces_its_first_held_out_episodes(name):
     assert summary["collision_rate"] == sum(int(r["collisions"]) > 0 for r in rows) / 100
 
 
+def test_an_rllib_checkpoint_without_its_sidecar_is_refused_in_the_users_terms(tmp_path):
+    """rllib_s0 was trained with conflict features (80 entries per drone); without its
+    sidecar the scenario's default observation has 68: refused before the first step."""
+    import shutil
+
+    from swarm_env import evaluate as ev
+
+    bare = tmp_path / "rllib_s0"
+    shutil.copytree(ROOT / "models" / "rllib_s0", bare)
+    (bare / "swarm.json").unlink()
+    with pytest.raises(ValueError) as e:
+        ev.evaluate(f"rllib:{bare}", "random", episodes=1, progress=False)
+    msg = str(e.value)
+    assert "expects 80 observation entries per drone, the scenario gives 68" in msg, msg
+    assert "sidecar" in msg and "missing" in msg, msg
+
+
 # -- bad input to the script and the CLI -------------------------------------------------------
 
 
