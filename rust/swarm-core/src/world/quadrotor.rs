@@ -274,8 +274,9 @@ impl QuadModel {
         let wind = V3(wind.x, wind.y, wind.z);
         let h = ts / self.substeps as f64;
         for _ in 0..self.substeps {
-            let eta_cmd = self.rotor_command(&x, &target);
-            x = self.rk4(&x, &eta_cmd, wind, h);
+            let r = rotation(&x.q);
+            let eta_cmd = self.rotor_command(&x, &r, &target);
+            x = self.rk4(&x, &r, &eta_cmd, wind, h);
         }
         x.store(pos, vel, att);
     }
@@ -369,8 +370,9 @@ impl QuadModel {
             let targets = [0, 1, 2, 3].map(|l| Target::of(&command(lane(l))));
             let target = pack_targets(&targets);
             for _ in 0..self.substeps {
-                let eta_cmd = self.rotor_command(&x, &target);
-                x = self.rk4(&x, &eta_cmd, wl, h);
+                let r = rotation(&x.q);
+                let eta_cmd = self.rotor_command(&x, &r, &target);
+                x = self.rk4(&x, &r, &eta_cmd, wl, h);
             }
             for (l, &i) in chunk.iter().enumerate() {
                 pos[i] = Vector3::new(x.p.0 .0[l], x.p.1 .0[l], x.p.2 .0[l]);
@@ -395,19 +397,28 @@ impl QuadModel {
         h: f64,
     ) {
         let x = QState::of(pos, vel, att);
-        let x = self.rk4(&x, eta_cmd, V3(wind.x, wind.y, wind.z), h);
+        let x = self.rk4(&x, &rotation(&x.q), eta_cmd, V3(wind.x, wind.y, wind.z), h);
         x.store(pos, vel, att);
     }
 
-    /// One RK4 step of `h` seconds with the rotor-speed command `eta_cmd` held; the
-    /// quaternion is renormalised afterwards.
+    /// One RK4 step of `h` seconds with the rotor-speed command `eta_cmd` held (`r0` = R(q)
+    /// at the start, which the flight controller computed already); the quaternion is
+    /// renormalised afterwards.
     #[inline(always)]
-    fn rk4<T: Real>(&self, x: &QState<T>, eta_cmd: &[T; 4], wind: V3<T>, h: f64) -> QState<T> {
+    fn rk4<T: Real>(
+        &self,
+        x: &QState<T>,
+        r0: &M3<T>,
+        eta_cmd: &[T; 4],
+        wind: V3<T>,
+        h: f64,
+    ) -> QState<T> {
         let (hh, h2, h6) = (T::splat(h), T::splat(0.5 * h), T::splat(h / 6.0));
-        let k1 = self.derivative(x, eta_cmd, wind);
-        let k2 = self.derivative(&x.plus(&k1, h2), eta_cmd, wind);
-        let k3 = self.derivative(&x.plus(&k2, h2), eta_cmd, wind);
-        let k4 = self.derivative(&x.plus(&k3, hh), eta_cmd, wind);
+        let stage = |x: &QState<T>| self.derivative(x, &rotation(&x.q), eta_cmd, wind);
+        let k1 = self.derivative(x, r0, eta_cmd, wind);
+        let k2 = stage(&x.plus(&k1, h2));
+        let k3 = stage(&x.plus(&k2, h2));
+        let k4 = stage(&x.plus(&k3, hh));
         let two = T::splat(2.0);
         let comb = |a: T, b: T, c: T, d: T| a + two * b + two * c + d;
         let cv = |a: V3<T>, b: V3<T>, c: V3<T>, d: V3<T>| {
@@ -431,10 +442,16 @@ impl QuadModel {
         out
     }
 
-    /// ẋ of the rigid body with motors at state `x` with command `eta_cmd` (rad/s).
+    /// ẋ of the rigid body with motors at state `x` (attitude `r` = R(x.q)) with command
+    /// `eta_cmd` (rad/s).
     #[inline(always)]
-    fn derivative<T: Real>(&self, x: &QState<T>, eta_cmd: &[T; 4], wind: V3<T>) -> QState<T> {
-        let r = rotation(&x.q);
+    fn derivative<T: Real>(
+        &self,
+        x: &QState<T>,
+        r: &M3<T>,
+        eta_cmd: &[T; 4],
+        wind: V3<T>,
+    ) -> QState<T> {
         let kt = T::splat(self.p.thrust_coefficient);
         let f = x.eta.map(|e| kt * e * e);
         let thrust = f[0] + f[1] + f[2] + f[3];
@@ -512,19 +529,18 @@ impl QuadModel {
 
     /// The flight controller: rotor-speed commands for `target` at state `x`.
     #[inline(always)]
-    fn rotor_command<T: Real>(&self, x: &QState<T>, target: &Target<T>) -> [T; 4] {
-        let r = rotation(&x.q);
+    fn rotor_command<T: Real>(&self, x: &QState<T>, r: &M3<T>, target: &Target<T>) -> [T; 4] {
         let (thrust, tau) = match *target {
             Target::Motors(eta) => {
                 let [lo, hi] = self.p.rotor_speed_limits_radps;
                 return eta.map(|e| e.max(T::splat(lo)).min(T::splat(hi)));
             }
             Target::Acceleration(a) => {
-                let f = self.thrust_vector(a, x.v, &r);
+                let f = self.thrust_vector(a, x.v, r);
                 let r_des = rotation_from_thrust_axis(f.scale(T::splat(1.0) / f.norm()));
-                (f.dot(r.col(2)), self.attitude_torque(&r, &r_des, x.w))
+                (f.dot(r.col(2)), self.attitude_torque(r, &r_des, x.w))
             }
-            Target::Attitude { r_des, thrust } => (thrust, self.attitude_torque(&r, &r_des, x.w)),
+            Target::Attitude { r_des, thrust } => (thrust, self.attitude_torque(r, &r_des, x.w)),
             Target::Rates { rates, thrust } => {
                 let w = x.w;
                 let j = V3(
