@@ -27,10 +27,12 @@ from swarm_env.config import (
     ObstacleSpec,
     QuadrotorParams,
     RandomObstacles,
+    RangeBearingConfig,
     RewardConfig,
     ScenarioConfig,
     SensorConfig,
     SwarmConfig,
+    TrackerConfig,
     WindConfig,
     make_config,
 )
@@ -51,6 +53,7 @@ __all__ = [
     "PsoMpcExpert",
     "QuadrotorParams",
     "RandomObstacles",
+    "RangeBearingConfig",
     "RewardConfig",
     "SafetyShield",
     "ScenarioConfig",
@@ -59,6 +62,7 @@ __all__ = [
     "SwarmConfig",
     "SwarmGymEnv",
     "SwarmParallelEnv",
+    "TrackerConfig",
     "WindConfig",
     "env",
     "make_config",
@@ -80,6 +84,7 @@ def _register() -> None:
         ("swarm_env/SwarmRandom-v0", "random"),
         ("swarm_env/SwarmHard-v0", "hard"),
         ("swarm_env/SwarmQuadrotor-v0", "quadrotor"),
+        ("swarm_env/SwarmField-v0", "field"),
     )
     for env_id, scenario in ids:
         if env_id not in gymnasium.registry:

@@ -11,7 +11,7 @@ def validate_config(config_json: str) -> None:
     """Raises ``ValueError`` naming the first invalid field (dotted path)."""
 
 def preset_config_json(name: str, n_groups: int | None = None) -> str:
-    """The ``"paper"``, ``"random"``, ``"hard"``, ``"quadrotor"`` or ``"large"`` preset as JSON;
+    """The ``"paper"``, ``"random"``, ``"hard"``, ``"quadrotor"``, ``"field"`` or ``"large"`` preset as JSON;
     ``n_groups`` sizes the ``large`` grid of diamonds (default 300 = 1,200 drones)."""
 
 def quadrotor_preset_json(name: str) -> str:
@@ -73,7 +73,18 @@ class CoreEnv:
     def obstacle_states(
         self,
     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-        """(true positions, estimated positions, estimated velocities, horizon predictions), each (M, 3)."""
+        """(true positions (M, 3), then the estimates' positions, velocities and horizon
+        predictions, each (T, 3)): T = M filters in obstacle order with ``position`` sensing, the
+        T confirmed tracks with ``range_bearing``."""
+    def tracks(self) -> dict[str, Any]:
+        """The confirmed tracks (``range_bearing``; empty with ``position``): ``id`` (T,) int64,
+        ``position`` and ``velocity`` (T, 3), ``covariance`` (T, 6, 6), ``hit`` (list of T bools:
+        updated this step); rows aligned with :meth:`obstacle_states`' estimates."""
+    def scan(self) -> dict[str, Any]:
+        """This step's detections (``range_bearing``; empty with ``position``), in the order the
+        tracker took them: ``z`` (K, 3) world position, m; ``covariance`` (K, 3, 3), m²; ``rbe``
+        (K, 3) range m, azimuth and elevation rad; ``drone`` (K,) int64; ``source`` (K,) int64,
+        the obstacle measured or −1 for clutter (ground truth the tracker never reads)."""
     def render(self, width: int = 800, height: int = 400) -> npt.NDArray[np.uint8]:
         """An RGB frame (height, width, 3)."""
     def __getnewargs__(self) -> tuple[str, int]: ...

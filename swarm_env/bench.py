@@ -123,13 +123,21 @@ def bench_mpe2(seconds: float, n_agents: int = 12) -> dict[str, Any] | None:
     }
 
 
-def bench_batch(num_worlds: int, seconds: float, scenario: str = "random") -> dict[str, Any]:
+def bench_batch(num_worlds: int, seconds: float, scenario: str = "random", label: str | None = None) -> dict[str, Any]:
     """The Rust batch with random actions: ``step_into`` preallocated buffers (the engine) and
-    the SB3 ``SwarmVecEnv`` on top of it (fresh arrays, infos) when SB3 is installed."""
+    the SB3 ``SwarmVecEnv`` on top of it (fresh arrays, infos) when SB3 is installed.
+    ``label`` names a variant of the preset (``random+range_bearing``: the preset with the
+    field sensing and tracker of the ``field`` preset; no vector-env row then)."""
+    import dataclasses
+
     from swarm_env import _core
     from swarm_env.config import make_config
 
     cfg = make_config(scenario)
+    if label == f"{scenario}+range_bearing":
+        cfg = dataclasses.replace(cfg, sensor=make_config("field").sensor)
+    elif label is not None:
+        raise ValueError(f"label must be None or {scenario + '+range_bearing'!r}, got {label!r}")
     batch = _core.BatchEnv(cfg.to_json(), list(range(num_worlds)))
     rows, d = batch.rows, batch.obs_dim
     acts = np.random.default_rng(0).uniform(-1, 1, (8, rows, batch.action_dim)).astype(np.float32)
@@ -146,7 +154,14 @@ def bench_batch(num_worlds: int, seconds: float, scenario: str = "random") -> di
         return 8
 
     dt, steps, _ = _timeit(chunk, seconds)
-    out = {"scenario": scenario, "worlds": num_worlds, "rows": rows, "engine_agent_steps_per_s": steps * rows / dt}
+    out = {
+        "scenario": label or scenario,
+        "worlds": num_worlds,
+        "rows": rows,
+        "engine_agent_steps_per_s": steps * rows / dt,
+    }
+    if label is not None:
+        return out
     try:
         from swarm_env.vector import SwarmVecEnv
     except ImportError:
@@ -343,6 +358,13 @@ def run(seconds: float = 3.0) -> dict[str, Any]:
     experts.append(bench_expert("pso-mpc", dynamics="quadrotor"))
     solves = [r for p in ("pso-mpc-paper", "pso-mpc") for r in bench_mpc_solves(p, repeats=1 if seconds < 1 else 3)]
     batches = [bench_batch(e, seconds) for e in (1, 16, 256)] + [bench_batch(256, seconds, "quadrotor")]
+    # Field sensing's cost: one world (12 drones) with and without the sensors and the tracker.
+    batches += [bench_batch(1, seconds, "random", label="random+range_bearing")]
+    batches += [
+        bench_batch(1, seconds, "quadrotor"),
+        bench_batch(1, seconds, "field"),
+        bench_batch(256, seconds, "field"),
+    ]
     demos = [bench_demonstrations(16, seconds, mpc_solver=s) for s in SOLVERS]
     evals = [bench_evaluate(s, episodes=4 if seconds < 1 else 16) for s in SOLVERS]
     cvx = bench_cvxpy_mpc(limit=50 if seconds < 1 else 400)
@@ -397,11 +419,11 @@ def print_report(res: dict[str, Any]) -> None:
                 f" {r['p95_us']:>8.1f} {r['unconstrained_share']:>13.0%}"
             )
     print("\nBatched worlds (random actions), agent-steps/s:")
-    print(f"  {'scenario':<10} {'worlds':>6} {'rows':>6} {'engine (step_into)':>20} {'SB3 SwarmVecEnv':>17}")
+    print(f"  {'scenario':<21} {'worlds':>6} {'rows':>6} {'engine (step_into)':>20} {'SB3 SwarmVecEnv':>17}")
     for b in res.get("batch", []):
         v = b.get("vecenv_agent_steps_per_s")
         print(
-            f"  {b.get('scenario', 'random'):<10} {b['worlds']:>6} {b['rows']:>6} {b['engine_agent_steps_per_s']:>20,.0f}"
+            f"  {b.get('scenario', 'random'):<21} {b['worlds']:>6} {b['rows']:>6} {b['engine_agent_steps_per_s']:>20,.0f}"
             f" {'–' if v is None else f'{v:,.0f}':>17}"
         )
     for d in res.get("demonstrations", []):

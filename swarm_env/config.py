@@ -231,33 +231,137 @@ class RandomObstacles:
 
 
 @dataclass(frozen=True)
-class SensorConfig:
-    """Obstacle sensing: additive Gaussian noise on each measured coordinate, and optional
-    dropouts and delay of the measurements the Kalman filters receive (off by default).
+class RangeBearingConfig:
+    """One drone's range–bearing sensor, read when ``sensor.model == "range_bearing"``.
 
-    Dropouts: a two-state Markov chain per obstacle drawn from the episode's own ``Tracker``
-    stream (nothing is drawn when off, so other streams are unchanged). After a received
-    measurement the next one is lost with ``dropout_probability``; a dropout goes on with
-    probability 1 − 1/``dropout_mean_steps`` (geometric bursts of that mean length; lost
-    fraction p·L/(1 + p·L)). A lost step: the filter only predicts. The first measurement is
-    always received.
+    Docs: *Field sensing*.
 
-    Delay: the measurement of step k is the true position at step k − ``delay_steps`` (plus
-    noise), taken by the filter as current, so a constant-velocity target's estimate lags by
-    ``delay_steps``·Ts·v. Before the episode the path is extrapolated straight back.
+    Frame: centred on the drone with the world's axes (a level-stabilised sensor whose azimuth
+    zero follows the heading: the velocity direction on the point mass, body x on the
+    quadrotor). An obstacle is in view when its centre is within ``max_range_m``, within
+    ±``fov_deg``/2 of the heading in azimuth and ±``fov_elevation_deg``/2 of the horizontal in
+    elevation; it is detected with probability ``p_detect`` and measured as (range, azimuth,
+    elevation) with independent Gaussian errors. Clutter: a Poisson number (mean
+    ``clutter_rate``) of false measurements per drone and scan, uniform in the sensed sector.
+    Measurements carry no obstacle identity.
+
+    Defaults: a scanning-lidar class sensor (Livox Mid-360: 360° × 59°, 40 m at 10 % and 70 m at
+    80 % reflectivity, 2 cm and 0.15° precision) degraded to the centre of a small drone's
+    return cloud: 60 m, σ 0.1 m and 0.5°, 90 % detections, one false return per drone and scan.
     """
 
+    max_range_m: float = 60.0
+    """Largest range at which an obstacle is sensed, m."""
+    fov_deg: float = 360.0
+    """Full azimuth width of the field of view about the heading, deg, in (0, 360]."""
+    fov_elevation_deg: float = 60.0
+    """Full elevation width about the horizontal, deg, in (0, 180]."""
+    range_sigma_m: float = 0.1
+    """σ of the range error, m."""
+    azimuth_sigma_deg: float = 0.5
+    """σ of the azimuth error, deg."""
+    elevation_sigma_deg: float = 0.5
+    """σ of the elevation error, deg."""
+    p_detect: float = 0.9
+    """Probability of detecting an obstacle in view, per scan, in [0, 1]."""
+    clutter_rate: float = 1.0
+    """Mean number of clutter measurements per drone and scan (Poisson), ≥ 0."""
+
+    def __post_init__(self) -> None:
+        _coerce(self, "sensor.range_bearing.")
+
+
+SENSOR_MODELS = ("position", "range_bearing")
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Obstacle sensing, and optional dropouts and delay of the measurements (off by default).
+
+    ``model``: ``"position"`` (the default, SPEC §3) measures each obstacle's true position plus
+    Gaussian noise (σ = ``noise_sigma_m`` per axis), labelled with its obstacle, for one Kalman
+    filter per obstacle; ``"range_bearing"`` has every live drone scan its field of view
+    (:class:`RangeBearingConfig`) with misses and clutter, unlabelled, fused by the multi-target
+    tracker (:class:`TrackerConfig`) whose confirmed tracks are all that observations, the
+    expert and the shield see.
+
+    Dropouts: a two-state Markov chain per obstacle (``position``) or per drone's scan
+    (``range_bearing``: the whole scan is lost) drawn from the episode's own ``Tracker`` stream
+    (nothing is drawn when off, so other streams are unchanged). After a received measurement
+    the next one is lost with ``dropout_probability``; a dropout goes on with probability
+    1 − 1/``dropout_mean_steps`` (geometric bursts of that mean length; lost fraction
+    p·L/(1 + p·L)). A lost step: the filter only predicts. The first measurement is always
+    received.
+
+    Delay: the measurement of step k is of the true position at step k − ``delay_steps`` (plus
+    noise), taken by the filter as current, so a constant-velocity target's estimate lags by
+    ``delay_steps``·Ts·v. Before the episode the path is extrapolated straight back. With
+    ``range_bearing`` the drone senses from where it is now.
+    """
+
+    model: str = "position"
+    """``"position"`` or ``"range_bearing"``."""
     noise_sigma_m: float = 0.1
-    """σ per axis, m (0 allowed)."""
+    """σ per axis, m (0 allowed; ``position`` only)."""
     dropout_probability: float = 0.0
     """Probability that a dropout starts after a received measurement, in [0, 1]."""
     dropout_mean_steps: float = 1.0
     """Mean dropout burst length, steps (≥ 1)."""
     delay_steps: int = 0
     """d, age of every delivered measurement, steps (0 = current)."""
+    range_bearing: RangeBearingConfig = field(default_factory=RangeBearingConfig)
+    """The per-drone sensor (read when ``model == "range_bearing"``)."""
 
     def __post_init__(self) -> None:
+        if self.model not in SENSOR_MODELS:
+            raise ValueError(f"sensor.model must be one of {SENSOR_MODELS}, got {self.model!r}")
+        rb = self.range_bearing
+        if isinstance(rb, dict):
+            object.__setattr__(self, "range_bearing", RangeBearingConfig(**rb))
+        elif not isinstance(rb, RangeBearingConfig):
+            raise TypeError(f"sensor.range_bearing must be a RangeBearingConfig, got {rb!r}")
         _coerce(self, "sensor.")
+
+    def to_core(self) -> dict[str, Any]:
+        d = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        d["range_bearing"] = {
+            f.name: getattr(self.range_bearing, f.name) for f in dataclasses.fields(RangeBearingConfig)
+        }
+        return d
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """The multi-target tracker run with ``range_bearing`` sensing (docs: *Field sensing*).
+
+    One constant-velocity Kalman filter per track (:class:`FilterConfig`'s process noise and
+    initial velocity σ) fed with converted measurements (each range–bearing measurement as a
+    world position with its linearised covariance); per drone's scan, gating on the squared
+    Mahalanobis distance of the innovation and global-nearest-neighbour association by an
+    optimal assignment (Kuhn–Munkres), confirmed tracks first; a tentative track from each
+    measurement in no gate; M-of-N confirmation; deletion of a confirmed track after
+    ``max_coast_steps`` steps without a hit and of a tentative one that can no longer reach M.
+
+    Defaults: the 99 % gate of a 3-D innovation (χ²₃ = 11.34), 3 hits in 4 steps, 1 s (10 steps)
+    of coasting.
+    """
+
+    gate_chi2: float = 11.34
+    """Gate on the squared Mahalanobis distance of an innovation (3 degrees of freedom)."""
+    confirm_hits: int = 3
+    """M: hits within the last N steps that confirm a track."""
+    confirm_window: int = 4
+    """N: the window of the M-of-N confirmation, steps (≤ 32)."""
+    max_coast_steps: int = 10
+    """A confirmed track with no hit for this many consecutive steps is deleted."""
+    merge_chi2: float = 2.0
+    """Two tracks whose states (position and velocity) are closer than this squared
+    Mahalanobis distance (6 degrees of freedom) are one: the younger is deleted."""
+    max_tracks: int = 128
+    """The most tracks kept at once (tentative and confirmed)."""
+
+    def __post_init__(self) -> None:
+        _coerce(self, "tracker.")
 
 
 @dataclass(frozen=True)
@@ -488,6 +592,8 @@ class ScenarioConfig:
     """Explicit obstacles (a sequence of :class:`ObstacleSpec`) or a :class:`RandomObstacles`."""
     sensor: SensorConfig = field(default_factory=SensorConfig)
     filter: FilterConfig = field(default_factory=FilterConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    """The multi-target tracker (read when ``sensor.model == "range_bearing"``)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     wind: WindConfig = field(default_factory=WindConfig)
@@ -519,6 +625,7 @@ class ScenarioConfig:
             ("swarm", SwarmConfig),
             ("sensor", SensorConfig),
             ("filter", FilterConfig),
+            ("tracker", TrackerConfig),
             ("reward", RewardConfig),
             ("observation", ObservationConfig),
             ("wind", WindConfig),
@@ -571,6 +678,16 @@ class ScenarioConfig:
         return cls(obstacles=RandomObstacles(), dynamics=DynamicsConfig(model="quadrotor"))
 
     @classmethod
+    def field(cls) -> ScenarioConfig:
+        """The ``field`` preset: :meth:`quadrotor` sensed as in the field — every drone's
+        range–bearing sensor (:class:`RangeBearingConfig` defaults: 60 m, 360° × 60°, σ 0.1 m /
+        0.5°, 90 % detections, one false return per drone and scan) fused by the multi-target
+        tracker (:class:`TrackerConfig`) — with the :meth:`hard` preset's wind, whole-scan
+        dropouts (p = 0.05, bursts of 3 steps) and one-step delay; 5 observation slots filled
+        with the nearest tracks. Built by the Rust core (``_core.preset_config_json("field")``)."""
+        return cls.from_core(json.loads(_core.preset_config_json("field")))
+
+    @classmethod
     def large(cls, n_groups: int = 300) -> ScenarioConfig:
         """``n_groups`` paper diamonds in a grid (⌊√(0.75·G)⌋ columns and rows 10 m apart; the
         default 300 = 15 columns × 20 rows = 1,200 drones) with random crossing obstacles
@@ -607,7 +724,7 @@ class ScenarioConfig:
                     if isinstance(v, RandomObstacles)
                     else {"kind": "explicit", "obstacles": [o.to_core() for o in v]}
                 )
-            elif isinstance(v, DynamicsConfig):
+            elif isinstance(v, DynamicsConfig | SensorConfig):
                 d[f.name] = v.to_core()
             elif dataclasses.is_dataclass(v):
                 d[f.name] = {g.name: _plain(getattr(v, g.name)) for g in dataclasses.fields(v)}
@@ -625,6 +742,7 @@ class ScenarioConfig:
             "swarm": SwarmConfig,
             "sensor": SensorConfig,
             "filter": FilterConfig,
+            "tracker": TrackerConfig,
             "reward": RewardConfig,
             "observation": ObservationConfig,
             "wind": WindConfig,
@@ -651,7 +769,7 @@ def _plain(v: Any) -> Any:
     return list(v) if isinstance(v, tuple) else v
 
 
-PRESETS = ("paper", "random", "hard", "quadrotor", "large")
+PRESETS = ("paper", "random", "hard", "quadrotor", "field", "large")
 
 
 def make_config(scenario: str | ScenarioConfig = "paper", **overrides: Any) -> ScenarioConfig:
@@ -669,6 +787,8 @@ def make_config(scenario: str | ScenarioConfig = "paper", **overrides: Any) -> S
         base = ScenarioConfig.hard()
     elif scenario == "quadrotor":
         base = ScenarioConfig.quadrotor()
+    elif scenario == "field":
+        base = ScenarioConfig.field()
     elif scenario == "large":
         base = ScenarioConfig.large()
     else:

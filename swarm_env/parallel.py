@@ -123,7 +123,7 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     ## Arguments
     ``SwarmParallelEnv(scenario="paper", render_mode=None, *, seed=None, render_size=(800, 400), **overrides)``
 
-    * ``scenario``: ``"paper"``, ``"random"``, ``"hard"``, ``"quadrotor"`` or a
+    * ``scenario``: ``"paper"``, ``"random"``, ``"hard"``, ``"quadrotor"``, ``"field"`` or a
       :class:`~swarm_env.config.ScenarioConfig`.
     * ``render_mode``: ``None``, ``"rgb_array"`` (H×W×3 uint8: top view left, side view right)
       or ``"human"`` (the same frames in a matplotlib window).
@@ -139,7 +139,8 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     The ids (``swarm_env/Swarm-v0``, ``swarm_env/SwarmRandom-v0``, ``swarm_env/SwarmHard-v0``
     — added after 0.1.0, with the disturbance options that are off by default elsewhere —,
     ``swarm_env/SwarmQuadrotor-v0`` — added after 0.1.0: ``random`` on the rigid-body
-    quadrotor —, module ``swarm_v0``) carry
+    quadrotor —, ``swarm_env/SwarmField-v0`` — added after 0.1.0: the quadrotor with
+    range–bearing sensing, clutter and the multi-target tracker —, module ``swarm_v0``) carry
     a version that is bumped (``-v1``, ``swarm_v1``) by any change of the default observation
     (content, layout, scaling), the reward, or the dynamics (motion, sensing, filtering,
     collision and termination rules, the presets' scenarios), so that results reported

@@ -30,7 +30,15 @@ QUADROTOR_LEVELS = [
     )
     for level in ("attitude_thrust", "body_rates_thrust", "motor_speeds")
 ]
-SCENARIOS = ["paper", "random", "hard", pytest.param(LARGE_120, id="large-120"), "quadrotor", *QUADROTOR_LEVELS]
+SCENARIOS = [
+    "paper",
+    "random",
+    "hard",
+    pytest.param(LARGE_120, id="large-120"),
+    "quadrotor",
+    *QUADROTOR_LEVELS,
+    "field",
+]
 
 
 def _cycles(scenario, n: int = 1000) -> int:

@@ -201,6 +201,12 @@ def _observed() -> dict[str, Any]:
     out["CoreEnv.state"] = env.state()
     out["CoreEnv.drone_states"] = env.drone_states()
     out["CoreEnv.obstacle_states"] = env.obstacle_states()
+    field = _core.CoreEnv(json.dumps({**json.loads(_core.preset_config_json("field")), "episode_steps": 40}), 5)
+    field.reset(5)
+    for _ in range(5):
+        field.step(np.zeros((field.n_drones, 3), np.float32))
+    out["CoreEnv.tracks"] = field.tracks()
+    out["CoreEnv.scan"] = field.scan()
     out["CoreEnv.render"] = env.render(64, 32)
     out["CoreEnv.__getnewargs__"] = env.__getnewargs__()
     out["CoreEnv.__getstate__"] = state = env.__getstate__()

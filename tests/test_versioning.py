@@ -64,6 +64,7 @@ def test_the_ids_are_v0_and_the_version_history_says_what_v0_is():
     ids = sorted(i for i in gym.registry if i.startswith("swarm_env/"))
     assert ids == [
         "swarm_env/Swarm-v0",
+        "swarm_env/SwarmField-v0",
         "swarm_env/SwarmHard-v0",
         "swarm_env/SwarmQuadrotor-v0",
         "swarm_env/SwarmRandom-v0",

@@ -13,9 +13,11 @@ use serde::{Deserialize, Serialize};
 use crate::error::ConfigError;
 
 mod dynamics;
+mod sensing;
 pub use dynamics::{
     ActionLevel, DynamicsConfig, DynamicsModel, QuadrotorParams, MAX_SUBSTEPS, MIN_INNER_RATE_HZ,
 };
+pub use sensing::{RangeBearingConfig, SensorConfig, SensorModel, TrackerConfig};
 
 /// The swarm: G subgroups × M drones, their formation and their actuator limits (eq. 12).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -292,51 +294,6 @@ pub enum ObstaclesConfig {
     Random(RandomObstaclesConfig),
 }
 
-/// Obstacle sensing (SPEC §1, §3), with optional dropouts and measurement delay of the
-/// tracker's input (disturbances; off by default).
-///
-/// Dropouts are a two-state Markov chain per obstacle, one uniform draw per obstacle and step
-/// from the episode's own `Tracker` stream (no draws when off): after a received measurement
-/// the next one is lost with `dropout_probability`; a dropout continues with probability
-/// 1 − 1/`dropout_mean_steps`, so bursts are geometric with mean `dropout_mean_steps` steps
-/// and the long-run lost fraction is p·L / (1 + p·L). A lost measurement means the filter
-/// only predicts that step. The first measurement (at reset) is always received.
-///
-/// Delay: the measurement delivered at step k is the obstacle's true position at step
-/// k − `delay_steps` (plus noise); the filter takes it as current (it does not know the
-/// delay), so on a constant-velocity target its estimate lags by `delay_steps`·Ts·v. Before
-/// the episode (k − d < 0) the history is the straight-line extrapolation p(0) + (k − d)·Ts·v(0).
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct SensorConfig {
-    /// σ of the additive Gaussian noise on each measured obstacle coordinate, m (0 allowed).
-    pub noise_sigma_m: f64,
-    /// Probability that a dropout starts at a step after a received measurement, in [0, 1].
-    pub dropout_probability: f64,
-    /// Mean length of a dropout burst, steps (≥ 1; 1 = isolated single-step losses).
-    pub dropout_mean_steps: f64,
-    /// d, age of every delivered measurement, steps (0 = current).
-    pub delay_steps: usize,
-}
-
-impl Default for SensorConfig {
-    fn default() -> Self {
-        Self {
-            noise_sigma_m: 0.1,
-            dropout_probability: 0.0,
-            dropout_mean_steps: 1.0,
-            delay_steps: 0,
-        }
-    }
-}
-
-impl SensorConfig {
-    /// True when measurements can be lost.
-    pub fn dropouts_on(&self) -> bool {
-        self.dropout_probability > 0.0
-    }
-}
-
 /// Wind acting on every drone: an external acceleration added to the saturated control input
 /// (it is not limited by eq. 12), world frame, m/s². Off by default.
 ///
@@ -544,6 +501,8 @@ pub struct ScenarioConfig {
     pub obstacles: ObstaclesConfig,
     pub sensor: SensorConfig,
     pub filter: FilterConfig,
+    /// The multi-target tracker (read when `sensor.model` is `range_bearing`).
+    pub tracker: TrackerConfig,
     pub reward: RewardConfig,
     pub observation: ObservationConfig,
     /// Wind on the drones (off by default).
@@ -598,6 +557,7 @@ impl ScenarioConfig {
             },
             sensor: SensorConfig::default(),
             filter: FilterConfig::default(),
+            tracker: TrackerConfig::default(),
             reward: RewardConfig::default(),
             observation: ObservationConfig::default(),
             wind: WindConfig::default(),
@@ -657,7 +617,27 @@ impl ScenarioConfig {
         c
     }
 
-    /// A preset by name: `"paper"`, `"random"`, `"hard"` or `"large"` (300 diamonds; other
+    /// The `field` preset: the `quadrotor` preset (rigid-body quadrotors, the `random`
+    /// obstacles) sensed as in the field — every drone's range–bearing sensor
+    /// ([`RangeBearingConfig::default`]: 60 m, 360° × 60°, σ 0.1 m / 0.5°, 90 % detections,
+    /// one false return per drone and scan) fused by the multi-target tracker
+    /// ([`TrackerConfig::default`]) — with the `hard` preset's wind, whole-scan dropouts
+    /// (p = 0.05, bursts of 3 steps) and a one-step delay; 5 observation slots filled with the
+    /// nearest tracks.
+    pub fn field() -> Self {
+        let h = Self::hard();
+        let mut c = Self::quadrotor();
+        c.sensor = SensorConfig {
+            model: SensorModel::RangeBearing,
+            ..h.sensor
+        };
+        c.wind = h.wind;
+        c.observation.max_obstacles = 5;
+        c.observation.obstacle_slots = ObstacleSlots::Nearest;
+        c
+    }
+
+    /// A preset by name: `"paper"`, `"random"`, `"quadrotor"`, `"hard"`, `"field"` or `"large"` (300 diamonds; other
     /// sizes: [`large_with`](Self::large_with)).
     pub fn preset(name: &str) -> Option<Self> {
         match name {
@@ -665,6 +645,7 @@ impl ScenarioConfig {
             "random" => Some(Self::random()),
             "quadrotor" => Some(Self::quadrotor()),
             "hard" => Some(Self::hard()),
+            "field" => Some(Self::field()),
             "large" => Some(Self::large()),
             _ => None,
         }
@@ -802,17 +783,8 @@ impl ScenarioConfig {
             ));
         }
 
-        non_negative("sensor.noise_sigma_m", self.sensor.noise_sigma_m)?;
-        let se = &self.sensor;
-        unit_interval("sensor.dropout_probability", se.dropout_probability)?;
-        finite("sensor.dropout_mean_steps", se.dropout_mean_steps)?;
-        if se.dropout_mean_steps < 1.0 {
-            return Err(ConfigError::new(
-                "sensor.dropout_mean_steps",
-                format!("must be ≥ 1 step, got {}", se.dropout_mean_steps),
-            ));
-        }
-        at_most("sensor.delay_steps", se.delay_steps, MAX_DELAY_STEPS)?;
+        self.sensor.validate()?;
+        self.tracker.validate()?;
         let wd = &self.wind;
         finite3("wind.constant_mps2", &wd.constant_mps2)?;
         for (c, v) in wd.constant_mps2.iter().enumerate() {

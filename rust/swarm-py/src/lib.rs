@@ -131,7 +131,7 @@ fn preset_config_json(name: &str, n_groups: Option<usize>) -> PyResult<String> {
         .map(|c| c.to_json())
         .ok_or_else(|| {
             PyValueError::new_err(format!(
-                "unknown scenario {name:?}: expected \"paper\", \"random\", \"hard\", \"quadrotor\" or \"large\""
+                "unknown scenario {name:?}: expected \"paper\", \"random\", \"hard\", \"quadrotor\", \"field\" or \"large\""
             ))
         })
 }
@@ -414,8 +414,10 @@ impl CoreEnv {
         ))
     }
 
-    /// True obstacle positions (M, 3), filter estimates (M, 3), estimated velocities (M, 3)
-    /// and horizon-end predictions (M, 3).
+    /// True obstacle positions (M, 3), and the estimates' positions (T, 3), velocities (T, 3)
+    /// and horizon-end predictions (T, 3): T = M filters (one per obstacle, in obstacle order)
+    /// with `position` sensing, the T confirmed tracks (order of creation) with
+    /// `range_bearing`.
     #[allow(clippy::type_complexity)]
     fn obstacle_states<'py>(
         &self,
@@ -427,10 +429,10 @@ impl CoreEnv {
         Bound<'py, PyAny>,
     )> {
         let w = &self.inner.world;
-        let m = w.obstacles.len();
         let h = w.cfg.horizon;
         let mk = |v: Vec<f64>| -> PyResult<Bound<'py, PyAny>> {
-            Ok(PyArray1::from_vec(py, v).reshape([m, 3])?.into_any())
+            let rows = v.len() / 3;
+            Ok(PyArray1::from_vec(py, v).reshape([rows, 3])?.into_any())
         };
         Ok((
             mk(w.obstacles
@@ -450,6 +452,68 @@ impl CoreEnv {
                 .flat_map(|f| <[f64; 3]>::from(f.predict_position(h)))
                 .collect())?,
         ))
+    }
+
+    /// The confirmed tracks (`range_bearing` sensing; empty with `position`): `id` (T,)
+    /// int64, `position` (T, 3), `velocity` (T, 3), `covariance` (T, 6, 6) and `hit` (T,)
+    /// bool (a measurement updated it this step); rows aligned with `obstacle_states`'
+    /// estimates.
+    fn tracks<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let w = &self.inner.world;
+        let t = w.filters.len().min(w.track_ids.len());
+        let d = PyDict::new(py);
+        let ids: Vec<i64> = w.track_ids[..t].iter().map(|&i| i as i64).collect();
+        d.set_item("id", PyArray1::from_vec(py, ids))?;
+        let fs = &w.filters[..t];
+        let pos: Vec<f64> = fs
+            .iter()
+            .flat_map(|f| <[f64; 3]>::from(f.position()))
+            .collect();
+        let vel: Vec<f64> = fs
+            .iter()
+            .flat_map(|f| <[f64; 3]>::from(f.velocity()))
+            .collect();
+        // nalgebra is column-major; a symmetric matrix reads the same either way.
+        let cov: Vec<f64> = fs
+            .iter()
+            .flat_map(|f| f.covariance().iter().copied().collect::<Vec<_>>())
+            .collect();
+        d.set_item("position", PyArray1::from_vec(py, pos).reshape([t, 3])?)?;
+        d.set_item("velocity", PyArray1::from_vec(py, vel).reshape([t, 3])?)?;
+        d.set_item(
+            "covariance",
+            PyArray1::from_vec(py, cov).reshape([t, 6, 6])?,
+        )?;
+        d.set_item("hit", w.track_hit[..t].to_vec())?;
+        Ok(d)
+    }
+
+    /// This step's detections of every drone (`range_bearing` sensing; empty with
+    /// `position`), drone by drone in the order the tracker took them: `z` (K, 3) world
+    /// position, m; `covariance` (K, 3, 3) its converted covariance, m²; `rbe` (K, 3) the raw
+    /// range m, azimuth and elevation rad; `drone` (K,) the sensing drone; `source` (K,) the
+    /// obstacle measured, −1 for clutter (ground truth: the tracker never reads it).
+    fn scan<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let sc = &self.inner.world.scan;
+        let k = sc.len();
+        let d = PyDict::new(py);
+        let z: Vec<f64> = sc.iter().flat_map(|x| <[f64; 3]>::from(x.z)).collect();
+        let cov: Vec<f64> = sc
+            .iter()
+            .flat_map(|x| x.cov.iter().copied().collect::<Vec<_>>())
+            .collect();
+        let rbe: Vec<f64> = sc.iter().flat_map(|x| x.rbe).collect();
+        let drone: Vec<i64> = sc.iter().map(|x| i64::from(x.drone)).collect();
+        let source: Vec<i64> = sc.iter().map(|x| x.source.map_or(-1, i64::from)).collect();
+        d.set_item("z", PyArray1::from_vec(py, z).reshape([k, 3])?)?;
+        d.set_item(
+            "covariance",
+            PyArray1::from_vec(py, cov).reshape([k, 3, 3])?,
+        )?;
+        d.set_item("rbe", PyArray1::from_vec(py, rbe).reshape([k, 3])?)?;
+        d.set_item("drone", PyArray1::from_vec(py, drone))?;
+        d.set_item("source", PyArray1::from_vec(py, source))?;
+        Ok(d)
     }
 
     /// An RGB frame (height, width, 3) uint8: top view and side view.

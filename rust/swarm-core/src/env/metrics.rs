@@ -66,9 +66,116 @@ pub struct EpisodeMetrics {
     /// Mean of the encounter PSO runs over the obstacles that had an encounter.
     #[serde(default)]
     pub mean_encounter_pso_runs: Option<f64>,
+    /// Tracking figures (`range_bearing` sensing; `None` with labelled `position`
+    /// measurements, where filter j is obstacle j by construction).
+    #[serde(flatten, default, skip_serializing_if = "Option::is_none")]
+    pub tracking: Option<TrackingMetrics>,
     /// The controller's figures, when a controller (the expert) drove the episode.
     #[serde(flatten, default, skip_serializing_if = "Option::is_none")]
     pub controller: Option<ControllerMetrics>,
+}
+
+/// How well the confirmed tracks followed the truth over an episode (`range_bearing`).
+///
+/// Per step, the obstacles in the surveillance region (within the sensor's `max_range_m` of
+/// a live drone) are matched to the confirmed tracks by GOSPA ([`crate::sensing::gospa`],
+/// c = [`GOSPA_CUTOFF_M`], p = 2, α = 2); the figures below are built on that matching.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct TrackingMetrics {
+    /// Mean over steps of the GOSPA distance, m.
+    pub gospa_m: f64,
+    /// Mean over steps of its localisation part, (Σ d²/n_matched)^(1/2) pooled, m.
+    pub gospa_localisation_m: f64,
+    /// Mean over steps of the obstacles in the region with no track within c.
+    pub missed_targets_per_step: f64,
+    /// Mean over steps of the confirmed tracks matched to no obstacle.
+    pub false_tracks_per_step: f64,
+    /// Times an obstacle's matched track changed from one id to another.
+    pub id_switches: usize,
+    /// Mean over obstacles of the time from the first detection of it (by any drone) to the
+    /// first step it is matched to a confirmed track, s (`None`: none was both).
+    pub track_latency_s: Option<f64>,
+}
+
+/// GOSPA cut-off c, m: a track farther than this from an obstacle is no track of it.
+pub const GOSPA_CUTOFF_M: f64 = 5.0;
+
+/// Running sums behind [`TrackingMetrics`].
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct TrackingAcc {
+    steps: usize,
+    gospa_sum: f64,
+    loc_sq: f64,
+    loc_n: usize,
+    missed: usize,
+    false_tracks: usize,
+    id_switches: usize,
+    /// Per obstacle: the id of its last matched track, its first detection step and the
+    /// first step it was matched.
+    last_id: Vec<Option<u64>>,
+    first_detected: Vec<Option<usize>>,
+    first_tracked: Vec<Option<usize>>,
+}
+
+impl TrackingAcc {
+    pub fn new(n_obstacles: usize) -> Self {
+        Self {
+            last_id: vec![None; n_obstacles],
+            first_detected: vec![None; n_obstacles],
+            first_tracked: vec![None; n_obstacles],
+            ..Default::default()
+        }
+    }
+
+    /// Books step `k`: its GOSPA, and `matched[j]`, the id of obstacle j's track (None:
+    /// unmatched or outside the region); `detected` lists the obstacles detected this step.
+    pub fn record(
+        &mut self,
+        k: usize,
+        g: &crate::sensing::gospa::Gospa,
+        matched: &[Option<u64>],
+        detected: impl Iterator<Item = usize>,
+    ) {
+        self.steps += 1;
+        self.gospa_sum += g.distance;
+        self.loc_sq += g.localisation;
+        self.loc_n += g.assignment.iter().flatten().count();
+        self.missed += g.missed;
+        self.false_tracks += g.false_tracks;
+        for j in detected {
+            if let Some(f) = self.first_detected.get_mut(j) {
+                f.get_or_insert(k);
+            }
+        }
+        for (j, id) in matched.iter().enumerate() {
+            let Some(id) = *id else { continue };
+            if self.last_id[j].is_some_and(|l| l != id) {
+                self.id_switches += 1;
+            }
+            self.last_id[j] = Some(id);
+            if self.first_detected[j].is_some() {
+                self.first_tracked[j].get_or_insert(k);
+            }
+        }
+    }
+
+    pub fn figures(&self, ts: f64) -> TrackingMetrics {
+        let per = |x: usize| x as f64 / self.steps.max(1) as f64;
+        let lat: Vec<f64> = self
+            .first_detected
+            .iter()
+            .zip(&self.first_tracked)
+            .filter_map(|(d, t)| Some((t.as_ref()? - d.as_ref()?) as f64 * ts))
+            .collect();
+        TrackingMetrics {
+            gospa_m: self.gospa_sum / self.steps.max(1) as f64,
+            gospa_localisation_m: rms(self.loc_sq, self.loc_n),
+            missed_targets_per_step: per(self.missed),
+            false_tracks_per_step: per(self.false_tracks),
+            id_switches: self.id_switches,
+            track_latency_s: (!lat.is_empty()).then(|| lat.iter().sum::<f64>() / lat.len() as f64),
+        }
+    }
 }
 
 /// What a controller reports about an episode (SPEC §5; filled by the expert).
@@ -234,6 +341,9 @@ pub struct MetricsAccumulator {
     /// Last step recorded.
     #[serde(default)]
     k: usize,
+    /// The tracking figures' sums (`range_bearing` sensing only).
+    #[serde(default)]
+    pub tracking: Option<TrackingAcc>,
 }
 
 impl MetricsAccumulator {
@@ -369,6 +479,7 @@ impl MetricsAccumulator {
         m.collisions = m.obstacle_collisions + m.drone_collisions;
         m.formation_rms_m = rms(self.form_sq, self.form_n);
         m.kf_prediction_rmse_m = rms(self.kf_sq, self.kf_n);
+        m.tracking = self.tracking.as_ref().map(|t| t.figures(ts));
         m
     }
 }

@@ -25,7 +25,7 @@ use crate::world::collision::segment_min_distance;
 use crate::world::dynamics::action_to_accel;
 use crate::world::spatial::{slack, PairSearch, UniformGrid};
 use crate::world::World;
-use metrics::{ControllerReport, EpisodeMetrics, MetricsAccumulator};
+use metrics::{ControllerReport, EpisodeMetrics, MetricsAccumulator, TrackingAcc, GOSPA_CUTOFF_M};
 use observation::{
     obstacle_views, write_agent_obs, write_agent_obs_indexed, write_attitude, write_state,
     ObstacleView,
@@ -580,9 +580,22 @@ impl SwarmEnv {
             0.0
         };
         self.metrics.m.survivors = w.alive.iter().filter(|&&a| a).count();
+        // Which estimate is obstacle j's: filter j (`position`), or its GOSPA-matched
+        // confirmed track (`range_bearing`; None: unmatched).
+        let tracks = w.cfg.sensor.tracks();
+        let mut assoc: Vec<Option<usize>> = Vec::new();
+        if tracks {
+            assoc = self.track_metrics();
+        }
+        let w = &self.world;
+        let est_of = |j: usize| if tracks { assoc[j] } else { Some(j) };
         let r_zone = w.cfg.encounter_radius_m;
-        for (j, f) in w.filters.iter().enumerate() {
-            let est = f.position();
+        for j in 0..w.obstacles.len() {
+            let Some(fj) = est_of(j) else {
+                self.metrics.conflict_zone(j, w.k, false);
+                continue;
+            };
+            let est = w.filters[fj].position();
             let near = |i: usize| w.alive[i] && (w.pos[i] - est).xy().norm() < r_zone;
             let inside = match self.search {
                 PairSearch::AllPairs => (0..w.n_drones()).any(near),
@@ -599,7 +612,7 @@ impl SwarmEnv {
             self.metrics.conflict_zone(j, w.k, inside);
         }
         self.metrics.m.steps = w.k;
-        // Horizon-end prediction vs truth.
+        // Horizon-end prediction vs truth (a NaN entry: no estimate of the obstacle then).
         let h = w.cfg.horizon;
         let n_o = w.obstacles.len();
         let ring_len = h + 1;
@@ -608,14 +621,48 @@ impl SwarmEnv {
                 let slot = (w.k - h) % ring_len;
                 for o in 0..n_o {
                     let e = (self.pred_ring[slot * n_o + o] - w.obstacles[o].pos).norm();
-                    self.metrics.prediction_error(e);
+                    if !e.is_nan() {
+                        self.metrics.prediction_error(e);
+                    }
                 }
             }
             let slot = w.k % ring_len;
             for o in 0..n_o {
-                self.pred_ring[slot * n_o + o] = w.filters[o].predict_position(h);
+                self.pred_ring[slot * n_o + o] = match est_of(o) {
+                    Some(f) => w.filters[f].predict_position(h),
+                    None => Vector3::repeat(f64::NAN),
+                };
             }
         }
+    }
+
+    /// `range_bearing` sensing: this step's GOSPA matching of the obstacles in the
+    /// surveillance region to the confirmed tracks, booked in the tracking figures; returns
+    /// each obstacle's matched entry of `world.filters`.
+    fn track_metrics(&mut self) -> Vec<Option<usize>> {
+        let w = &self.world;
+        let range = w.cfg.sensor.range_bearing.max_range_m;
+        let region: Vec<usize> = (0..w.obstacles.len())
+            .filter(|&j| {
+                let p = w.obstacles[j].pos;
+                (0..w.n_drones()).any(|i| w.alive[i] && (w.pos[i] - p).norm() <= range)
+            })
+            .collect();
+        let truth: Vec<Vector3<f64>> = region.iter().map(|&j| w.obstacles[j].pos).collect();
+        let est: Vec<Vector3<f64>> = w.filters.iter().map(|f| f.position()).collect();
+        let g = crate::sensing::gospa::gospa(&truth, &est, GOSPA_CUTOFF_M, 2.0);
+        let mut assoc = vec![None; w.obstacles.len()];
+        for (r, &j) in region.iter().enumerate() {
+            assoc[j] = g.assignment[r];
+        }
+        let matched: Vec<Option<u64>> = assoc.iter().map(|a| a.map(|f| w.track_ids[f])).collect();
+        let detected = w.scan.iter().filter_map(|d| d.source.map(|s| s as usize));
+        let n_o = w.obstacles.len();
+        self.metrics
+            .tracking
+            .get_or_insert_with(|| TrackingAcc::new(n_o))
+            .record(w.k, &g, &matched, detected);
+        assoc
     }
 
     fn write_observations(&mut self) {
@@ -823,10 +870,41 @@ impl SwarmEnv {
             ));
         }
         len("world.prev_obstacle_pos", w.prev_obstacle_pos.len(), m)?;
-        len("world.measurements", w.measurements.len(), m)?;
-        len("world.filters", w.filters.len(), m)?;
+        let tracks = cfg.sensor.tracks();
+        len(
+            "world.measurements",
+            w.measurements.len(),
+            if tracks { 0 } else { m },
+        )?;
+        if tracks {
+            let n_conf = w.tracker.confirmed().count();
+            len("world.filters", w.filters.len(), n_conf)?;
+            len("world.track_ids", w.track_ids.len(), n_conf)?;
+            len("world.track_hit", w.track_hit.len(), n_conf)?;
+            let same = w
+                .tracker
+                .confirmed()
+                .zip(w.track_ids.iter().zip(&w.filters))
+                .all(|(t, (id, f))| t.id == *id && t.filter == *f);
+            if !same || !w.tracker.is_valid() {
+                return Err(bad(
+                    "world.tracker",
+                    "holds tracks that are invalid or differ from world.filters".into(),
+                ));
+            }
+            if w.scan.iter().any(|d| {
+                !(d.z.iter().chain(d.cov.iter()).all(|x| x.is_finite())
+                    && (d.drone as usize) < w.n_drones())
+            }) {
+                return Err(bad("world.scan", "holds an invalid detection".into()));
+            }
+        } else {
+            len("world.filters", w.filters.len(), m)?;
+            len("world.track_ids", w.track_ids.len(), 0)?;
+        }
         let dist = &w.disturbance;
-        let dropped = if cfg.sensor.dropouts_on() { m } else { 0 };
+        let chains = if tracks { w.n_drones() } else { m };
+        let dropped = if cfg.sensor.dropouts_on() { chains } else { 0 };
         len("world.disturbance.dropped", dist.dropped.len(), dropped)?;
         let d = cfg.sensor.delay_steps;
         let history = if d > 0 { (d + 1) * m } else { 0 };

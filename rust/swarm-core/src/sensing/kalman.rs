@@ -54,6 +54,64 @@ impl CvKalman {
         }
     }
 
+    /// A filter initialised from a measurement `z` (m) of covariance `r_cov` (m²): position
+    /// covariance `r_cov`, velocity variance `init_vel_std²` per axis (the converted
+    /// measurements of the range–bearing sensor).
+    pub fn with_covariance(
+        z: Vector3<f64>,
+        r_cov: &Matrix3<f64>,
+        ts: f64,
+        process_noise: f64,
+        init_vel_std: f64,
+    ) -> Self {
+        let mut kf = Self::new(z, ts, process_noise, 0.0, init_vel_std);
+        kf.p.fixed_view_mut::<3, 3>(0, 0).copy_from(r_cov);
+        kf.r = (r_cov.trace() / 3.0).max(MIN_MEASUREMENT_VAR);
+        kf
+    }
+
+    /// Squared Mahalanobis distance of the innovation of a measurement `z` with covariance
+    /// `r_cov`: νᵀ S⁻¹ ν, S = P_pp + R (None when S is singular).
+    pub fn mahalanobis_sq(&self, z: &Vector3<f64>, r_cov: &Matrix3<f64>) -> Option<f64> {
+        let s: Matrix3<f64> = self.p.fixed_view::<3, 3>(0, 0) + r_cov;
+        let nu = z - self.x.fixed_rows::<3>(0);
+        // nalgebra inverts a 3 × 3 in closed form (cofactors): cheaper than a factorisation.
+        let si = s.try_inverse()?;
+        Some(nu.dot(&(si * nu)))
+    }
+
+    /// Measurement update with a position measurement `z` (m) of covariance `r_cov` (m²),
+    /// Joseph form.
+    pub fn update_with_covariance(&mut self, z: &Vector3<f64>, r_cov: &Matrix3<f64>) {
+        let mut h = M36::zeros();
+        for i in 0..3 {
+            h[(i, i)] = 1.0;
+        }
+        let s = h * self.p * h.transpose() + r_cov;
+        let Some(s_inv) = s.try_inverse() else { return };
+        let k = self.p * h.transpose() * s_inv;
+        let innov = z - self.x.fixed_rows::<3>(0);
+        self.x += k * innov;
+        let ikh = M6::identity() - k * h;
+        self.p = ikh * self.p * ikh.transpose() + k * r_cov * k.transpose();
+        self.p = (self.p + self.p.transpose()) * 0.5;
+    }
+
+    /// Squared Mahalanobis distance between the states of two filters, (x_a − x_b)ᵀ
+    /// (P_a + P_b)⁻¹ (x_a − x_b) over position and velocity (None when singular).
+    pub fn state_distance_sq(&self, other: &Self) -> Option<f64> {
+        let d = self.x - other.x;
+        let ch = (self.p + other.p).cholesky()?;
+        Some(d.dot(&ch.solve(&d)))
+    }
+
+    /// [`Self::state_distance_sq`] over the positions only (3 degrees of freedom).
+    pub fn position_distance_sq(&self, other: &Self) -> Option<f64> {
+        let d = self.position() - other.position();
+        let s = self.p.fixed_view::<3, 3>(0, 0) + other.p.fixed_view::<3, 3>(0, 0);
+        Some(d.dot(&s.cholesky()?.solve(&d)))
+    }
+
     fn transition(dt: f64) -> M6 {
         let mut a = M6::identity();
         for i in 0..3 {

@@ -22,6 +22,8 @@ use serde::{Deserialize, Serialize};
 use crate::config::{DynamicsModel, ScenarioConfig};
 use crate::rng::{normal, EpisodeRngs};
 use crate::sensing::kalman::CvKalman;
+use crate::sensing::sensor::{self, Detection};
+use crate::sensing::tracker::Tracker;
 use formation::Formation;
 use obstacles::Obstacle;
 use quadrotor::{Attitude, InnerCommand, QuadModel};
@@ -49,10 +51,26 @@ pub struct World {
     pub attitude: Vec<Attitude>,
     pub obstacles: Vec<Obstacle>,
     pub prev_obstacle_pos: Vec<Vector3<f64>>,
-    /// The latest noisy measurement of each obstacle's position, m.
+    /// The latest noisy measurement of each obstacle's position, m (`position` sensing;
+    /// empty with `range_bearing`, whose measurements are in `scan`).
     pub measurements: Vec<Vector3<f64>>,
-    /// One constant-velocity Kalman filter per obstacle.
+    /// The estimates the controllers and observations read: one constant-velocity Kalman
+    /// filter per obstacle (`position` sensing), or the confirmed tracks' filters in order of
+    /// creation (`range_bearing`; their ids in `track_ids`).
     pub filters: Vec<CvKalman>,
+    /// The id of each of `filters` (`range_bearing`; empty with `position`, where filter j
+    /// is obstacle j).
+    #[serde(default)]
+    pub track_ids: Vec<u64>,
+    /// Per entry of `filters` (`range_bearing`): did a measurement update it this step?
+    #[serde(default)]
+    pub track_hit: Vec<bool>,
+    /// The multi-target tracker's full state, tentative tracks included (`range_bearing`).
+    #[serde(default)]
+    pub tracker: Tracker,
+    /// Every drone's detections of this step, drone by drone (`range_bearing`).
+    #[serde(default)]
+    pub scan: Vec<Detection>,
     pub rngs: EpisodeRngs,
     /// Disturbances (wind, dropouts, delay; empty/zero when off). Absent in states saved
     /// before they existed (such states had none).
@@ -68,7 +86,8 @@ pub struct Disturbances {
     pub wind_constant: Vector3<f64>,
     /// g(k), the gust acceleration now, m/s².
     pub gust: Vector3<f64>,
-    /// Per obstacle: was this step's measurement lost (the filter only predicted)?
+    /// Per obstacle (`position` sensing) or per drone's scan (`range_bearing`): was this
+    /// step's measurement lost (the filter only predicted)?
     pub dropped: Vec<bool>,
     /// Ring of true obstacle positions for the delay: slot (k mod (d+1))·O + j holds
     /// obstacle j at step k (empty when d = 0).
@@ -80,6 +99,17 @@ impl Disturbances {
     #[inline]
     pub fn wind(&self) -> Vector3<f64> {
         self.wind_constant + self.gust
+    }
+
+    /// Advances dropout chain `j` with the uniform `u`: is this step's measurement lost?
+    fn step_dropout(&mut self, se: &crate::config::SensorConfig, j: usize, u: f64) -> bool {
+        let lost = if self.dropped[j] {
+            u >= 1.0 / se.dropout_mean_steps
+        } else {
+            u < se.dropout_probability
+        };
+        self.dropped[j] = lost;
+        lost
     }
 }
 
@@ -101,6 +131,10 @@ impl World {
             prev_obstacle_pos: Vec::with_capacity(cfg.max_obstacle_count()),
             measurements: Vec::with_capacity(cfg.max_obstacle_count()),
             filters: Vec::with_capacity(cfg.max_obstacle_count()),
+            track_ids: Vec::new(),
+            track_hit: Vec::new(),
+            tracker: Tracker::default(),
+            scan: Vec::new(),
             rngs: EpisodeRngs::new(episode_seed),
             disturbance: Disturbances::default(),
             cfg,
@@ -141,6 +175,15 @@ impl World {
             .extend(self.obstacles.iter().map(|o| o.pos));
         self.measurements.clear();
         self.filters.clear();
+        if self.cfg.sensor.tracks() {
+            self.tracker.clear();
+            if self.cfg.sensor.dropouts_on() {
+                // The first scan (of every drone) is always received.
+                self.disturbance.dropped.resize(self.n_drones(), false);
+            }
+            self.sense_and_track(false);
+            return;
+        }
         for j in 0..m {
             let z = self.measure(j);
             self.measurements.push(z);
@@ -156,6 +199,80 @@ impl World {
                 self.cfg.sensor.noise_sigma_m,
                 f.initial_velocity_std_mps,
             ));
+        }
+    }
+
+    /// `range_bearing` sensing, one step: every live drone's scan (unless its scan is lost
+    /// to a dropout; none at reset) through the tracker, then the confirmed tracks published
+    /// as `filters`.
+    fn sense_and_track(&mut self, dropouts: bool) {
+        let m = self.obstacles.len();
+        let targets: Vec<Vector3<f64>> = (0..m).map(|j| self.sensed_position(j)).collect();
+        self.scan.clear();
+        let (cfg, filt, ts, k) = (&self.cfg.tracker, &self.cfg.filter, self.cfg.ts, self.k);
+        let rb = &self.cfg.sensor.range_bearing;
+        for i in 0..self.n_drones() {
+            if !self.alive[i] {
+                continue;
+            }
+            if dropouts {
+                let u: f64 = crate::rng::uniform(&mut self.rngs.tracker, [0.0, 1.0]);
+                if self.disturbance.step_dropout(&self.cfg.sensor, i, u) {
+                    continue;
+                }
+            }
+            let from = self.scan.len();
+            let yaw = self.heading(i);
+            sensor::scan(
+                rb,
+                i as u32,
+                &self.pos[i],
+                yaw,
+                &targets,
+                &mut self.rngs.sensor,
+                &mut self.scan,
+            );
+            self.tracker
+                .process_scan(cfg, filt, ts, k, &self.scan[from..]);
+        }
+        self.tracker.end_step(cfg);
+        self.filters.clear();
+        self.track_ids.clear();
+        self.track_hit.clear();
+        for t in self.tracker.confirmed() {
+            self.filters.push(t.filter.clone());
+            self.track_ids.push(t.id);
+            self.track_hit.push(t.hit_now);
+        }
+    }
+
+    /// Drone `i`'s heading (the azimuth of its sensor's view), rad: the direction of its
+    /// horizontal velocity on the point mass (the cruise direction when hovering), body x
+    /// on the quadrotor.
+    pub fn heading(&self, i: usize) -> f64 {
+        if let Some(a) = self.attitude.get(i) {
+            let [w, x, y, z] = a.q;
+            // R's first column, its x and y entries.
+            return (2.0 * (x * y + w * z)).atan2(1.0 - 2.0 * (y * y + z * z));
+        }
+        let v = self.vel[i];
+        if v.xy().norm_squared() > 1e-12 {
+            v.y.atan2(v.x)
+        } else {
+            let c = self.formation.cruise;
+            c.y.atan2(c.x)
+        }
+    }
+
+    /// True when estimate j's measurement of this step was lost (`position` sensing with
+    /// dropouts) or no measurement updated track j (`range_bearing`): the filter only
+    /// predicted.
+    #[inline]
+    pub fn estimate_lost(&self, j: usize) -> bool {
+        if self.cfg.sensor.tracks() {
+            !self.track_hit.get(j).copied().unwrap_or(true)
+        } else {
+            self.disturbance.dropped.get(j).copied().unwrap_or(false)
         }
     }
 
@@ -255,16 +372,8 @@ impl World {
 
     /// One uniform per obstacle from the tracker stream: is this step's measurement lost?
     fn draw_dropout(&mut self, j: usize) -> bool {
-        let se = &self.cfg.sensor;
         let u: f64 = crate::rng::uniform(&mut self.rngs.tracker, [0.0, 1.0]);
-        let was = self.disturbance.dropped[j];
-        let lost = if was {
-            u >= 1.0 / se.dropout_mean_steps
-        } else {
-            u < se.dropout_probability
-        };
-        self.disturbance.dropped[j] = lost;
-        lost
+        self.disturbance.step_dropout(&self.cfg.sensor, j, u)
     }
 
     /// The quadrotor model of this scenario (`None` on the point mass).
@@ -379,6 +488,11 @@ impl World {
         }
         self.k += 1;
         let dropouts = self.cfg.sensor.dropouts_on();
+        if self.cfg.sensor.tracks() {
+            self.tracker.begin_step();
+            self.sense_and_track(dropouts);
+            return;
+        }
         for j in 0..m {
             let z = self.measure(j);
             if dropouts && self.draw_dropout(j) {

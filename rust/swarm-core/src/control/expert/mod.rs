@@ -736,6 +736,11 @@ pub struct Expert {
     /// coasting).
     anchor: Vec<TurnAnchor>,
     gap: Vec<Option<usize>>,
+    /// The track ids the per-obstacle state above is aligned with (`range_bearing`
+    /// sensing: entry j is `world.track_ids[j]`; empty with `position` sensing).
+    track_ids: Vec<u64>,
+    /// The obstacle count of the scenario the expert was built for.
+    obstacle_capacity: usize,
     last_k: Option<usize>,
     last_seed: u64,
     // -- scratch (no per-step allocation) --
@@ -819,6 +824,8 @@ impl Expert {
             turn: vec![0.0; n_obs],
             anchor: vec![TurnAnchor::default(); n_obs],
             gap: vec![None; n_obs],
+            track_ids: Vec::new(),
+            obstacle_capacity: n_obs,
             last_k: None,
             last_seed: 0,
             actions: vec![0.0; 3 * n],
@@ -895,7 +902,7 @@ impl Expert {
             && sc.ts == self.ts
             && sc.swarm.max_acc == self.max_acc
             && sc.swarm.max_acc_z == self.max_acc_z
-            && sc.max_obstacle_count() <= self.in_zone.len()
+            && sc.max_obstacle_count() <= self.obstacle_capacity
     }
 
     fn reset_state(&mut self) {
@@ -909,6 +916,7 @@ impl Expert {
         self.turn.fill(0.0);
         self.anchor.fill(TurnAnchor::default());
         self.gap.fill(None);
+        self.track_ids.clear();
         self.planner.reset();
         // A new episode must not depend on the previous one through warm starts.
         for m in &mut self.mpcs {
@@ -1109,8 +1117,36 @@ impl Expert {
         }
     }
 
+    /// Aligns the per-obstacle state with the world's confirmed tracks (`range_bearing`
+    /// sensing): a track keeps its state under its id, a new one starts afresh, a deleted
+    /// one's is dropped. Allocates only when the track set changed.
+    fn rekey(&mut self, w: &World) {
+        if !w.cfg.sensor.tracks() || self.track_ids == w.track_ids {
+            return;
+        }
+        let old: Vec<Option<usize>> = w
+            .track_ids
+            .iter()
+            .map(|id| self.track_ids.iter().position(|o| o == id))
+            .collect();
+        fn pick<T: Clone>(v: &[T], old: &[Option<usize>], fresh: T) -> Vec<T> {
+            old.iter()
+                .map(|o| o.map_or_else(|| fresh.clone(), |i| v[i].clone()))
+                .collect()
+        }
+        self.in_zone = pick(&self.in_zone, &old, false);
+        self.prev_vel = pick(&self.prev_vel, &old, None);
+        self.accel_est = pick(&self.accel_est, &old, Vector3::zeros());
+        self.turn_est = pick(&self.turn_est, &old, TurnRate::default());
+        self.turn = pick(&self.turn, &old, 0.0);
+        self.anchor = pick(&self.anchor, &old, TurnAnchor::default());
+        self.gap = pick(&self.gap, &old, None);
+        self.track_ids.clone_from(&w.track_ids);
+    }
+
     /// One control step (SPEC §4); returns the time spent in PSO and in the MPC solves, µs.
     fn control(&mut self, env: &mut SwarmEnv) -> (f64, f64) {
+        self.rekey(&env.world);
         let w = &env.world;
         let k = w.k;
         let mode = self.cfg.ablation;
@@ -1121,7 +1157,7 @@ impl Expert {
         let adaptive = self.cfg.variant == Variant::Adaptive;
         let coast = adaptive && self.cfg.coast_through_dropouts;
         for (j, f) in w.filters.iter().enumerate() {
-            let lost = coast && w.disturbance.dropped.get(j).copied().unwrap_or(false);
+            let lost = coast && w.estimate_lost(j);
             if let (true, Some(g)) = (lost, self.gap[j].as_mut()) {
                 *g += 1;
                 self.anchor[j].lag += 1;
@@ -1416,9 +1452,19 @@ impl Trace {
             self.accel.extend_from_slice(ex.accel[i].as_slice());
         }
         let mut dmin = f64::INFINITY;
-        for (o, f) in w.obstacles.iter().zip(&w.filters) {
+        for (j, o) in w.obstacles.iter().enumerate() {
             self.obstacles.extend_from_slice(o.pos.as_slice());
-            self.estimates.extend_from_slice(f.position().as_slice());
+            // The obstacle's filter, or with tracks the nearest confirmed track (NaN: none).
+            let est = if w.cfg.sensor.tracks() {
+                w.filters
+                    .iter()
+                    .map(|f| f.position())
+                    .min_by(|a, b| (a - o.pos).norm().total_cmp(&(b - o.pos).norm()))
+                    .unwrap_or(Vector3::repeat(f64::NAN))
+            } else {
+                w.filters[j].position()
+            };
+            self.estimates.extend_from_slice(est.as_slice());
             for i in 0..w.n_drones() {
                 if w.alive[i] {
                     dmin = dmin.min((w.pos[i] - o.pos).norm());

@@ -1,0 +1,359 @@
+//! The multi-target tracker of the range–bearing sensing ([`crate::config::TrackerConfig`]):
+//! it fuses every drone's unlabelled scan into tracks, one constant-velocity Kalman filter
+//! each (converted measurements: [`crate::sensing::sensor::Detection`] carries the world
+//! position and its linearised covariance, so the filters stay linear and are the ones the
+//! `position` sensing runs).
+//!
+//! One step: [`Tracker::begin_step`] predicts every track over Ts; [`Tracker::process_scan`]
+//! takes one drone's scan — gating on the squared Mahalanobis distance of the innovation
+//! (χ² with 3 degrees of freedom), then the global-nearest-neighbour association (the
+//! assignment of least total distance, a track unassigned at the gate's cost, by
+//! Kuhn–Munkres), an update per assigned pair, and a tentative track from each measurement
+//! in no track's gate; the scans of the step are processed one after another (sequential
+//! multi-sensor fusion). [`Tracker::end_step`] books the hits: M-of-N confirmation, deletion of a
+//! tentative track that can no longer reach M hits in its window and of a confirmed one after
+//! `max_coast_steps` steps without a hit, and the deletion of the younger of two tracks whose
+//! states coincide (`merge_chi2`).
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{FilterConfig, TrackerConfig};
+use crate::sensing::assign::assign;
+use crate::sensing::kalman::CvKalman;
+use crate::sensing::sensor::Detection;
+
+/// One track.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Track {
+    /// Unique within the episode, in order of creation.
+    pub id: u64,
+    pub filter: CvKalman,
+    /// True once confirmed (M of the last N steps had a hit); stays so until deleted.
+    pub confirmed: bool,
+    /// Bit t: a hit t steps ago (bit 0: this step).
+    hits: u32,
+    /// Steps the track has been booked (1 after its first step).
+    age: usize,
+    /// Consecutive steps without a hit.
+    pub misses: usize,
+    /// A measurement updated it in the current step.
+    pub hit_now: bool,
+    /// The step it was created at.
+    pub born_k: usize,
+}
+
+/// The tracker's state (part of the world: pickled with it).
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Tracker {
+    pub tracks: Vec<Track>,
+    next_id: u64,
+}
+
+impl Tracker {
+    /// Forgets every track (a new episode).
+    pub fn clear(&mut self) {
+        self.tracks.clear();
+        self.next_id = 0;
+    }
+
+    /// Time update of every track over one period.
+    pub fn begin_step(&mut self) {
+        for t in &mut self.tracks {
+            t.filter.predict();
+            t.hit_now = false;
+        }
+    }
+
+    /// Associates and applies one drone's scan `dets` (see the module doc), creating
+    /// tentative tracks at step `k`.
+    pub fn process_scan(
+        &mut self,
+        cfg: &TrackerConfig,
+        filter: &FilterConfig,
+        ts: f64,
+        k: usize,
+        dets: &[Detection],
+    ) {
+        if dets.is_empty() {
+            return;
+        }
+        let mut in_gate = vec![false; dets.len()];
+        let mut taken = vec![false; dets.len()];
+        // Confirmed tracks first, then the tentative ones with what is left: a tentative
+        // track's large velocity uncertainty must not draw a confirmed target's measurements.
+        for confirmed in [true, false] {
+            self.associate(cfg.gate_chi2, confirmed, dets, &mut in_gate, &mut taken);
+        }
+        for (d, _) in dets.iter().zip(&in_gate).filter(|(_, &g)| !g) {
+            if self.tracks.len() >= cfg.max_tracks {
+                break;
+            }
+            self.tracks.push(Track {
+                id: self.next_id,
+                filter: CvKalman::with_covariance(
+                    d.z,
+                    &d.cov,
+                    ts,
+                    filter.process_noise,
+                    filter.initial_velocity_std_mps,
+                ),
+                confirmed: false,
+                hits: 0,
+                age: 0,
+                misses: 0,
+                hit_now: true,
+                born_k: k,
+            });
+            self.next_id += 1;
+        }
+    }
+
+    /// The assignment of the untaken `dets` to the tracks whose `confirmed` flag is
+    /// `confirmed`, and the updates; marks the measurements in some gate and those taken.
+    fn associate(
+        &mut self,
+        gate: f64,
+        confirmed: bool,
+        dets: &[Detection],
+        in_gate: &mut [bool],
+        taken: &mut [bool],
+    ) {
+        // The gated distances, track-major: only tracks with a measurement in their gate
+        // take part in the assignment.
+        let mut rows: Vec<usize> = Vec::new();
+        let mut d2: Vec<Option<f64>> = Vec::new();
+        for (ti, t) in self.tracks.iter().enumerate() {
+            if t.confirmed != confirmed {
+                continue;
+            }
+            let at = d2.len();
+            let mut any = false;
+            for (di, d) in dets.iter().enumerate() {
+                let x = t.filter.mahalanobis_sq(&d.z, &d.cov).filter(|&x| x < gate);
+                if x.is_some() {
+                    in_gate[di] = true;
+                }
+                let x = x.filter(|_| !taken[di]);
+                any |= x.is_some();
+                d2.push(x);
+            }
+            if any {
+                rows.push(ti);
+            } else {
+                d2.truncate(at);
+            }
+        }
+        let nz = dets.len();
+        let chosen = assign(rows.len(), nz, gate, |r, c| d2[r * nz + c]);
+        for (r, c) in chosen.into_iter().enumerate() {
+            if let Some(c) = c {
+                let t = &mut self.tracks[rows[r]];
+                t.filter.update_with_covariance(&dets[c].z, &dets[c].cov);
+                t.hit_now = true;
+                taken[c] = true;
+            }
+        }
+    }
+
+    /// Books the step's hits: confirmation, deletion and merging (module doc).
+    pub fn end_step(&mut self, cfg: &TrackerConfig) {
+        let n = cfg.confirm_window;
+        let mask = if n >= 32 { u32::MAX } else { (1u32 << n) - 1 };
+        for t in &mut self.tracks {
+            t.hits = ((t.hits << 1) | u32::from(t.hit_now)) & mask;
+            t.age += 1;
+            t.misses = if t.hit_now { 0 } else { t.misses + 1 };
+            if !t.confirmed && t.hits.count_ones() as usize >= cfg.confirm_hits {
+                t.confirmed = true;
+            }
+        }
+        self.tracks.retain(|t| {
+            if t.confirmed {
+                t.misses < cfg.max_coast_steps
+            } else {
+                let seen = t.age.min(n);
+                let missed = seen - t.hits.count_ones() as usize;
+                missed <= n - cfg.confirm_hits
+            }
+        });
+        self.merge(cfg);
+    }
+
+    /// Deletes a tentative track whose position lies in a confirmed track's gate (a second
+    /// track on one target, started by a measurement that fell just outside the gate), and
+    /// the younger (larger id) of two tracks whose state distance is below `merge_chi2`.
+    fn merge(&mut self, cfg: &TrackerConfig) {
+        let m = self.tracks.len();
+        let mut dead = vec![false; m];
+        for a in 0..m {
+            for b in (a + 1)..m {
+                if dead[a] || dead[b] {
+                    continue;
+                }
+                let (ta, tb) = (&self.tracks[a], &self.tracks[b]);
+                // A cheap bound first: positions far apart cannot be one target.
+                if (ta.filter.position() - tb.filter.position()).norm_squared() > 100.0 {
+                    continue;
+                }
+                if ta.confirmed != tb.confirmed {
+                    let close = ta.filter.position_distance_sq(&tb.filter);
+                    if close.is_some_and(|x| x < cfg.gate_chi2) {
+                        dead[if ta.confirmed { b } else { a }] = true;
+                        continue;
+                    }
+                }
+                let same = ta.filter.state_distance_sq(&tb.filter);
+                if cfg.merge_chi2 > 0.0 && same.is_some_and(|x| x < cfg.merge_chi2) {
+                    let keep_a = (ta.confirmed, std::cmp::Reverse(ta.id))
+                        >= (tb.confirmed, std::cmp::Reverse(tb.id));
+                    dead[if keep_a { b } else { a }] = true;
+                }
+            }
+        }
+        let mut i = 0;
+        self.tracks.retain(|_| {
+            i += 1;
+            !dead[i - 1]
+        });
+    }
+
+    /// The confirmed tracks, in order of creation.
+    pub fn confirmed(&self) -> impl Iterator<Item = &Track> {
+        self.tracks.iter().filter(|t| t.confirmed)
+    }
+
+    /// True when every track's filter is valid and the ids are unique and below the next id.
+    pub fn is_valid(&self) -> bool {
+        let mut ids: Vec<u64> = self.tracks.iter().map(|t| t.id).collect();
+        ids.sort_unstable();
+        ids.windows(2).all(|w| w[0] < w[1])
+            && ids.last().is_none_or(|&l| l < self.next_id)
+            && self.tracks.iter().all(|t| t.filter.is_valid())
+    }
+
+    /// The estimated position of every confirmed track.
+    pub fn confirmed_positions(&self) -> Vec<Vector3<f64>> {
+        self.confirmed().map(|t| t.filter.position()).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::RangeBearingConfig;
+    use crate::rng::{stream_rng, Stream};
+    use crate::sensing::sensor::scan;
+
+    fn run(
+        targets: &mut [(Vector3<f64>, Vector3<f64>)],
+        sensor: &RangeBearingConfig,
+        steps: usize,
+        seed: u64,
+        mut each: impl FnMut(usize, &Tracker, &[(Vector3<f64>, Vector3<f64>)]),
+    ) -> Tracker {
+        let cfg = TrackerConfig::default();
+        let filt = FilterConfig::default();
+        let mut tr = Tracker::default();
+        let mut rng = stream_rng(seed, Stream::Sensor);
+        let drones = [Vector3::new(0.0, 0.0, 10.0), Vector3::new(-6.0, 3.0, 10.0)];
+        let ts = 0.1;
+        for k in 0..steps {
+            if k > 0 {
+                for t in targets.iter_mut() {
+                    t.0 += t.1 * ts;
+                }
+                tr.begin_step();
+            }
+            let pos: Vec<Vector3<f64>> = targets.iter().map(|t| t.0).collect();
+            for (i, d) in drones.iter().enumerate() {
+                let mut dets = Vec::new();
+                scan(sensor, i as u32, d, 0.0, &pos, &mut rng, &mut dets);
+                tr.process_scan(&cfg, &filt, ts, k, &dets);
+            }
+            tr.end_step(&cfg);
+            each(k, &tr, targets);
+        }
+        tr
+    }
+
+    #[test]
+    fn crossing_targets_keep_their_identities() {
+        // Two targets crossing in an X, 4 m apart vertically at the crossing.
+        let sensor = RangeBearingConfig::default();
+        for seed in 0..20 {
+            let mut targets = [
+                (Vector3::new(30.0, -20.0, 8.0), Vector3::new(0.0, 8.0, 0.0)),
+                (Vector3::new(30.0, 20.0, 12.0), Vector3::new(0.0, -8.0, 0.0)),
+            ];
+            let mut ids: [Option<u64>; 2] = [None, None];
+            run(&mut targets, &sensor, 50, seed, |k, tr, tg| {
+                for (j, t) in tg.iter().enumerate() {
+                    let near = tr
+                        .confirmed()
+                        .filter(|c| (c.filter.position() - t.0).norm() < 1.5)
+                        .map(|c| c.id)
+                        .collect::<Vec<_>>();
+                    if k >= 4 {
+                        assert_eq!(near.len(), 1, "seed {seed} step {k} target {j}: {near:?}");
+                        match ids[j] {
+                            None => ids[j] = Some(near[0]),
+                            Some(id) => assert_eq!(id, near[0], "seed {seed} step {k}"),
+                        }
+                    }
+                }
+            });
+            assert_ne!(ids[0], ids[1]);
+        }
+    }
+
+    #[test]
+    fn clutter_alone_confirms_nothing() {
+        // The default clutter rate (one per drone and scan) over 60 s of scans.
+        let sensor = RangeBearingConfig::default();
+        let mut none: [(Vector3<f64>, Vector3<f64>); 0] = [];
+        let tr = run(&mut none, &sensor, 600, 3, |k, tr, _| {
+            assert_eq!(
+                tr.confirmed().count(),
+                0,
+                "a clutter track confirmed at step {k}"
+            );
+        });
+        // Tentative clutter tracks die within the window.
+        assert!(tr.tracks.len() <= 8, "{} tracks", tr.tracks.len());
+    }
+
+    #[test]
+    fn a_lost_target_is_deleted_after_coasting() {
+        let sensor = RangeBearingConfig {
+            clutter_rate: 0.0,
+            ..Default::default()
+        };
+        let mut targets = [(Vector3::new(20.0, 0.0, 10.0), Vector3::new(0.0, 5.0, 0.0))];
+        let tr = run(&mut targets, &sensor, 20, 4, |_, _, _| {});
+        assert_eq!(tr.confirmed().count(), 1);
+        // Out of range from now on: it coasts max_coast_steps, then goes.
+        let mut far = [Vector3::new(500.0, 0.0, 10.0)];
+        let cfg = TrackerConfig::default();
+        let mut tr2 = tr.clone();
+        for k in 0..cfg.max_coast_steps {
+            assert_eq!(tr2.confirmed().count(), 1, "deleted early at {k}");
+            tr2.begin_step();
+            let mut dets = Vec::new();
+            let mut rng = stream_rng(0, Stream::Sensor);
+            scan(
+                &sensor,
+                0,
+                &Vector3::zeros(),
+                0.0,
+                &far,
+                &mut rng,
+                &mut dets,
+            );
+            assert!(dets.is_empty());
+            tr2.end_step(&cfg);
+            far[0].x += 1.0;
+        }
+        assert_eq!(tr2.tracks.len(), 0);
+    }
+}
