@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from _support import require
 
 import swarm_env
 from swarm_env import _core
@@ -296,7 +297,7 @@ def test_the_tracker_agrees_with_stone_soup_on_recorded_episodes():
     ``GOSPAMetric``, c = 5 m, p = 2) of each against the truth in the surveillance region. Stated
     tolerance: the episode means agree within 0.05 m in at least 48 of 50 episodes and within
     0.01 m on average; and the env's own ``gospa_m`` is Stone Soup's GOSPA of the env's tracks."""
-    pytest.importorskip("stonesoup")
+    require("stonesoup")
     from stonesoup.metricgenerator.ospametric import GOSPAMetric
 
     cfg = ScenarioConfig.field()
