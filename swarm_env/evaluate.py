@@ -31,6 +31,13 @@ SUMMARY_KEYS = (
     "final_formation_rms_m",
     "max_altitude_excursion_m",
     "kf_prediction_rmse_m",
+    # Tracking (range_bearing sensing only).
+    "gospa_m",
+    "gospa_localisation_m",
+    "missed_targets_per_step",
+    "false_tracks_per_step",
+    "id_switches",
+    "track_latency_s",
     "mean_agent_return",
     "survivors",
     "pso_runs",

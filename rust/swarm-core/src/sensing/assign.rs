@@ -22,6 +22,31 @@ pub fn assign(
     if rows == 0 {
         return Vec::new();
     }
+    // Rows that compete for no column are independent: each takes its one column when that
+    // is cheaper than staying unassigned (the usual case of well-separated tracks).
+    let mut own: Vec<Option<(usize, f64)>> = Vec::with_capacity(rows);
+    let mut taken = vec![false; cols];
+    let mut independent = true;
+    'rows: for r in 0..rows {
+        let mut one = None;
+        for (c, t) in taken.iter_mut().enumerate() {
+            if let Some(x) = cost(r, c).filter(|x| x.is_finite()) {
+                if one.is_some() || *t {
+                    independent = false;
+                    break 'rows;
+                }
+                *t = true;
+                one = Some((c, x));
+            }
+        }
+        own.push(one);
+    }
+    if independent {
+        return own
+            .into_iter()
+            .map(|o| o.and_then(|(c, x)| (x < unassigned).then_some(c)))
+            .collect();
+    }
     let width = cols + rows;
     let q = |x: f64| (x.clamp(0.0, 1e9) * SCALE).round() as i64;
     let none = q(unassigned);
@@ -74,7 +99,11 @@ mod tests {
     fn matches_brute_force() {
         use crate::rng::{stream_rng, uniform, Stream};
         let mut g = stream_rng(9, Stream::Scenario);
-        for _ in 0..300 {
+        // Dense matrices go through Kuhn–Munkres; sparse ones mostly through the
+        // independent-rows shortcut (counted: both paths must be exercised).
+        let mut shortcut = 0;
+        for i in 0..600 {
+            let allowed = if i % 2 == 0 { 3.0 } else { 0.9 };
             let rows = (uniform(&mut g, [0.0, 5.0]) as usize).min(4);
             let cols = (uniform(&mut g, [0.0, 5.0]) as usize).min(4);
             let none = uniform(&mut g, [0.5, 3.0]);
@@ -83,12 +112,17 @@ mod tests {
                     (0..cols)
                         .map(|_| {
                             let x = uniform(&mut g, [0.0, 4.0]);
-                            (x < 3.0).then_some(x)
+                            (x < allowed).then_some(x)
                         })
                         .collect()
                 })
                 .collect();
             let a = assign(rows, cols, none, |r, j| c[r][j]);
+            let independent = (0..cols)
+                .all(|j| c.iter().filter(|row| row[j].is_some()).count() <= 1)
+                && c.iter()
+                    .all(|row| row.iter().filter(|x| x.is_some()).count() <= 1);
+            shortcut += usize::from(independent && rows > 0);
             let mut seen = vec![false; cols];
             let mut total = 0.0;
             for (r, x) in a.iter().enumerate() {
@@ -104,5 +138,9 @@ mod tests {
             let best = brute(rows, cols, none, &c);
             assert!((total - best).abs() < 1e-5, "{total} vs {best}");
         }
+        assert!(
+            (50..550).contains(&shortcut),
+            "shortcut taken {shortcut} of 600 times"
+        );
     }
 }

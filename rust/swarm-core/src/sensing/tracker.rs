@@ -129,8 +129,18 @@ impl Tracker {
             }
             let at = d2.len();
             let mut any = false;
+            let p = t.filter.position();
+            let c = t.filter.covariance();
+            let trace_p = c[(0, 0)] + c[(1, 1)] + c[(2, 2)];
             for (di, d) in dets.iter().enumerate() {
-                let x = t.filter.mahalanobis_sq(&d.z, &d.cov).filter(|&x| x < gate);
+                // νᵀS⁻¹ν ≥ ‖ν‖²/λ_max(S) ≥ ‖ν‖²/tr(S): most pairs are out of the gate by this
+                // bound alone (exact: it never drops a pair inside the gate).
+                let far = (d.z - p).norm_squared() >= gate * (trace_p + d.cov.trace());
+                let x = if far {
+                    None
+                } else {
+                    t.filter.mahalanobis_sq(&d.z, &d.cov).filter(|&x| x < gate)
+                };
                 if x.is_some() {
                     in_gate[di] = true;
                 }
