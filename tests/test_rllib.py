@@ -1,6 +1,7 @@
 """Ray RLlib: the adapters against the env's own reference paths, and a real 2-node Ray cluster
-(``ray start --head`` + a second ``ray start`` node process) running shared-policy PPO with env
-runners on both nodes, checkpoint save/restore, and a worker node killed mid-training.
+(``ray start --head`` + a second ``ray start`` node process, with a token and home directory of
+their own) running shared-policy PPO with env runners on both nodes, checkpoint save/restore,
+and a worker node killed mid-training.
 
 ray[rllib] 2.61 pins gymnasium 1.2.2, so these tests run in the environment that has it
 (scripts/test.sh's second venv, ``.venv-rllib``, with ``SWARM_ENV_REQUIRE_RLLIB=1``: there a
@@ -9,11 +10,9 @@ missing ray fails). Elsewhere they are skipped with that reason.
 
 from __future__ import annotations
 
-import importlib
+import contextlib
 import json
-import os
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -23,36 +22,27 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-
-def _rllib_extra(module: str, reason: str):
-    """Imports a dependency of the rllib extra. Without it the whole module is skipped with
-    the reason — unless SWARM_ENV_REQUIRE_RLLIB=1 (scripts/test.sh's second venv), where a
-    missing one fails here: that environment must have it."""
-    if os.environ.get("SWARM_ENV_REQUIRE_RLLIB") == "1":
-        return importlib.import_module(module)
-    return pytest.importorskip(module, reason=reason)
-
+from _ray_cluster import Node, driver_token, generate_token, ray_env, wait_for
+from _support import require_rllib
 
 _EXTRA = "pip install 'swarm-env[rllib]'"
-ray = _rllib_extra(
+ray = require_rllib(
     "ray",
     "ray[rllib] is not installed here (it pins gymnasium 1.2.2; scripts/test.sh runs these tests "
     "in its second venv .venv-rllib with SWARM_ENV_REQUIRE_RLLIB=1)",
 )
-_rllib_extra("ray.rllib", f"ray without its rllib extra ({_EXTRA})")
-_rllib_extra("torch", f"RLlib's PPO needs torch ({_EXTRA})")
+require_rllib("ray.rllib", f"ray without its rllib extra ({_EXTRA})")
+require_rllib("torch", f"RLlib's PPO needs torch ({_EXTRA})")
 # `ray start --ray-client-server-port` (the 2-node cluster's head) needs Ray's client extra.
-_rllib_extra("grpc", f"grpcio (Ray's client extra) is missing ({_EXTRA})")
+require_rllib("grpc", f"grpcio (Ray's client extra) is missing ({_EXTRA})")
 # swarm_env.vector (the batch runner's reference, SwarmVecEnv) builds on SB3's VecEnv.
-_rllib_extra("stable_baselines3", f"stable-baselines3 is missing ({_EXTRA})")
+require_rllib("stable_baselines3", f"stable-baselines3 is missing ({_EXTRA})")
 
 import swarm_env  # noqa: E402
 from swarm_env.integrations import rllib  # noqa: E402
 from swarm_env.protocol import train_world_seeds  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-RAY_BIN = Path(sys.executable).with_name("ray")
 
 
 # -- the PettingZoo adapter: the end-of-episode trap -------------------------------------------
@@ -348,62 +338,24 @@ def test_cli_rejects_a_missing_checkpoint(tmp_path, capsys):
 # -- a real 2-node cluster ---------------------------------------------------------------------
 
 
-class Node:
-    """One ``ray start --block`` process (its own session: killing its process group takes its
-    raylet and workers down, as a lost machine would)."""
-
-    def __init__(self, args: list[str], log: Path) -> None:
-        env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
-        self.log = log
-        self.proc = subprocess.Popen(
-            [str(RAY_BIN), "start", "--block", "--disable-usage-stats", *args],
-            stdout=log.open("w"),
-            stderr=subprocess.STDOUT,
-            env=env,
-            start_new_session=True,
-        )
-
-    def kill(self, sig: int = signal.SIGKILL) -> None:
-        try:
-            os.killpg(self.proc.pid, sig)
-        except ProcessLookupError:
-            pass
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.kill(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=8)
-            except subprocess.TimeoutExpired:
-                pass
-        self.kill(signal.SIGKILL)  # whatever of the group is left
-        try:
-            self.proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            pass
-
-
-def _wait_for(pred, timeout: float, what: str):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        v = pred()
-        if v:
-            return v
-        time.sleep(0.5)
-    raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
-
-
 @pytest.fixture(scope="module")
 def cluster():
     """A head node and a worker node on 127.0.0.1, each offering one ``swarm_runner`` slot (so
-    two env runners land one per node); stopped at the end, also on failure."""
+    two env runners land one per node); stopped at the end, also on failure. The cluster has
+    its own token (``ray get-auth-token --generate`` in a HOME of its own, which both nodes
+    share), whatever ~/.ray/auth_token holds; this process drives it with that token."""
     if ray.is_initialized():
         ray.shutdown()
     tmp = Path(tempfile.mkdtemp(prefix="rt", dir="/tmp"))  # short: Ray's socket paths are limited
+    home = tmp / "home"
+    home.mkdir()
     port = _free_port()
     address = f"127.0.0.1:{port}"
     nodes: list[Node] = []
+    stack = contextlib.ExitStack()
     try:
+        token = generate_token(home)
+        stack.enter_context(driver_token(token))
         nodes.append(
             Node(
                 [
@@ -418,6 +370,7 @@ def cluster():
                     "--object-store-memory=300000000",
                 ],
                 tmp / "head.log",
+                ray_env(home),
             )
         )
 
@@ -428,7 +381,7 @@ def cluster():
             except OSError:
                 return nodes[0].proc.poll() is not None and pytest.fail((tmp / "head.log").read_text())
 
-        _wait_for(head_up, 60, "the head node")
+        wait_for(head_up, 60, "the head node")
         nodes.append(
             Node(
                 [
@@ -439,16 +392,18 @@ def cluster():
                     "--object-store-memory=300000000",
                 ],
                 tmp / "worker.log",
+                ray_env(home),
             )
         )
         ray.init(address=address, log_to_driver=False)
-        _wait_for(lambda: len([n for n in ray.nodes() if n["Alive"]]) == 2, 90, "2 live nodes")
-        yield {"address": address, "head": nodes[0], "worker": nodes[1], "tmp": tmp}
+        wait_for(lambda: len([n for n in ray.nodes() if n["Alive"]]) == 2, 90, "2 live nodes")
+        yield {"address": address, "head": nodes[0], "worker": nodes[1], "tmp": tmp, "token": token, "home": home}
     finally:
         if ray.is_initialized():
             ray.shutdown()
         for node in reversed(nodes):
             node.stop()
+        stack.close()
         shutil.rmtree(tmp, ignore_errors=True)
 
 
@@ -576,7 +531,7 @@ def test_learners_on_both_nodes_train_data_parallel(cluster):
 def test_losing_the_worker_node_mid_training_does_not_hang(cluster, tmp_path):
     """Runs train_rllib.py against the cluster and kills the worker node (its whole process
     group) after the first iteration: the run must finish — RLlib drops the lost env runner and
-    goes on with the other one — within a bounded time, never hang."""
+    goes on with the other one — within a bounded time (an error or a hang fails the test)."""
     if ray.is_initialized():
         ray.shutdown()  # the script is the driver now
     cmd = [
@@ -606,7 +561,9 @@ def test_losing_the_worker_node_mid_training_does_not_hang(cluster, tmp_path):
         str(tmp_path / "run"),
         "--no-progress",
     ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=ray_env(cluster["home"])
+    )
     lines: list[str] = []
     try:
         assert proc.stdout is not None
@@ -629,12 +586,10 @@ def test_losing_the_worker_node_mid_training_does_not_hang(cluster, tmp_path):
         if proc.poll() is None:
             proc.kill()
     log = "".join(lines)
-    print(log)  # shown with -rP: which of the two outcomes happened
-    if proc.returncode == 0:
-        # RLlib's restart path: training finished on the surviving env runner.
-        assert "iter    4" in log, log
-        assert "healthy runners 1" in log, log
-        meta = json.loads((tmp_path / "run/checkpoint/swarm.json").read_text())
-        assert meta["iterations"] == 4
-    else:
-        assert "train_rllib.py: error:" in log, log
+    # Finished: all 4 iterations, the last ones on the surviving env runner alone, and the
+    # checkpoint written at the end records them.
+    assert proc.returncode == 0, log
+    assert "train_rllib.py: error:" not in log, log
+    assert "iter    4" in log and "healthy runners 1" in log, log
+    meta = json.loads((tmp_path / "run/checkpoint/swarm.json").read_text())
+    assert meta["iterations"] == 4 and len(meta["runners"]) == 1, meta
