@@ -2,9 +2,14 @@
 """Parameter-shared PPO with Ray RLlib (new API stack), on one machine or a Ray cluster.
 
     python baselines/train_rllib.py --timesteps 1500000 --conflict-features           # local Ray
+    ray get-auth-token --generate                     # on the head machine: ~/.ray/auth_token
     ray start --head --port 6379                      # on the head machine
-    ray start --address HEAD_IP:6379                  # on every other machine
+    ray start --address HEAD_IP:6379                  # on every other machine, with the head's token
     python baselines/train_rllib.py --address auto --env-runners 8 --envs-per-runner 16 ...
+
+Ray 2.61 authenticates every node and driver with the cluster's token (``RAY_AUTH_TOKEN``, else
+the file ``RAY_AUTH_TOKEN_PATH`` names, else ``~/.ray/auth_token``); without it, or with
+another, ``--address`` fails within seconds with a message saying which and how to fix it.
 
 One RLModule ``"shared"`` flies every drone (``policy_mapping_fn`` → ``"shared"``). Env runners
 (``--env-runners``, Ray actors placed anywhere in the cluster) each step ``--envs-per-runner``
@@ -26,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import socket
 import sys
 import time
@@ -60,8 +66,52 @@ def check_reachable(address: str, timeout: float) -> None:
         ) from e
 
 
+def token_source() -> tuple[str | None, str]:
+    """Where Ray reads this machine's authentication token from, in Ray's order (the variable
+    RAY_AUTH_TOKEN, else the file RAY_AUTH_TOKEN_PATH names, else ~/.ray/auth_token): (the
+    source, or None when none holds a token; what was looked at)."""
+    if os.environ.get("RAY_AUTH_TOKEN", "").strip():
+        return "the variable RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN"
+    named = os.environ.get("RAY_AUTH_TOKEN_PATH")
+    path = Path(named) if named else Path.home() / ".ray" / "auth_token"
+    where = f"RAY_AUTH_TOKEN_PATH={named}" if named else str(path)
+    try:
+        has = bool(path.read_text().strip())
+    except OSError:
+        has = False
+    return (where if has else None), where
+
+
+def auth_error(address: str, ray_message: str) -> str:
+    """The refusal of a cluster's token authentication, in the user's terms: no token here, or
+    one the head does not accept — and where the right one comes from."""
+    source, where = token_source()
+    if where == "RAY_AUTH_TOKEN":  # it wins over the files: that is where the head's token goes
+        put = "in the variable RAY_AUTH_TOKEN (it takes precedence over any token file)"
+    elif where.startswith("RAY_AUTH_TOKEN_PATH="):
+        put = f"in the file {where.split('=', 1)[1]} (RAY_AUTH_TOKEN_PATH)"
+    else:
+        put = f"in {where} here (or in the variable RAY_AUTH_TOKEN)"
+    fix = f"run `ray get-auth-token` on the head node and put its output {put}"
+    first = ray_message.split(". ", 1)[0].strip().rstrip(".")
+    if source is None:
+        what = (
+            f"the Ray cluster at --address {address} needs its authentication token and there is none here "
+            f"(no RAY_AUTH_TOKEN, nothing in {where})"
+        )
+    elif "InvalidAuthToken" in ray_message:
+        what = (
+            f"the Ray cluster at --address {address} refused the authentication token from {source}: "
+            "it is not the token of that cluster's head"
+        )
+    else:  # e.g. a head started with RAY_AUTH_MODE=disabled, which refuses any token
+        what = f"cannot authenticate to the Ray cluster at --address {address} with the token from {source}"
+    return f"{what}; {fix} (Ray: {first})"
+
+
 def connect(address: str | None, timeout: float) -> None:
     import ray
+    from ray.exceptions import AuthenticationError
 
     if address is None:
         ray.init(include_dashboard=False)
@@ -70,6 +120,8 @@ def connect(address: str | None, timeout: float) -> None:
         check_reachable(address, timeout)
     try:
         ray.init(address=address)
+    except AuthenticationError as e:  # a ConnectionError too: the token is missing or not the cluster's
+        raise ConnectionError(auth_error(address, e.message)) from e
     except (ConnectionError, RuntimeError) as e:
         raise ConnectionError(f"cannot join the Ray cluster at --address {address}: {e}") from e
 
@@ -93,14 +145,19 @@ def cluster_summary() -> dict:
     import ray
 
     nodes = [n for n in ray.nodes() if n.get("Alive")]
-    return {"nodes": len(nodes), "cpus": sum(n["Resources"].get("CPU", 0) for n in nodes)}
+    return {
+        "nodes": len(nodes),
+        "cpus": sum(n["Resources"].get("CPU", 0) for n in nodes),
+        "node_ips": sorted(n["NodeManagerAddress"] for n in nodes),
+    }
 
 
 def runner_report(algo) -> list[dict]:
-    """Per remote env runner: node id and lifetime env-steps sampled (healthy runners)."""
+    """Per remote env runner: node id and address, lifetime env-steps sampled (healthy runners)."""
     out = algo.env_runner_group.foreach_env_runner(
         lambda r: {
             "node_id": __import__("ray").get_runtime_context().get_node_id(),
+            "node_ip": __import__("ray").util.get_node_ip_address(),
             "worker_index": r.worker_index,
             "env_steps_sampled": int(r.num_env_steps_sampled_lifetime),
         },
@@ -340,7 +397,10 @@ def main(argv=None) -> int:
     write_sidecar(ckpt, **meta)
     print(f"saved {ckpt} ({it} iterations, {steps:,} agent-steps, {train_seconds:.0f} s)")
     for rr in runners:
-        print(f"  env runner {rr['worker_index']} on node {rr['node_id'][:12]}: {rr['env_steps_sampled']:,} env-steps")
+        print(
+            f"  env runner {rr['worker_index']} on node {rr['node_id'][:12]} ({rr['node_ip']}): "
+            f"{rr['env_steps_sampled']:,} env-steps"
+        )
     common.plot_learning(curve, out / "rllib_curve.png", "RLlib PPO: the shared drone policy in training")
     summaries = {}
     if status == 0 and args.eval_episodes > 0:

@@ -528,6 +528,44 @@ def test_learners_on_both_nodes_train_data_parallel(cluster):
     assert any(not np.array_equal(before[0][1][k], w0[k]) for k in w0), "the learners did not update"
 
 
+@pytest.mark.parametrize("token", ["none", "another cluster's"])
+def test_a_driver_without_the_clusters_token_fails_fast_with_a_clear_message(cluster, token, tmp_path):
+    """``train_rllib.py --address`` with no token here, or with one the head does not accept:
+    exit 2 within seconds, saying which, where it looked and how to fix it (not Ray's
+    traceback, not its minute of retries)."""
+    home = tmp_path / "home"
+    home.mkdir()
+    env = ray_env(home)
+    if token != "none":
+        env["RAY_AUTH_TOKEN"] = generate_token(tmp_path / "other")  # (another cluster's)
+    t0 = time.perf_counter()
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "baselines/train_rllib.py"),
+            "--address",
+            cluster["address"],
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert out.returncode == 2, out.stdout + out.stderr
+    err = out.stderr
+    head = f"train_rllib.py: error: the Ray cluster at --address {cluster['address']} "
+    if token == "none":
+        assert head + "needs its authentication token and there is none here" in err, err
+        assert f"nothing in {home / '.ray' / 'auth_token'}" in err, err
+    else:
+        assert head + "refused the authentication token from the variable RAY_AUTH_TOKEN" in err, err
+    assert "run `ray get-auth-token` on the head node" in err, err
+    assert "Traceback" not in err, err
+    assert time.perf_counter() - t0 < 60
+
+
 def test_losing_the_worker_node_mid_training_does_not_hang(cluster, tmp_path):
     """Runs train_rllib.py against the cluster and kills the worker node (its whole process
     group) after the first iteration: the run must finish — RLlib drops the lost env runner and
