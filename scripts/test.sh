@@ -7,7 +7,8 @@
 # here), with uv (scripts/_install.sh); needs only cargo and python3 on PATH.
 # Then a second environment, ./.venv-rllib, with Ray RLlib (ray[rllib] 2.61 pins gymnasium
 # 1.2.2, the oldest gymnasium the package supports; the first environment resolves the newest,
-# 1.4): there tests/test_rllib.py (a real 2-node Ray cluster) is required, in the first it is
+# 1.4): there tests/test_rllib.py (a real 2-node Ray cluster) and tests/test_rllib_hosts.py (a
+# head and a worker on two hosts: network namespaces, root) are required, in the first they are
 # skipped with that reason. The second venv is held to the first's torch, which uv hard-links
 # from its cache: torch and its CUDA wheels (≈ 3.1 GB) are downloaded and stored once.
 # What the second environment re-runs — the whole pytest suite, decided on measurement: the
@@ -16,7 +17,8 @@
 # spaces and PettingZoo's API, many through SB3's or Ray's wrappers, so all of them depend on
 # gymnasium's version, and the files that test nothing of it (expert, config, MPC reference,
 # docs, stubs) take < 10 s of its ≈ 2–5 min (test_rllib.py ≈ 50–65 s, the SB3 training
-# smoke runs ≈ 40–100 s, depending on load).
+# smoke runs ≈ 40–100 s, depending on load), plus ≈ 85–110 s for test_rllib_hosts.py (the
+# two-host cluster; load averages 1–3).
 # Measured from a fresh clone (December 22, 2026; Debian's python3 on the stock PATH, CI=true,
 # empty uv/pip/cargo caches, 2 cores shared with another engineer's Rust builds, load ≈ 3.5):
 # 3.81 GB received (eth0; uv's downloads 3.6 GB, torch's 3.1 GB of them), 7.1 GiB of venvs
@@ -89,9 +91,19 @@ if [ "${SWARM_ENV_SKIP_RLLIB_ENV:-0}" != "1" ]; then
   swarm_rllib_python
   swarm_install "test,bench,rl,rllib" -c "$constraints"
   "$PY" -c 'import gymnasium; v = gymnasium.__version__; assert v.startswith("1.2."), f"expected gymnasium 1.2.x, got {v}"'
-  # The RLlib tests (a real 2-node cluster) must run here: a missing ray fails them. The
-  # property-based tests run their dev profile (100 examples) here: they test the Rust core,
-  # which the first environment already gave ≥ 1,000 examples per strategy.
+  # The RLlib tests (a real 2-node cluster; tests/test_rllib_hosts.py: a head and a worker in
+  # two network namespaces, made with iproute2's `ip netns` as root — CI runs as root, and
+  # SWARM_ENV_REQUIRE_ALL=1 turns its skip where they cannot be made into a failure) must run
+  # here: a missing ray fails them. The property-based tests run their dev profile (100
+  # examples) here: they test the Rust core, which the first environment already gave ≥ 1,000
+  # examples per strategy.
+  # (/usr/sbin is not on the stock PATH that CI runs with; the test looks there too.)
+  if ! PATH="$PATH:/usr/sbin:/sbin" command -v ip >/dev/null 2>&1 && [ "$(id -u)" -eq 0 ] &&
+    command -v apt-get >/dev/null 2>&1; then
+    echo "== iproute2 (ip netns, for tests/test_rllib_hosts.py) is missing: installing it (apt-get) =="
+    apt-get update
+    DEBIAN_FRONTEND=noninteractive apt-get install -y iproute2
+  fi
   export SWARM_ENV_REQUIRE_RLLIB=1 HYPOTHESIS_PROFILE=dev
   run_pytest tests
 fi

@@ -1,6 +1,7 @@
-"""Ray nodes for the cluster tests (tests/test_rllib.py): each node is a ``ray start --block``
-process of its own "machine" — its own HOME, so its own ``~/.ray/auth_token``, and nothing of
-Ray's authentication settings inherited from the test's environment."""
+"""Ray nodes for the cluster tests (tests/test_rllib.py, tests/test_rllib_hosts.py): each node
+is a ``ray start --block`` process of its own "machine" — its own HOME, so its own
+``~/.ray/auth_token``, and nothing of Ray's authentication settings inherited from the test's
+environment."""
 
 from __future__ import annotations
 
