@@ -1,12 +1,15 @@
 //! Core env step timing for profiling (also the run used under perf / callgrind): the `large`
 //! family with uniformly random actions, one thread, thread CPU time per drone-step.
-//! `cargo run --release --example env_profile -- [groups=300] [steps=400] [grid|all_pairs] [batch worlds=0]`
+//! `cargo run --release --example env_profile -- [groups=300] [steps=400] [grid|all_pairs] [batch worlds=0] [position|range_bearing]`
 //! (`groups` diamonds of 4 drones: 3 → 12 drones, 30 → 120, 300 → 1,200). The env resets
 //! when its episode is done, as `swarm-env bench` does. With `batch worlds` > 0 a
-//! `BatchEnv` of that many worlds is stepped instead (sequentially, on this thread).
+//! `BatchEnv` of that many worlds is stepped instead (sequentially, on this thread). The last
+//! argument picks the sensor model (`range_bearing`: the field sensors and the tracker at
+//! their defaults).
 use swarm_core::env::batch::BatchEnv;
 use swarm_core::env::Status;
 use swarm_core::world::spatial::PairSearch;
+use swarm_core::config::SensorModel;
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 /// This thread's CPU time, s (Linux: /proc/thread-self/schedstat, ns resolution).
@@ -27,7 +30,10 @@ fn main() {
         _ => PairSearch::Grid,
     };
     let worlds: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(0);
-    let cfg = ScenarioConfig::large_with(groups);
+    let mut cfg = ScenarioConfig::large_with(groups);
+    if args.get(5).map(String::as_str) == Some("range_bearing") {
+        cfg.sensor.model = SensorModel::RangeBearing;
+    }
     let n = cfg.n_drones();
     // xorshift64*: deterministic uniform actions in [-1, 1].
     let mut x = 0x9E37_79B9_7F4A_7C15u64;
