@@ -6,10 +6,10 @@
 //! `BatchEnv` of that many worlds is stepped instead (sequentially, on this thread). The last
 //! argument picks the sensor model (`range_bearing`: the field sensors and the tracker at
 //! their defaults).
+use swarm_core::config::SensorModel;
 use swarm_core::env::batch::BatchEnv;
 use swarm_core::env::Status;
 use swarm_core::world::spatial::PairSearch;
-use swarm_core::config::SensorModel;
 use swarm_core::{ScenarioConfig, SwarmEnv};
 
 /// This thread's CPU time, s (Linux: /proc/thread-self/schedstat, ns resolution).

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 type M6 = SMatrix<f64, 6, 6>;
 type V6 = SVector<f64, 6>;
 type M36 = SMatrix<f64, 3, 6>;
+type M63 = SMatrix<f64, 6, 3>;
 
 /// Smallest measurement variance the filter uses (σ = 0 is allowed for the sensor; the filter
 /// keeps R ≥ 1e-8 m² so its innovation covariance stays invertible).
@@ -81,8 +82,51 @@ impl CvKalman {
     }
 
     /// Measurement update with a position measurement `z` (m) of covariance `r_cov` (m²),
-    /// Joseph form.
+    /// Joseph form. H = [I 0] is used by its structure: the products skip its zero blocks and
+    /// sum the remaining terms in the order of the dense products, so the result is bit for
+    /// bit [`Self::update_with_covariance_dense`]'s (tested).
     pub fn update_with_covariance(&mut self, z: &Vector3<f64>, r_cov: &Matrix3<f64>) {
+        let s = self.p.fixed_view::<3, 3>(0, 0) + r_cov;
+        let Some(s_inv) = s.try_inverse() else { return };
+        let k: M63 = self.p.fixed_view::<6, 3>(0, 0) * s_inv;
+        let innov = z - self.x.fixed_rows::<3>(0);
+        self.x += k * innov;
+        // I − K H: its first three columns; the last three are the identity's.
+        let mut g = M63::zeros();
+        for c in 0..3 {
+            for r in 0..6 {
+                g[(r, c)] = if r == c { 1.0 } else { 0.0 } - k[(r, c)];
+            }
+        }
+        let p = &self.p;
+        // T = (I − K H) P.
+        let mut t = M6::zeros();
+        for j in 0..6 {
+            for i in 0..6 {
+                let mut v = g[(i, 0)] * p[(0, j)] + g[(i, 1)] * p[(1, j)] + g[(i, 2)] * p[(2, j)];
+                if i >= 3 {
+                    v += p[(i, j)];
+                }
+                t[(i, j)] = v;
+            }
+        }
+        // T (I − K H)ᵀ + K R Kᵀ.
+        let krk = k * r_cov * k.transpose();
+        let mut out = M6::zeros();
+        for j in 0..6 {
+            for i in 0..6 {
+                let mut v = t[(i, 0)] * g[(j, 0)] + t[(i, 1)] * g[(j, 1)] + t[(i, 2)] * g[(j, 2)];
+                if j >= 3 {
+                    v += t[(i, j)];
+                }
+                out[(i, j)] = v + krk[(i, j)];
+            }
+        }
+        self.p = (out + out.transpose()) * 0.5;
+    }
+
+    /// [`Self::update_with_covariance`] by dense 6 × 6 products: the reference.
+    pub fn update_with_covariance_dense(&mut self, z: &Vector3<f64>, r_cov: &Matrix3<f64>) {
         let mut h = M36::zeros();
         for i in 0..3 {
             h[(i, i)] = 1.0;
@@ -132,28 +176,41 @@ impl CvKalman {
         qm
     }
 
-    /// Time update over one period Ts.
+    /// Time update over one period Ts: x ← A x, P ← A P Aᵀ + Q (eq. 4). A's structure
+    /// [[I, Ts·I], [0, I]] is used: each entry sums the nonzero terms of the dense products
+    /// in their order, so the result is bit for bit [`Self::predict_dense`]'s (tested).
     pub fn predict(&mut self) {
+        let dt = self.ts;
+        for i in 0..3 {
+            self.x[i] += dt * self.x[i + 3];
+        }
+        // T = A P, then P' = T Aᵀ + Q.
+        let p = &self.p;
+        let mut t = *p;
+        for j in 0..6 {
+            for i in 0..3 {
+                t[(i, j)] = p[(i, j)] + dt * p[(i + 3, j)];
+            }
+        }
+        let mut out = t;
+        for j in 0..3 {
+            for i in 0..6 {
+                out[(i, j)] = t[(i, j)] + dt * t[(i, j + 3)];
+            }
+        }
+        self.p = out + self.process_cov(dt);
+    }
+
+    /// [`Self::predict`] by dense 6 × 6 products: the reference.
+    pub fn predict_dense(&mut self) {
         let a = Self::transition(self.ts);
         self.x = a * self.x;
         self.p = a * self.p * a.transpose() + self.process_cov(self.ts);
     }
 
-    /// Measurement update with a position measurement `z` (m).
+    /// Measurement update with a position measurement `z` (m) of covariance R = σ²·I.
     pub fn update(&mut self, z: Vector3<f64>) {
-        let mut h = M36::zeros();
-        for i in 0..3 {
-            h[(i, i)] = 1.0;
-        }
-        let rm = Matrix3::identity() * self.r;
-        let s = h * self.p * h.transpose() + rm;
-        let Some(s_inv) = s.try_inverse() else { return };
-        let k = self.p * h.transpose() * s_inv;
-        let innov = z - self.x.fixed_rows::<3>(0);
-        self.x += k * innov;
-        let ikh = M6::identity() - k * h;
-        self.p = ikh * self.p * ikh.transpose() + k * rm * k.transpose();
-        self.p = (self.p + self.p.transpose()) * 0.5;
+        self.update_with_covariance(&z, &(Matrix3::identity() * self.r));
     }
 
     /// predict() then update(z): one filter step.
@@ -241,6 +298,33 @@ mod tests {
             pe += (kf.position() - p).norm_squared();
         }
         ((pe / n as f64).sqrt(), (ve / n as f64).sqrt())
+    }
+
+    /// The structured predict and update against the dense products: equal bit for bit
+    /// (up to the sign of zeros) over random states, covariances and measurements.
+    #[test]
+    fn structured_products_equal_the_dense_ones() {
+        let mut g = stream_rng(17, Stream::Sensor);
+        let mut n = || normal(&mut g);
+        for case in 0..500 {
+            let ts = 0.05 + 0.1 * n().abs();
+            let r_cov = {
+                let l = Matrix3::from_fn(|_, _| n());
+                l * l.transpose() + Matrix3::identity() * 0.01
+            };
+            let z0 = Vector3::new(n(), n(), n()) * 30.0;
+            let mut a = CvKalman::with_covariance(z0, &r_cov, ts, 0.5 + n().abs(), 3.0);
+            let mut b = a.clone();
+            for _ in 0..(case % 7) {
+                let z = Vector3::new(n(), n(), n()) * 30.0;
+                a.predict();
+                b.predict_dense();
+                assert_eq!(a, b, "predict, case {case}");
+                a.update_with_covariance(&z, &r_cov);
+                b.update_with_covariance_dense(&z, &r_cov);
+                assert_eq!(a, b, "update, case {case}");
+            }
+        }
     }
 
     #[test]

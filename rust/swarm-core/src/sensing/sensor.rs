@@ -49,18 +49,40 @@ pub fn spherical(d: &Vector3<f64>) -> [f64; 3] {
 /// The vector of spherical coordinates `rbe` = (r, α, ε).
 #[inline]
 pub fn cartesian(rbe: &[f64; 3]) -> Vector3<f64> {
-    let [r, az, el] = *rbe;
-    let (se, ce) = el.sin_cos();
-    let (sa, ca) = az.sin_cos();
-    Vector3::new(r * ce * ca, r * ce * sa, r * se)
+    cartesian_from(rbe[0], Trig::of(rbe))
+}
+
+/// The sines and cosines of a direction (α, ε).
+#[derive(Clone, Copy)]
+struct Trig {
+    sa: f64,
+    ca: f64,
+    se: f64,
+    ce: f64,
+}
+
+impl Trig {
+    #[inline]
+    fn of(rbe: &[f64; 3]) -> Self {
+        let (se, ce) = rbe[2].sin_cos();
+        let (sa, ca) = rbe[1].sin_cos();
+        Self { sa, ca, se, ce }
+    }
+}
+
+#[inline]
+fn cartesian_from(r: f64, t: Trig) -> Vector3<f64> {
+    Vector3::new(r * t.ce * t.ca, r * t.ce * t.sa, r * t.se)
 }
 
 /// The linearised covariance of [`cartesian`]`(rbe)` for independent errors of standard
 /// deviations `sigmas` = (σ_r m, σ_α rad, σ_ε rad): J·diag(σ²)·Jᵀ with J = ∂d/∂(r, α, ε).
 pub fn converted_covariance(rbe: &[f64; 3], sigmas: &[f64; 3]) -> Matrix3<f64> {
-    let [r, az, el] = *rbe;
-    let (se, ce) = el.sin_cos();
-    let (sa, ca) = az.sin_cos();
+    converted_covariance_from(rbe[0], Trig::of(rbe), sigmas)
+}
+
+fn converted_covariance_from(r: f64, t: Trig, sigmas: &[f64; 3]) -> Matrix3<f64> {
+    let Trig { sa, ca, se, ce } = t;
     let j = Matrix3::new(
         ce * ca,
         -r * ce * sa,
@@ -160,9 +182,10 @@ fn detection(
     drone: u32,
     source: Option<u32>,
 ) -> Detection {
+    let t = Trig::of(&rbe);
     Detection {
-        z: pos + cartesian(&rbe),
-        cov: converted_covariance(&rbe, sig),
+        z: pos + cartesian_from(rbe[0], t),
+        cov: converted_covariance_from(rbe[0], t, sig),
         rbe,
         drone,
         source,

@@ -48,6 +48,25 @@ pub struct Track {
 pub struct Tracker {
     pub tracks: Vec<Track>,
     next_id: u64,
+    /// Buffers reused from scan to scan (no state: skipped by serde, equal in `==`).
+    #[serde(skip)]
+    scratch: Scratch,
+}
+
+/// [`Tracker::process_scan`]'s working memory.
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    in_gate: Vec<bool>,
+    taken: Vec<bool>,
+    rows: Vec<usize>,
+    d2: Vec<Option<f64>>,
+}
+
+impl PartialEq for Scratch {
+    /// Scratch space carries no state: any two are equal.
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl Tracker {
@@ -78,14 +97,17 @@ impl Tracker {
         if dets.is_empty() {
             return;
         }
-        let mut in_gate = vec![false; dets.len()];
-        let mut taken = vec![false; dets.len()];
+        let mut scratch = std::mem::take(&mut self.scratch);
+        scratch.in_gate.clear();
+        scratch.in_gate.resize(dets.len(), false);
+        scratch.taken.clear();
+        scratch.taken.resize(dets.len(), false);
         // Confirmed tracks first, then the tentative ones with what is left: a tentative
         // track's large velocity uncertainty must not draw a confirmed target's measurements.
         for confirmed in [true, false] {
-            self.associate(cfg.gate_chi2, confirmed, dets, &mut in_gate, &mut taken);
+            self.associate(cfg.gate_chi2, confirmed, dets, &mut scratch);
         }
-        for (d, _) in dets.iter().zip(&in_gate).filter(|(_, &g)| !g) {
+        for (d, _) in dets.iter().zip(&scratch.in_gate).filter(|(_, &g)| !g) {
             if self.tracks.len() >= cfg.max_tracks {
                 break;
             }
@@ -107,39 +129,44 @@ impl Tracker {
             });
             self.next_id += 1;
         }
+        self.scratch = scratch;
     }
 
     /// The assignment of the untaken `dets` to the tracks whose `confirmed` flag is
     /// `confirmed`, and the updates; marks the measurements in some gate and those taken.
-    fn associate(
-        &mut self,
-        gate: f64,
-        confirmed: bool,
-        dets: &[Detection],
-        in_gate: &mut [bool],
-        taken: &mut [bool],
-    ) {
+    fn associate(&mut self, gate: f64, confirmed: bool, dets: &[Detection], scratch: &mut Scratch) {
         // The gated distances, track-major: only tracks with a measurement in their gate
         // take part in the assignment.
-        let mut rows: Vec<usize> = Vec::new();
-        let mut d2: Vec<Option<f64>> = Vec::new();
+        let Scratch {
+            in_gate,
+            taken,
+            rows,
+            d2,
+        } = scratch;
+        rows.clear();
+        d2.clear();
         for (ti, t) in self.tracks.iter().enumerate() {
             if t.confirmed != confirmed {
                 continue;
             }
-            let at = d2.len();
-            let mut any = false;
             let p = t.filter.position();
             let c = t.filter.covariance();
             let trace_p = c[(0, 0)] + c[(1, 1)] + c[(2, 2)];
-            for (di, d) in dets.iter().enumerate() {
-                // νᵀS⁻¹ν ≥ ‖ν‖²/λ_max(S) ≥ ‖ν‖²/tr(S): most pairs are out of the gate by this
-                // bound alone (exact: it never drops a pair inside the gate).
-                let far = (d.z - p).norm_squared() >= gate * (trace_p + d.cov.trace());
-                let x = if far {
-                    None
-                } else {
+            // νᵀS⁻¹ν ≥ ‖ν‖²/λ_max(S) ≥ ‖ν‖²/tr(S): most pairs are out of the gate by this
+            // bound alone (exact: it never drops a pair inside the gate). A track with no
+            // measurement within the bound takes no part (the usual case).
+            let near = |d: &Detection| (d.z - p).norm_squared() < gate * (trace_p + d.cov.trace());
+            let Some(first) = dets.iter().position(near) else {
+                continue;
+            };
+            let at = d2.len();
+            d2.resize(at + first, None);
+            let mut any = false;
+            for (di, d) in dets.iter().enumerate().skip(first) {
+                let x = if near(d) {
                     t.filter.mahalanobis_sq(&d.z, &d.cov).filter(|&x| x < gate)
+                } else {
+                    None
                 };
                 if x.is_some() {
                     in_gate[di] = true;
