@@ -85,7 +85,7 @@ def cmd_collisions(args: argparse.Namespace) -> int:
                 c["verdict"] = (
                     "avoidable (point-mass relaxation)"
                     if c["avoidable_from_trigger"]
-                    else "no escape found (unavoidable for the drone alone)"
+                    else "no escape found (not a proof: see scripts/hard_study.py)"
                 )
                 c["obstacle_motion"] = info["motion"][c["obstacle"]]
                 c["cause"] = hard_study._cause(c, info, cfg)

@@ -16,9 +16,11 @@ adaptive-expert collision: cause, warning time, avoidability) and ``traces/*.jso
 per-episode trace of each of them around the collision).
 
 Avoidability (issue 8 item 3) is decided offline against the TRUE obstacle paths of the
-recorded episode, for each drone that collided, alone (the other drones and the inter-drone
-constraint are ignored: a relaxation, so "unavoidable" is a strong statement and
-"avoidable" says a single-drone escape exists). The question is a linear program once a
+recorded episode, for each drone that collided, alone. The other drones and the inter-drone
+constraint are ignored (a relaxation), but each nearby obstacle is kept behind one fixed
+plane over the steps it is near (a restriction): a plan found is a real single-drone escape
+("avoidable"), while "no escape found" is not a proof that none exists (an escape that
+swerves late around the obstacle is not searched; tests/test_avoidability.py has such a case). The question is a linear program once a
 separating direction is chosen per nearby obstacle: with n fixed, n·(p_k − o_k) ≥ r at every
 step is linear in the accelerations u_k (p_k is linear in them, eq. 2), and since both the
 drone's and the obstacle's positions are linear in time within a step, the constraint at
@@ -346,7 +348,7 @@ def cmd_collisions(args: argparse.Namespace) -> int:
                     if c["avoidable_from_trigger"]
                     else "avoidable with foresight only"
                     if c["avoidable_from_start"]
-                    else "no escape found (unavoidable for the drone alone)"
+                    else "no escape found (not a proof: see the module doc)"
                 )
                 c["obstacle_motion"] = info["motion"][c["obstacle"]]
                 c["cause"] = _cause(c, info, cfg)
