@@ -141,7 +141,12 @@ pub fn scan(
 ) {
     let sig = cfg.sigmas();
     for (j, t) in targets.iter().enumerate() {
-        let rbe = spherical(&(t - pos));
+        let d = t - pos;
+        // Out of range: no angles needed (the same test as in_view's first).
+        if d.norm() > cfg.max_range_m {
+            continue;
+        }
+        let rbe = spherical(&d);
         if !in_view(cfg, &rbe, yaw) {
             continue;
         }
