@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import swarm_env
+from swarm_env.evaluate import TRACKING_KEYS
 
 
 def main() -> None:
@@ -73,16 +74,8 @@ def main() -> None:
     ax.legend(loc="upper left", fontsize=7, ncol=2, framealpha=0.9)
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
-    keys = (
-        "gospa_m",
-        "gospa_localisation_m",
-        "missed_targets_per_step",
-        "false_tracks_per_step",
-        "id_switches",
-        "track_latency_s",
-    )
     print(
-        {k: m[k] for k in keys}
+        {k: m[k] for k in TRACKING_KEYS}
         | {"collisions": m["collisions"], "min_obstacle_distance_continuous_m": m["min_obstacle_distance_continuous_m"]}
     )
     print(f"wrote {args.out}")

@@ -21,6 +21,16 @@ if TYPE_CHECKING:
 
 POLICIES = (*EXPERT_POLICIES, "random")
 
+#: The tracker's figures in ``metrics()`` (``range_bearing`` sensing only).
+TRACKING_KEYS = (
+    "gospa_m",
+    "gospa_localisation_m",
+    "missed_targets_per_step",
+    "false_tracks_per_step",
+    "id_switches",
+    "track_latency_s",
+)
+
 #: Figures summarised as mean ± std (when present), in this order.
 SUMMARY_KEYS = (
     "min_obstacle_distance_m",
@@ -31,13 +41,7 @@ SUMMARY_KEYS = (
     "final_formation_rms_m",
     "max_altitude_excursion_m",
     "kf_prediction_rmse_m",
-    # Tracking (range_bearing sensing only).
-    "gospa_m",
-    "gospa_localisation_m",
-    "missed_targets_per_step",
-    "false_tracks_per_step",
-    "id_switches",
-    "track_latency_s",
+    *TRACKING_KEYS,
     "mean_agent_return",
     "survivors",
     "pso_runs",
