@@ -1,4 +1,4 @@
-"""Evaluation study of issue 8: the experts on 1,000 held-out episodes each of ``random`` and
+"""Evaluation study of the experts: 1,000 held-out episodes each of ``random`` and
 ``hard``, every adaptive-expert collision traced, classified and checked for avoidability.
 
     nice -n 10 python scripts/hard_study.py evaluate --episodes 1000   # summaries + CSVs
@@ -15,7 +15,7 @@ intervals), ``{scenario}_{policy}.csv`` (per episode), ``collisions.json`` (one 
 adaptive-expert collision: cause, warning time, avoidability) and ``traces/*.json`` (the
 per-episode trace of each of them around the collision).
 
-Avoidability (issue 8 item 3) is decided offline against the TRUE obstacle paths of the
+Avoidability is decided offline against the TRUE obstacle paths of the
 recorded episode, for each drone that collided, alone. The other drones and the inter-drone
 constraint are ignored (a relaxation), but each nearby obstacle is kept behind one fixed
 plane over the steps it is near (a restriction): a plan found is a real single-drone escape
@@ -447,12 +447,12 @@ TUNE_SEED_BASE = 2_000_000
 
 def cmd_tune(args: argparse.Namespace) -> int:
     """Colliding episodes, mean formation RMS and min distance of the adaptive expert
-    (``adaptive_legacy()``, or today's defaults with ``--on defaults``, plus ``--overrides``,
+    (``adaptive_legacy()``, or the defaults with ``--on defaults``, plus ``--overrides``,
     JSON of ExpertConfig fields) on the tuning seeds, and the paper scenario."""
     from swarm_env.expert import ExpertConfig, evaluate_expert
 
-    # On top of the expert before issue 8's mechanisms (each field off), as the tuning ran
-    # (--on legacy, the default), or of today's defaults (--on defaults).
+    # On top of the legacy adaptive expert (each robustness field off; --on legacy, the
+    # default, which the defaults' tuning used), or of the defaults (--on defaults).
     base = ExpertConfig.adaptive_legacy if args.on == "legacy" else ExpertConfig.adaptive
     cfg = base(**json.loads(args.overrides))
     out: dict[str, Any] = {"on": args.on, "overrides": json.loads(args.overrides)}
@@ -491,7 +491,7 @@ def main() -> int:
         "--on",
         choices=["legacy", "defaults"],
         default="legacy",
-        help="the overrides go on top of adaptive_legacy() (as the tuning ran) or of today's defaults",
+        help="the overrides go on top of adaptive_legacy() (as for the defaults' tuning) or of the defaults",
     )
     u.add_argument("--episodes", type=int, default=1000)
     u.add_argument("--seed", type=int, default=TUNE_SEED_BASE)

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Soak benchmark: resident memory over long runs must not grow (issue: no leaks).
+"""Soak benchmark: resident memory over long runs must not grow (no leaks).
 
     python3 scripts/soak.py                 # 1,000,000 env steps, 100,000 expert steps
     python3 scripts/soak.py --env-steps 200000 --expert-steps 20000

@@ -19,8 +19,8 @@
 # docs, stubs) take < 10 s of its ≈ 2–5 min (test_rllib.py ≈ 50–65 s, the SB3 training
 # smoke runs ≈ 40–100 s, depending on load), plus ≈ 85–110 s for test_rllib_hosts.py (the
 # two-host cluster; load averages 1–3).
-# Measured from a fresh clone (December 22, 2026; Debian's python3 on the stock PATH, CI=true,
-# empty uv/pip/cargo caches, 2 cores shared with another engineer's Rust builds, load ≈ 3.5):
+# Measured from a fresh clone (Debian's python3 on the stock PATH, CI=true, empty
+# uv/pip/cargo caches, 2 cores shared with other Rust builds, load ≈ 3.5):
 # 3.81 GB received (eth0; uv's downloads 3.6 GB, torch's 3.1 GB of them), 7.1 GiB of venvs
 # (one du over both: 6.5 + 0.6 GiB; uv's cache shares their files), green in 14.9 min
 # (install and release build 2.0, gates 2.8, docs 0.2, cargo test 3.5, pytest 2.5, wheel 0.2,

@@ -257,8 +257,8 @@ def bench_mpc_solves(policy: str, seeds: tuple[int, ...] = (0, 1), repeats: int 
 
 
 def cvxpy_mpc_problem(params: dict[str, Any]) -> tuple[Any, Any, Any, Any]:
-    """The per-drone MPC of eq. 10–12 written straightforwardly in cvxpy (the issue-7
-    reference, "numpy + cvxpy"): states and inputs as variables, the dynamics of eq. 11 as
+    """The per-drone MPC of eq. 10–12 written straightforwardly in cvxpy (the
+    "numpy + cvxpy" reference): states and inputs as variables, the dynamics of eq. 11 as
     equality constraints, ``‖(u_x, u_y)‖₂ ≤ max_acc`` as a second-order cone and
     ``|u_z| ≤ max_acc_z`` per step (eq. 12), ``Q = diag(q_pos·I₃, q_vel·I₃)``, ``R = r·I₃``. ``x0`` and ``x_ref`` are
     parameters, so the problem is compiled once (DPP) and each solve only swaps data.

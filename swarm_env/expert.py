@@ -11,7 +11,7 @@ is its typed configuration and its Python face:
 * :func:`evaluate_expert` — many seeded episodes in Rust, in parallel.
 
 Policies by name (:data:`EXPERT_POLICIES`): ``pso-mpc`` (adaptive variant, ours),
-``pso-mpc-legacy`` (the adaptive variant before issue 8's mechanisms,
+``pso-mpc-legacy`` (the adaptive variant with its robustness mechanisms off,
 :meth:`ExpertConfig.adaptive_legacy`), ``pso-mpc-paper`` (the paper as literally as it
 reads), and the ablations ``no-prediction``,
 ``no-pso`` and ``repulsion`` (SPEC §4.4).
@@ -103,7 +103,7 @@ class ExpertConfig:
     """The return ends when every drone is within this distance of its nominal slot, m."""
     k_rep: float = 30.0
     """Drone–drone repulsion gain, m/s² per m of intrusion (SPEC §4.1's 8 for the paper variant
-    and ``adaptive_legacy``; 30 for the adaptive variant since issue 8's third round)."""
+    and ``adaptive_legacy``; 30 for the adaptive variant)."""
     repulsion_distance_m: float = 3.0
     """Drone–drone distance below which the repulsion acts, m (1.5 m for the paper variant and
     ``adaptive_legacy``, 3 m for the adaptive variant; see ``clamp_repulsion_to_spacing``)."""
@@ -127,8 +127,8 @@ class ExpertConfig:
     """MPC backend: ``"fast"`` (exact, structure-exploiting: closed form when the limits are
     inactive, else a projected dual Newton method; ≈ 2 µs per solve) or ``"clarabel"`` (the
     interior-point reference, ≈ 60–100 µs). Same QP, same solutions to ≈ 1e-6 (see README)."""
-    # -- Adaptive variant only (issue 8); the paper variant ignores these. Each has an "off"
-    # value giving the behaviour from before it, bit for bit (ExpertConfig.adaptive_legacy()).
+    # -- Adaptive variant only; the paper variant ignores these. Each has an "off" value giving
+    # the expert without that mechanism, bit for bit (ExpertConfig.adaptive_legacy()).
     trigger_time_s: float = 3.0
     """Time-to-conflict trigger, s (0 = off: d_trig alone). An estimate also counts as in the
     zone when, extrapolated at constant velocity relative to a drone moving at the cruise
@@ -222,7 +222,7 @@ class ExpertConfig:
 
     @classmethod
     def adaptive_legacy(cls, **overrides: Any) -> ExpertConfig:
-        """The adaptive variant before issue 8's mechanisms (each of them off; the policy
+        """The legacy adaptive variant: the robustness mechanisms each off (the policy
         ``pso-mpc-legacy``)."""
         return cls(**{**ISSUE8_OFF, **overrides})
 
@@ -261,7 +261,7 @@ ISSUE8_OFF: dict[str, Any] = {
     "quadrotor_lag_s": 0.0,
     "quadrotor_r": 0.1,
 }
-"""The "off" values of issue 8's adaptive-variant fields: :meth:`ExpertConfig.adaptive_legacy`."""
+"""The "off" values of the adaptive variant's robustness fields: :meth:`ExpertConfig.adaptive_legacy`."""
 
 
 def _pair(name: str, v: Any) -> tuple[float, float]:

@@ -1,4 +1,4 @@
-"""A safety shield usable around any policy (issue 9, item 3).
+"""A safety shield usable around any policy.
 
 Each step the shield minimally changes the proposed normalised actions of every live drone so
 that the predicted separation from the obstacle *estimates* (the Kalman filters, never the
@@ -61,7 +61,7 @@ class ShieldConfig:
     slack_penalty: float = 1000.0
     """ρ, cost per metre of constraint violation, in units of ‖Δa‖² (exact penalty)."""
     max_rounds: int = 3
-    """QP solves per drone and step at most (later rounds add pairs the solution violates)."""
+    """QP solves per drone and step at most (each further solve adds the pairs the last one violates)."""
 
     def __post_init__(self) -> None:
         _coerce(self, "shield.")  # bool fields too (shield.neighbors)

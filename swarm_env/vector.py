@@ -250,7 +250,7 @@ class SwarmVecEnv(VecEnv):
             else {
                 "expert": self.residual,
                 "scale": self.residual_scale,
-                # The expert's full config: its defaults change between releases (issue 8).
+                # The expert's full config, so the model replays on the same expert whatever the defaults.
                 "expert_config": json.loads(self._expert_json),
             },
         }

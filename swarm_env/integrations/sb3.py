@@ -29,12 +29,10 @@ if TYPE_CHECKING:
 
 def residual_expert_config(residual: dict[str, Any]) -> ExpertConfig:
     """The :class:`~swarm_env.expert.ExpertConfig` a residual model was trained on top of: the
-    sidecar's ``"expert_config"`` (written since issue 8 changed the adaptive defaults); a
-    sidecar without one predates that change, so its expert is the named policy with issue 8's
-    mechanisms off (:meth:`~swarm_env.expert.ExpertConfig.adaptive_legacy`), the only adaptive
-    expert there was. A field the pinned config lacks was added to the expert after the model
-    was trained: it takes its "off" value (``ISSUE8_OFF``), the behaviour from before it, not
-    today's default."""
+    sidecar's ``"expert_config"`` when it pins one; otherwise the named policy with the adaptive
+    variant's robustness mechanisms off (:meth:`~swarm_env.expert.ExpertConfig.adaptive_legacy`).
+    A field the pinned config lacks takes its "off" value (``ISSUE8_OFF``), not the current
+    default, so the model always flies over the expert it was trained with."""
     from swarm_env.expert import EXPERT_POLICIES, ISSUE8_OFF, ExpertConfig, PsoConfig
 
     fields = residual.get("expert_config")

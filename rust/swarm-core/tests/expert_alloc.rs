@@ -83,8 +83,8 @@ fn expert_act_allocates_nothing_after_warm_up() {
             "{name}: {allocs} allocations in {calls} calls of Expert::act"
         );
     }
-    // The counter sees allocations inside `act`: the Clarabel backend allocates in its solves
-    // (the figure the issue quotes), so the same measurement is not 0 there.
+    // The counter sees allocations inside `act`: the Clarabel backend allocates in its solves,
+    // so the same measurement is not 0 there.
     let mut env = SwarmEnv::new(ScenarioConfig::paper(), 0).unwrap();
     env.reset(Some(0));
     let cfg = ExpertConfig {

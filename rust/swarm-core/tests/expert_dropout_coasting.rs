@@ -1,4 +1,4 @@
-//! `coast_through_dropouts` (issue 8): while a constant-turn obstacle's measurements are
+//! `coast_through_dropouts`: while a constant-turn obstacle's measurements are
 //! lost, the expert's belief keeps following the turn from the last measured estimate; without
 //! it the belief is the filter's straight-line prediction and ω̂ decays to 0.
 

@@ -118,7 +118,7 @@ fn culled_fitness_is_bit_identical_with_turn_prediction_and_the_legacy_model() {
     let (runs, fast, reference) = compare(&ScenarioConfig::hard(), &turn, 0..12);
     assert!(runs > 20, "PSO barely ran ({runs})");
     assert!(fast < reference);
-    // Issue 8's second-round defaults (straight-line prediction).
+    // The defaults with straight-line prediction (no turn prediction, no coasting).
     let second = ExpertConfig {
         turn_prediction: false,
         coast_through_dropouts: false,
@@ -127,7 +127,8 @@ fn culled_fitness_is_bit_identical_with_turn_prediction_and_the_legacy_model() {
     let (runs, fast, reference) = compare(&ScenarioConfig::hard(), &second, 0..8);
     assert!(runs > 10, "PSO barely ran ({runs})");
     assert!(fast < reference);
-    // Issue 8's first-round defaults (the expert the `residual_ppo_v2` models replay on).
+    // Also without the settling model and the separation terms (the fitness of the expert
+    // pinned in the `residual_ppo_v2` models' sidecars).
     let first = ExpertConfig {
         settle_steps: 0,
         subgroup_separation_m: 0.0,

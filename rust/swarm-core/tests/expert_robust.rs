@@ -1,4 +1,4 @@
-//! Issue 8's mechanisms of the adaptive expert, by behaviour: the time-to-conflict trigger
+//! The robustness mechanisms of the adaptive expert, by behaviour: the time-to-conflict trigger
 //! fires at the step computed in closed form, the delay compensation undoes a known sensor
 //! delay, the early release and the re-planning shorten the excursion, and with every field
 //! off (or in the paper variant) nothing changes by a single bit.
@@ -286,7 +286,7 @@ fn bad_values_name_the_field() {
     }
 }
 
-/// The adaptive variant's drone–drone repulsion (3 m since issue 8's third round) acts below
+/// The adaptive variant's drone–drone repulsion (3 m by default) acts below
 /// at most 0.9 × the formation's smallest nominal spacing (`clamp_repulsion_to_spacing`): an
 /// octagon subgroup (sides 2·3·sin(π/8) ≈ 2.3 m) cruises in formation instead of being pushed
 /// apart by its own spacing; unclamped, 30·(3 − 2.3) ≈ 21 m/s² pushes every neighbour pair.

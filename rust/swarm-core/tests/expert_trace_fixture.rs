@@ -2,8 +2,8 @@
 //!
 //! `fixtures/expert_traces_clarabel.txt` was recorded with the code of main at commit
 //! `da9f1d3` (before the solver interface, the PSO fitness rewrite and the `Planner`
-//! refactor) by running this test with `SWARM_RECORD_EXPERT_FIXTURE=1` (now `=clarabel`). Each line is one
-//! episode: a name, then an FNV-1a hash over the bit patterns of every traced f64 (drone
+//! refactor) by this test's recording mode (`SWARM_RECORD_EXPERT_FIXTURE=clarabel`). Each line
+//! is one episode: a name, then an FNV-1a hash over the bit patterns of every traced f64 (drone
 //! positions, applied accelerations, commanded shifts, obstacle estimates, min distances) and
 //! of the phase / PSO flags, then the controller-independent metrics and the PSO/fallback
 //! counts. Any change of a single bit in any step of any of these episodes fails the test.

@@ -1,4 +1,4 @@
-//! Equivalence of the fast MPC backend with the Clarabel reference (issue 7).
+//! Equivalence of the fast MPC backend with the Clarabel reference.
 //!
 //! # Instances (≥ 10 000)
 //! * every MPC problem the expert solved in closed loop (Clarabel backend) on the paper
@@ -12,14 +12,14 @@
 //! # Tolerances and why
 //! * **Limits**: `‖(u_x, u_y)‖ ≤ max_acc + 1e-9` and `|u_z| ≤ max_acc_z + 1e-9` at every step
 //!   of the fast solution (it is scaled into the limits after convergence, so it holds to
-//!   machine precision; 1e-9 is the issue's bound).
+//!   machine precision; 1e-9 is the required bound).
 //! * **Objective**: `|J_fast − J_clarabel| ≤ 1e-6 · max(J_clarabel, 1)` with `J` the cost of
 //!   eq. 10 evaluated by simulating eq. 11 (independent of both solvers' matrices), against the
 //!   Clarabel backend exactly as the expert uses it (tolerances 1e-7). `J` is a sum of squares
 //!   in (m, m/s, m/s²) weighted by Q, R: on reachable references it is ≈ 0, so the floor of
 //!   1 (a 0.3 m position error for one step) keeps "relative" meaningful. The fast solution
 //!   may also not be worse than Clarabel's beyond that tolerance.
-//! * **Inputs**: `max |U_fast − U_ref| ≤ 1e-8` m/s² (the issue asks for 1e-4) against an
+//! * **Inputs**: `max |U_fast − U_ref| ≤ 1e-8` m/s² (the requirement is 1e-4) against an
 //!   independent reference: projected gradient on `P` built from impulse responses of the
 //!   simulator, iterated to a fixed-point residual of 1e-13 (condition ≈ 13, so it converges
 //!   linearly to machine precision). Not against the expert's Clarabel (tolerances 1e-7): it
@@ -325,7 +325,7 @@ fn fast_backend_matches_clarabel_on_recorded_and_random_instances() {
 /// backend. The two runs are not bit-identical: the backends' inputs differ by Clarabel's
 /// tolerance (≈ 1e-5–1e-2 m/s²), which moves the states slightly, and a PSO comparison can
 /// then flip and pick another (equally good) plan. So, per episode:
-/// * collisions and survivors: **equal** in every episode (the issue's requirement);
+/// * collisions and survivors: **equal** in every episode (required);
 /// * no MPC fallback with the fast backend;
 /// * |Δ min obstacle distance (continuous)| ≤ 0.01 m — measured max 2.1e-4 m: the closest
 ///   approach is set by the plan, which rarely changes; 0.01 m is well below the 1 m safety
@@ -338,10 +338,10 @@ fn closed_loop_random_scenarios_same_outcome_with_either_backend() {
     use swarm_core::control::expert::evaluate_seeds;
     let sc = ScenarioConfig::random();
     let seeds: Vec<u64> = (0..100).collect();
-    // The tolerances below were measured on the adaptive expert before issue 8's defaults;
-    // its re-planning every 5 steps gives a PSO comparison many more chances to flip with
-    // the backends' ≈ 1e-5 differences (seed 46: 0.036 m of min distance), so this test
-    // pins the legacy expert.
+    // The tolerances below were measured on the legacy adaptive expert
+    // (`ExpertConfig::adaptive_legacy()`); the default expert's re-planning every 5 steps
+    // gives a PSO comparison many more chances to flip with the backends' ≈ 1e-5 differences
+    // (seed 46: 0.036 m of min distance), so this test pins the legacy expert.
     let run = |kind| {
         evaluate_seeds(
             &sc,

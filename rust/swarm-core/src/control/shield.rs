@@ -117,7 +117,7 @@ pub struct ShieldConfig {
     pub max_constraints: usize,
     /// ρ, cost per metre of constraint violation (slack), in units of ‖Δa‖².
     pub slack_penalty: f64,
-    /// QP solves per drone and step at most (later rounds add pairs the solution violates).
+    /// QP solves per drone and step at most (each further solve adds the pairs the last one violates).
     pub max_rounds: usize,
 }
 

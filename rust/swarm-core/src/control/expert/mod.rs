@@ -149,9 +149,9 @@ pub struct ExpertConfig {
     pub return_tolerance_m: f64,
     /// Drone–drone repulsion: k_rep, and the distance below which it acts, m (SPEC §4.1:
     /// 8 and 1.5 m, the paper variant's and `adaptive_legacy`'s values; the adaptive
-    /// variant's defaults are 30 and 3 m, issue 8's third round — subgroups dodging at
-    /// different rates on different axes can pass through each other's space, which the
-    /// fitness's separation terms see only in the references). With
+    /// variant's defaults are 30 and 3 m — subgroups dodging at different rates on different
+    /// axes can pass through each other's space, which the fitness's separation terms see
+    /// only in the references). With
     /// `clamp_repulsion_to_spacing` it acts below at most 0.9 × the formation's smallest
     /// nominal drone spacing.
     pub k_rep: f64,
@@ -171,8 +171,8 @@ pub struct ExpertConfig {
     /// MPC backend: `"fast"` (default, exact structure-exploiting solver, [`crate::control::mpc::fast`])
     /// or `"clarabel"` (the interior-point reference). Both solve the same QP (eq. 10–12).
     pub mpc_solver: MpcSolverKind,
-    // -- Adaptive variant only (issue 8); the paper variant ignores these fields. Each has an
-    // "off" value that gives the behaviour before it existed, bit for bit
+    // -- Adaptive variant only; the paper variant ignores these fields. Each has an "off"
+    // value that reproduces the expert without that mechanism, bit for bit
     // ([`ExpertConfig::adaptive_legacy`] turns them all off).
     /// Time-to-conflict trigger, s (0 = off: the trigger zone is d_trig alone). An obstacle
     /// estimate also counts as in the zone when, extrapolated at constant velocity relative to
@@ -278,7 +278,7 @@ impl Default for ExpertConfig {
             return_gain: 0.5,
             return_shift_rate_mps: 3.0,
             return_tolerance_m: 0.5,
-            // Issue 8's third round (SPEC §4.1's 8 and 1.5 m for paper and legacy).
+            // 30 and 3 m (SPEC §4.1's 8 and 1.5 m for paper and legacy).
             k_rep: 30.0,
             repulsion_distance_m: 3.0,
             k_obs: 15.0,
@@ -290,9 +290,8 @@ impl Default for ExpertConfig {
             pd_kd: 2.0,
             response_threshold_mps2: 0.5,
             mpc_solver: MpcSolverKind::Fast,
-            // Issue 8's defaults, chosen on the tuning seeds 2,000,000–2,000,999 of `random`
-            // and `hard` (never on the evaluation seeds 1,000,000–1,000,999); see
-            // docs/results/hard/README.md.
+            // Chosen on the tuning seeds 2,000,000–2,000,999 of `random` and `hard` (never on
+            // the evaluation seeds 1,000,000–1,000,999); see docs/results/hard/README.md.
             trigger_time_s: 3.0,
             trigger_conflict_distance_m: 5.0,
             uncertainty_margin_sigmas: 0.5,
@@ -302,16 +301,16 @@ impl Default for ExpertConfig {
             manoeuvre_margin_gain: 2.0,
             manoeuvre_margin_max_m: 2.0,
             // Chosen on 6,000 + 6,000 tuning episodes (docs/results/hard/README.md): colliding
-            // episodes 2 + 11 of 3,000 + 3,000 before, 0 + 2 of 6,000 + 6,000 with both.
+            // episodes 2 + 11 of 3,000 + 3,000 without them, 0 + 2 of 6,000 + 6,000 with both.
             settle_steps: 20,
             subgroup_separation_m: 2.5,
-            // Third round, on 12,000 + 12,000 fresh tuning episodes (seeds 2,006,000+): 0 + 23
+            // Chosen on 12,000 + 12,000 further tuning episodes (seeds 2,006,000+): 0 + 23
             // colliding without them (nearly all of them constant-turn crossers, most during
             // a dropout), 0 + 7 with both.
             turn_prediction: true,
             coast_through_dropouts: true,
-            // Third round too, with the repulsion above: 0 + 5 → 0 + 1 (and with the repulsion
-            // alone 0 + 7 → 0 + 5, its drone–drone contacts gone) on the same seeds.
+            // With the repulsion above: 0 + 5 → 0 + 1 (and with the repulsion alone
+            // 0 + 7 → 0 + 5, its drone–drone contacts gone) on the same seeds.
             plan_consistency_weight: 1.0,
             clamp_repulsion_to_spacing: true,
             // Chosen on the quadrotor preset's tuning seeds 2,100,000–2,101,999 and checked on
@@ -344,9 +343,12 @@ impl ExpertConfig {
         Self::default()
     }
 
-    /// The adaptive variant as it was before issue 8's mechanisms (fixed-distance trigger,
-    /// constant d_min, no delay compensation, return after the obstacle leaves d_trig, PSO
-    /// only on onset or conflict): [`ExpertConfig::adaptive`] with each of them off.
+    /// The legacy adaptive variant (policy `pso-mpc-legacy`): [`ExpertConfig::adaptive`] with
+    /// each of its robustness mechanisms off — fixed-distance trigger, constant d_min, no delay
+    /// compensation, return after the obstacle leaves d_trig, PSO only on onset or conflict,
+    /// straight-line prediction with the legacy tracking model and no separation or
+    /// plan-consistency terms, SPEC §4.1's unclamped drone–drone repulsion, the plain MPC on
+    /// the quadrotor.
     pub fn adaptive_legacy() -> Self {
         Self {
             trigger_time_s: 0.0,

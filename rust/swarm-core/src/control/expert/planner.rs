@@ -1145,7 +1145,7 @@ impl Terms {
 /// o_ab = slot_a − slot_b (the formation is rigid) and b the commanded shifts the ramps start
 /// from: the closest the two drones' references come while both ramp to the candidate (the
 /// ramps restart together and share their profile). Keeps a plan from moving a subgroup into
-/// its neighbour's space (issue 8: a front subgroup shifted 6 m back met the middle one).
+/// its neighbour's space (without them, a front subgroup shifted 6 m back can meet the middle one).
 #[derive(Clone, Debug, Default)]
 pub(super) struct Separation {
     dsep: f64,

@@ -1,5 +1,5 @@
-//! Turn-aware obstacle prediction of the adaptive variant (`ExpertConfig::turn_prediction`,
-//! issue 8): the constant-velocity Kalman filter (eq. 4–6) keeps estimating position and
+//! Turn-aware obstacle prediction of the adaptive variant (`ExpertConfig::turn_prediction`):
+//! the constant-velocity Kalman filter (eq. 4–6) keeps estimating position and
 //! velocity, and the planner extrapolates the estimate along a horizontal constant-rate turn
 //! at ω̂, the averaged heading rate of the filter's velocity estimate. A constant-turn
 //! obstacle at 15 m/s and 0.25 rad/s drifts ½·ω·v·t² ≈ 4 m from the constant-velocity
