@@ -2,7 +2,7 @@
 """Aggregates evaluation summaries over training seeds: mean and 95 % t-interval per method.
 
     python baselines/aggregate.py "PPO=runs/ppo_s*/eval_ppo.json" "DAgger=runs/dagger_s*/eval_dagger.json" \\
-        --json docs/results/learned_summary.json
+        --json docs/results/learned/summary.json
 
 Each argument is LABEL=GLOB (one evaluation summary JSON per training seed, all on the same
 held-out scenarios); an expert's single summary (no training seed) is a group of one and gets

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The README's held-out tables from what is committed, without training: evaluates the experts
 # on the 100 held-out scenarios of `random` and `hard` (seeds 1,000,000–1,000,099; a few
-# seconds each, docs/results/heldout/), then aggregates the learned-policy tables from the
+# seconds each, docs/results/expert/heldout_100/), then aggregates the learned-policy tables from the
 # committed models' per-seed evaluations (docs/results/learned/<model>/) next to them:
-# docs/results/learned_summary.json (`random`) and docs/results/learned_hard_summary.json
+# docs/results/learned/summary.json (`random`) and docs/results/learned/summary_hard.json
 # (`hard`). The models' own evaluations come from baselines/run_all.sh (training) and
 # baselines/eval_hard.sh (`hard`).
 #
@@ -12,7 +12,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EP=${EPISODES:-100}
-OUT=docs/results/heldout
+OUT=docs/results/expert/heldout_100
 if [ "${EVALUATE:-1}" != "0" ]; then
   for p in pso-mpc pso-mpc-legacy pso-mpc-paper no-prediction no-pso repulsion random; do
     swarm-env evaluate --policy "$p" --scenario random --episodes "$EP" --quiet --out "$OUT" >/dev/null
@@ -27,7 +27,7 @@ H="hard_${EP}ep_seed1000000"
 L=docs/results/learned
 python3 baselines/aggregate.py \
   "adaptive expert (\`pso-mpc\`)=$OUT/eval_pso-mpc_$R.json" \
-  "adaptive expert before issue 8 (\`pso-mpc-legacy\`, the residual's base)=$OUT/eval_pso-mpc-legacy_$R.json" \
+  "legacy adaptive expert (\`pso-mpc-legacy\`, the residual's base)=$OUT/eval_pso-mpc-legacy_$R.json" \
   "paper expert (\`pso-mpc-paper\`)=$OUT/eval_pso-mpc-paper_$R.json" \
   "repulsion-only=$OUT/eval_repulsion_$R.json" \
   "random=$OUT/eval_random_$R.json" \
@@ -37,28 +37,28 @@ python3 baselines/aggregate.py \
   "PPO, training reward margin 3 m=$L/ppo_margin3_s*/eval_ppo_margin3.json" \
   "MAPPO (centralised critic)=$L/mappo_s*/eval_mappo.json" \
   "DAgger=$L/dagger_s*/eval_dagger.json" \
-  "residual PPO over the expert=$L/residual_ppo_s*/eval_residual_ppo.json" \
-  "residual PPO over issue 8's first-round expert=$L/residual_ppo_v2_s*/eval_residual_ppo_v2.json" \
+  "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo.json" \
+  "residual PPO over a pinned adaptive-expert config (\`residual_ppo_v2\`)=$L/residual_ppo_v2_s*/eval_residual_ppo_v2.json" \
   "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_shielded.json" \
   "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_shielded.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_shielded.json" \
   "DAgger + shield=$L/dagger_s*/eval_dagger_shielded.json" \
-  "residual PPO + shield=$L/residual_ppo_s*/eval_residual_ppo_shielded.json" \
-  "residual PPO over issue 8's first-round expert + shield=$L/residual_ppo_v2_s*/eval_residual_ppo_v2_shielded.json" \
-  --json docs/results/learned_summary.json
+  "residual PPO over \`pso-mpc-legacy\` + shield=$L/residual_ppo_s*/eval_residual_ppo_shielded.json" \
+  "residual PPO over a pinned adaptive-expert config (\`residual_ppo_v2\`) + shield=$L/residual_ppo_v2_s*/eval_residual_ppo_v2_shielded.json" \
+  --json docs/results/learned/summary.json
 python3 baselines/aggregate.py \
   "adaptive expert (\`pso-mpc\`)=$OUT/eval_pso-mpc_$H.json" \
-  "adaptive expert before issue 8 (\`pso-mpc-legacy\`)=$OUT/eval_pso-mpc-legacy_$H.json" \
+  "legacy adaptive expert (\`pso-mpc-legacy\`)=$OUT/eval_pso-mpc-legacy_$H.json" \
   "PPO=$L/ppo_s[0-9]*/eval_ppo_s?_$H.json" \
   "PPO, training reward margin 3 m=$L/ppo_margin3_s*/eval_ppo_margin3_s?_$H.json" \
   "MAPPO=$L/mappo_s*/eval_mappo_s?_$H.json" \
-  "residual PPO=$L/residual_ppo_s*/eval_residual_ppo_s?_$H.json" \
+  "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo_s?_$H.json" \
   "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_s?_shielded_$H.json" \
   "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_s?_shielded_$H.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_s?_shielded_$H.json" \
-  "residual PPO + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$H.json" \
+  "residual PPO over \`pso-mpc-legacy\` + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$H.json" \
   "PPO trained on hard=$L/ppo_hard_s*/eval_ppo_hard.json" \
   "PPO trained on hard, reward margin 3 m=$L/ppo_hard_margin3_s*/eval_ppo_hard_margin3.json" \
   "PPO trained on hard + shield=$L/ppo_hard_s*/eval_ppo_hard_shielded.json" \
   "PPO trained on hard, reward margin 3 m + shield=$L/ppo_hard_margin3_s*/eval_ppo_hard_margin3_shielded.json" \
-  --json docs/results/learned_hard_summary.json
+  --json docs/results/learned/summary_hard.json

@@ -4,13 +4,13 @@
     nice -n 10 python scripts/hard_study.py evaluate --episodes 1000   # summaries + CSVs
     nice -n 10 python scripts/hard_study.py collisions                 # traces + analysis
     python scripts/hard_study.py table                                 # README table
-    python scripts/hard_study.py evaluate --seed 3000000 --out docs/results/hard/fresh  # a second set
+    python scripts/hard_study.py evaluate --seed 3000000 --out docs/results/expert/check_3000000  # a second set
     python scripts/hard_study.py tune --overrides '{"trigger_time_s": 3}'  # tuning seeds 2,000,000+
     python scripts/hard_study.py tune --on defaults --overrides '{"shift_bound_xy_m": 2}' --episodes 3000
 
 ``collisions`` needs scipy (``pip install -e '.[analysis]'``).
 
-Outputs in ``docs/results/hard/``: ``{scenario}_{policy}.json`` (summary with 95 %
+Outputs in ``docs/results/expert/design/``: ``{scenario}_{policy}.json`` (summary with 95 %
 intervals), ``{scenario}_{policy}.csv`` (per episode), ``collisions.json`` (one record per
 adaptive-expert collision: cause, warning time, avoidability) and ``traces/*.json`` (the
 per-episode trace of each of them around the collision).
@@ -50,9 +50,9 @@ import numpy as np
 import swarm_env
 from swarm_env.evaluate import evaluate, write_results
 from swarm_env.expert import run_expert_episode
-from swarm_env.protocol import EVAL_SEED_BASE, mean_ci, wilson
+from swarm_env.protocol import EVAL_SEED_BASE, TUNE_SEED_BASE, mean_ci, wilson
 
-OUT = Path(__file__).resolve().parent.parent / "docs" / "results" / "hard"
+OUT = Path(__file__).resolve().parent.parent / "docs" / "results" / "expert" / "design"
 SCENARIOS = ("random", "hard")
 POLICIES = ("pso-mpc", "pso-mpc-paper")
 
@@ -439,10 +439,6 @@ def cmd_table(args: argparse.Namespace) -> int:
             )
     print("\n".join(lines))
     return 0
-
-
-TUNE_SEED_BASE = 2_000_000
-"""Seeds the adaptive expert's defaults were tuned on (never the evaluation seeds)."""
 
 
 def cmd_tune(args: argparse.Namespace) -> int:

@@ -13,6 +13,10 @@ clash with another stream's first draw has probability ≈ 2⁻⁶⁴ per pair).
   default of ``swarm-env evaluate``. The training scripts write the keys they used into the
   model's sidecar (``train_world_seeds``), and :func:`check_disjoint` refuses an evaluation
   whose seeds overlap them.
+* **Tuning and validation** use 2 000 000 and up (:data:`TUNE_SEED_BASE`): read freely.
+* **Sealed**: the expert's tables are reported on 9 000 000 and up (:data:`SEALED_SEED_BASE`),
+  evaluated once per committed configuration and never read while designing; seeds
+  1 000 000–1 000 999 served the expert's design (CONTRIBUTING.md, "Seeds").
 * **Reporting**: a learned figure is the mean over ≥ 3 training seeds with a 95 % Student-t
   interval over seeds (:func:`mean_ci`); a collision rate pooled over episodes also gets a
   Wilson interval (:func:`wilson`).
@@ -26,6 +30,10 @@ from typing import Any
 
 #: First seed of the held-out evaluation scenarios.
 EVAL_SEED_BASE = 1_000_000
+#: First seed of validation and tuning (read freely while designing).
+TUNE_SEED_BASE = 2_000_000
+#: First seed of the sealed evaluation set of the expert's tables (evaluated once, never read while designing).
+SEALED_SEED_BASE = 9_000_000
 #: Training seed ``t`` keys its worlds with ``t · TRAIN_SEED_STRIDE + e``.
 TRAIN_SEED_STRIDE = 10_000
 #: Training seeds allowed by the protocol (keeps every training key below EVAL_SEED_BASE).

@@ -1,9 +1,10 @@
-"""Every README topic is in the documentation site, with its figure.
+"""The README is the overview and the documentation site carries the rest.
 
-The site's pages include the README's sections between ``<!-- docs:NAME -->`` and
-``<!-- /docs:NAME -->`` markers (the build itself, ``scripts/docs.sh``, runs in
-scripts/test.sh with warnings as errors); these tests check that no README section or figure
-is left out and that every marker block is included by a page.
+The site's pages include the README's intro and quick start between ``<!-- docs:NAME -->``
+and ``<!-- /docs:NAME -->`` markers (the build itself, ``scripts/docs.sh``, runs in
+scripts/test.sh with warnings as errors); every other README section points to the page that
+holds its topic. These tests check that no README section, figure or link is left without its
+page or file.
 """
 
 import re
@@ -12,11 +13,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 PAGES = {p.name: p.read_text() for p in (ROOT / "docs").glob("*.md")}
-# README sections that the site shows from their source instead of including them.
-SHOWN_ELSEWHERE = {
-    # The env page is the env classes' docstrings, of which the README's "Spaces" is a summary.
-    "Spaces": ("environment.md", "<!-- swarm:docstring swarm_env.parallel.SwarmParallelEnv -->"),
-}
+LINK = re.compile(r"\]\(([^)\s]+)\)")
 
 
 def _blocks() -> dict[str, str]:
@@ -39,34 +36,62 @@ def _included() -> set[str]:
     return names
 
 
+def _sections() -> dict[str, str]:
+    parts = re.split(r"^## (.+)$", README, flags=re.M)
+    return dict(zip(parts[1::2], parts[2::2], strict=True))
+
+
 def test_every_marker_block_is_included_by_a_page():
     assert set(_blocks()) == _included()
 
 
-def test_every_readme_section_is_in_the_docs():
+def test_every_readme_section_is_in_the_docs_or_points_to_its_page():
     blocks = _blocks()
     included = "".join(blocks[name] for name in _included())
-    for title in re.findall(r"^## (.+)$", README, re.M):
-        if title in SHOWN_ELSEWHERE:
-            page, marker = SHOWN_ELSEWHERE[title]
-            assert marker in PAGES[page], title
-        else:
-            assert f"## {title}\n" in included, f"README section {title!r} is in no docs page"
+    for title, body in _sections().items():
+        if f"## {title}\n" in included:
+            continue
+        pages = [t for t in LINK.findall(body) if re.fullmatch(r"docs/[\w-]+\.md", t) or t == "CONTRIBUTING.md"]
+        assert pages, f"README section {title!r} is neither included in the docs nor links to a docs page"
+
+
+def test_readme_is_an_overview():
+    assert len(README.splitlines()) <= 300, "the README is the product's overview: keep it ≤ 300 lines"
 
 
 def test_every_readme_figure_is_in_the_docs_and_exists():
     figures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", README)
-    assert figures, "the README has figures"
-    included = "".join(_blocks()[name] for name in _included())
+    assert figures, "the README has a figure"
     for fig in figures:
         assert (ROOT / fig).is_file(), fig
-        assert f"]({fig})" in included, f"figure {fig} is in no docs page"
+        assert fig.startswith("docs/"), fig
+        assert any(f"]({fig[len('docs/') :]})" in text for text in PAGES.values()), f"figure {fig} is in no docs page"
     for name, text in PAGES.items():
         for block in re.findall(r"```\{include\} \.\./README\.md\n(.*?)```", text, re.S):
             start = re.search(r":start-after: <!-- docs:([a-z-]+) -->", block)
             assert start is not None
             if "](" in _blocks()[start[1]]:
                 assert ":relative-images:" in block, f"{name}: include of {start[1]} needs :relative-images:"
+
+
+def _markdown_files() -> list[Path]:
+    files = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", ROOT / "models" / "README.md"]
+    files += sorted((ROOT / "docs").glob("*.md")) + sorted((ROOT / "docs" / "results").rglob("README.md"))
+    return files
+
+
+def test_every_relative_link_points_to_a_file():
+    """Links to repository files (results, pages, models) resolve from the file that has them."""
+    broken = []
+    for path in _markdown_files():
+        text = re.sub(r"```.*?```", "", path.read_text(), flags=re.S)  # code blocks are not links
+        for target in LINK.findall(text):
+            if re.match(r"[a-z]+:", target) or target.startswith(("#", "api/")) or "{" in target:
+                continue
+            target = target.split("#", 1)[0]
+            if target and not (path.parent / target).exists():
+                broken.append(f"{path.relative_to(ROOT)}: {target}")
+    assert not broken, "broken links:\n" + "\n".join(broken)
 
 
 def test_every_config_dataclass_has_a_reference_table():

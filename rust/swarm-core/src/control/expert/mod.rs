@@ -291,7 +291,7 @@ impl Default for ExpertConfig {
             response_threshold_mps2: 0.5,
             mpc_solver: MpcSolverKind::Fast,
             // Chosen on the tuning seeds 2,000,000–2,000,999 of `random` and `hard` (never on
-            // the evaluation seeds 1,000,000–1,000,999); see docs/results/hard/README.md.
+            // the evaluation seeds 1,000,000–1,000,999); see docs/results/expert/README.md.
             trigger_time_s: 3.0,
             trigger_conflict_distance_m: 5.0,
             uncertainty_margin_sigmas: 0.5,
@@ -300,7 +300,7 @@ impl Default for ExpertConfig {
             replan_interval_steps: 5,
             manoeuvre_margin_gain: 2.0,
             manoeuvre_margin_max_m: 2.0,
-            // Chosen on 6,000 + 6,000 tuning episodes (docs/results/hard/README.md): colliding
+            // Chosen on 6,000 + 6,000 tuning episodes (docs/results/expert/README.md): colliding
             // episodes 2 + 11 of 3,000 + 3,000 without them, 0 + 2 of 6,000 + 6,000 with both.
             settle_steps: 20,
             subgroup_separation_m: 2.5,
