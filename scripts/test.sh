@@ -37,7 +37,7 @@ t0=$SECONDS
 phase() { echo "== [$((SECONDS - t0)) s] $* =="; }
 swarm_python
 # The project with its test, benchmark-reference, RL (torch comes with SB3) and docs extras.
-swarm_install "test,bench,rl,docs"
+swarm_install "test,bench,rl,marl,replay,docs"
 
 # The gates (CONTRIBUTING.md, "Gates"); .pre-commit-config.yaml runs the same commands.
 phase "gates: rustfmt, clippy, ruff check, ruff format, mypy --strict (rules in Cargo/pyproject.toml)"
@@ -89,7 +89,7 @@ if [ "${SWARM_ENV_SKIP_RLLIB_ENV:-0}" != "1" ]; then
   trap 'rm -f "$constraints"' EXIT
   "$PY" -c 'import importlib.metadata as m; print("torch==" + m.version("torch"))' >"$constraints"
   swarm_rllib_python
-  swarm_install "test,bench,rl,rllib" -c "$constraints"
+  swarm_install "test,bench,rl,marl,replay,rllib" -c "$constraints"
   "$PY" -c 'import gymnasium; v = gymnasium.__version__; assert v.startswith("1.2."), f"expected gymnasium 1.2.x, got {v}"'
   # The RLlib tests (a real 2-node cluster; tests/test_rllib_hosts.py: a head and a worker in
   # two network namespaces, made with iproute2's `ip netns` as root — CI runs as root, and

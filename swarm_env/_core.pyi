@@ -140,7 +140,14 @@ class BatchEnv:
     @property
     def rows(self) -> int: ...
     def set_parallel(self, on: bool) -> None: ...
+    @property
+    def end_rule(self) -> str:
+        """``"first_crash"`` (default) or ``"all_done"`` (crashed drones sit out until every drone is done)."""
+    @end_rule.setter
+    def end_rule(self, rule: str) -> None: ...
     def reset(self, seeds: list[int] | None = None) -> npt.NDArray[np.float32]: ...
+    def reset_worlds(self, worlds: list[int]) -> npt.NDArray[np.float32]:
+        """Resets the listed worlds (each continues its seed sequence); every world's observations."""
     def observations(self) -> npt.NDArray[np.float32]: ...
     def step(
         self, actions: npt.NDArray[np.float32]
@@ -155,13 +162,16 @@ class BatchEnv:
         rewards: npt.NDArray[np.float32],
         terminated: npt.NDArray[np.bool_],
         truncated: npt.NDArray[np.bool_],
+        final_rows: bool = False,
     ) -> list[int]:
-        """Like ``step`` but writes into caller-owned C-contiguous buffers."""
+        """Like ``step`` but writes into caller-owned C-contiguous buffers; with ``final_rows`` the
+        rows of an ended world hold its episode's final observations."""
     def final_observations(self, e: int) -> npt.NDArray[np.float32]: ...
     @property
     def state_dim(self) -> int: ...
-    def states(self) -> npt.NDArray[np.float32]:
-        """Every world's global state (E, S), the centralised critic's input."""
+    def states(self, final_rows: bool = False) -> npt.NDArray[np.float32]:
+        """Every world's global state (E, S), the centralised critic's input (``final_rows``: the
+        final state of a world that ended in the last step)."""
     def final_state(self, e: int) -> npt.NDArray[np.float32]:
         """World e's global state (S,) at the end of the episode that ended in the last step."""
     def episode_end(self, e: int) -> dict[str, float]: ...

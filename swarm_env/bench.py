@@ -345,6 +345,63 @@ def bench_evaluate(mpc_solver: str, episodes: int = 16, policy: str = "pso-mpc")
     return {"policy": policy, "mpc_solver": mpc_solver, "episodes": episodes, "decisions_per_s": decisions / dt}
 
 
+def _torchrl_steps_per_s(env: Any, seconds: float) -> float:
+    """Env-steps/s of a TorchRL env stepped as a collector does: random actions, then
+    ``step_and_maybe_reset`` (partial resets of the worlds that ended), after 10 warm-up steps."""
+    td = env.reset()
+    for _ in range(10):
+        _, td = env.step_and_maybe_reset(env.rand_action(td))
+    steps, t0 = 0, time.perf_counter()
+    while (dt := time.perf_counter() - t0) < seconds or steps < 10:
+        _, td = env.step_and_maybe_reset(env.rand_action(td))
+        steps += 1
+    return steps / dt
+
+
+def bench_torchrl(num_worlds: int = 256, seconds: float = 2.0, n_agents: int = 12) -> list[dict[str, Any]] | None:
+    """The native TorchRL env (``random``, 12 drones per world) and, when ``vmas`` is installed,
+    TorchRL's ``VmasEnv`` on VMAS's ``navigation`` with as many agents, side by side on the
+    CPU; ``None`` without torchrl (the ``marl`` extra)."""
+    try:
+        import torch
+
+        from swarm_env.integrations.torchrl import SwarmTorchEnv
+    except ImportError:
+        return None
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    rows = []
+    env = SwarmTorchEnv("random", num_worlds=num_worlds, seed=0)
+    rate = _torchrl_steps_per_s(env, seconds)
+    rows.append(
+        {
+            "env": "swarm_env SwarmTorchEnv (random)",
+            "worlds": num_worlds,
+            "agents": env.n_drones,
+            "env_steps_per_s": rate,
+            "agent_steps_per_s": rate * num_worlds * env.n_drones,
+        }
+    )
+    try:
+        from torchrl.envs.libs.vmas import VmasEnv
+    except ImportError:
+        return rows
+    try:
+        venv = VmasEnv("navigation", num_envs=num_worlds, n_agents=n_agents, continuous_actions=True, device="cpu")
+    except Exception:  # pragma: no cover - vmas missing or incompatible
+        return rows
+    vrate = _torchrl_steps_per_s(venv, seconds)
+    rows.append(
+        {
+            "env": "torchrl VmasEnv (navigation)",
+            "worlds": num_worlds,
+            "agents": n_agents,
+            "env_steps_per_s": vrate,
+            "agent_steps_per_s": vrate * num_worlds * n_agents,
+        }
+    )
+    return rows
+
+
 SOLVERS = ("fast", "clarabel")
 
 
@@ -368,6 +425,7 @@ def run(seconds: float = 3.0) -> dict[str, Any]:
     demos = [bench_demonstrations(16, seconds, mpc_solver=s) for s in SOLVERS]
     evals = [bench_evaluate(s, episodes=4 if seconds < 1 else 16) for s in SOLVERS]
     cvx = bench_cvxpy_mpc(limit=50 if seconds < 1 else 400)
+    trl = bench_torchrl(256, seconds)
     out: dict[str, Any] = {
         "env": rows,
         "render": render,
@@ -377,6 +435,7 @@ def run(seconds: float = 3.0) -> dict[str, Any]:
         "demonstrations": demos,
         "evaluate_expert": evals,
         "cvxpy_mpc": cvx,
+        "torchrl": trl,
     }
     if ref is not None:
         out["ratio_vs_mpe2_agent_steps"] = rows[0]["agent_steps_per_s"] / ref["agent_steps_per_s"]
@@ -426,6 +485,16 @@ def print_report(res: dict[str, Any]) -> None:
             f"  {b.get('scenario', 'random'):<21} {b['worlds']:>6} {b['rows']:>6} {b['engine_agent_steps_per_s']:>20,.0f}"
             f" {'–' if v is None else f'{v:,.0f}':>17}"
         )
+    if res.get("torchrl"):
+        print("\nTorchRL envs, random actions through step_and_maybe_reset (CPU), agent-steps/s:")
+        for r in res["torchrl"]:
+            print(
+                f"  {r['env']:<36} {r['worlds']:>4} worlds × {r['agents']:>2} agents {r['agent_steps_per_s']:>14,.0f}"
+            )
+        if len(res["torchrl"]) == 2:
+            print(f"  ratio: {res['torchrl'][0]['agent_steps_per_s'] / res['torchrl'][1]['agent_steps_per_s']:.1f}x")
+    elif "torchrl" in res:
+        print("\n(torchrl not installed: `pip install swarm-env[marl]` adds the native TorchRL env and VmasEnv)")
     for d in res.get("demonstrations", []):
         print(
             f"\nBatched expert ({d['policy']}, MPC {d['mpc_solver']}, {d['worlds']} worlds): "

@@ -15,7 +15,7 @@ use numpy::PyReadwriteArray2;
 use swarm_core::config::QuadrotorParams;
 use swarm_core::control::expert::{self, BatchExpert, Expert, ExpertConfig, Trace};
 use swarm_core::control::shield::{BatchShield, SafetyShield, ShieldConfig, ShieldStats};
-use swarm_core::env::batch::BatchEnv;
+use swarm_core::env::batch::{BatchEnv, EndRule};
 use swarm_core::env::{Status, SwarmEnv};
 use swarm_core::error::{ConfigError, EnvError};
 use swarm_core::world::quadrotor::{Attitude, QuadModel};
@@ -841,6 +841,41 @@ impl PyBatchEnv {
         self.inner.set_parallel(on);
     }
 
+    /// When episodes end: `"first_crash"` (default) or `"all_done"` (crashed drones sit out,
+    /// zero observation and reward, until every drone has crashed or the time limit).
+    #[getter]
+    fn end_rule(&self) -> &'static str {
+        match self.inner.end_rule() {
+            EndRule::FirstCrash => "first_crash",
+            EndRule::AllDone => "all_done",
+        }
+    }
+    #[setter]
+    fn set_end_rule(&mut self, rule: &str) -> PyResult<()> {
+        let r = match rule {
+            "first_crash" => EndRule::FirstCrash,
+            "all_done" => EndRule::AllDone,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "end_rule must be 'first_crash' or 'all_done', got {other:?}"
+                )))
+            }
+        };
+        self.inner.set_end_rule(r);
+        Ok(())
+    }
+
+    /// Resets the listed worlds, each with the next seed of its own sequence; returns the
+    /// observations (rows, D) of every world.
+    fn reset_worlds<'py>(
+        &mut self,
+        py: Python<'py>,
+        worlds: Vec<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        self.inner.reset_worlds(&worlds).map_err(config_err)?;
+        self.observations(py)
+    }
+
     /// Resets every world (`seeds`: one per world, or None to continue each sequence);
     /// returns the observations (rows, D).
     #[pyo3(signature = (seeds = None))]
@@ -897,6 +932,10 @@ impl PyBatchEnv {
 
     /// Steps and writes into caller-owned buffers (no allocation): obs (rows, D) f32,
     /// rewards (rows,) f32, terminated and truncated (rows,) bool. Returns the ended worlds.
+    /// With `final_rows`, the rows of a world whose episode ended hold that episode's final
+    /// observations (the step's outcome) instead of the reset ones.
+    #[pyo3(signature = (actions, obs, rewards, terminated, truncated, final_rows = false))]
+    #[allow(clippy::too_many_arguments)]
     fn step_into(
         &mut self,
         py: Python<'_>,
@@ -905,6 +944,7 @@ impl PyBatchEnv {
         mut rewards: PyReadwriteArray1<'_, f32>,
         mut terminated: PyReadwriteArray1<'_, bool>,
         mut truncated: PyReadwriteArray1<'_, bool>,
+        final_rows: bool,
     ) -> PyResult<Vec<usize>> {
         let (rows, d) = (self.inner.rows(), self.inner.obs_dim());
         if obs.shape() != [rows, d]
@@ -929,7 +969,11 @@ impl PyBatchEnv {
         let (inner, acts) = (&mut self.inner, &self.actions);
         py.detach(|| -> Result<(), swarm_core::EnvError> {
             inner.step(acts)?;
-            inner.write_observations(o);
+            if final_rows {
+                inner.write_step_observations(o);
+            } else {
+                inner.write_observations(o);
+            }
             inner.write_step(r, te, tr);
             Ok(())
         })
@@ -955,10 +999,16 @@ impl PyBatchEnv {
     }
 
     /// Every world's global state (E, S) float32 (a fresh array): the centralised critic's input.
-    fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+    /// With `final_rows`, a world whose episode ended in the last step gives its final state.
+    #[pyo3(signature = (final_rows = false))]
+    fn states<'py>(&self, py: Python<'py>, final_rows: bool) -> PyResult<Bound<'py, PyAny>> {
         let (e, s) = (self.inner.num_worlds(), self.inner.state_dim());
         let mut buf = vec![0.0f32; e * s];
-        self.inner.write_states(&mut buf);
+        if final_rows {
+            self.inner.write_step_states(&mut buf);
+        } else {
+            self.inner.write_states(&mut buf);
+        }
         Ok(PyArray1::from_vec(py, buf).reshape([e, s])?.into_any())
     }
 

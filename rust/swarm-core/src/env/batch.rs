@@ -6,14 +6,21 @@
 //! flags, and, when its episode ended in the step, the final observations and figures
 //! before the auto-reset); `write_*` gathers them into caller buffers.
 //!
-//! Episode end (the only mode, so no row ever feeds a learner a fake transition): when any
-//! drone of a world crashes, the episode ends for **every** row of that world — the crashed
-//! rows are `terminated`, the others `truncated` (their own state is not terminal: a learner
-//! should bootstrap them) — and the world resets. At the time limit every row is
-//! `truncated`. A world that ended is reset with the next seed of its own sequence
-//! (Gymnasium's `reset()` without a seed), so world e of a batch seeded with s_e produces
-//! exactly the episodes of a single env seeded with s_e that is reset whenever any of its
-//! drones crashes or the time limit is reached.
+//! Episode end, by [`EndRule`]:
+//!
+//! * [`EndRule::FirstCrash`] (the default; the SB3 and RLlib vector envs): when any drone of
+//!   a world crashes, the episode ends for **every** row of that world — the crashed rows are
+//!   `terminated`, the others `truncated` (their own state is not terminal: a learner should
+//!   bootstrap them) — so no row ever feeds a learner a transition of a drone that is gone.
+//! * [`EndRule::AllDone`] (the native TorchRL env; the ParallelEnv's rule): a crashed drone is
+//!   `terminated` in its crash step and then stays out of the world — zero observation, zero
+//!   reward, its actions ignored — while the others fly on; the episode ends when every drone
+//!   has crashed or at the time limit. A learner masks the gone drones' rows.
+//!
+//! At the time limit every live row is `truncated`. A world that ended is reset with the next
+//! seed of its own sequence (Gymnasium's `reset()` without a seed), so world e of a batch
+//! seeded with s_e produces exactly the episodes of a single env seeded with s_e that is reset
+//! whenever its episode ends by the rule.
 
 use rayon::prelude::*;
 
@@ -21,6 +28,16 @@ use crate::config::ScenarioConfig;
 use crate::env::metrics::EpisodeMetrics;
 use crate::env::{Cause, Status, SwarmEnv};
 use crate::error::{ConfigError, EnvError};
+
+/// When a world's episode ends (see the module doc).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EndRule {
+    /// At the first crash of any drone, or at the time limit.
+    #[default]
+    FirstCrash,
+    /// When every drone has crashed, or at the time limit; crashed drones sit out until then.
+    AllDone,
+}
 
 /// Figures of a finished episode of one world.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -81,7 +98,7 @@ impl Slot {
     }
 
     /// Steps the world (actions validated by the caller) and auto-resets it on episode end.
-    fn step(&mut self, actions: &[f32]) {
+    fn step(&mut self, actions: &[f32], rule: EndRule) {
         let env = &mut self.env;
         let _ = env.step(actions); // running (auto-reset) and validated: cannot fail
         let n = self.rewards.len();
@@ -93,9 +110,9 @@ impl Slot {
             crashed |= self.terminated[i];
         }
         self.ret += env.rewards().iter().sum::<f64>() / n as f64;
-        self.ended = crashed || env.status() == Status::Done;
+        self.ended = (crashed && rule == EndRule::FirstCrash) || env.status() == Status::Done;
         if self.ended {
-            if crashed {
+            if crashed && rule == EndRule::FirstCrash {
                 for i in 0..n {
                     self.truncated[i] = !self.terminated[i];
                 }
@@ -125,6 +142,7 @@ pub struct BatchEnv {
     n: usize,
     obs_dim: usize,
     parallel: bool,
+    rule: EndRule,
 }
 
 impl BatchEnv {
@@ -167,6 +185,7 @@ impl BatchEnv {
         let rows = seeds.len() * cfg.n_drones();
         Ok(Self {
             parallel: seeds.len() >= 2 && rows >= 768,
+            rule: EndRule::default(),
             slots,
             n,
             obs_dim,
@@ -189,6 +208,13 @@ impl BatchEnv {
     /// Runs the worlds on rayon's pool when true (the default for ≥ 64 worlds).
     pub fn set_parallel(&mut self, on: bool) {
         self.parallel = on;
+    }
+    /// Sets when episodes end (takes effect from the next step).
+    pub fn set_end_rule(&mut self, rule: EndRule) {
+        self.rule = rule;
+    }
+    pub fn end_rule(&self) -> EndRule {
+        self.rule
     }
     pub fn world(&self, e: usize) -> &SwarmEnv {
         &self.slots[e].env
@@ -221,6 +247,21 @@ impl BatchEnv {
         Ok(())
     }
 
+    /// Resets the listed worlds, each with the next seed of its own sequence (as an episode
+    /// end does); the others are untouched. An index out of range changes nothing.
+    pub fn reset_worlds(&mut self, worlds: &[usize]) -> Result<(), ConfigError> {
+        if let Some(&e) = worlds.iter().find(|&&e| e >= self.slots.len()) {
+            return Err(ConfigError::new(
+                "worlds",
+                format!("world index {e} out of range (0..{})", self.slots.len()),
+            ));
+        }
+        for &e in worlds {
+            self.slots[e].reset(None);
+        }
+        Ok(())
+    }
+
     /// A, the length of one drone's action.
     pub fn action_dim(&self) -> usize {
         self.slots[0].env.action_dim()
@@ -245,16 +286,17 @@ impl BatchEnv {
                 value: actions[k],
             });
         }
+        let rule = self.rule;
         if self.parallel {
             self.slots
                 .par_iter_mut()
                 .zip(actions.par_chunks(n3))
-                .for_each(|(s, a)| s.step(a));
+                .for_each(|(s, a)| s.step(a, rule));
         } else {
             self.slots
                 .iter_mut()
                 .zip(actions.chunks(n3))
-                .for_each(|(s, a)| s.step(a));
+                .for_each(|(s, a)| s.step(a, rule));
         }
         Ok(())
     }
@@ -264,6 +306,29 @@ impl BatchEnv {
         let w = self.n * self.obs_dim;
         for (s, o) in self.slots.iter().zip(out.chunks_mut(w)) {
             o.copy_from_slice(s.env.observations());
+        }
+    }
+    /// As [`BatchEnv::write_observations`], but a world whose episode ended in the last step
+    /// writes that episode's final observations (the step's outcome) instead of its reset ones.
+    pub fn write_step_observations(&self, out: &mut [f32]) {
+        let w = self.n * self.obs_dim;
+        for (s, o) in self.slots.iter().zip(out.chunks_mut(w)) {
+            o.copy_from_slice(if s.ended {
+                &s.final_obs
+            } else {
+                s.env.observations()
+            });
+        }
+    }
+    /// As [`BatchEnv::write_states`], with the final state for a world that ended in the last step.
+    pub fn write_step_states(&self, out: &mut [f32]) {
+        let d = self.state_dim();
+        for (slot, o) in self.slots.iter().zip(out.chunks_mut(d)) {
+            if slot.ended {
+                o.copy_from_slice(&slot.final_state);
+            } else {
+                slot.env.write_state(o);
+            }
         }
     }
     /// Length S of one world's global state (see [`SwarmEnv::write_state`]).
@@ -371,6 +436,67 @@ mod tests {
             ends >= 3,
             "episodes must end (and auto-reset) in the test: {ends}"
         );
+    }
+
+    #[test]
+    fn all_done_rule_equals_singles_that_fly_on_after_a_crash() {
+        let cfg = ScenarioConfig::random();
+        let seeds = [3u64, 11, 12];
+        let mut b = BatchEnv::new(&cfg, &seeds).unwrap();
+        b.set_end_rule(EndRule::AllDone);
+        let mut singles: Vec<SwarmEnv> = seeds
+            .iter()
+            .map(|&s| {
+                let mut e = SwarmEnv::new(cfg.clone(), s).unwrap();
+                e.reset(Some(s));
+                e
+            })
+            .collect();
+        let rows = b.rows();
+        let d = b.obs_dim();
+        let (mut obs, mut step_obs) = (vec![0.0; rows * d], vec![0.0; rows * d]);
+        let (mut rew, mut term, mut trunc) =
+            (vec![0.0; rows], vec![false; rows], vec![false; rows]);
+        let (mut ends, mut flew_on) = (0, 0);
+        for k in 0..400 {
+            let a: Vec<f32> = (0..3 * rows)
+                .map(|j| (((k * 31 + j * 7) % 23) as f32 / 11.0) - 1.0)
+                .collect();
+            b.step(&a).unwrap();
+            b.write_observations(&mut obs);
+            b.write_step_observations(&mut step_obs);
+            b.write_step(&mut rew, &mut term, &mut trunc);
+            for (e, s) in singles.iter_mut().enumerate() {
+                s.step(&a[e * 36..(e + 1) * 36]).unwrap();
+                let done = s.status() == Status::Done;
+                assert_eq!(done, b.ended(e));
+                let gone = s.alive().iter().filter(|&&a| !a).count();
+                if !done && gone > 0 {
+                    flew_on += 1;
+                }
+                for i in 0..12 {
+                    assert_eq!(rew[e * 12 + i], s.rewards()[i] as f32);
+                    assert_eq!(term[e * 12 + i], s.terminated()[i]);
+                    assert_eq!(trunc[e * 12 + i], s.truncated()[i]);
+                }
+                assert_eq!(&step_obs[e * 12 * d..(e + 1) * 12 * d], s.observations());
+                if done {
+                    assert_eq!(b.final_observations(e), s.observations());
+                    ends += 1;
+                    s.reset(None);
+                }
+                assert_eq!(&obs[e * 12 * d..(e + 1) * 12 * d], s.observations());
+            }
+        }
+        assert!(ends >= 3, "episodes must end (and auto-reset): {ends}");
+        assert!(flew_on > 0, "some world must fly on after a crash");
+        // A reset of chosen worlds continues their sequences and leaves the others alone.
+        let before: Vec<f32> = b.world(1).observations().to_vec();
+        b.reset_worlds(&[0, 2]).unwrap();
+        assert_eq!(b.world(1).observations(), &before[..]);
+        singles[0].reset(None);
+        assert_eq!(b.world(0).observations(), singles[0].observations());
+        assert!(b.reset_worlds(&[3]).is_err());
     }
 
     #[test]
