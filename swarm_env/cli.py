@@ -83,6 +83,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     except OSError as e:
         raise UsageError(f"cannot create the output directory {str(out)!r}: {e}") from e
     runs = {"paper variant": "pso-mpc-paper", "adaptive variant": "pso-mpc"}
+    if args.record is not None:
+        _require_replay()
     metrics: dict[str, dict[str, Any]] = {}
     traces: dict[str, Trace] = {}
     for label, policy in runs.items():
@@ -120,8 +122,32 @@ def cmd_demo(args: argparse.Namespace) -> int:
         "runs": {label: {k: _clean(v) for k, v in m.items()} for label, m in metrics.items()},
     }
     (out / "metrics.json").write_text(json.dumps(doc, indent=2))
+    if args.record is not None:
+        from swarm_env import replay
+
+        rec_dir = out if args.record == "" else Path(args.record)
+        for label, policy in runs.items():
+            files.append(
+                replay.write_recording(
+                    replay.recording_path(rec_dir, policy, "paper", args.seed),
+                    traces[label],
+                    cfg,
+                    metrics=metrics[label],
+                    title=f"demo: {label} ({policy}) on paper, seed {args.seed}",
+                )
+            )
     print("\nwrote " + ", ".join(str(p) for p in [out / "metrics.json", *files]))
     return 0
+
+
+def _require_replay() -> None:
+    """--record needs the Rerun SDK: a usage error naming the extra when it is missing."""
+    from swarm_env.replay import require_rerun
+
+    try:
+        require_rerun()
+    except ImportError as e:
+        raise UsageError(f"--record: {e}") from e
 
 
 class UsageError(Exception):
@@ -152,6 +178,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"no such checkpoint directory: {args.policy[6:]!r} (from --policy {args.policy})")
     if args.episodes < 1:
         raise UsageError(f"--episodes must be ≥ 1, got {args.episodes}")
+    if args.record_episodes is not None:
+        if args.record is None:
+            raise UsageError("--record-episodes needs --record DIR")
+        if args.record_episodes < 1:
+            raise UsageError(f"--record-episodes must be ≥ 1, got {args.record_episodes}")
+    if args.record is not None:
+        _require_replay()
     _check_seed(args.seed, args.episodes)
     shield = None
     if args.obstacle_slots is not None and not learned:
@@ -171,6 +204,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             shield=shield,
             obstacle_slots=args.obstacle_slots,
+            record=args.record,
+            record_episodes=args.record_episodes,
         )
     except ImportError as e:
         extra = "rllib" if args.policy.startswith("rllib:") else "rl"
@@ -188,6 +223,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     name = f"eval_{tag}_{args.scenario}_{args.episodes}ep_seed{args.seed}"
     csv_path, json_path = ev.write_results(rows, s, args.out, name)
     print(f"\nwrote {csv_path} and {json_path}")
+    if args.record is not None:
+        k = args.episodes if args.record_episodes is None else min(args.record_episodes, args.episodes)
+        print(f"wrote {k} Rerun recording(s) to {args.record} (open with: rerun FILE.rrd)")
     return 0
 
 
@@ -230,6 +268,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     d.add_argument("--seed", type=int, default=0, help="episode seed")
     d.add_argument("--out", default="out", help="output directory")
+    d.add_argument(
+        "--record",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="DIR",
+        help="also write a Rerun recording (.rrd) of each run to DIR (without DIR: next to the figures, in --out); "
+        "needs pip install 'swarm-env[replay]'",
+    )
     d.set_defaults(func=cmd_demo)
     e = sub.add_parser("evaluate", help="a policy over many seeded episodes: table of metrics", formatter_class=fmt)
     e.add_argument(
@@ -257,6 +304,20 @@ def main(argv: list[str] | None = None) -> int:
         "sees the nearest visible obstacle estimates, nearest first (swarm_env.integrations.policy_runner.NearestObstacles)",
     )
     e.add_argument("--out", default="out", help="directory for the CSV (per episode) and JSON (summary)")
+    e.add_argument(
+        "--record",
+        default=None,
+        metavar="DIR",
+        help="also write a Rerun recording (.rrd) of every episode to DIR, as POLICY_SCENARIO_seedSEED.rrd "
+        "(see --record-episodes); needs pip install 'swarm-env[replay]'",
+    )
+    e.add_argument(
+        "--record-episodes",
+        type=int,
+        default=None,
+        metavar="K",
+        help="with --record: record only the first K episodes (default: every episode)",
+    )
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=cmd_evaluate)
     b = sub.add_parser("bench", help="print throughput figures", formatter_class=fmt)

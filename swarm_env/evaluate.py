@@ -19,6 +19,8 @@ from swarm_env.protocol import EVAL_SEED_BASE, check_disjoint, wilson
 if TYPE_CHECKING:
     from tqdm import tqdm
 
+    from swarm_env.replay import EnvRecorder
+
 POLICIES = (*EXPERT_POLICIES, "random")
 
 #: The tracker's figures in ``metrics()`` (``range_bearing`` sensing only).
@@ -70,15 +72,39 @@ def _progress(total: int, desc: str, enabled: bool) -> tqdm[Any]:
     return tqdm(total=total, desc=desc, unit="ep", disable=not enabled)
 
 
-def run_random_policy(cfg: ScenarioConfig, seed: int) -> dict[str, Any]:
-    """One episode with uniformly random actions (seeded) through the ParallelEnv."""
+def run_random_policy(cfg: ScenarioConfig, seed: int, recorder: EnvRecorder | None = None) -> dict[str, Any]:
+    """One episode with uniformly random actions (seeded) through the ParallelEnv; with
+    ``recorder`` (:class:`swarm_env.replay.EnvRecorder`) every step is recorded."""
     env = swarm_env.parallel_env(cfg)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     while env.agents:
+        if recorder is not None:
+            recorder.capture(env.core)
         a = rng.uniform(-1.0, 1.0, (len(env.agents), 3)).astype(np.float32)
         env.step({ag: a[i] for i, ag in enumerate(env.agents)})
+    if recorder is not None:
+        recorder.finish(env.core)
     return env.metrics()
+
+
+def _recorded_episode(
+    fn: Callable[[ScenarioConfig, int], dict[str, Any]], cfg: ScenarioConfig, seed: int, path: Path, title: str
+) -> dict[str, Any]:
+    """One episode of a non-expert policy (``random`` or a learned runner) flown with an
+    :class:`swarm_env.replay.EnvRecorder` feeding on every step, and its recording written."""
+    from swarm_env import replay
+    from swarm_env.integrations.policy_runner import EpisodeRunner
+
+    rec = replay.EnvRecorder()
+    if fn is run_random_policy:
+        m = run_random_policy(cfg, seed, recorder=rec)
+    elif isinstance(fn, EpisodeRunner):
+        m = replay.RecordingRunner(fn, rec)(cfg, seed)
+    else:
+        raise ValueError("recording needs an expert policy, 'random', sb3:PATH.zip or rllib:CHECKPOINT")
+    replay.write_recording(path, rec.trace(), rec.config or cfg, metrics=m, title=title)
+    return m
 
 
 def evaluate(
@@ -90,6 +116,8 @@ def evaluate(
     episode_fn: Callable[[ScenarioConfig, int], dict[str, Any]] | None = None,
     shield: Any = None,
     obstacle_slots: str | None = None,
+    record: str | Path | None = None,
+    record_episodes: int | None = None,
     **overrides: Any,
 ) -> list[dict[str, Any]]:
     """Per-episode metrics of ``policy`` over seeds ``seed … seed+episodes−1``.
@@ -101,7 +129,15 @@ def evaluate(
     ``shield`` (a :class:`swarm_env.shield.SafetyShield`) filters an SB3 policy's actions.
     ``obstacle_slots="nearest"`` lets an sb3:/rllib: model trained with fewer obstacle slots
     than the scenario has see the nearest visible ones
-    (:class:`swarm_env.integrations.policy_runner.NearestObstacles`); without it such a model is refused."""
+    (:class:`swarm_env.integrations.policy_runner.NearestObstacles`); without it such a model is refused.
+
+    ``record`` (a directory) also writes a Rerun recording (:mod:`swarm_env.replay`) of each
+    episode, or of the first ``record_episodes``, as ``<policy>_<scenario>_seed<seed>.rrd``
+    (:func:`swarm_env.replay.recording_path`); it needs the ``replay`` extra. An expert
+    policy's episodes are evaluated in parallel as without it, and the recorded ones flown
+    once more with the trace on (the same episodes: the closed loop is deterministic); the
+    other policies' recorded episodes are the evaluated ones, recorded from the env as they fly
+    (:class:`swarm_env.replay.EnvRecorder`). Not with ``episode_fn`` (it flies its own env)."""
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ValueError(f"episodes must be an int ≥ 1, got {episodes!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -113,6 +149,25 @@ def evaluate(
         raise ValueError("shield applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
     if obstacle_slots is not None and not policy.startswith(("sb3:", "rllib:")):
         raise ValueError("obstacle_slots applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
+    recorded: dict[int, Path] = {}
+    scenario_name = scenario if isinstance(scenario, str) else "a custom scenario"
+    if record is not None:
+        from swarm_env import replay
+
+        if episode_fn is not None:
+            raise ValueError("record: an episode_fn flies its own env; record a named policy (see swarm_env.replay)")
+        if record_episodes is not None and (
+            isinstance(record_episodes, bool)
+            or not isinstance(record_episodes, (int, np.integer))
+            or record_episodes < 1
+        ):
+            raise ValueError(f"record_episodes must be an int ≥ 1 or None (every episode), got {record_episodes!r}")
+        replay.require_rerun()
+        name = scenario if isinstance(scenario, str) else cfg
+        for s in seeds[: episodes if record_episodes is None else int(record_episodes)]:
+            recorded[s] = replay.recording_path(record, policy, name, s)
+    elif record_episodes is not None:
+        raise ValueError("record_episodes needs record (the directory of the recordings)")
     bar = _progress(episodes, policy, progress)
     out: list[dict[str, Any]] = []
     try:
@@ -122,6 +177,11 @@ def evaluate(
                 part = seeds[i : i + chunk]
                 out.extend(evaluate_expert(cfg, policy, part))
                 bar.update(len(part))
+            if recorded:
+                from swarm_env import replay
+
+                for s, path in recorded.items():
+                    replay.record_expert_episode(path, cfg, policy, s, title=f"{policy} on {scenario_name}, seed {s}")
         else:
             fn = episode_fn
             if fn is None and policy == "random":
@@ -143,7 +203,11 @@ def evaluate(
                     f"unknown policy {policy!r}; expected one of {POLICIES}, sb3:PATH.zip or rllib:CHECKPOINT"
                 )
             for s in seeds:
-                out.append(fn(cfg, s))
+                out.append(
+                    _recorded_episode(fn, cfg, s, recorded[s], f"{policy} on {scenario_name}, seed {s}")
+                    if s in recorded
+                    else fn(cfg, s)
+                )
                 bar.update(1)
     finally:
         bar.close()

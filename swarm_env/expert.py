@@ -378,7 +378,14 @@ def run_expert_episode(
     ``record=True``) holds per-step arrays: ``t`` (T,), ``drones`` (T, N, 3), ``alive``
     (T, N), ``obstacles`` and ``estimates`` (T, M, 3), ``shift`` (T, G, 3: each subgroup's
     commanded offset at the horizon end), ``accel`` (T, N, 3), ``phase`` (T,: 0 cruise,
-    1 avoiding, 2 returning), ``pso_ran`` (T,), ``min_obstacle_distance`` (T,)."""
+    1 avoiding, 2 returning), ``pso_ran`` (T,), ``min_obstacle_distance`` (T,), and for replays
+    (:mod:`swarm_env.replay`) ``slots`` (T, N, 3: the nominal slots), ``estimate_cov`` (T, M, 3,
+    3: each estimate's position covariance, m²), ``predictions`` (T, M, P + 1, 3: each estimate's
+    path as the planner predicts it, P its prediction steps), ``plans`` (T, N, N_h + 1, 3: each
+    drone's MPC plan x(0) … x(N_h); NaN for a crashed drone, a failed solve or no MPC),
+    ``onset`` (T,: an estimate entered the trigger zone) and ``causes`` (T, N: each drone's cause
+    code in the step after the record, as ``CoreEnv.step``'s). Record k is the state at step k,
+    before the expert's action; positions in m, world frame (x forward, y left, z up)."""
     cfg = make_config(scenario, **overrides)
     core = _core.CoreEnv(cfg.to_json(), seed)
     core.reset(seed)

@@ -767,6 +767,27 @@ impl PyExpert {
             "min_obstacle_distance",
             PyArray1::from_vec(py, trace.min_obstacle_distance),
         )?;
+        d.set_item(
+            "slots",
+            PyArray1::from_vec(py, trace.slots).reshape([t, n, 3])?,
+        )?;
+        d.set_item(
+            "estimate_cov",
+            PyArray1::from_vec(py, trace.estimate_cov).reshape([t, m, 3, 3])?,
+        )?;
+        d.set_item(
+            "predictions",
+            PyArray1::from_vec(py, trace.predictions).reshape([t, m, trace.prediction_len, 3])?,
+        )?;
+        d.set_item(
+            "plans",
+            PyArray1::from_vec(py, trace.plans).reshape([t, n, trace.plan_len, 3])?,
+        )?;
+        d.set_item("onset", PyArray1::from_vec(py, trace.onset))?;
+        d.set_item(
+            "causes",
+            PyArray1::from_vec(py, trace.causes).reshape([t, n])?,
+        )?;
         Ok(Some(d))
     }
 

@@ -763,6 +763,10 @@ pub struct Expert {
     step: StepReport,
     /// Recorded MPC instances (only when [`Expert::record_mpc_instances`] is on).
     recorded: Option<Vec<MpcInstance>>,
+    /// The MPC's planned positions of the last control step (only when
+    /// [`Expert::record_plans`] is on; N × (N_h + 1) × 3, m) and the input sequence scratch.
+    plans: Option<Vec<f64>>,
+    plan_u: Vec<f64>,
 }
 
 impl Expert {
@@ -850,6 +854,8 @@ impl Expert {
                 shift: vec![[0.0; 3]; g],
             },
             recorded: None,
+            plans: None,
+            plan_u: Vec::new(),
             step: StepReport {
                 mpc_us: Vec::with_capacity(n),
                 ..StepReport::default()
@@ -944,6 +950,55 @@ impl Expert {
             .as_mut()
             .map(std::mem::take)
             .unwrap_or_default()
+    }
+
+    /// While on, every control step keeps each drone's MPC plan: the positions
+    /// x(0), …, x(N_h) of the solved input sequence through the MPC's model (eq. 11), m, world
+    /// frame, NaN for a crashed drone, a failed solve or `repulsion_only` (no MPC). The
+    /// actions are the same bit for bit (the solve is the same; it also hands out the whole
+    /// sequence); off by default, as it costs a copy and a rollout per solve.
+    pub fn record_plans(&mut self, on: bool) {
+        match (on, self.plans.is_some()) {
+            (true, false) => {
+                self.plans = Some(vec![f64::NAN; self.n * (self.horizon + 1) * 3]);
+                self.plan_u = vec![0.0; 3 * self.horizon];
+            }
+            (false, true) => self.plans = None,
+            _ => {}
+        }
+    }
+
+    /// The MPC plans of the last control step (N × (N_h + 1) × 3, drone-major, m), while
+    /// [`Expert::record_plans`] is on.
+    pub fn plans(&self) -> Option<&[f64]> {
+        self.plans.as_deref()
+    }
+
+    /// Obstacle estimate j's position l steps ahead as the planner extrapolates it in this
+    /// step (the paper variant: constant velocity, eq. 7; adaptive: with the sensor-delay
+    /// compensation and the turn-aware prediction when on), m; `no_prediction`: static.
+    /// Valid between [`Expert::act`] and the env's step.
+    pub fn predicted_obstacle_position(&self, env: &SwarmEnv, j: usize, l: usize) -> Vector3<f64> {
+        let w = &env.world;
+        let f = &w.filters[j];
+        match self.cfg.variant {
+            Variant::Paper => planner::predict(&self.cfg, f, l),
+            Variant::Adaptive => planner::predict_turning(
+                &self.cfg,
+                f,
+                &self.anchor[j],
+                l,
+                self.delay_steps(w),
+                self.turn[j],
+                self.ts,
+            ),
+        }
+    }
+
+    /// Steps ahead the planner predicts the obstacles (N_h for the paper variant, N_p for
+    /// the adaptive one).
+    pub fn prediction_steps(&self) -> usize {
+        self.planner.fitness_steps(&self.cfg, self.horizon)
     }
 
     /// The MPC backend in use.
@@ -1305,6 +1360,9 @@ impl Expert {
         if use_grid {
             self.grid.rebuild(&w.pos, &w.alive, self.repulsion_distance);
         }
+        if let Some(plans) = self.plans.as_mut() {
+            plans.fill(f64::NAN);
+        }
         for i in 0..self.n {
             if !w.alive[i] {
                 self.accel[i] = Vector3::zeros();
@@ -1341,10 +1399,23 @@ impl Expert {
                     });
                 }
                 let t1 = Instant::now();
-                let sol = self.mpcs[i].solve(&x0, &self.xref);
+                let sol = if self.plans.is_some() {
+                    self.mpcs[i].solve_full(&x0, &self.xref, &mut self.plan_u)
+                } else {
+                    self.mpcs[i].solve(&x0, &self.xref)
+                };
                 let dt = t1.elapsed().as_secs_f64() * 1e6;
                 mpc_us += dt;
                 self.step.mpc_us.push(dt);
+                if let (Some(plans), MpcStatus::Solved) = (self.plans.as_mut(), sol.status) {
+                    let stride = 3 * (h + 1);
+                    rollout(
+                        &x0,
+                        &self.plan_u,
+                        self.ts,
+                        &mut plans[i * stride..(i + 1) * stride],
+                    );
+                }
                 if sol.status == MpcStatus::Solved {
                     Vector3::from(sol.u0)
                 } else {
@@ -1415,7 +1486,23 @@ impl Expert {
     }
 }
 
-/// Per-step record of a closed-loop episode (for figures). Arrays are flat, step-major.
+/// The positions x(0), …, x(N) of the MPC's model (eq. 11: p(l+1) = p(l) + Ts·v(l),
+/// v(l+1) = v(l) + Ts·u(l)) from `x0` under the inputs `u` (interleaved, 3N, m/s²), into
+/// `out` (3(N + 1)), m.
+fn rollout(x0: &[f64; 6], u: &[f64], ts: f64, out: &mut [f64]) {
+    let mut p = Vector3::new(x0[0], x0[1], x0[2]);
+    let mut v = Vector3::new(x0[3], x0[4], x0[5]);
+    out[..3].copy_from_slice(p.as_slice());
+    for (l, ul) in u.chunks_exact(3).enumerate() {
+        p += v * ts;
+        v += Vector3::new(ul[0], ul[1], ul[2]) * ts;
+        out[3 * (l + 1)..3 * (l + 2)].copy_from_slice(p.as_slice());
+    }
+}
+
+/// Per-step record of a closed-loop episode (for figures and replays). Arrays are flat,
+/// step-major; positions in m, world frame (x forward, y left, z up). Record k is the state
+/// at step k, when the expert decided (before the env's step k → k + 1).
 #[derive(Clone, Debug, Default)]
 pub struct Trace {
     pub steps: usize,
@@ -1438,6 +1525,27 @@ pub struct Trace {
     pub pso_ran: Vec<bool>,
     /// Min over live drones and obstacles of the true 3-D distance at this step, m.
     pub min_obstacle_distance: Vec<f64>,
+    /// Each drone's nominal formation slot, steps × N × 3.
+    pub slots: Vec<f64>,
+    /// The position block of the covariance of each estimate (the rows of `estimates`),
+    /// steps × M × 3 × 3, m² (NaN: no estimate).
+    pub estimate_cov: Vec<f64>,
+    /// Points per predicted path: the planner's prediction steps + 1.
+    pub prediction_len: usize,
+    /// Each estimate's path as the planner predicts it, l = 0, …, prediction steps ahead
+    /// ([`Expert::predicted_obstacle_position`]), steps × M × `prediction_len` × 3 (NaN: no
+    /// estimate).
+    pub predictions: Vec<f64>,
+    /// Points per MPC plan: N_h + 1.
+    pub plan_len: usize,
+    /// Each drone's MPC plan x(0), …, x(N_h) ([`Expert::record_plans`]), steps × N ×
+    /// `plan_len` × 3 (NaN: crashed drone, failed solve or no MPC).
+    pub plans: Vec<f64>,
+    /// An obstacle estimate newly entered the trigger zone at this step.
+    pub onset: Vec<bool>,
+    /// Each drone's cause code of the env's step from this record to the next (0 none,
+    /// 1 obstacle collision, 2 drone collision, 3 out of bounds, 4 ground), steps × N.
+    pub causes: Vec<u8>,
 }
 
 impl Trace {
@@ -1452,21 +1560,58 @@ impl Trace {
             self.drones.extend_from_slice(w.pos[i].as_slice());
             self.alive.push(w.alive[i]);
             self.accel.extend_from_slice(ex.accel[i].as_slice());
+            self.slots.extend_from_slice(w.slot(i).as_slice());
         }
+        let np = ex.prediction_steps();
+        self.prediction_len = np + 1;
+        self.plan_len = ex.horizon + 1;
+        match ex.plans() {
+            Some(p) => self.plans.extend_from_slice(p),
+            None => self.plans.extend(std::iter::repeat_n(
+                f64::NAN,
+                w.n_drones() * self.plan_len * 3,
+            )),
+        }
+        self.onset.push(ex.info.onset);
         let mut dmin = f64::INFINITY;
         for (j, o) in w.obstacles.iter().enumerate() {
             self.obstacles.extend_from_slice(o.pos.as_slice());
             // The obstacle's filter, or with tracks the nearest confirmed track (NaN: none).
-            let est = if w.cfg.sensor.tracks() {
+            let row = if w.cfg.sensor.tracks() {
                 w.filters
                     .iter()
-                    .map(|f| f.position())
-                    .min_by(|a, b| (a - o.pos).norm().total_cmp(&(b - o.pos).norm()))
-                    .unwrap_or(Vector3::repeat(f64::NAN))
+                    .enumerate()
+                    .min_by(|(_, a), (_, b)| {
+                        (a.position() - o.pos)
+                            .norm()
+                            .total_cmp(&(b.position() - o.pos).norm())
+                    })
+                    .map(|(r, _)| r)
             } else {
-                w.filters[j].position()
+                Some(j)
             };
-            self.estimates.extend_from_slice(est.as_slice());
+            match row {
+                Some(r) => {
+                    let f = &w.filters[r];
+                    self.estimates.extend_from_slice(f.position().as_slice());
+                    let c = f.covariance();
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            self.estimate_cov.push(c[(a, b)]);
+                        }
+                    }
+                    for l in 0..=np {
+                        let p = ex.predicted_obstacle_position(env, r, l);
+                        self.predictions.extend_from_slice(p.as_slice());
+                    }
+                }
+                None => {
+                    self.estimates.extend_from_slice(&[f64::NAN; 3]);
+                    self.estimate_cov.extend_from_slice(&[f64::NAN; 9]);
+                    self.predictions
+                        .extend(std::iter::repeat_n(f64::NAN, 3 * (np + 1)));
+                }
+            }
             for i in 0..w.n_drones() {
                 if w.alive[i] {
                     dmin = dmin.min((w.pos[i] - o.pos).norm());
@@ -1490,14 +1635,24 @@ pub fn run_episode(
     mut trace: Option<&mut Trace>,
 ) -> Result<(), EnvError> {
     let mut actions = vec![0.0f32; 3 * env.n_drones()];
-    while env.status() == Status::Running {
-        actions.copy_from_slice(expert.act(env)?);
-        if let Some(tr) = trace.as_deref_mut() {
-            tr.record(env, expert);
+    let kept = expert.plans.is_some();
+    expert.record_plans(kept || trace.is_some());
+    let mut run = || -> Result<(), EnvError> {
+        while env.status() == Status::Running {
+            actions.copy_from_slice(expert.act(env)?);
+            if let Some(tr) = trace.as_deref_mut() {
+                tr.record(env, expert);
+            }
+            env.step(&actions)?;
+            if let Some(tr) = trace.as_deref_mut() {
+                tr.causes.extend(env.causes().iter().map(|&c| c as u8));
+            }
         }
-        env.step(&actions)?;
-    }
-    Ok(())
+        Ok(())
+    };
+    let out = run();
+    expert.record_plans(kept);
+    out
 }
 
 /// Runs one expert episode per seed (in parallel over episodes with rayon) and returns each

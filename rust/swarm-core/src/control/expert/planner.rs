@@ -225,7 +225,7 @@ pub(super) trait Planner {
 
 /// Predicted position of obstacle estimate `f` l steps ahead (static for `no_prediction`).
 #[inline]
-fn predict(cfg: &ExpertConfig, f: &CvKalman, l: usize) -> Vector3<f64> {
+pub(super) fn predict(cfg: &ExpertConfig, f: &CvKalman, l: usize) -> Vector3<f64> {
     if cfg.ablation == Ablation::NoPrediction {
         f.position()
     } else {
@@ -250,7 +250,7 @@ fn predict_delayed(cfg: &ExpertConfig, f: &CvKalman, l: usize, delay: usize) -> 
 /// this step unless coasting through a dropout). With `omega` = 0, or for `no_prediction`,
 /// exactly [`predict_delayed`].
 #[inline]
-fn predict_turning(
+pub(super) fn predict_turning(
     cfg: &ExpertConfig,
     f: &CvKalman,
     a: &TurnAnchor,
@@ -808,6 +808,15 @@ impl AnyPlanner {
         match self {
             Self::Paper(_) => PaperPlanner::DIM,
             Self::Adaptive(_) => AdaptivePlanner::DIM,
+        }
+    }
+
+    /// Steps ahead the fitness predicts the obstacles (N_h for the paper variant, N_p for the
+    /// adaptive one).
+    pub fn fitness_steps(&self, cfg: &ExpertConfig, horizon: usize) -> usize {
+        match self {
+            Self::Paper(_) => PaperPlanner::fitness_steps(cfg, horizon),
+            Self::Adaptive(_) => AdaptivePlanner::fitness_steps(cfg, horizon),
         }
     }
 
