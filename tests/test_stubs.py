@@ -50,7 +50,12 @@ def _is_property(fn: ast.FunctionDef) -> bool:
 
 
 def _members(cls: ast.ClassDef) -> dict[str, ast.FunctionDef]:
-    return {m.name: m for m in cls.body if isinstance(m, ast.FunctionDef)}
+    """The class's defs by name; a property's setter (a second def of the name) is not a member."""
+    out: dict[str, ast.FunctionDef] = {}
+    for m in cls.body:
+        if isinstance(m, ast.FunctionDef):
+            out.setdefault(m.name, m)
+    return out
 
 
 def test_module_names_match_both_ways():
@@ -237,6 +242,8 @@ def _observed() -> dict[str, Any]:
     out["BatchEnv.reset"] = batch.reset([0, 1])
     rows, d = batch.rows, batch.obs_dim
     out["BatchEnv.observations"] = batch.observations()
+    out["BatchEnv.end_rule"] = batch.end_rule
+    out["BatchEnv.reset_worlds"] = batch.reset_worlds([1])
     bexpert = _core.BatchExpert(adaptive, batch)
     out["BatchExpert.act"] = bexpert.act(batch)
     bshield = _core.BatchShield(shield_json, batch)

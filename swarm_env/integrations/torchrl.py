@@ -17,20 +17,21 @@ drone acted: its transition is real).
 
 Keys (E worlds, N drones, D observation entries, A action entries, S state entries):
 
-=============================  ===========  =====  ==========================================
-key                            shape        dtype  meaning
-=============================  ===========  =====  ==========================================
-``("agents", "observation")``  (E, N, D)    f32    per-drone observation (the ParallelEnv's)
-``("agents", "action")``       (E, N, A)    f32    normalised action in [−1, 1]
-``("agents", "reward")``       (E, N, 1)    f32    per-drone reward (0 once sat out)
-``("agents", "done")``         (E, N, 1)    bool   terminated or truncated in this step
-``("agents", "terminated")``   (E, N, 1)    bool   crashed in this step
-``("agents", "truncated")``    (E, N, 1)    bool   alive at the time limit
-``("agents", "mask")``         (E, N)       bool   the drone is in the world (acts next step)
-``"state"``                    (E, S)       f32    the world's global state (centralised critics)
-``"done"``                     (E, 1)       bool   the world's episode ended
-``"terminated"``, ``"truncated"``  (E, 1)   bool   … because every drone crashed / at the time limit
-=============================  ===========  =====  ==========================================
+================================  =========  =====  =====================================================
+key                               shape      dtype  meaning
+================================  =========  =====  =====================================================
+``("agents", "observation")``     (E, N, D)  f32    per-drone observation (the ParallelEnv's)
+``("agents", "action")``          (E, N, A)  f32    normalised action in [−1, 1]
+``("agents", "reward")``          (E, N, 1)  f32    per-drone reward (0 once sat out)
+``("agents", "done")``            (E, N, 1)  bool   terminated or truncated in this step
+``("agents", "terminated")``      (E, N, 1)  bool   crashed in this step
+``("agents", "truncated")``       (E, N, 1)  bool   alive at the time limit
+``("agents", "mask")``            (E, N)     bool   the drone is in the world (acts next step)
+``"state"``                       (E, S)     f32    the world's global state (centralised critics)
+``"done"``                        (E, 1)     bool   the world's episode ended
+``"terminated"``                  (E, 1)     bool   … because every drone crashed
+``"truncated"``                   (E, 1)     bool   … at the time limit
+================================  =========  =====  =====================================================
 
 **Seeding** (the evaluation protocol, :mod:`swarm_env.protocol`): ``SwarmTorchEnv(seed=s)`` or
 ``env.set_seed(s)`` seeds world e with ``s + e`` at the next full reset (as

@@ -1,0 +1,44 @@
+"""The code on docs/libraries.md ("Use it with your library") runs: every Python block is executed
+in a fresh namespace, in page order, with its section's libraries required (a missing one fails
+under SWARM_ENV_REQUIRE_ALL=1, as in CI; RLlib only in the Ray environment)."""
+
+import re
+from pathlib import Path
+
+import pytest
+from _support import require, require_rllib
+
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "libraries.md"
+# The libraries each section's snippets need (the first module is imported to check).
+NEEDS = {
+    "Stable-Baselines3": ["stable_baselines3"],
+    "TorchRL (native)": ["torchrl"],
+    "skrl": ["skrl", "torch"],
+    "A CleanRL-style loop on the batch": [],
+    "RLlib": ["ray.rllib"],
+}
+
+
+def _snippets() -> list[tuple[str, str]]:
+    text = PAGE.read_text()
+    out = []
+    for section in re.split(r"^## ", text, flags=re.M)[1:]:
+        title = section.splitlines()[0].strip()
+        for code in re.findall(r"```python\n(.*?)```", section, re.S):
+            out.append((title, code))
+    return out
+
+
+def test_every_section_with_code_is_known():
+    titles = {t for t, _ in _snippets()}
+    assert titles == set(NEEDS), f"add the new section's libraries to NEEDS: {titles ^ set(NEEDS)}"
+
+
+@pytest.mark.parametrize(("title", "code"), _snippets(), ids=[t for t, _ in _snippets()])
+def test_snippet_runs(title, code):
+    for module in NEEDS[title]:
+        if module.startswith("ray"):
+            require_rllib(module)
+        else:
+            require(module)
+    exec(compile(code, f"docs/libraries.md [{title}]", "exec"), {"__name__": "__snippet__"})
