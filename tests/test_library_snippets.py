@@ -13,6 +13,7 @@ PAGE = Path(__file__).resolve().parents[1] / "docs" / "libraries.md"
 NEEDS = {
     "Stable-Baselines3": ["stable_baselines3"],
     "TorchRL (native)": ["torchrl"],
+    "BenchMARL": ["benchmarl"],
     "skrl": ["skrl", "torch"],
     "A CleanRL-style loop on the batch": [],
     "RLlib": ["ray.rllib"],
