@@ -39,6 +39,9 @@ python3 baselines/aggregate.py \
   "DAgger=$L/dagger_s*/eval_dagger.json" \
   "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo.json" \
   "residual PPO over a pinned adaptive-expert config (\`residual_ppo_v2\`)=$L/residual_ppo_v2_s*/eval_residual_ppo_v2.json" \
+  "BenchMARL MAPPO (masked losses)=$L/benchmarl_mappo_s*/eval_benchmarl_mappo_s?.json" \
+  "BenchMARL IPPO (masked losses)=$L/benchmarl_ippo_s*/eval_benchmarl_ippo_s?.json" \
+  "BenchMARL MASAC (masked losses)=$L/benchmarl_masac_s*/eval_benchmarl_masac_s?.json" \
   "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_shielded.json" \
   "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_shielded.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_shielded.json" \

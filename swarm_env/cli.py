@@ -167,11 +167,14 @@ def _check_seed(seed: int, count: int = 1) -> None:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from swarm_env import evaluate as ev
 
-    learned = args.policy.startswith(("sb3:", "rllib:"))
+    learned = args.policy.startswith(("sb3:", "rllib:", "benchmarl:"))
     if args.policy not in ev.POLICIES and not learned:
         raise UsageError(
-            f"unknown policy {args.policy!r}; expected one of {', '.join(ev.POLICIES)}, sb3:PATH.zip or rllib:CHECKPOINT"
+            f"unknown policy {args.policy!r}; expected one of {', '.join(ev.POLICIES)}, sb3:PATH.zip, "
+            "rllib:CHECKPOINT or benchmarl:PATH.pt"
         )
+    if args.policy.startswith("benchmarl:") and not Path(args.policy[10:]).is_file():
+        raise UsageError(f"no such policy file: {args.policy[10:]!r} (from --policy {args.policy})")
     if args.policy.startswith("sb3:") and not Path(args.policy[4:]).is_file():
         raise UsageError(f"no such model file: {args.policy[4:]!r} (from --policy {args.policy})")
     if args.policy.startswith("rllib:") and not Path(args.policy[6:]).is_dir():
@@ -188,10 +191,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     _check_seed(args.seed, args.episodes)
     shield = None
     if args.obstacle_slots is not None and not learned:
-        raise UsageError("--obstacle-slots applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
+        raise UsageError("--obstacle-slots applies to sb3:PATH.zip, rllib:CHECKPOINT and benchmarl:PATH.pt policies")
     if args.shield:
         if not learned:
-            raise UsageError("--shield applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
+            raise UsageError("--shield applies to sb3:PATH.zip, rllib:CHECKPOINT and benchmarl:PATH.pt policies")
         from swarm_env.shield import SafetyShield
 
         shield = SafetyShield()

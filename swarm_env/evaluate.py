@@ -145,9 +145,9 @@ def evaluate(
     episodes, seed = int(episodes), int(seed)
     cfg = make_config(scenario, **overrides)
     seeds = list(range(seed, seed + episodes))
-    if shield is not None and not policy.startswith(("sb3:", "rllib:")):
+    if shield is not None and not policy.startswith(("sb3:", "rllib:", "benchmarl:")):
         raise ValueError("shield applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
-    if obstacle_slots is not None and not policy.startswith(("sb3:", "rllib:")):
+    if obstacle_slots is not None and not policy.startswith(("sb3:", "rllib:", "benchmarl:")):
         raise ValueError("obstacle_slots applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
     recorded: dict[int, Path] = {}
     scenario_name = scenario if isinstance(scenario, str) else "a custom scenario"
@@ -198,9 +198,15 @@ def evaluate(
                 rpol = RllibPolicy(policy[6:], shield=shield, obstacle_slots=obstacle_slots)
                 check_disjoint(rpol.meta, seeds, f"checkpoint {policy[6:]}")
                 fn = rpol
+            elif fn is None and policy.startswith("benchmarl:"):
+                from swarm_env.integrations.benchmarl_policy import BenchmarlPolicy
+
+                bpol = BenchmarlPolicy(policy[10:], shield=shield, obstacle_slots=obstacle_slots)
+                check_disjoint(bpol.meta, seeds, f"model {policy[10:]}")
+                fn = bpol
             if fn is None:
                 raise ValueError(
-                    f"unknown policy {policy!r}; expected one of {POLICIES}, sb3:PATH.zip or rllib:CHECKPOINT"
+                    f"unknown policy {policy!r}; expected one of {POLICIES}, sb3:PATH.zip, rllib:CHECKPOINT or benchmarl:PATH.pt"
                 )
             for s in seeds:
                 out.append(

@@ -2,6 +2,7 @@
 their losses averaged over the drones that acted (the mask)."""
 
 import tempfile
+from pathlib import Path
 
 import pytest
 from _support import require
@@ -72,3 +73,59 @@ def test_masked_mean_ignores_the_rows_of_drones_that_sat_out():
     assert _masked_mean(v, mask).item() == pytest.approx((1 + 2 + 3 + 4) / 4)
     assert _masked_mean(v[..., None], mask).item() == pytest.approx(2.5)  # a trailing singleton
     assert _masked_mean(torch.ones(5, 2), mask) is None  # misaligned shapes are refused
+
+
+def test_training_script_saves_a_policy_that_evaluate_flies(tmp_path):
+    """baselines/train_benchmarl.py end to end at a tiny budget: the saved policy and its
+    sidecar fly as ``benchmarl:PATH`` in ``evaluate`` (deterministic: the same episode twice),
+    and an evaluation on its training worlds is refused by the protocol."""
+    import importlib.util
+    import json
+
+    from swarm_env.evaluate import evaluate
+
+    spec = importlib.util.spec_from_file_location(
+        "train_benchmarl", Path(__file__).resolve().parents[1] / "baselines" / "train_benchmarl.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    args = ["--algorithm", "ippo", "--seed", "1", "--agent-steps", "15360", "--worlds", "4"]
+    assert mod.main([*args, "--eval-episodes", "2", "--out", str(tmp_path)]) == 0
+    run = tmp_path / "benchmarl_ippo_s1"
+    meta = json.loads((run / "benchmarl_ippo_s1.swarm.json").read_text())
+    assert (
+        meta["train_world_seeds"] == [[10_000, 10_003]] and meta["local_obs_dim"] == 80
+    )  # 68 + the conflict features (4 per obstacle slot)
+    summary = json.loads((run / "eval_benchmarl_ippo_s1.json").read_text())
+    assert summary["episodes"] == 2 and summary["seeds"] == [1_000_000, 1_000_001]
+    policy = f"benchmarl:{run / 'benchmarl_ippo_s1.pt'}"
+    a = evaluate(policy, "random", episodes=1, seed=1_000_005, progress=False)
+    b = evaluate(policy, "random", episodes=1, seed=1_000_005, progress=False)
+    assert a[0]["formation_rms_m"] == b[0]["formation_rms_m"] and a[0]["collisions"] == b[0]["collisions"]
+    with pytest.raises(ValueError, match="train"):
+        evaluate(policy, "random", episodes=1, seed=10_002, progress=False)
+
+
+BENCHMARL_MODELS = sorted((Path(__file__).resolve().parents[1] / "models").glob("benchmarl_*.pt"))
+
+
+@pytest.mark.parametrize("model", BENCHMARL_MODELS, ids=[m.stem for m in BENCHMARL_MODELS])
+def test_committed_benchmarl_policies_reproduce_their_evaluation(model):
+    """Each committed BenchMARL policy (≤ 5 MB, sidecar with training worlds below the held-out
+    seeds) re-flies the first episodes of its committed held-out evaluation."""
+    import csv
+    import json
+
+    from swarm_env.evaluate import evaluate
+
+    assert model.stat().st_size <= 5 * 2**20
+    meta = json.loads(model.with_name(model.stem + ".swarm.json").read_text())
+    assert all(hi < 1_000_000 for _, hi in meta["train_world_seeds"])
+    root = model.parents[1] / "docs" / "results" / "learned" / model.stem
+    rows = list(csv.DictReader((root / f"eval_{model.stem}.csv").open()))
+    assert len(rows) == 100 and int(rows[0]["seed"]) == 1_000_000
+    got = evaluate(f"benchmarl:{model}", "random", episodes=2, seed=1_000_000, progress=False)
+    for want, have in zip(rows[:2], got, strict=True):
+        assert int(want["collisions"]) == have["collisions"]
+        assert int(want["survivors"]) == have["survivors"]
+        assert float(want["formation_rms_m"]) == pytest.approx(have["formation_rms_m"], rel=1e-3, abs=1e-3)

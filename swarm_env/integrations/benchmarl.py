@@ -20,8 +20,9 @@ A run (docs: "Use it with your library" has one with a small budget)::
 Needs ``benchmarl`` (``pip install 'swarm-env[marl]'``). Each task's YAML
 (``swarm_env/integrations/benchmarl_conf/<task>.yaml``) holds top-level
 :class:`~swarm_env.config.ScenarioConfig` overrides (empty: the preset as it is). The env is
-:class:`~swarm_env.integrations.torchrl.SwarmTorchEnv` with BenchMARL's ``num_envs`` worlds; the
-task's state (``"state"``) feeds centralised critics.
+:class:`~swarm_env.integrations.torchrl.SwarmTorchEnv` with BenchMARL's ``num_envs`` worlds,
+keyed by the experiment seed as the evaluation protocol keys training worlds (:func:`world_seed`);
+the task's state (``"state"``) feeds centralised critics.
 
 **Crashed drones.** BenchMARL's losses average over every agent row, so the rows of drones that
 sat out after a crash would enter them with zero observations. :func:`masked` returns the same
@@ -51,10 +52,20 @@ except ImportError as e:  # pragma: no cover - exercised without the marl extra
     raise ImportError("swarm_env.integrations.benchmarl needs benchmarl: pip install 'swarm-env[marl]'") from e
 
 from swarm_env.integrations.torchrl import GROUP, SwarmTorchEnv
+from swarm_env.protocol import MAX_TRAINING_SEED, TRAIN_SEED_STRIDE
 
 __all__ = ["SwarmTask", "SwarmTaskClass", "masked"]
 
 CONF = Path(__file__).parent / "benchmarl_conf"
+
+
+def world_seed(seed: int | None) -> int:
+    """The first world seed of BenchMARL's experiment seed: a training seed t (0–99) keys its
+    worlds by the evaluation protocol, t · 10,000 + e (:func:`swarm_env.protocol.train_world_seeds`),
+    so they stay below the held-out seeds; any other seed is used as it is."""
+    if seed is not None and 0 <= seed <= MAX_TRAINING_SEED:
+        return seed * TRAIN_SEED_STRIDE
+    return seed or 0
 
 
 class SwarmTaskClass(TaskClass):  # type: ignore[misc]
@@ -67,7 +78,8 @@ class SwarmTaskClass(TaskClass):  # type: ignore[misc]
             raise ValueError("swarm-env tasks have continuous actions only (continuous_actions=True)")
         overrides = copy.deepcopy(self.config)
         scenario = self.name.lower()
-        return lambda: SwarmTorchEnv(scenario, num_worlds=num_envs, seed=seed or 0, device=device, **overrides)
+        first = world_seed(seed)
+        return lambda: SwarmTorchEnv(scenario, num_worlds=num_envs, seed=first, device=device, **overrides)
 
     def supports_continuous_actions(self) -> bool:
         return True
