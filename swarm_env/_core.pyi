@@ -149,6 +149,10 @@ class BatchEnv:
     def reset_worlds(self, worlds: list[int]) -> npt.NDArray[np.float32]:
         """Resets the listed worlds (each continues its seed sequence); every world's observations."""
     def observations(self) -> npt.NDArray[np.float32]: ...
+    def observations_of(self, worlds: list[int]) -> npt.NDArray[np.float32]:
+        """The current observations (len(worlds), N, D) of the listed worlds."""
+    def states_of(self, worlds: list[int]) -> npt.NDArray[np.float32]:
+        """The current global states (len(worlds), S) of the listed worlds."""
     def step(
         self, actions: npt.NDArray[np.float32]
     ) -> tuple[

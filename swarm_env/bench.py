@@ -368,13 +368,20 @@ def bench_torchrl(num_worlds: int = 256, seconds: float = 2.0, n_agents: int = 1
         from swarm_env.integrations.torchrl import SwarmTorchEnv
     except ImportError:
         return None
-    torch.set_num_threads(max(1, torch.get_num_threads()))
     rows = []
-    env = SwarmTorchEnv("random", num_worlds=num_worlds, seed=0)
-    rate = _torchrl_steps_per_s(env, seconds)
+    # The simulation runs on rayon's threads; torch's own intra-op threads would spin beside
+    # them (one is enough for the random actions and the tensordict bookkeeping).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        env = SwarmTorchEnv("random", num_worlds=num_worlds, seed=0)
+        rate = _torchrl_steps_per_s(env, seconds)
+    finally:
+        torch.set_num_threads(threads)
     rows.append(
         {
             "env": "swarm_env SwarmTorchEnv (random)",
+            "torch_threads": 1,
             "worlds": num_worlds,
             "agents": env.n_drones,
             "env_steps_per_s": rate,
@@ -393,6 +400,7 @@ def bench_torchrl(num_worlds: int = 256, seconds: float = 2.0, n_agents: int = 1
     rows.append(
         {
             "env": "torchrl VmasEnv (navigation)",
+            "torch_threads": torch.get_num_threads(),
             "worlds": num_worlds,
             "agents": n_agents,
             "env_steps_per_s": vrate,

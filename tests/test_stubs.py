@@ -244,6 +244,8 @@ def _observed() -> dict[str, Any]:
     out["BatchEnv.observations"] = batch.observations()
     out["BatchEnv.end_rule"] = batch.end_rule
     out["BatchEnv.reset_worlds"] = batch.reset_worlds([1])
+    out["BatchEnv.observations_of"] = batch.observations_of([1, 0])
+    out["BatchEnv.states_of"] = batch.states_of([0])
     bexpert = _core.BatchExpert(adaptive, batch)
     out["BatchExpert.act"] = bexpert.act(batch)
     bshield = _core.BatchShield(shield_json, batch)

@@ -381,6 +381,32 @@ def rllib_training_table() -> list[str]:
     return lines
 
 
+def torchrl_table() -> list[str]:
+    """The native TorchRL env beside TorchRL's VmasEnv: median and range of the repeats."""
+    import statistics
+
+    rel = "bench/torchrl.json"
+    d = load(rel)
+    runs = d["repeats"]
+    lines = [
+        "| env (256 worlds × 12 agents, CPU, random actions through `step_and_maybe_reset`) "
+        "| torch threads | agent-steps/s, median [range of 3] |",
+        "|---|---|---|",
+    ]
+    medians = []
+    for i in range(len(runs[0])):
+        vals = [r[i]["agent_steps_per_s"] for r in runs]
+        medians.append(statistics.median(vals))
+        row = runs[0][i]
+        lines.append(
+            f"| {row['env']} | {row.get('torch_threads', '–')} | {medians[-1]:,.0f} [{min(vals):,.0f}, {max(vals):,.0f}] |"
+        )
+    if len(medians) == 2:
+        lines.append(f"| ratio (medians) | | {medians[0] / medians[1]:.0f}× |")
+    lines += ["", f"*Rendered from [`docs/results/{rel}`](docs/results/{rel}).*"]
+    return lines
+
+
 TABLES: dict[str, Callable[[], list[str]]] = {
     "bench-defaults": defaults_table,
     "bench-configurations": configurations_table,
@@ -389,4 +415,5 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "bench-soak": soak_table,
     "rllib-sampling": rllib_sampling_table,
     "rllib-training": rllib_training_table,
+    "bench-torchrl": torchrl_table,
 }

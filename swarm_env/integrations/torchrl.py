@@ -164,19 +164,28 @@ class SwarmTorchEnv(EnvBase):  # type: ignore[misc]
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
         e, n = self.num_worlds, self.n_drones
+        b = self._batch
         reset = None if tensordict is None else tensordict.get("_reset", None)
         if reset is None:
-            self._batch.reset(self._seeds)
+            b.reset(self._seeds)
             self._seeds = None
             self._mask[:] = True
+            obs = b.observations().reshape(e, n, -1)
+            state = b.states()
         else:
-            worlds = reset.reshape(e).cpu().numpy()
-            fresh = [int(w) for w in np.flatnonzero(worlds) if int(w) not in self._ended]
+            # A partial reset: TorchRL keeps the input's values where "_reset" is False, so only
+            # the reset worlds' rows are filled (the rest of the buffers is never read).
+            worlds = [int(w) for w in np.flatnonzero(reset.reshape(e).cpu().numpy())]
+            fresh = [w for w in worlds if w not in self._ended]
             if fresh:
-                self._batch.reset_worlds(fresh)
+                b.reset_worlds(fresh)
             self._mask[worlds] = True
+            obs = np.empty((e, n, b.obs_dim), dtype=np.float32)
+            state = np.empty((e, b.state_dim), dtype=np.float32)
+            if worlds:
+                obs[worlds] = b.observations_of(worlds)
+                state[worlds] = b.states_of(worlds)
         self._ended = set()
-        obs = self._batch.observations().reshape(e, n, -1)
         false_world = torch.zeros((e, 1), dtype=torch.bool, device=self.device)
         false_agent = torch.zeros((e, n, 1), dtype=torch.bool, device=self.device)
         return TensorDict(
@@ -192,7 +201,7 @@ class SwarmTorchEnv(EnvBase):  # type: ignore[misc]
                     batch_size=(e, n),
                     device=self.device,
                 ),
-                "state": self._tensor(self._batch.states()),
+                "state": self._tensor(state),
                 "done": false_world,
                 "terminated": false_world.clone(),
                 "truncated": false_world.clone(),

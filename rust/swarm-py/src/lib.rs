@@ -1013,6 +1013,40 @@ impl PyBatchEnv {
             .into_any())
     }
 
+    /// The current observations (len(worlds), N, D) float32 of the listed worlds.
+    fn observations_of<'py>(
+        &self,
+        py: Python<'py>,
+        worlds: Vec<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        for &e in &worlds {
+            self.check_world(e)?;
+        }
+        let (n, d) = (self.inner.n_drones(), self.inner.obs_dim());
+        let mut buf = Vec::with_capacity(worlds.len() * n * d);
+        for &e in &worlds {
+            buf.extend_from_slice(self.inner.world(e).observations());
+        }
+        Ok(PyArray1::from_vec(py, buf)
+            .reshape([worlds.len(), n, d])?
+            .into_any())
+    }
+
+    /// The current global states (len(worlds), S) float32 of the listed worlds.
+    fn states_of<'py>(&self, py: Python<'py>, worlds: Vec<usize>) -> PyResult<Bound<'py, PyAny>> {
+        for &e in &worlds {
+            self.check_world(e)?;
+        }
+        let s = self.inner.state_dim();
+        let mut buf = vec![0.0f32; worlds.len() * s];
+        for (&e, o) in worlds.iter().zip(buf.chunks_mut(s.max(1))) {
+            self.inner.world(e).write_state(o);
+        }
+        Ok(PyArray1::from_vec(py, buf)
+            .reshape([worlds.len(), s])?
+            .into_any())
+    }
+
     /// Length S of one world's global state.
     #[getter]
     fn state_dim(&self) -> usize {
