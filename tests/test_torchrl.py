@@ -117,6 +117,10 @@ def test_a_collector_runs_and_bad_input_is_a_clear_error():
     collector.shutdown()
     with pytest.raises(ValueError, match="num_worlds"):
         SwarmTorchEnv("random", num_worlds=0)
+    with pytest.raises(ValueError, match="seed"):
+        SwarmTorchEnv("random", num_worlds=4, seed=2**64 - 2)
+    with pytest.raises(TypeError, match="seed"):
+        SwarmTorchEnv("random", num_worlds=1, seed=1.5)
     with pytest.raises(ValueError, match="episode_steps"):
         SwarmTorchEnv("random", num_worlds=1, episode_steps=0)
     td = env.reset()

@@ -91,7 +91,7 @@ class SwarmTorchEnv(EnvBase):  # type: ignore[misc]
     ) -> None:
         if isinstance(num_worlds, bool) or not isinstance(num_worlds, int) or num_worlds < 1:
             raise ValueError(f"num_worlds must be an int ≥ 1, got {num_worlds!r}")
-        _check_seed(seed)
+        seed = _check_seed(seed, num_worlds)
         self.config = make_config(scenario, **overrides)
         self._batch = _core.BatchEnv(self.config.to_json(), [seed + e for e in range(num_worlds)])
         self._batch.end_rule = "all_done"
@@ -155,7 +155,7 @@ class SwarmTorchEnv(EnvBase):  # type: ignore[misc]
         if seed is None:
             self._seeds = None
             return
-        _check_seed(seed)
+        seed = _check_seed(seed, self.num_worlds)
         self._seeds = [seed + e for e in range(self.num_worlds)]
 
     def _tensor(self, array: np.ndarray) -> torch.Tensor:
