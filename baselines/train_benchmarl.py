@@ -36,6 +36,36 @@ from swarm_env.integrations.benchmarl_policy import write_sidecar
 ALGORITHMS = {"mappo": MappoConfig, "ippo": IppoConfig, "masac": MasacConfig}
 
 
+def experiment_config(
+    worlds: int,
+    batches: int,
+    minibatch_iters: int = 4,
+    minibatches: int = 4,
+    optimizer_steps: int = 64,
+    train_batch: int = 512,
+) -> ExperimentConfig:
+    """BenchMARL's experiment defaults sized for the CPU: ``batches`` collections of ``worlds``
+    whole episodes (160 steps), no evaluation during training, no loggers, no checkpoints."""
+    cfg = ExperimentConfig.get_from_yaml()
+    cfg.sampling_device = cfg.train_device = cfg.buffer_device = "cpu"
+    frames_per_batch = worlds * 160
+    cfg.max_n_frames = batches * frames_per_batch
+    cfg.on_policy_n_envs_per_worker = cfg.off_policy_n_envs_per_worker = worlds
+    cfg.on_policy_collected_frames_per_batch = cfg.off_policy_collected_frames_per_batch = frames_per_batch
+    cfg.on_policy_n_minibatch_iters = minibatch_iters
+    cfg.on_policy_minibatch_size = frames_per_batch // minibatches
+    cfg.off_policy_n_optimizer_steps = optimizer_steps
+    cfg.off_policy_train_batch_size = train_batch
+    cfg.off_policy_init_random_frames = 0
+    cfg.evaluation = False
+    cfg.loggers = []
+    cfg.create_json = False
+    cfg.checkpoint_interval = 0
+    cfg.checkpoint_at_end = False
+    cfg.save_folder = tempfile.mkdtemp(prefix="benchmarl_")
+    return cfg
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--algorithm", choices=sorted(ALGORITHMS), required=True)
@@ -52,25 +82,10 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out) / name
     out.mkdir(parents=True, exist_ok=True)
 
-    cfg = ExperimentConfig.get_from_yaml()
-    cfg.sampling_device = cfg.train_device = cfg.buffer_device = "cpu"
     frames_per_batch = args.worlds * 160
     n_drones = 12
     batches = max(1, round(args.agent_steps / (frames_per_batch * n_drones)))
-    cfg.max_n_frames = batches * frames_per_batch
-    cfg.on_policy_n_envs_per_worker = cfg.off_policy_n_envs_per_worker = args.worlds
-    cfg.on_policy_collected_frames_per_batch = cfg.off_policy_collected_frames_per_batch = frames_per_batch
-    cfg.on_policy_n_minibatch_iters = 4
-    cfg.on_policy_minibatch_size = frames_per_batch // 4
-    cfg.off_policy_n_optimizer_steps = 64
-    cfg.off_policy_train_batch_size = 512
-    cfg.off_policy_init_random_frames = 0
-    cfg.evaluation = False
-    cfg.loggers = []
-    cfg.create_json = False
-    cfg.checkpoint_interval = 0
-    cfg.checkpoint_at_end = False
-    cfg.save_folder = tempfile.mkdtemp(prefix="benchmarl_")
+    cfg = experiment_config(args.worlds, batches)
     overrides = {} if args.no_conflict_features else {"observation": ObservationConfig(conflict_features=True)}
     task = SwarmTask.RANDOM.get_task(config=overrides)
     mlp = MlpConfig.get_from_yaml()

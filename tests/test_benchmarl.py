@@ -1,7 +1,6 @@
 """The BenchMARL task: MAPPO, IPPO and MASAC run on the presets through the native TorchRL env,
 their losses averaged over the drones that acted (the mask)."""
 
-import tempfile
 from pathlib import Path
 
 import pytest
@@ -11,31 +10,28 @@ torch = require("torch")
 require("benchmarl")
 
 from benchmarl.algorithms import IppoConfig, MappoConfig, MasacConfig  # noqa: E402
-from benchmarl.experiment import Experiment, ExperimentConfig  # noqa: E402
+from benchmarl.experiment import Experiment  # noqa: E402
 from benchmarl.models.mlp import MlpConfig  # noqa: E402
 
 from swarm_env.integrations.benchmarl import SwarmTask, _masked_mean, masked  # noqa: E402
 
 
+def _train_script():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "train_benchmarl", Path(__file__).resolve().parents[1] / "baselines" / "train_benchmarl.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def _config(worlds=4):
-    cfg = ExperimentConfig.get_from_yaml()
-    cfg.sampling_device = cfg.train_device = cfg.buffer_device = "cpu"
-    frames = worlds * 160
-    cfg.max_n_frames = 3 * frames
-    cfg.on_policy_collected_frames_per_batch = cfg.off_policy_collected_frames_per_batch = frames
-    cfg.on_policy_n_envs_per_worker = cfg.off_policy_n_envs_per_worker = worlds
-    cfg.on_policy_n_minibatch_iters = 1
-    cfg.on_policy_minibatch_size = frames // 2
-    cfg.off_policy_n_optimizer_steps = 4
-    cfg.off_policy_train_batch_size = 256
-    cfg.off_policy_init_random_frames = 0
-    cfg.evaluation = False
-    cfg.loggers = []
-    cfg.create_json = False
-    cfg.checkpoint_interval = 0
-    cfg.checkpoint_at_end = False
-    cfg.save_folder = tempfile.mkdtemp()
-    return cfg
+    """Three collections of ``worlds`` episodes, with the training script's CPU sizing."""
+    return _train_script().experiment_config(
+        worlds, 3, minibatch_iters=1, minibatches=2, optimizer_steps=4, train_batch=256
+    )
 
 
 @pytest.mark.parametrize("algorithm", [MappoConfig, IppoConfig, MasacConfig], ids=["MAPPO", "IPPO", "MASAC"])
@@ -79,16 +75,11 @@ def test_training_script_saves_a_policy_that_evaluate_flies(tmp_path):
     """baselines/train_benchmarl.py end to end at a tiny budget: the saved policy and its
     sidecar fly as ``benchmarl:PATH`` in ``evaluate`` (deterministic: the same episode twice),
     and an evaluation on its training worlds is refused by the protocol."""
-    import importlib.util
     import json
 
     from swarm_env.evaluate import evaluate
 
-    spec = importlib.util.spec_from_file_location(
-        "train_benchmarl", Path(__file__).resolve().parents[1] / "baselines" / "train_benchmarl.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _train_script()
     args = ["--algorithm", "ippo", "--seed", "1", "--agent-steps", "15360", "--worlds", "4"]
     assert mod.main([*args, "--eval-episodes", "2", "--out", str(tmp_path)]) == 0
     run = tmp_path / "benchmarl_ippo_s1"
