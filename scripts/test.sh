@@ -7,9 +7,9 @@
 # here), with uv (scripts/_install.sh); needs only cargo and python3 on PATH.
 # Then a second environment, ./.venv-rllib, with Ray RLlib (ray[rllib] 2.61 pins gymnasium
 # 1.2.2, the oldest gymnasium the package supports; the first environment resolves the newest,
-# 1.4): there tests/test_rllib.py (a real 2-node Ray cluster) and tests/test_rllib_hosts.py (a
-# head and a worker on two hosts: network namespaces, root) are required, in the first they are
-# skipped with that reason. The second venv is held to the first's torch, which uv hard-links
+# 1.4) and Tianshou (it pins pandas < 3): there tests/test_rllib.py (a real 2-node Ray
+# cluster), tests/test_rllib_hosts.py (a head and a worker on two hosts: network namespaces,
+# root) and the Tianshou tests are required, in the first they are skipped with that reason. The second venv is held to the first's torch, which uv hard-links
 # from its cache: torch and its CUDA wheels (≈ 3.1 GB) are downloaded and stored once.
 # What the second environment re-runs — the whole pytest suite, decided on measurement: the
 # Rust core is tested once, in the first (cargo test; the hypothesis properties at their
@@ -89,7 +89,7 @@ if [ "${SWARM_ENV_SKIP_RLLIB_ENV:-0}" != "1" ]; then
   trap 'rm -f "$constraints"' EXIT
   "$PY" -c 'import importlib.metadata as m; print("torch==" + m.version("torch"))' >"$constraints"
   swarm_rllib_python
-  swarm_install "test,bench,rl,marl,replay,rllib" -c "$constraints"
+  swarm_install "test,bench,rl,marl,replay,rllib,tianshou" -c "$constraints"
   "$PY" -c 'import gymnasium; v = gymnasium.__version__; assert v.startswith("1.2."), f"expected gymnasium 1.2.x, got {v}"'
   # The RLlib tests (a real 2-node cluster; tests/test_rllib_hosts.py: a head and a worker in
   # two network namespaces, made with iproute2's `ip netns` as root — CI runs as root, and

@@ -1,6 +1,6 @@
 """The code on docs/libraries.md ("Use it with your library") runs: every Python block is executed
 in a fresh namespace, in page order, with its section's libraries required (a missing one fails
-under SWARM_ENV_REQUIRE_ALL=1, as in CI; RLlib only in the Ray environment)."""
+under SWARM_ENV_REQUIRE_ALL=1, as in CI; RLlib and Tianshou only in the Ray environment)."""
 
 import re
 from pathlib import Path
@@ -10,11 +10,14 @@ from _support import require, require_rllib
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "libraries.md"
 # The libraries each section's snippets need (the first module is imported to check).
+# Those of SECOND_ENV live in scripts/test.sh's second venv (.venv-rllib) only.
+SECOND_ENV = {"ray.rllib", "tianshou"}
 NEEDS = {
     "Stable-Baselines3": ["stable_baselines3"],
     "TorchRL (native)": ["torchrl"],
     "BenchMARL": ["benchmarl"],
     "skrl": ["skrl", "torch"],
+    "Tianshou": ["tianshou", "torch"],
     "A CleanRL-style loop on the batch": [],
     "RLlib": ["ray.rllib"],
 }
@@ -38,7 +41,7 @@ def test_every_section_with_code_is_known():
 @pytest.mark.parametrize(("title", "code"), _snippets(), ids=[t for t, _ in _snippets()])
 def test_snippet_runs(title, code):
     for module in NEEDS[title]:
-        if module.startswith("ray"):
+        if module in SECOND_ENV:
             require_rllib(module)
         else:
             require(module)
