@@ -57,6 +57,13 @@ phase "cargo test (swarm-core)"
 cargo test --locked
 
 phase "pytest"
+# Debian's Chromium for tests/test_replay_viewer.py (a replay in Rerun's web viewer, screenshotted
+# headless); as root with apt-get (CI) it is installed when missing, else the test needs it on PATH.
+if ! command -v chromium >/dev/null 2>&1 && [ "$(id -u)" -eq 0 ] && command -v apt-get >/dev/null 2>&1; then
+  echo "== chromium (for tests/test_replay_viewer.py) is missing: installing it (apt-get) =="
+  apt-get update
+  DEBIAN_FRONTEND=noninteractive apt-get install -y chromium
+fi
 # Optional dependencies must be present here: a missing one fails instead of skipping.
 export SWARM_ENV_REQUIRE_ALL=1
 export MPLBACKEND=Agg

@@ -71,6 +71,7 @@ from swarm_env.plots import GROUP_NAMES
 
 if TYPE_CHECKING:
     import rerun as rr
+    import rerun.blueprint as rrb
 
     from swarm_env import _core
 
@@ -79,6 +80,8 @@ Trace = Mapping[str, npt.NDArray[Any]]
 or :meth:`EnvRecorder.trace`); see :func:`write_recording` for the keys it reads."""
 
 #: The subgroups' colours (RGB; matplotlib's tab colours, as :data:`swarm_env.plots.GROUP_COLORS`).
+# The recordings' application id (a blueprint applies to the recordings of its id).
+APPLICATION_ID = "swarm-env"
 GROUP_RGB = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75), (188, 189, 34))
 #: The class id of crashed drones (``world/drones``; subgroup g has class id g).
 CRASHED_CLASS = 65535
@@ -197,6 +200,40 @@ def _markdown(title: str, metrics: Mapping[str, Any] | None) -> str:
     return "\n".join(lines)
 
 
+def swarm_blueprint(start: npt.ArrayLike, *, view_only: bool = False) -> rrb.Blueprint:
+    """The recordings' layout: the 3-D view beside the metric series, the events and the
+    episode's document. Its camera starts behind the swarm's first position ``start`` (m,
+    world frame), to its right, and follows the drones (the obstacles start ≈ 100 m away: a view
+    fitted to everything shows dots). ``view_only``: the 3-D view alone, every panel collapsed
+    (for screenshots)."""
+    import rerun.blueprint as rrb
+
+    start = np.asarray(start, np.float64)
+    view = rrb.Spatial3DView(
+        origin="/world",
+        name="swarm (x forward, y left, z up; m)",
+        eye_controls=rrb.EyeControls3D(
+            position=start + np.array([-22.0, -24.0, 12.0]),
+            look_target=start,
+            tracking_entity="/world/drones",
+        ),
+    )
+    if view_only:
+        return rrb.Blueprint(view, collapse_panels=True)
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            view,
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="/metrics", name="distances (m)"),
+                rrb.TimeSeriesView(origin="/status", name="phase, PSO runs, crashed drones"),
+                rrb.TextLogView(origin="/events", name="events"),
+                rrb.TextDocumentView(origin="/episode", name="episode"),
+            ),
+            column_shares=[3, 2],
+        ),
+    )
+
+
 def write_recording(
     path: str | Path,
     trace: Trace,
@@ -219,7 +256,6 @@ def write_recording(
     (the episode's) goes into the ``episode`` document; ``title`` names the recording."""
     require_rerun()
     import rerun as rr
-    import rerun.blueprint as rrb
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -232,19 +268,9 @@ def write_recording(
     per = max(n // max(g_n, 1), 1)
     group = np.minimum(np.arange(n) // per, g_n - 1)
 
-    rec = rr.RecordingStream("swarm-env")
-    blueprint = rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin="/world", name="swarm (x forward, y left, z up; m)"),
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin="/metrics", name="distances (m)"),
-                rrb.TimeSeriesView(origin="/status", name="phase, PSO runs, crashed drones"),
-                rrb.TextLogView(origin="/events", name="events"),
-                rrb.TextDocumentView(origin="/episode", name="episode"),
-            ),
-            column_shares=[3, 2],
-        ),
-    )
+    rec = rr.RecordingStream(APPLICATION_ID)
+    start = drones[0][alive[0]].mean(axis=0) if alive[0].any() else drones[0].mean(axis=0)
+    blueprint = swarm_blueprint(start)
     rec.save(path, default_blueprint=blueprint)
     rec.send_recording_name(title)
     _log_static(rec, scenario, g_n, title, metrics)
@@ -364,17 +390,17 @@ def _log_frames(
     for k in range(len(t)):
         _set_time(rec, k, float(t[k]))
         cls = np.where(alive[k], group, CRASHED_CLASS)
-        rec.log("world/drones", rr.Points3D(drones[k], radii=r_drone, class_ids=cls))
+        rec.log("world/drones", rr.Points3D(drones[k], radii=r_drone, class_ids=cls, show_labels=False))
         if slots is not None:
             rec.log("world/formation/slots", rr.Points3D(slots[k], radii=0.1, colors=SLOT_RGB))
             if shift is not None:
                 targets = slots[k] + shift[k][group]
-                rec.log("world/formation/targets", rr.Points3D(targets, radii=0.15, class_ids=group))
+                rec.log("world/formation/targets", rr.Points3D(targets, radii=0.15, class_ids=group, show_labels=False))
         if plans is not None:
             ok = np.all(np.isfinite(plans[k]), axis=(1, 2))
             # One array is Rerun's fast path; a list keeps an empty strip where a plan is missing.
             strips = plans[k] if ok.all() else [p if o else np.zeros((0, 3)) for p, o in zip(plans[k], ok)]
-            rec.log("world/mpc_plans", rr.LineStrips3D(strips, radii=0.04, class_ids=group))
+            rec.log("world/mpc_plans", rr.LineStrips3D(strips, radii=0.04, class_ids=group, show_labels=False))
         if obstacles is not None:
             rec.log(
                 "world/obstacles",
