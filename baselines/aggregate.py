@@ -6,7 +6,9 @@
 
 Each argument is LABEL=GLOB (one evaluation summary JSON per training seed, all on the same
 held-out scenarios); an expert's single summary (no training seed) is a group of one and gets
-the Wilson interval of its pooled collision rate instead. Prints the README's markdown table.
+the Wilson interval of its collision rate instead; a group of runs also gets its pooled count
+(colliding episodes of all its episodes) with that count's Wilson interval. Prints the README's
+markdown table.
 """
 
 from __future__ import annotations
@@ -57,6 +59,11 @@ def aggregate(label: str, paths: list[str]) -> dict[str, Any]:
         s = summaries[0]
         k = round(s["collision_rate"] * s["episodes"])
         out["collision_rate"]["wilson95"] = list(wilson(k, s["episodes"]))
+    else:
+        # Every run's episodes pooled: colliding episodes of all episodes, with its Wilson interval.
+        k = sum(round(s["collision_rate"] * s["episodes"]) for s in summaries)
+        n = sum(s["episodes"] for s in summaries)
+        out["collision_rate"]["pooled"] = {"colliding": k, "episodes": n, "wilson95": list(wilson(k, n))}
     return out
 
 
@@ -65,7 +72,12 @@ def cell(entry: dict[str, Any], fmt: str) -> str:
     if not math.isfinite(m):
         return "–"
     if entry.get("n", 0) >= 2 and math.isfinite(entry.get("half_width", math.nan)):
-        return f"{fmt.format(m)} ± {fmt.format(entry['half_width'])}"
+        text = f"{fmt.format(m)} ± {fmt.format(entry['half_width'])}"
+        if "pooled" in entry:
+            p = entry["pooled"]
+            lo, hi = p["wilson95"]
+            text += f" ({p['colliding']:,} / {p['episodes']:,}: [{fmt.format(lo)}, {fmt.format(hi)}])"
+        return text
     if "wilson95" in entry:
         lo, hi = entry["wilson95"]
         return f"{fmt.format(m)} [{fmt.format(lo)}, {fmt.format(hi)}]"

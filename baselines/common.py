@@ -13,6 +13,7 @@ import numpy as np
 
 from swarm_env import evaluate as ev
 from swarm_env import protocol
+from swarm_env.config import ACTION_LEVELS
 from swarm_env.integrations.sb3 import write_sidecar
 
 
@@ -20,9 +21,17 @@ def base_parser(description: str, out_default: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument(
         "--scenario",
-        choices=["paper", "random", "hard"],
+        choices=["paper", "random", "hard", "quadrotor", "field"],
         default="random",
-        help="training scenario (the final evaluation flies the held-out scenarios of `hard` for hard, else of `random`)",
+        help="training scenario (the final evaluation flies the held-out scenarios of the same preset for hard, "
+        "quadrotor and field, else of `random`)",
+    )
+    p.add_argument(
+        "--action-level",
+        choices=list(ACTION_LEVELS),
+        default=None,
+        help="DynamicsConfig.action of the training env (quadrotor only; default: the preset's, acceleration); "
+        "recorded in the sidecar and applied at evaluation",
     )
     p.add_argument(
         "--seed",
@@ -83,6 +92,11 @@ def scenario(args: argparse.Namespace):
     from swarm_env.config import make_config
 
     cfg = make_config(args.scenario)
+    level = getattr(args, "action_level", None)
+    if level is not None and level != cfg.dynamics.action:
+        if cfg.dynamics.model != "quadrotor" and level != "acceleration":
+            raise SystemExit(f"--action-level {level} needs the quadrotor (--scenario quadrotor)")
+        cfg = dataclasses.replace(cfg, dynamics=dataclasses.replace(cfg.dynamics, action=level))
     if getattr(args, "conflict_features", False):
         cfg = dataclasses.replace(cfg, observation=dataclasses.replace(cfg.observation, conflict_features=True))
     reward = reward_overrides(args)
@@ -92,9 +106,11 @@ def scenario(args: argparse.Namespace):
 
 
 def eval_scenario(args: argparse.Namespace) -> str:
-    """The preset of the final evaluation: ``hard`` for a model trained on it (its 5 obstacle
-    slots), else ``random`` (the paper scenario is a single world)."""
-    return "hard" if args.scenario == "hard" else "random"
+    """The preset of the final evaluation: ``hard``, ``quadrotor`` or ``field`` for a model
+    trained on it (``hard``'s 5 obstacle slots, the quadrotor's dynamics, the field sensing;
+    the action level comes from the sidecar), else ``random`` (the paper scenario is a single
+    world)."""
+    return args.scenario if args.scenario in ("hard", "quadrotor", "field") else "random"
 
 
 def world_seeds(args: argparse.Namespace, num_worlds: int, offset: int = 0) -> list[int]:
@@ -215,6 +231,7 @@ def finish(
         "scenario": args.scenario,
         "command": "python3 baselines/" + Path(sys.argv[0]).name + " " + " ".join(sys.argv[1:]),
         "observation": {"conflict_features": bool(getattr(args, "conflict_features", False))},
+        "dynamics": {"model": scenario(args).dynamics.model, "action": scenario(args).dynamics.action},
         **({"training_reward": reward_overrides(args)} if reward_overrides(args) else {}),
         **info,
     }

@@ -4,8 +4,9 @@
 # seconds each, docs/results/expert/heldout_100/), then aggregates the learned-policy tables from the
 # committed models' per-seed evaluations (docs/results/learned/<model>/) next to them:
 # docs/results/learned/summary.json (`random`) and docs/results/learned/summary_hard.json
-# (`hard`). The models' own evaluations come from baselines/run_all.sh (training) and
-# baselines/eval_hard.sh (`hard`).
+# (`hard`), and docs/results/learned/summary_{quadrotor,field}.json (1,000 episodes per run,
+# docs/results/expert/heldout_1000_{quadrotor,field}/). The models' own evaluations come from
+# baselines/run_all.sh (training) and baselines/eval_hard.sh (`hard`).
 #
 #   bash baselines/tables.sh
 #   EVALUATE=0 bash baselines/tables.sh   # only the aggregation, from the committed expert rows
@@ -19,6 +20,14 @@ if [ "${EVALUATE:-1}" != "0" ]; then
   done
   for p in pso-mpc pso-mpc-legacy; do
     swarm-env evaluate --policy "$p" --scenario hard --episodes "$EP" --quiet --out "$OUT" >/dev/null
+  done
+  # The quadrotor's and the field's tables: 1,000 held-out episodes per run (seeds
+  # 1,000,000–1,000,999).
+  for s in quadrotor field; do
+    for p in pso-mpc pso-mpc-paper; do
+      swarm-env evaluate --policy "$p" --scenario "$s" --episodes 1000 --quiet \
+        --out "docs/results/expert/heldout_1000_$s" >/dev/null
+    done
   done
 fi
 
@@ -65,3 +74,16 @@ python3 baselines/aggregate.py \
   "PPO trained on hard + shield=$L/ppo_hard_s*/eval_ppo_hard_shielded.json" \
   "PPO trained on hard, reward margin 3 m + shield=$L/ppo_hard_margin3_s*/eval_ppo_hard_margin3_shielded.json" \
   --json docs/results/learned/summary_hard.json
+Q=docs/results/expert/heldout_1000_quadrotor
+python3 baselines/aggregate.py \
+  "adaptive expert (\`pso-mpc\`)=$Q/eval_pso-mpc_quadrotor_1000ep_seed1000000.json" \
+  "paper expert (\`pso-mpc-paper\`)=$Q/eval_pso-mpc-paper_quadrotor_1000ep_seed1000000.json" \
+  "PPO, training reward margin 3 m (acceleration commands)=$L/ppo_quadrotor_margin3_s*/eval_ppo_quadrotor_margin3.json" \
+  "PPO, training reward margin 3 m (body rates and thrust)=$L/ppo_quadrotor_rates_margin3_s*/eval_ppo_quadrotor_rates_margin3.json" \
+  --json docs/results/learned/summary_quadrotor.json
+F=docs/results/expert/heldout_1000_field
+python3 baselines/aggregate.py \
+  "adaptive expert (\`pso-mpc\`)=$F/eval_pso-mpc_field_1000ep_seed1000000.json" \
+  "paper expert (\`pso-mpc-paper\`)=$F/eval_pso-mpc-paper_field_1000ep_seed1000000.json" \
+  "PPO, training reward margin 3 m=$L/ppo_field_margin3_s*/eval_ppo_field_margin3.json" \
+  --json docs/results/learned/summary_field.json

@@ -118,8 +118,8 @@ def screenshot(rrd: Path, out: Path, n_groups: int, timeout: float = 90.0, chrom
             [str(rerun), "--serve-web", "--web-viewer-port", str(web), "--port", str(grpc), str(rrd), str(view)],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
-            # `rerun` is a Python launcher that starts the viewer's binary as its child: a session
-            # of their own lets the cleanup stop both.
+            # `rerun` is a Python launcher that starts the viewer's binary as its child: a process
+            # group of their own (setsid) lets the cleanup stop both.
             start_new_session=True,
         )
         try:

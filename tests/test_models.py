@@ -34,10 +34,11 @@ def test_model_reproduces_its_first_evaluation_episodes(model):
     name = model.stem.rsplit("_s", 1)[0]  # ppo_s0 → ppo
     table = ROOT / "docs" / "results" / "learned" / model.stem / f"eval_{name}.csv"
     rows = list(csv.DictReader(table.open()))
-    assert len(rows) == 100 and int(rows[0]["seed"]) == 1_000_000
-    # Models trained on `hard` (5 obstacle slots) were evaluated there, the others on `random`.
+    assert len(rows) in (100, 1000) and int(rows[0]["seed"]) == 1_000_000
+    # Models trained on `hard` (5 obstacle slots), `quadrotor` or `field` were evaluated there
+    # (at the action level of their sidecar), the others on `random`.
     meta = json.loads(model.with_name(model.name.removesuffix(".zip") + ".swarm.json").read_text())
-    scenario = "hard" if meta.get("scenario") == "hard" else "random"
+    scenario = meta["scenario"] if meta.get("scenario") in ("hard", "quadrotor", "field") else "random"
     got = evaluate.evaluate(f"sb3:{model}", scenario, episodes=2, seed=1_000_000, progress=False)
     for want, have in zip(rows[:2], got):
         assert int(want["collisions"]) == have["collisions"]

@@ -377,3 +377,41 @@ def test_ppo_trains_and_evaluates_on_hard(tmp_path):
     meta = json.loads((tmp_path / "ppo.swarm.json").read_text())
     assert meta["scenario"] == "hard" and meta["local_obs_dim"] == 7 + 3 + 7 * 4 + 10 * 5
     assert json.loads((tmp_path / "eval_ppo.json").read_text())["episodes"] == 1
+
+
+def test_ppo_on_the_quadrotor_at_body_rates_records_and_applies_the_action_level(tmp_path):
+    """--scenario quadrotor --action-level body_rates_thrust: 4 action entries, the level in the
+    sidecar, the final evaluation on `quadrotor` at that level; a point-mass scenario refuses
+    the model (and the flag) with a message naming the level."""
+    import stable_baselines3
+
+    from swarm_env.evaluate import evaluate
+
+    common = ["--timesteps", "1500", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    r = run(
+        "train_ppo.py",
+        *common,
+        "--scenario",
+        "quadrotor",
+        "--action-level",
+        "body_rates_thrust",
+        "--eval-episodes",
+        "1",
+        "--out",
+        str(tmp_path),
+    )
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((tmp_path / "ppo.swarm.json").read_text())
+    assert meta["scenario"] == "quadrotor"
+    assert meta["dynamics"] == {"model": "quadrotor", "action": "body_rates_thrust"}
+    model = stable_baselines3.PPO.load(tmp_path / "ppo.zip", device="cpu")
+    assert model.action_space.shape == (4,)
+    assert json.loads((tmp_path / "eval_ppo.json").read_text())["episodes"] == 1
+    rows = evaluate(f"sb3:{tmp_path / 'ppo.zip'}", "quadrotor", episodes=1, seed=1_000_000, progress=False)
+    assert len(rows) == 1 and np.isfinite(rows[0]["formation_rms_m"])
+    with pytest.raises(ValueError, match=r"body_rates_thrust.*needs the quadrotor"):
+        evaluate(f"sb3:{tmp_path / 'ppo.zip'}", "random", episodes=1, seed=1_000_000, progress=False)
+    r = run(
+        "train_ppo.py", *common, "--action-level", "motor_speeds", "--eval-episodes", "0", "--out", str(tmp_path / "x")
+    )
+    assert r.returncode != 0 and "needs the quadrotor" in r.stderr

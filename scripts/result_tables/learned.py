@@ -34,4 +34,6 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "learned": lambda: _learned("learned/summary.json", COMPACT),
     "learned-full": lambda: _learned("learned/summary.json", ALL),
     "learned-hard-full": lambda: _learned("learned/summary_hard.json", ALL),
+    "learned-quadrotor": lambda: _learned("learned/summary_quadrotor.json", ALL),
+    "learned-field": lambda: _learned("learned/summary_field.json", ALL),
 }

@@ -157,11 +157,22 @@ class EpisodeRunner:
     missing_sidecar: str | None = None
 
     def scenario(self, cfg: ScenarioConfig) -> ScenarioConfig:
-        """``cfg`` with the observation options the policy was trained with (sidecar)."""
+        """``cfg`` with the observation options and the action level the policy was trained
+        with (sidecar: ``observation.conflict_features``, ``dynamics.action``). A level other
+        than ``acceleration`` needs the quadrotor: on a point-mass scenario it is refused with
+        ``ValueError``."""
         want = bool(self.meta.get("observation", {}).get("conflict_features", False))
-        if cfg.observation.conflict_features == want:
-            return cfg
-        return dataclasses.replace(cfg, observation=dataclasses.replace(cfg.observation, conflict_features=want))
+        if cfg.observation.conflict_features != want:
+            cfg = dataclasses.replace(cfg, observation=dataclasses.replace(cfg.observation, conflict_features=want))
+        level = self.meta.get("dynamics", {}).get("action")
+        if level is not None and level != cfg.dynamics.action:
+            if cfg.dynamics.model != "quadrotor" and level != "acceleration":
+                raise ValueError(
+                    f"the policy was trained at dynamics.action = {level!r}, which needs the quadrotor; the scenario "
+                    f"flies the {cfg.dynamics.model} (e.g. --scenario quadrotor){self._note()}"
+                )
+            cfg = dataclasses.replace(cfg, dynamics=dataclasses.replace(cfg.dynamics, action=str(level)))
+        return cfg
 
     def start(self, core: Any) -> Decide:
         """The decision function for one episode of ``core`` (a ``_core.CoreEnv``, reset)."""
