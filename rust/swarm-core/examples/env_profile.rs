@@ -1,12 +1,12 @@
 //! Core env step timing for profiling (also the run used under perf / callgrind): the `large`
 //! family with uniformly random actions, one thread, thread CPU time per drone-step.
-//! `cargo run --release --example env_profile -- [groups=300] [steps=400] [grid|all_pairs] [batch worlds=0] [position|range_bearing]`
+//! `cargo run --release --example env_profile -- [groups=300] [steps=400] [grid|all_pairs] [batch worlds=0] [position|range_bearing|quadrotor]`
 //! (`groups` diamonds of 4 drones: 3 → 12 drones, 30 → 120, 300 → 1,200). The env resets
 //! when its episode is done, as `swarm-env bench` does. With `batch worlds` > 0 a
 //! `BatchEnv` of that many worlds is stepped instead (sequentially, on this thread). The last
 //! argument picks the sensor model (`range_bearing`: the field sensors and the tracker at
-//! their defaults).
-use swarm_core::config::SensorModel;
+//! their defaults) or, with `quadrotor`, the rigid-body dynamics (position sensing).
+use swarm_core::config::{DynamicsModel, SensorModel};
 use swarm_core::env::batch::BatchEnv;
 use swarm_core::env::Status;
 use swarm_core::world::spatial::PairSearch;
@@ -31,8 +31,10 @@ fn main() {
     };
     let worlds: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(0);
     let mut cfg = ScenarioConfig::large_with(groups);
-    if args.get(5).map(String::as_str) == Some("range_bearing") {
-        cfg.sensor.model = SensorModel::RangeBearing;
+    match args.get(5).map(String::as_str) {
+        Some("range_bearing") => cfg.sensor.model = SensorModel::RangeBearing,
+        Some("quadrotor") => cfg.dynamics.model = DynamicsModel::Quadrotor,
+        _ => {}
     }
     let n = cfg.n_drones();
     // xorshift64*: deterministic uniform actions in [-1, 1].

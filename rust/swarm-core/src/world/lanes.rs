@@ -43,6 +43,20 @@ impl Real for f64 {
     }
 }
 
+/// `[f(0), f(1), f(2), f(3)]`, inlined: `<[T; N]>::map` goes through `try_map`, which the
+/// compiler may leave out of line — out of the AVX2 function the quadrotor step runs in, at
+/// the baseline instruction set and a call per array.
+#[inline(always)]
+pub fn arr4<B>(f: impl Fn(usize) -> B) -> [B; 4] {
+    [f(0), f(1), f(2), f(3)]
+}
+
+/// `a.map(f)` for a 4-array, inlined (see [`arr4`]).
+#[inline(always)]
+pub fn map4<A: Copy, B>(a: [A; 4], f: impl Fn(A) -> B) -> [B; 4] {
+    [f(a[0]), f(a[1]), f(a[2]), f(a[3])]
+}
+
 /// [`LANES`] drones' values of one quantity.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Lanes(pub [f64; LANES]);
@@ -71,7 +85,7 @@ impl Neg for Lanes {
     type Output = Lanes;
     #[inline(always)]
     fn neg(self) -> Lanes {
-        Lanes(self.0.map(|x| -x))
+        Lanes(map4(self.0, |x| -x))
     }
 }
 
@@ -82,7 +96,7 @@ impl Real for Lanes {
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
-        Lanes(self.0.map(f64::sqrt))
+        Lanes(map4(self.0, f64::sqrt))
     }
     #[inline(always)]
     fn max(self, o: Self) -> Self {

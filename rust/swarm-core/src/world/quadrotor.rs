@@ -27,7 +27,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::lanes::{Lanes, Real, LANES, M3, V3};
+use super::lanes::{arr4, map4, Lanes, Real, LANES, M3, V3};
 use crate::config::{ActionLevel, QuadrotorParams};
 
 /// The state of one quadrotor beyond its position and velocity.
@@ -135,8 +135,8 @@ impl<T: Real> QState<T> {
     /// self + h·d.
     #[inline(always)]
     fn plus(&self, d: &Self, h: T) -> Self {
-        let q = [0, 1, 2, 3].map(|i| self.q[i] + h * d.q[i]);
-        let eta = [0, 1, 2, 3].map(|i| self.eta[i] + h * d.eta[i]);
+        let q = arr4(|i| self.q[i] + h * d.q[i]);
+        let eta = arr4(|i| self.eta[i] + h * d.eta[i]);
         Self {
             p: self.p.plus(d.p.scale(h)),
             v: self.v.plus(d.v.scale(h)),
@@ -252,7 +252,7 @@ impl QuadModel {
             },
             ActionLevel::MotorSpeeds => {
                 let [lo, hi] = p.rotor_speed_limits_radps;
-                InnerCommand::MotorSpeeds([0, 1, 2, 3].map(|i| lo + 0.5 * (c(i) + 1.0) * (hi - lo)))
+                InnerCommand::MotorSpeeds(arr4(|i| lo + 0.5 * (c(i) + 1.0) * (hi - lo)))
             }
         }
     }
@@ -356,18 +356,18 @@ impl QuadModel {
             let chunk = &chunk[..len];
             // A short last chunk repeats its first drone in the spare lanes (discarded).
             let lane = |l: usize| if l < chunk.len() { chunk[l] } else { chunk[0] };
-            let pick = |f: &dyn Fn(usize) -> f64| Lanes([0, 1, 2, 3].map(|l| f(lane(l))));
+            let pick = |f: &dyn Fn(usize) -> f64| Lanes(arr4(|l| f(lane(l))));
             let v3 = |f: &dyn Fn(usize) -> Vector3<f64>| {
                 V3(pick(&|i| f(i).x), pick(&|i| f(i).y), pick(&|i| f(i).z))
             };
             let mut x = QState {
                 p: v3(&|i| pos[i]),
                 v: v3(&|i| vel[i]),
-                q: [0, 1, 2, 3].map(|k| pick(&|i| att[i].q[k])),
+                q: arr4(|k| pick(&|i| att[i].q[k])),
                 w: v3(&|i| att[i].omega),
-                eta: [0, 1, 2, 3].map(|k| pick(&|i| att[i].rotor_speeds[k])),
+                eta: arr4(|k| pick(&|i| att[i].rotor_speeds[k])),
             };
-            let targets = [0, 1, 2, 3].map(|l| Target::of(&command(lane(l))));
+            let targets = arr4(|l| Target::of(&command(lane(l))));
             let target = pack_targets(&targets);
             for _ in 0..self.substeps {
                 let r = rotation(&x.q);
@@ -377,9 +377,9 @@ impl QuadModel {
             for (l, &i) in chunk.iter().enumerate() {
                 pos[i] = Vector3::new(x.p.0 .0[l], x.p.1 .0[l], x.p.2 .0[l]);
                 vel[i] = Vector3::new(x.v.0 .0[l], x.v.1 .0[l], x.v.2 .0[l]);
-                att[i].q = x.q.map(|c| c.0[l]);
+                att[i].q = map4(x.q, |c| c.0[l]);
                 att[i].omega = Vector3::new(x.w.0 .0[l], x.w.1 .0[l], x.w.2 .0[l]);
-                att[i].rotor_speeds = x.eta.map(|c| c.0[l]);
+                att[i].rotor_speeds = map4(x.eta, |c| c.0[l]);
             }
         }
     }
@@ -431,14 +431,14 @@ impl QuadModel {
         let slope = QState {
             p: cv(k1.p, k2.p, k3.p, k4.p),
             v: cv(k1.v, k2.v, k3.v, k4.v),
-            q: [0, 1, 2, 3].map(|i| comb(k1.q[i], k2.q[i], k3.q[i], k4.q[i])),
+            q: arr4(|i| comb(k1.q[i], k2.q[i], k3.q[i], k4.q[i])),
             w: cv(k1.w, k2.w, k3.w, k4.w),
-            eta: [0, 1, 2, 3].map(|i| comb(k1.eta[i], k2.eta[i], k3.eta[i], k4.eta[i])),
+            eta: arr4(|i| comb(k1.eta[i], k2.eta[i], k3.eta[i], k4.eta[i])),
         };
         let mut out = x.plus(&slope, h6);
         let q = out.q;
         let n = T::splat(1.0) / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-        out.q = q.map(|c| c * n);
+        out.q = map4(q, |c| c * n);
         out
     }
 
@@ -453,7 +453,7 @@ impl QuadModel {
         wind: V3<T>,
     ) -> QState<T> {
         let kt = T::splat(self.p.thrust_coefficient);
-        let f = x.eta.map(|e| kt * e * e);
+        let f = map4(x.eta, |e| kt * e * e);
         let thrust = f[0] + f[1] + f[2] + f[3];
         let d = self.drag_body(r.tr_mul_v(x.v));
         let force_b = V3(d.0, d.1, d.2 + thrust);
@@ -486,7 +486,7 @@ impl QuadModel {
             v: V3(acc.0, acc.1, acc.2 - T::splat(self.p.gravity_mps2)),
             q: q_dot,
             w: w_dot,
-            eta: [0, 1, 2, 3].map(|i| (eta_cmd[i] - x.eta[i]) * it),
+            eta: arr4(|i| (eta_cmd[i] - x.eta[i]) * it),
         }
     }
 
@@ -523,8 +523,10 @@ impl QuadModel {
         );
         let (lo, hi) = (T::splat(self.f_lim[0]), T::splat(self.f_lim[1]));
         let ik = T::splat(self.inv_kt);
-        [a + b - c + d, a - b - c - d, a - b + c + d, a + b + c - d]
-            .map(|f| (f.max(lo).min(hi) * ik).sqrt())
+        map4(
+            [a + b - c + d, a - b - c - d, a - b + c + d, a + b + c - d],
+            |f| (f.max(lo).min(hi) * ik).sqrt(),
+        )
     }
 
     /// The flight controller: rotor-speed commands for `target` at state `x`.
@@ -533,7 +535,7 @@ impl QuadModel {
         let (thrust, tau) = match *target {
             Target::Motors(eta) => {
                 let [lo, hi] = self.p.rotor_speed_limits_radps;
-                return eta.map(|e| e.max(T::splat(lo)).min(T::splat(hi)));
+                return map4(eta, |e| e.max(T::splat(lo)).min(T::splat(hi)));
             }
             Target::Acceleration(a) => {
                 let f = self.thrust_vector(a, x.v, r);
@@ -604,7 +606,7 @@ impl QuadModel {
 
 /// The lanes' four targets as one (all of one kind: one action level per scenario).
 fn pack_targets(t: &[Target<f64>; LANES]) -> Target<Lanes> {
-    let l = |f: &dyn Fn(&Target<f64>) -> f64| Lanes([0, 1, 2, 3].map(|k| f(&t[k])));
+    let l = |f: &dyn Fn(&Target<f64>) -> f64| Lanes(arr4(|k| f(&t[k])));
     let v =
         |f: &dyn Fn(&Target<f64>) -> V3<f64>| V3(l(&|x| f(x).0), l(&|x| f(x).1), l(&|x| f(x).2));
     match t[0] {
@@ -638,7 +640,7 @@ fn pack_targets(t: &[Target<f64>; LANES]) -> Target<Lanes> {
                 thrust: l(&|x| get(x).1),
             }
         }
-        Target::Motors(_) => Target::Motors([0, 1, 2, 3].map(|k| {
+        Target::Motors(_) => Target::Motors(arr4(|k| {
             l(&|x| match x {
                 Target::Motors(e) => e[k],
                 _ => unreachable!("one action level per scenario"),
