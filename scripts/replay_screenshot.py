@@ -169,6 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rrd", type=Path, help="a recording (default: record pso-mpc on random, seed 2,000,000)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "replay_viewer.png")
     ap.add_argument("--timeout", type=float, default=90.0, help="seconds to wait for the drones")
+    ap.add_argument("--groups", type=int, default=None, help="subgroups to wait for (default: the random preset's)")
     args = ap.parse_args(argv)
     from swarm_env import replay
     from swarm_env.config import make_config
@@ -178,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         rrd = args.rrd
         if rrd is None:
             _, rrd = replay.record_expert_episode(Path(tmp) / "ep.rrd", "random", "pso-mpc", seed=2_000_000)
-        counts = screenshot(rrd, args.out, scenario.swarm.n_groups, args.timeout)
+        counts = screenshot(rrd, args.out, args.groups or scenario.swarm.n_groups, args.timeout)
     print(f"drone discs per subgroup in the 3-D view: {counts}")
     if min(counts) == 0:
         print(f"the drones did not show within {args.timeout:g} s", file=sys.stderr)
