@@ -167,11 +167,10 @@ def _check_seed(seed: int, count: int = 1) -> None:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from swarm_env import evaluate as ev
 
-    learned = args.policy.startswith(("sb3:", "rllib:", "benchmarl:"))
+    learned = args.policy.startswith(ev.LEARNED_PREFIXES)
     if args.policy not in ev.POLICIES and not learned:
         raise UsageError(
-            f"unknown policy {args.policy!r}; expected one of {', '.join(ev.POLICIES)}, sb3:PATH.zip, "
-            "rllib:CHECKPOINT or benchmarl:PATH.pt"
+            f"unknown policy {args.policy!r}; expected one of {', '.join(ev.POLICIES)}, {ev.LEARNED_FORMS}"
         )
     if args.policy.startswith("benchmarl:") and not Path(args.policy[10:]).is_file():
         raise UsageError(f"no such policy file: {args.policy[10:]!r} (from --policy {args.policy})")
@@ -191,10 +190,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     _check_seed(args.seed, args.episodes)
     shield = None
     if args.obstacle_slots is not None and not learned:
-        raise UsageError("--obstacle-slots applies to sb3:PATH.zip, rllib:CHECKPOINT and benchmarl:PATH.pt policies")
+        raise UsageError(f"--obstacle-slots applies to {ev.LEARNED_FORMS} policies")
     if args.shield:
         if not learned:
-            raise UsageError("--shield applies to sb3:PATH.zip, rllib:CHECKPOINT and benchmarl:PATH.pt policies")
+            raise UsageError(f"--shield applies to {ev.LEARNED_FORMS} policies")
         from swarm_env.shield import SafetyShield
 
         shield = SafetyShield()

@@ -22,6 +22,10 @@ if TYPE_CHECKING:
     from swarm_env.replay import EnvRecorder
 
 POLICIES = (*EXPERT_POLICIES, "random")
+#: The prefixes of learned policies (a saved model or checkpoint after the colon).
+LEARNED_PREFIXES = ("sb3:", "rllib:", "benchmarl:")
+#: How the learned policy kinds are written, for messages.
+LEARNED_FORMS = "sb3:PATH.zip, rllib:CHECKPOINT or benchmarl:PATH.pt"
 
 #: The tracker's figures in ``metrics()`` (``range_bearing`` sensing only).
 TRACKING_KEYS = (
@@ -145,10 +149,10 @@ def evaluate(
     episodes, seed = int(episodes), int(seed)
     cfg = make_config(scenario, **overrides)
     seeds = list(range(seed, seed + episodes))
-    if shield is not None and not policy.startswith(("sb3:", "rllib:", "benchmarl:")):
-        raise ValueError("shield applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
-    if obstacle_slots is not None and not policy.startswith(("sb3:", "rllib:", "benchmarl:")):
-        raise ValueError("obstacle_slots applies to sb3:PATH.zip and rllib:CHECKPOINT policies")
+    if shield is not None and not policy.startswith(LEARNED_PREFIXES):
+        raise ValueError(f"shield applies to {LEARNED_FORMS} policies")
+    if obstacle_slots is not None and not policy.startswith(LEARNED_PREFIXES):
+        raise ValueError(f"obstacle_slots applies to {LEARNED_FORMS} policies")
     recorded: dict[int, Path] = {}
     scenario_name = scenario if isinstance(scenario, str) else "a custom scenario"
     if record is not None:
@@ -205,9 +209,7 @@ def evaluate(
                 check_disjoint(bpol.meta, seeds, f"model {policy[10:]}")
                 fn = bpol
             if fn is None:
-                raise ValueError(
-                    f"unknown policy {policy!r}; expected one of {POLICIES}, sb3:PATH.zip, rllib:CHECKPOINT or benchmarl:PATH.pt"
-                )
+                raise ValueError(f"unknown policy {policy!r}; expected one of {POLICIES}, {LEARNED_FORMS}")
             for s in seeds:
                 out.append(
                     _recorded_episode(fn, cfg, s, recorded[s], f"{policy} on {scenario_name}, seed {s}")

@@ -155,7 +155,7 @@ class SwarmTianshouVecEnv:
                     "a row resets when its world's episode ends (reset(env_id=None) resets every world)"
                 )
             self._pending[rows] = False
-        return self._obs[rows].copy(), self._infos(rows)
+        return self._obs[rows], self._infos(rows)  # fancy indexing: a copy
 
     def step(
         self, action: np.ndarray, id: int | Sequence[int] | np.ndarray | None = None
@@ -178,7 +178,8 @@ class SwarmTianshouVecEnv:
         full[rows] = np.clip(a, -1.0, 1.0)
         obs, rewards, terminated, truncated, ended = self.batch.step(full)
         self._obs = obs
-        obs_next = obs.copy()
+        # obs_next differs from the current observations only in the rows of ended worlds.
+        obs_next = obs.copy() if len(ended) else obs
         n = self.n_drones
         crashed = {}
         for e in ended:
