@@ -68,25 +68,55 @@ def base_parser(description: str, out_default: str) -> argparse.ArgumentParser:
 
 def reward_overrides(args: argparse.Namespace) -> dict[str, float]:
     """``--reward FIELD=VALUE`` flags as a dict (``SystemExit`` naming a bad one)."""
+    return parse_reward_items(getattr(args, "reward", []) or [], "--reward")
+
+
+def parse_reward_items(items, flag: str) -> dict[str, float]:
+    """``FIELD=VALUE`` strings (RewardConfig fields) as a dict; ``SystemExit`` naming ``flag``
+    and the bad item."""
     import dataclasses
 
     from swarm_env.config import RewardConfig
 
     fields = {f.name for f in dataclasses.fields(RewardConfig)}
     out: dict[str, float] = {}
-    for item in getattr(args, "reward", []) or []:
+    for item in items:
         name, sep, value = item.partition("=")
         if not sep or name not in fields:
-            raise SystemExit(f"--reward expects FIELD=VALUE with FIELD in {sorted(fields)}, got {item!r}")
+            raise SystemExit(f"{flag} expects FIELD=VALUE with FIELD in {sorted(fields)}, got {item!r}")
         try:
             out[name] = float(value)
         except ValueError:
-            raise SystemExit(f"--reward {name}: {value!r} is not a number") from None
+            raise SystemExit(f"{flag} {name}: {value!r} is not a number") from None
     return out
 
 
-def scenario(args: argparse.Namespace):
-    """The training scenario config (preset + the observation options of the flags)."""
+def curriculum_stages(args: argparse.Namespace, total: int) -> list[dict[str, Any]]:
+    """The training stages of ``--curriculum STEPS:FIELD=VALUE[,FIELD=VALUE]`` (in order), then
+    the last stage on ``--reward`` alone for the rest of ``total`` agent-steps. Each stage is
+    ``{"timesteps": n, "reward": {field: value}}`` (a stage's fields over ``--reward``);
+    ``SystemExit`` naming a bad stage. Without ``--curriculum``: one stage."""
+    base = reward_overrides(args)
+    stages: list[dict[str, Any]] = []
+    for text in getattr(args, "curriculum", []) or []:
+        steps, sep, rest = text.partition(":")
+        try:
+            n = int(float(steps))
+        except ValueError:
+            n = 0
+        if not sep or n <= 0 or not rest:
+            raise SystemExit(f"--curriculum expects STEPS:FIELD=VALUE[,FIELD=VALUE] with STEPS > 0, got {text!r}")
+        stages.append({"timesteps": n, "reward": {**base, **parse_reward_items(rest.split(","), "--curriculum")}})
+    left = total - sum(s["timesteps"] for s in stages)
+    if left <= 0:
+        raise SystemExit(f"--curriculum stages use {total - left} agent-steps, not fewer than --timesteps {total}")
+    stages.append({"timesteps": left, "reward": base})
+    return stages
+
+
+def scenario(args: argparse.Namespace, reward: dict[str, float] | None = None):
+    """The training scenario config (preset + the observation options of the flags; the
+    reward overrides of ``--reward``, or ``reward`` when given, e.g. a curriculum stage's)."""
     import dataclasses
 
     from swarm_env.config import make_config
@@ -99,7 +129,8 @@ def scenario(args: argparse.Namespace):
         cfg = dataclasses.replace(cfg, dynamics=dataclasses.replace(cfg.dynamics, action=level))
     if getattr(args, "conflict_features", False):
         cfg = dataclasses.replace(cfg, observation=dataclasses.replace(cfg.observation, conflict_features=True))
-    reward = reward_overrides(args)
+    if reward is None:
+        reward = reward_overrides(args)
     if reward:
         cfg = dataclasses.replace(cfg, reward=dataclasses.replace(cfg.reward, **reward))
     return cfg
@@ -230,7 +261,10 @@ def finish(
         "eval_seeds_first": args.eval_seed,
         "scenario": args.scenario,
         "command": "python3 baselines/" + Path(sys.argv[0]).name + " " + " ".join(sys.argv[1:]),
-        "observation": {"conflict_features": bool(getattr(args, "conflict_features", False))},
+        "observation": {
+            "conflict_features": bool(getattr(args, "conflict_features", False)),
+            **({"frame_stack": args.frame_stack} if getattr(args, "frame_stack", 1) > 1 else {}),
+        },
         "dynamics": {"model": scenario(args).dynamics.model, "action": scenario(args).dynamics.action},
         **({"training_reward": reward_overrides(args)} if reward_overrides(args) else {}),
         **info,

@@ -5,6 +5,8 @@
     python baselines/train_ppo.py --init-from runs/bc/bc.zip     # BC → PPO
     python baselines/train_ppo.py --critic state                 # MAPPO: centralised critic
     python baselines/train_ppo.py --residual pso-mpc             # residual on top of the expert
+    python baselines/train_ppo.py --reward obstacle_margin_m=3 --curriculum 2e6:obstacle_margin_m=4
+                                                                 # 2 M steps at a 4 m margin, then 3 m
 
 Writes <out>/ppo.zip (+ .swarm.json), <out>/ppo_curve.png, the final evaluation table
 (<out>/eval_ppo.{csv,json}) on 100 held-out random scenarios, and optional TensorBoard logs.
@@ -12,7 +14,9 @@ Writes <out>/ppo.zip (+ .swarm.json), <out>/ppo_curve.png, the final evaluation 
 ``--critic state`` trains swarm_env.integrations.sb3_mappo.CentralCriticPolicy: the shared actor reads each drone's
 own observation, the critic the world's global state as well (rows of SwarmVecEnv with
 observe_state=True). ``--residual EXPERT`` makes the learner output a bounded correction
-(``--residual-scale``) on top of the batched expert's action.
+(``--residual-scale``) on top of the batched expert's action. ``--curriculum`` trains in stages, each on its own reward
+overrides and on fresh training worlds (the next block of the training seed's keys); the
+sidecar lists the stages (``curriculum``) and every world (``train_world_seeds``).
 """
 
 from __future__ import annotations
@@ -50,44 +54,73 @@ def main(argv=None) -> int:
     )
     p.add_argument("--shaping-d0", type=float, default=4.0, help="miss distance (m) below which the shaping's Φ < 0")
     p.add_argument(
+        "--frame-stack",
+        type=int,
+        default=1,
+        metavar="K",
+        help="the policy reads each drone's last K observations, oldest first (SB3's VecFrameStack; zeros before "
+        "the episode's first; recorded in the sidecar and applied at evaluation; 1 = off)",
+    )
+    p.add_argument(
+        "--curriculum",
+        action="append",
+        default=[],
+        metavar="STEPS:FIELD=VALUE[,FIELD=VALUE]",
+        help="a training stage before the last: STEPS agent-steps with these RewardConfig fields over --reward "
+        "(repeatable, in order); the last stage trains the rest of --timesteps on --reward alone",
+    )
+    p.add_argument(
         "--checkpoint-every",
         type=float,
         default=0,
         help="also save the model every this many agent-steps (<out>/checkpoints/; 0 = off)",
     )
     args = p.parse_args(argv)
+    if args.frame_stack < 1:
+        p.error(f"--frame-stack must be ≥ 1, got {args.frame_stack}")
+    if args.frame_stack > 1 and (args.critic == "state" or args.residual or args.init_from):
+        p.error("--frame-stack needs the drone's own observation alone (no --critic state, --residual, --init-from)")
     if args.shaping_weight > 0 and not args.conflict_features:
         p.error("--shaping-weight needs --conflict-features (it reads the predicted miss vector)")
 
     from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+    from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
 
     from swarm_env.vector import SwarmVecEnv
 
     common.seed_everything(args.seed)
-    seeds = common.world_seeds(args, args.worlds)
-    raw = SwarmVecEnv(
-        args.worlds,
-        scenario=common.scenario(args),
-        seed=seeds[0],
-        observe_state=args.critic == "state",
-        residual=args.residual,
-        residual_scale=args.residual_scale,
-    )
-    monitored = VecMonitor(raw)  # episode returns of the env's own reward (learning curve)
-    if args.shaping_weight > 0:
-        from shaping import ConflictShaping
+    stages = common.curriculum_stages(args, int(args.timesteps))
+    if len(stages) > 1 and (args.init_from or args.residual or args.shaping_weight > 0):
+        p.error("--curriculum does not combine with --init-from, --residual or --shaping-weight")
 
-        oc = raw.config.observation
-        monitored = ConflictShaping(
-            monitored,
-            prefix=7 + raw.config.swarm.n_groups + 7 * oc.k_neighbors,
-            slots=oc.max_obstacles,
-            weight=args.shaping_weight,
-            d0_m=args.shaping_d0,
-            gamma=0.99,
+    def make_venv(reward: dict[str, float], offset: int):
+        """Stage worlds: the training seed's keys offset…offset+worlds−1, this reward."""
+        seeds = common.world_seeds(args, args.worlds, offset)
+        raw = SwarmVecEnv(
+            args.worlds,
+            scenario=common.scenario(args, reward),
+            seed=seeds[0],
+            observe_state=args.critic == "state",
+            residual=args.residual,
+            residual_scale=args.residual_scale,
         )
-    venv = VecNormalize(monitored, norm_obs=False, norm_reward=True, gamma=0.99)
+        monitored = VecMonitor(raw)  # episode returns of the env's own reward (learning curve)
+        if args.shaping_weight > 0:
+            from shaping import ConflictShaping
+
+            oc = raw.config.observation
+            monitored = ConflictShaping(
+                monitored,
+                prefix=7 + raw.config.swarm.n_groups + 7 * oc.k_neighbors,
+                slots=oc.max_obstacles,
+                weight=args.shaping_weight,
+                d0_m=args.shaping_d0,
+                gamma=0.99,
+            )
+        venv = VecNormalize(monitored, norm_obs=False, norm_reward=True, gamma=0.99)
+        return raw, seeds, venv if args.frame_stack == 1 else VecFrameStack(venv, args.frame_stack)
+
+    raw, seeds, venv = make_venv(stages[0]["reward"], 0)
     policy: object = "MlpPolicy"
     policy_kwargs: dict = {"net_arch": list(args.net), "log_std_init": args.log_std_init}
     if args.critic == "state":
@@ -133,12 +166,19 @@ def main(argv=None) -> int:
         every = max(1, int(args.checkpoint_every) // raw.num_envs)
         callbacks.append(CheckpointCallback(every, str(Path(args.out) / "checkpoints"), name_prefix="model"))
     with common.Timer() as t:
-        model.learn(
-            total_timesteps=int(args.timesteps),
-            callback=callbacks,
-            progress_bar=not args.no_progress,
-            reset_num_timesteps=True,
-        )
+        for i, stage in enumerate(stages):
+            if i > 0:
+                raw, stage_seeds, venv = make_venv(stage["reward"], i * args.worlds)
+                seeds = seeds + stage_seeds
+                model.set_env(venv)
+            before = model.num_timesteps if i > 0 else 0
+            model.learn(
+                total_timesteps=stage["timesteps"],
+                callback=callbacks,
+                progress_bar=not args.no_progress,
+                reset_num_timesteps=i == 0,
+            )
+            stage["agent_steps"] = model.num_timesteps - before  # whole rollouts: ≥ the stage's timesteps
     name = args.name or (
         "bc_ppo"
         if args.init_from
@@ -168,6 +208,7 @@ def main(argv=None) -> int:
             "shaping": None
             if args.shaping_weight <= 0
             else {"kind": "conflict potential", "weight": args.shaping_weight, "d0_m": args.shaping_d0},
+            **({"curriculum": stages} if len(stages) > 1 else {}),
             "curve": curve.points,
         },
         seeds,

@@ -3,6 +3,7 @@ their losses averaged over the drones that acted (the mask)."""
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from _support import require
 
@@ -120,3 +121,26 @@ def test_committed_benchmarl_policies_reproduce_their_evaluation(model):
         assert int(want["collisions"]) == have["collisions"]
         assert int(want["survivors"]) == have["survivors"]
         assert float(want["formation_rms_m"]) == pytest.approx(have["formation_rms_m"], rel=1e-3, abs=1e-3)
+
+
+@pytest.mark.parametrize("model", BENCHMARL_MODELS, ids=[m.stem for m in BENCHMARL_MODELS])
+def test_numpy_actor_gives_the_torchrl_modules_deterministic_action(model):
+    """The numpy actor of a committed BenchMARL policy (what ``benchmarl:`` evaluation flies)
+    against the TorchRL module it replaces, the reference: the same actions to float32
+    rounding on random observations and along an episode flown by the reference."""
+    import swarm_env
+    from swarm_env.integrations.benchmarl_policy import BenchmarlPolicy
+
+    fast = BenchmarlPolicy(model)
+    ref = BenchmarlPolicy(model, numpy_actor=False)
+    assert fast.actor is not None and ref.actor is None
+    env = swarm_env.parallel_env(ref.scenario(swarm_env.make_config("random")))
+    env.reset(seed=1_000_000)
+    f, r = fast.start(env.core), ref.start(env.core)
+    x = np.random.default_rng(0).uniform(-1, 1, (12, env.core.obs_dim)).astype(np.float32)
+    np.testing.assert_allclose(f(x), r(x), atol=2e-6)
+    for _ in range(40):
+        obs = env.core.observations()
+        want = r(obs)
+        np.testing.assert_allclose(f(obs), want, atol=2e-6)
+        env.step({a: want[i] for i, a in enumerate(env.possible_agents) if a in env.agents})

@@ -415,3 +415,76 @@ def test_ppo_on_the_quadrotor_at_body_rates_records_and_applies_the_action_level
         "train_ppo.py", *common, "--action-level", "motor_speeds", "--eval-episodes", "0", "--out", str(tmp_path / "x")
     )
     assert r.returncode != 0 and "needs the quadrotor" in r.stderr
+
+
+def test_ppo_frame_stack_trains_and_evaluation_stacks_as_vecframestack(tmp_path):
+    """--frame-stack 3: the network reads 3 × 68 entries; the sidecar records it; evaluation
+    feeds each drone's last 3 observations, oldest first, zeros before the first — the same
+    input SB3's VecFrameStack gives in training (checked action for action on one world)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    import swarm_env
+    from swarm_env.evaluate import evaluate
+    from swarm_env.integrations.sb3 import SB3Policy
+    from swarm_env.vector import SwarmVecEnv
+
+    common = ["--timesteps", "1500", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    r = run("train_ppo.py", *common, "--frame-stack", "3", "--eval-episodes", "1", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((tmp_path / "ppo.swarm.json").read_text())
+    assert meta["observation"]["frame_stack"] == 3 and meta["local_obs_dim"] == 68
+    model = PPO.load(tmp_path / "ppo.zip", device="cpu")
+    assert model.observation_space.shape == (3 * 68,)
+    assert json.loads((tmp_path / "eval_ppo.json").read_text())["episodes"] == 1
+
+    runner = SB3Policy(tmp_path / "ppo.zip")
+    env = swarm_env.parallel_env("random")
+    env.reset(seed=1_000_000)
+    decide = runner.start(env.core)
+    venv = VecFrameStack(SwarmVecEnv(1, scenario="random", seed=1_000_000), 3)
+    venv.seed(1_000_000)
+    stacked = venv.reset()
+    for _ in range(6):
+        obs = env.core.observations()
+        ours = decide(obs)
+        theirs, _ = model.predict(stacked, deterministic=True)
+        np.testing.assert_allclose(ours, theirs, atol=1e-5)
+        env.step({a: ours[i] for i, a in enumerate(env.possible_agents) if a in env.agents})
+        stacked, _, dones, _ = venv.step(theirs)
+        assert not dones.any()
+    rows = evaluate(f"sb3:{tmp_path / 'ppo.zip'}", "random", episodes=1, seed=1_000_000, progress=False)
+    assert len(rows) == 1 and np.isfinite(rows[0]["formation_rms_m"])
+    r = run("train_ppo.py", *common, "--frame-stack", "2", "--critic", "state", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "--frame-stack needs" in r.stderr
+
+
+def test_ppo_curriculum_trains_in_stages_on_fresh_worlds(tmp_path):
+    """--curriculum STEPS:FIELD=VALUE: the stages in order, each on its reward and its own
+    block of the training seed's worlds (all in the sidecar); bad stages are refused."""
+    common = ["--timesteps", "3000", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    r = run(
+        "train_ppo.py",
+        *common,
+        "--seed",
+        "3",
+        "--reward",
+        "obstacle_margin_m=3",
+        "--curriculum",
+        "1000:obstacle_margin_m=4,proximity=2",
+        "--eval-episodes",
+        "0",
+        "--out",
+        str(tmp_path),
+    )
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((tmp_path / "ppo.swarm.json").read_text())
+    stages = meta["curriculum"]
+    assert [s["reward"] for s in stages] == [{"obstacle_margin_m": 4.0, "proximity": 2.0}, {"obstacle_margin_m": 3.0}]
+    assert [s["timesteps"] for s in stages] == [1000, 2000]
+    # Whole rollouts of 2 worlds × 12 drones × 32 steps = 768 agent-steps.
+    assert [s["agent_steps"] for s in stages] == [1536, 2304]
+    assert meta["train_world_seeds"] == [[30000, 30003]] and meta["training_reward"] == {"obstacle_margin_m": 3.0}
+    for bad, msg in [("3000:obstacle_margin_m=4", "not fewer than --timesteps"), ("x:proximity=1", "STEPS > 0")]:
+        r = run("train_ppo.py", *common, "--curriculum", bad, "--out", str(tmp_path / "x"))
+        assert r.returncode != 0 and msg in r.stderr, r.stderr

@@ -6,6 +6,13 @@
 held-out scenario, the policy's deterministic action (TorchRL's ``ExplorationType.DETERMINISTIC``)
 for every drone from the core's observations, a crash ending that drone while the others fly on.
 Needs the ``marl`` extra (BenchMARL, TorchRL).
+
+The deterministic action of BenchMARL's default actor — a parameter-shared, decentralised
+``MultiAgentMLP`` whose outputs a ``NormalParamExtractor`` splits into loc and scale, sampled
+through a ``TanhNormal`` — is ``low + (high − low)·(tanh(loc) + 1)/2``. :class:`NumpyBenchmarlActor`
+evaluates it with numpy (≈ 100× cheaper than the TensorDict call per step); the TorchRL module
+stays the reference (``BenchmarlPolicy(..., numpy_actor=False)``) and policies of any other
+structure use it.
 """
 
 from __future__ import annotations
@@ -16,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm_env.integrations.policy_runner import Decide, EpisodeRunner
+from swarm_env.integrations.policy_runner import Decide, EpisodeRunner, Layers, numpy_forward, numpy_layers
 
 
 def sidecar_path(model_path: str | Path) -> Path:
@@ -30,10 +37,61 @@ def write_sidecar(model_path: str | Path, **meta: Any) -> Path:
     return path
 
 
-class BenchmarlPolicy(EpisodeRunner):
-    """``episode_fn(cfg, seed)`` of a saved BenchMARL policy (see the module docstring)."""
+class NumpyBenchmarlActor:
+    """The deterministic action of a saved BenchMARL actor, with numpy (see the module
+    docstring). Raises ``TypeError`` for a policy of another structure (not parameter-shared,
+    centralised, another distribution or head)."""
 
-    def __init__(self, model_path: str | Path, shield: Any = None, obstacle_slots: str | None = None) -> None:
+    def __init__(self, policy: Any) -> None:
+        from tensordict.nn.distributions import NormalParamExtractor
+        from torchrl.modules.distributions import TanhNormal
+
+        try:
+            actor = policy.module[0]
+            head, dist = actor.module[0], actor.module[1]
+            mlp, extractor = head.module[0].mlp, head.module[1].module
+        except (AttributeError, IndexError, TypeError) as e:
+            raise TypeError(f"NumpyBenchmarlActor: not BenchMARL's actor layout ({e})") from None
+        if not getattr(mlp, "share_params", False) or getattr(mlp, "centralized", True):
+            raise TypeError("NumpyBenchmarlActor needs a parameter-shared, decentralised MultiAgentMLP")
+        if not isinstance(extractor, NormalParamExtractor) or dist.distribution_class is not TanhNormal:
+            raise TypeError("NumpyBenchmarlActor needs a NormalParamExtractor head and a TanhNormal")
+        from torch import nn
+
+        # The shared weights live in mlp.params ("<layer index>.weight"); mlp._empty_net is the
+        # layer sequence on the meta device.
+        params = mlp.params.flatten_keys()
+        layers: Layers = []
+        for i, m in enumerate(mlp._empty_net):
+            if isinstance(m, nn.Linear):
+                w, b = params[f"{i}.weight"], params[f"{i}.bias"]
+                layers.append(("linear", w.detach().numpy().T.copy(), b.detach().numpy().copy()))
+            else:
+                layers.extend(numpy_layers([m], "NumpyBenchmarlActor"))
+        self.layers = layers
+        kw = dist.distribution_kwargs
+        self.low = np.asarray(kw["low"], np.float32).reshape(-1, kw["low"].shape[-1])[0]
+        self.high = np.asarray(kw["high"], np.float32).reshape(-1, kw["high"].shape[-1])[0]
+        self.act_dim = int(self.low.shape[0])
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        loc = numpy_forward(self.layers, np.asarray(obs, np.float32))[..., : self.act_dim]
+        out: np.ndarray = (self.low + (self.high - self.low) * (np.tanh(loc) + 1.0) / 2.0).astype(np.float32)
+        return out
+
+
+class BenchmarlPolicy(EpisodeRunner):
+    """``episode_fn(cfg, seed)`` of a saved BenchMARL policy (see the module docstring).
+    ``numpy_actor``: act through :class:`NumpyBenchmarlActor` when the policy has its
+    structure (default), else always through the TorchRL module."""
+
+    def __init__(
+        self,
+        model_path: str | Path,
+        shield: Any = None,
+        obstacle_slots: str | None = None,
+        numpy_actor: bool = True,
+    ) -> None:
         import torch
 
         path = Path(model_path)
@@ -45,6 +103,12 @@ class BenchmarlPolicy(EpisodeRunner):
             self.missing_sidecar = str(sp)
         self.policy = torch.load(path, weights_only=False, map_location="cpu")
         self.policy.eval()
+        self.actor: NumpyBenchmarlActor | None = None
+        if numpy_actor:
+            try:
+                self.actor = NumpyBenchmarlActor(self.policy)
+            except TypeError:
+                self.actor = None
         self.shield = shield
         self.obstacle_slots = obstacle_slots
 
@@ -58,6 +122,8 @@ class BenchmarlPolicy(EpisodeRunner):
         from torchrl.envs.utils import ExplorationType, set_exploration_type
 
         policy = self.policy
+        if self.actor is not None:
+            return self.actor
 
         def decide(obs: np.ndarray) -> np.ndarray:
             td = TensorDict(

@@ -126,6 +126,13 @@ class SB3Policy(EpisodeRunner):
         if self.obs_mode not in ("local", "local+state", "local+expert"):
             raise ValueError(f"unknown observation mode {self.obs_mode!r} in {sidecar_path(model_path)}")
         self.residual: dict[str, Any] | None = self.meta.get("residual")
+        #: The model reads each drone's last ``frame_stack`` observations (SB3's ``VecFrameStack``).
+        self.frame_stack = int(self.meta.get("observation", {}).get("frame_stack", 1))
+        if self.frame_stack < 1 or (self.frame_stack > 1 and (self.obs_mode != "local" or self.mode != "shared")):
+            raise ValueError(
+                f"observation.frame_stack = {self.frame_stack} in {sidecar_path(model_path)}: needs ≥ 1, and a shared "
+                "policy on the drone's own observation when > 1"
+            )
         self.shield = shield
         try:
             self.actor: NumpyActor | None = NumpyActor(self.model.policy)
@@ -139,7 +146,7 @@ class SB3Policy(EpisodeRunner):
             return None, None
         obs = self.model.observation_space.shape
         act = self.model.action_space.shape
-        local = int(obs[0]) if self.obs_mode == "local" and len(obs) == 1 else None
+        local = int(obs[0]) // self.frame_stack if self.obs_mode == "local" and len(obs) == 1 else None
         return local, int(act[0]) if len(act) == 1 else None
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
@@ -150,16 +157,18 @@ class SB3Policy(EpisodeRunner):
 
     def start(self, core: Any) -> Decide:
         """The decision function for one episode: the observation the model was trained on
-        (local, + the env's state, or + the expert's action) and, for a residual policy, the
-        expert's action plus the bounded correction."""
+        (local, + the env's state, or + the expert's action; the last ``frame_stack`` of them)
+        and, for a residual policy, the expert's action plus the bounded correction."""
         from swarm_env import _core
 
         n = core.n_drones
         expert = None
         if self.residual is not None:
             expert = _core.Expert(residual_expert_config(self.residual).to_json(), core)
+        history: np.ndarray | None = None  # the last frame_stack observations per drone, oldest first
 
         def decide(obs: np.ndarray) -> np.ndarray:
+            nonlocal history
             if self.mode != "shared":
                 a, _ = self.model.predict(obs.reshape(-1), deterministic=True)
                 return np.asarray(a).reshape(n, 3)
@@ -170,6 +179,13 @@ class SB3Policy(EpisodeRunner):
                 assert expert is not None
                 base = expert.act(core)
                 obs = np.concatenate([obs, base], axis=1)
+            if self.frame_stack > 1:
+                d = obs.shape[1]
+                if history is None:  # as VecFrameStack: zeros before the episode's first observation
+                    history = np.zeros((obs.shape[0], self.frame_stack * d), np.float32)
+                history = np.roll(history, -d, axis=1)
+                history[:, -d:] = obs
+                obs = history
             act = self._act(obs)
             if base is not None and self.residual is not None:
                 act = np.clip(base + float(self.residual["scale"]) * act, -1.0, 1.0)
