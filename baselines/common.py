@@ -237,6 +237,79 @@ def plot_curve(points: list[tuple[float, float]], path: Path, title: str, xlabel
     return path
 
 
+def run_meta(args: argparse.Namespace, train_seeds: list[int], spec: dict[str, Any] | None) -> dict[str, Any]:
+    """What a model's sidecar records about its run: the env's model spec, the training seed
+    and worlds, the command, and the observation, dynamics and reward options."""
+    return {
+        **(spec or {"obs": "local"}),
+        "training_seed": args.seed,
+        "train_world_seeds": protocol.seed_ranges(train_seeds),
+        "eval_seeds_first": args.eval_seed,
+        "scenario": args.scenario,
+        "command": "python3 baselines/" + Path(sys.argv[0]).name + " " + " ".join(sys.argv[1:]),
+        "observation": {
+            "conflict_features": bool(getattr(args, "conflict_features", False)),
+            **({"frame_stack": args.frame_stack} if getattr(args, "frame_stack", 1) > 1 else {}),
+        },
+        "dynamics": {"model": scenario(args).dynamics.model, "action": scenario(args).dynamics.action},
+        **({"training_reward": reward_overrides(args)} if reward_overrides(args) else {}),
+    }
+
+
+def validation_selection_callback(
+    args: argparse.Namespace, every: int, episodes: int, first_seed: int, folder: Path, meta: Any
+):
+    """An SB3 callback that saves the model once it has been trained on another ``every``
+    agent-steps (checked before each rollout, and at the end of training, :meth:`finish_training`), evaluates each save on the **validation** scenarios
+    ``first_seed``… (``episodes`` of them, the evaluation preset of :func:`eval_scenario`) and
+    keeps the best: the lowest collision rate, ties broken by the lower formation RMS.
+    ``meta()`` gives the sidecar fields of a save (the run's so far). ``points`` lists
+    (agent-steps, collision rate, formation RMS) per save; ``best`` is (path, steps) of the
+    chosen one."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    if first_seed < protocol.TUNE_SEED_BASE:
+        raise SystemExit(f"--select-seed must be a validation seed (≥ {protocol.TUNE_SEED_BASE}), got {first_seed}")
+
+    class Select(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.points: list[tuple[int, float, float]] = []
+            self.best: tuple[Path, int] | None = None
+            self._key: tuple[float, float] | None = None
+            self._last = 0
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_start(self) -> None:  # after the update: trained on num_timesteps agent-steps
+            if self.num_timesteps - self._last >= every:
+                self._last = self.num_timesteps
+                self.check()
+
+        def finish_training(self) -> None:
+            if not self.points or self.points[-1][0] != self.num_timesteps:
+                self.check()
+
+        def check(self) -> None:
+            folder.mkdir(parents=True, exist_ok=True)
+            path = folder / f"model_{self.num_timesteps}_steps.zip"
+            self.model.save(path)
+            write_sidecar(path, "PPO", "shared", **meta())
+            rows = ev.evaluate(f"sb3:{path}", eval_scenario(args), episodes=episodes, seed=first_seed, progress=False)
+            s = ev.summarize(rows)
+            rate, rms = float(s["collision_rate"]), float(s["formation_rms_m"]["mean"])
+            self.points.append((self.num_timesteps, rate, rms))
+            print(
+                f"validation at {self.num_timesteps} agent-steps: collision rate {rate:.3f}, formation RMS {rms:.2f} m"
+            )
+            if self._key is None or (rate, rms) < self._key:
+                self._key = (rate, rms)
+                self.best = (path, self.num_timesteps)
+
+    return Select()
+
+
 def finish(
     model,
     out: Path,
@@ -254,21 +327,7 @@ def finish(
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{name}.zip"
     model.save(path)
-    meta = {
-        **(spec or {"obs": "local"}),
-        "training_seed": args.seed,
-        "train_world_seeds": protocol.seed_ranges(train_seeds),
-        "eval_seeds_first": args.eval_seed,
-        "scenario": args.scenario,
-        "command": "python3 baselines/" + Path(sys.argv[0]).name + " " + " ".join(sys.argv[1:]),
-        "observation": {
-            "conflict_features": bool(getattr(args, "conflict_features", False)),
-            **({"frame_stack": args.frame_stack} if getattr(args, "frame_stack", 1) > 1 else {}),
-        },
-        "dynamics": {"model": scenario(args).dynamics.model, "action": scenario(args).dynamics.action},
-        **({"training_reward": reward_overrides(args)} if reward_overrides(args) else {}),
-        **info,
-    }
+    meta = {**run_meta(args, train_seeds, spec), **info}
     write_sidecar(path, algo, mode, **{k: v for k, v in meta.items() if not k.startswith("curve")})
     print(f"saved {path}")
     summaries: dict[str, Any] = {}

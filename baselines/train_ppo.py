@@ -70,6 +70,23 @@ def main(argv=None) -> int:
         "(repeatable, in order); the last stage trains the rest of --timesteps on --reward alone",
     )
     p.add_argument(
+        "--lr-schedule",
+        choices=["constant", "linear"],
+        default="constant",
+        help="learning rate over training: constant --lr, or decayed linearly from --lr to 0",
+    )
+    p.add_argument(
+        "--select-every",
+        type=float,
+        default=0,
+        help="every this many agent-steps (and at the end) evaluate the model on validation scenarios and keep "
+        "the best (lowest collision rate, then formation RMS) as the run's model; 0 = off, keep the last",
+    )
+    p.add_argument("--select-episodes", type=int, default=200, help="validation episodes per --select-every check")
+    p.add_argument(
+        "--select-seed", type=int, default=2_000_000, help="first validation seed of --select-every (≥ 2,000,000)"
+    )
+    p.add_argument(
         "--checkpoint-every",
         type=float,
         default=0,
@@ -80,6 +97,10 @@ def main(argv=None) -> int:
         p.error(f"--frame-stack must be ≥ 1, got {args.frame_stack}")
     if args.frame_stack > 1 and (args.critic == "state" or args.residual or args.init_from):
         p.error("--frame-stack needs the drone's own observation alone (no --critic state, --residual, --init-from)")
+    if args.lr_schedule != "constant" and args.curriculum:
+        p.error("--lr-schedule linear decays over one run; it does not combine with --curriculum")
+    if args.select_every > 0 and (args.residual or args.critic == "state"):
+        p.error("--select-every evaluates shared PPO policies on the drone's own observation")
     if args.shaping_weight > 0 and not args.conflict_features:
         p.error("--shaping-weight needs --conflict-features (it reads the predicted miss vector)")
 
@@ -148,7 +169,7 @@ def main(argv=None) -> int:
             n_steps=args.n_steps,
             batch_size=args.batch_size,
             n_epochs=args.n_epochs,
-            learning_rate=args.lr,
+            learning_rate=args.lr if args.lr_schedule == "constant" else (lambda left: args.lr * left),
             gamma=0.99,
             gae_lambda=0.95,
             ent_coef=0.0,
@@ -165,6 +186,17 @@ def main(argv=None) -> int:
         # save_freq counts VecEnv steps, i.e. num_envs agent-steps each.
         every = max(1, int(args.checkpoint_every) // raw.num_envs)
         callbacks.append(CheckpointCallback(every, str(Path(args.out) / "checkpoints"), name_prefix="model"))
+    select = None
+    if args.select_every > 0:
+        select = common.validation_selection_callback(
+            args,
+            int(args.select_every),
+            args.select_episodes,
+            args.select_seed,
+            Path(args.out) / "validation",
+            lambda: {**common.run_meta(args, seeds, raw.model_spec()), "timesteps_so_far": model.num_timesteps},
+        )
+        callbacks.append(select)
     with common.Timer() as t:
         for i, stage in enumerate(stages):
             if i > 0:
@@ -179,6 +211,17 @@ def main(argv=None) -> int:
                 reset_num_timesteps=i == 0,
             )
             stage["agent_steps"] = model.num_timesteps - before  # whole rollouts: ≥ the stage's timesteps
+    selection = None
+    if select is not None:
+        select.finish_training()
+        assert select.best is not None
+        model = PPO.load(select.best[0], device="cpu")
+        selection = {
+            "rule": "lowest validation collision rate, then formation RMS",
+            "validation_seeds": [args.select_seed, args.select_seed + args.select_episodes - 1],
+            "chosen_agent_steps": select.best[1],
+            "points": select.points,
+        }
     name = args.name or (
         "bc_ppo"
         if args.init_from
@@ -209,6 +252,8 @@ def main(argv=None) -> int:
             if args.shaping_weight <= 0
             else {"kind": "conflict potential", "weight": args.shaping_weight, "d0_m": args.shaping_d0},
             **({"curriculum": stages} if len(stages) > 1 else {}),
+            "lr_schedule": args.lr_schedule,
+            **({"selection": selection} if selection else {}),
             "curve": curve.points,
         },
         seeds,

@@ -32,13 +32,18 @@ def test_model_reproduces_its_first_evaluation_episodes(model):
     from swarm_env import evaluate
 
     name = model.stem.rsplit("_s", 1)[0]  # ppo_s0 → ppo
-    table = ROOT / "docs" / "results" / "learned" / model.stem / f"eval_{name}.csv"
-    rows = list(csv.DictReader(table.open()))
-    assert len(rows) in (100, 1000) and int(rows[0]["seed"]) == 1_000_000
     # Models trained on `hard` (5 obstacle slots), `quadrotor` or `field` were evaluated there
-    # (at the action level of their sidecar), the others on `random`.
+    # (at the action level of their sidecar), the others on `random`; the table's rows are the
+    # 1,000-episode evaluation (baselines/eval_1000.sh) where there is one, else the training
+    # run's own.
     meta = json.loads(model.with_name(model.name.removesuffix(".zip") + ".swarm.json").read_text())
     scenario = meta["scenario"] if meta.get("scenario") in ("hard", "quadrotor", "field") else "random"
+    root = ROOT / "docs" / "results" / "learned" / model.stem
+    table = root / f"eval_{model.stem}_{scenario}_1000ep_seed1000000.csv"
+    if not table.is_file():
+        table = root / f"eval_{name}.csv"
+    rows = list(csv.DictReader(table.open()))
+    assert len(rows) in (100, 1000) and int(rows[0]["seed"]) == 1_000_000
     got = evaluate.evaluate(f"sb3:{model}", scenario, episodes=2, seed=1_000_000, progress=False)
     for want, have in zip(rows[:2], got):
         assert int(want["collisions"]) == have["collisions"]
@@ -47,10 +52,16 @@ def test_model_reproduces_its_first_evaluation_episodes(model):
 
 
 def _hard_table(model: Path) -> Path:
-    return ROOT / "docs" / "results" / "learned" / model.stem / f"eval_{model.stem}_hard_100ep_seed1000000.csv"
+    root = ROOT / "docs" / "results" / "learned" / model.stem
+    big = root / f"eval_{model.stem}_hard_1000ep_seed1000000.csv"
+    return big if big.is_file() else root / f"eval_{model.stem}_hard_100ep_seed1000000.csv"
 
 
-HARD = [m for m in MODELS if _hard_table(m).is_file()]
+def _trained_on(model: Path) -> str:
+    return json.loads(model.with_name(model.stem + ".swarm.json").read_text()).get("scenario", "random")
+
+
+HARD = [m for m in MODELS if _trained_on(m) != "hard" and _hard_table(m).is_file()]
 
 
 @pytest.mark.parametrize("model", HARD, ids=[m.stem for m in HARD])

@@ -488,3 +488,28 @@ def test_ppo_curriculum_trains_in_stages_on_fresh_worlds(tmp_path):
     for bad, msg in [("3000:obstacle_margin_m=4", "not fewer than --timesteps"), ("x:proximity=1", "STEPS > 0")]:
         r = run("train_ppo.py", *common, "--curriculum", bad, "--out", str(tmp_path / "x"))
         assert r.returncode != 0 and msg in r.stderr, r.stderr
+
+
+def test_ppo_selects_its_model_on_validation_scenarios(tmp_path):
+    """--select-every: each save is evaluated on the validation scenarios (never the held-out
+    ones), the one with the lowest collision rate (then formation RMS) is the run's model, and
+    the sidecar records the rule, the seeds and every point; --lr-schedule linear decays to 0."""
+    from stable_baselines3 import PPO
+
+    common = ["--timesteps", "3000", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    args = ["--lr-schedule", "linear", "--select-every", "1500", "--select-episodes", "2", "--eval-episodes", "0"]
+    r = run("train_ppo.py", *common, *args, "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    sel = json.loads((tmp_path / "ppo.swarm.json").read_text())["selection"]
+    assert sel["validation_seeds"] == [2_000_000, 2_000_001]
+    steps = [p[0] for p in sel["points"]]
+    assert steps == [1536, 3072]  # after each whole rollout of 768 agent-steps past 1500, and at the end
+    best = min(sel["points"], key=lambda p: (p[1], p[2]))
+    assert sel["chosen_agent_steps"] == best[0]
+    chosen = PPO.load(tmp_path / "validation" / f"model_{best[0]}_steps.zip", device="cpu")
+    saved = PPO.load(tmp_path / "ppo.zip", device="cpu")
+    for a, b in zip(chosen.policy.parameters(), saved.policy.parameters(), strict=True):
+        assert np.array_equal(a.detach().numpy(), b.detach().numpy())
+    assert saved.lr_schedule(0.25) == pytest.approx(0.25 * 3e-4)
+    r = run("train_ppo.py", *common, "--select-every", "1500", "--select-seed", "1000000", "--out", str(tmp_path / "x"))
+    assert r.returncode != 0 and "validation seed" in r.stderr
