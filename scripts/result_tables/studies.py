@@ -32,6 +32,24 @@ def _bold(text: str, on: bool) -> str:
     return f"**{text}**" if on else text
 
 
+def _per_seed(rs: list[dict[str, Any]], key: str, fmt: str = "{:.2f}") -> str:
+    """One figure per training seed, ``a / b / c``."""
+    return " / ".join(fmt.format(r[key]) for r in rs)
+
+
+def _validation_expert_row(rel: str, seeds: list[int], lead: str, fmt: str = "{:.2f}", after_rate: str = "") -> str:
+    """The adaptive expert's row on the same validation seeds (``SystemExit`` if they differ):
+    ``lead``, the collision rate, ``after_rate`` cells, formation RMS, min distance."""
+    e = load(rel)
+    if list(e["seeds"]) != list(seeds):
+        raise SystemExit(f"{rel}: not on the validation seeds")
+    rate = fmt.format(e["collision_rate"])
+    return (
+        f"| {lead} | {rate} |{after_rate} {e['formation_rms_m']['mean']:.2f} "
+        f"| {e['min_obstacle_distance_continuous_m']['mean']:.2f} |"
+    )
+
+
 def _tuning_cells(run: dict[str, Any]) -> tuple[str, str]:
     r, h, p = run["random"], run["hard"], run["paper"]
     rms = f"{r['formation_rms_m']:.2f} / {h['formation_rms_m']:.2f}"
@@ -354,21 +372,14 @@ def reward_table() -> list[str]:
                 v = load(f"learned/ppo_margin3_s{r['training_seed']}/validation_ppo_margin3.json")
                 if v["collision_rate"] != r["collision_rate"] or v["formation_rms_m"]["mean"] != r["formation_rms_m"]:
                     raise SystemExit(f"{REWARD}: seed {r['training_seed']} differs from its validation file")
-
-        def join(key: str, rs: list[dict[str, Any]] = rs) -> str:
-            return " / ".join(f"{r[key]:.2f}" for r in rs)
-
         seeds = ", ".join(str(r["training_seed"]) for r in rs)
         lines.append(
-            f"| {label} | {seeds} | {_bold(join('collision_rate'), chosen)} | {join('formation_rms_m')} "
-            f"| {join('min_obstacle_distance_continuous_m')} |"
+            f"| {label} | {seeds} | {_bold(_per_seed(rs, 'collision_rate'), chosen)} "
+            f"| {_per_seed(rs, 'formation_rms_m')} | {_per_seed(rs, 'min_obstacle_distance_continuous_m')} |"
         )
-    e = load(REWARD_EXPERT)
-    if list(e["seeds"]) != list(runs[0]["validation_seeds"]):
-        raise SystemExit(f"{REWARD_EXPERT}: not on the validation seeds")
+    seeds = runs[0]["validation_seeds"]
     lines.append(
-        f"| the adaptive expert `pso-mpc` (for reference, no training) | – | {e['collision_rate']:.2f} "
-        f"| {e['formation_rms_m']['mean']:.2f} | {e['min_obstacle_distance_continuous_m']['mean']:.2f} |"
+        _validation_expert_row(REWARD_EXPERT, seeds, "the adaptive expert `pso-mpc` (for reference, no training) | –")
     )
     lines += ["", _caption(REWARD, REWARD_EXPERT)]
     return lines
@@ -400,6 +411,39 @@ def reward_heldout_table() -> list[str]:
             f"| {cell(a['formation_rms_m'], '{:.2f}')} | {cell(a['min_obstacle_distance_continuous_m'], '{:.2f}')} |"
         )
     lines += ["", _caption(*(f"learned/ppo_margin3_s{s}/" for s in HELDOUT_SEEDS))]
+    return lines
+
+
+# --- The recipe screen (validation seeds 2,000,000–2,000,199) -----------------------------------
+
+RECIPE = "learned/recipe_study/validation.json"
+RECIPE_EXPERT = "learned/recipe_study/eval_pso-mpc_random_200ep_seed2000000.json"
+
+
+def recipe_table() -> list[str]:
+    runs = load_list(RECIPE)
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in runs:
+        if list(r["validation_seeds"]) != list(runs[0]["validation_seeds"]):
+            raise SystemExit(f"{RECIPE}: {r['variant']} seed {r['training_seed']} on other validation seeds")
+        groups.setdefault(r["variant"], []).append(r)
+    lines = [
+        "| variant | flags | training seeds | collision rate per seed | mean | formation RMS (m) per seed "
+        "| min obstacle distance, continuous (m) per seed |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for variant, rs in groups.items():
+        rs = sorted(rs, key=lambda r: r["training_seed"])
+        flags = " ".join(rs[0]["flags"])
+        seeds = ", ".join(str(r["training_seed"]) for r in rs)
+        mean = statistics.fmean(r["collision_rate"] for r in rs)
+        lines.append(
+            f"| {variant} | `{flags}` | {seeds} | {_per_seed(rs, 'collision_rate', '{:.3f}')} | {mean:.3f} "
+            f"| {_per_seed(rs, 'formation_rms_m')} | {_per_seed(rs, 'min_obstacle_distance_continuous_m')} |"
+        )
+    lead = "the adaptive expert `pso-mpc` (for reference) | – | –"
+    lines.append(_validation_expert_row(RECIPE_EXPERT, runs[0]["validation_seeds"], lead, "{:.3f}", " – |"))
+    lines += ["", _caption(RECIPE, RECIPE_EXPERT)]
     return lines
 
 
@@ -446,5 +490,6 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "expert-legacy-avoidability": legacy_avoidability_table,
     "reward-study": reward_table,
     "reward-study-heldout": reward_heldout_table,
+    "recipe-study": recipe_table,
     "quadrotor-tuning": quadrotor_tuning_table,
 }
