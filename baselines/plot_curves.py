@@ -7,7 +7,10 @@
 
 Top row: return per drone and share of episodes with a crash over agent-steps for the RL runs
 (mean over the training seeds matching each glob, moving average; the band spans the seeds'
-min–max). Bottom row: DAgger's validation loss and validation crash rate per round.
+min–max). Then DAgger's validation loss and validation crash rate per round (``--dagger``), and
+the validation checks of runs trained with ``--select-every`` (``--selection``: collision rate
+and formation RMS on the validation scenarios per check, one line per seed, the kept save
+circled).
 """
 
 from __future__ import annotations
@@ -37,6 +40,9 @@ def main(argv=None) -> int:
     p.add_argument("out", help="PNG to write")
     p.add_argument("runs", nargs="*", help="LABEL=GLOB of RL runs' <name>_train.json")
     p.add_argument("--dagger", nargs="*", default=[], help="LABEL=GLOB of DAgger runs' dagger_train.json")
+    p.add_argument(
+        "--selection", nargs="*", default=[], help="LABEL=GLOB of --select-every runs' sidecars (*.swarm.json)"
+    )
     p.add_argument("--smooth", type=int, default=5, help="moving-average window (points)")
     args = p.parse_args(argv)
 
@@ -45,7 +51,7 @@ def main(argv=None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = 2 if args.dagger else 1
+    rows = 1 + bool(args.dagger) + bool(args.selection)
     fig, axes = plt.subplots(rows, 2, figsize=(10, 3.4 * rows), squeeze=False)
     for item in args.runs:
         label, _, pattern = item.partition("=")
@@ -101,6 +107,26 @@ def main(argv=None) -> int:
             ax.set_xlabel("DAgger round (0 = behaviour cloning)")
             ax.grid(alpha=0.3)
         axes[1][0].legend(fontsize=8)
+    for item in args.selection:
+        label, _, pattern = item.partition("=")
+        ax_rate, ax_rms = axes[rows - 1]
+        for meta in _load(pattern):
+            sel = meta["selection"]
+            pts = np.array(sel["points"], float)
+            chosen = pts[pts[:, 0] == sel["chosen_agent_steps"]][0]
+            seed = meta["training_seed"]
+            line = ax_rate.plot(pts[:, 0] / 1e6, pts[:, 1], marker="o", ms=3, lw=1.4, label=f"{label}, seed {seed}")[0]
+            ax_rms.plot(pts[:, 0] / 1e6, pts[:, 2], marker="o", ms=3, lw=1.4, color=line.get_color())
+            for ax, y in ((ax_rate, chosen[1]), (ax_rms, chosen[2])):
+                ax.plot([chosen[0] / 1e6], [y], "o", ms=10, mfc="none", color=line.get_color())
+    if args.selection:
+        ax_rate, ax_rms = axes[rows - 1]
+        ax_rate.set_ylabel("validation episodes with a collision")
+        ax_rms.set_ylabel("validation formation RMS (m)")
+        for ax in axes[rows - 1]:
+            ax.set_xlabel("training agent-steps (millions); circled: the kept save")
+            ax.grid(alpha=0.3)
+        ax_rate.legend(fontsize=8)
     fig.suptitle("Learned policies on random scenarios (band: min–max over training seeds)")
     fig.tight_layout()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
