@@ -3,8 +3,9 @@
 # 1,000,000–1,000,999; the first 100 are the 100-episode tables' seeds), and the experts on the
 # same episodes: the rows behind the 1,000-episode learned-policy tables (baselines/tables.sh).
 #
-#   `random`: every SB3 model trained on `random`, unshielded and (where the 100-episode table
-#             has the row) with the safety shield, and the BenchMARL policies;
+#   `random`: every SB3 model trained on `random` (ppo_select_s*: its training run's own 1,000),
+#             unshielded and (where the 100-episode table has the row) with the safety shield,
+#             and the BenchMARL policies;
 #   `hard`:   the `random` models through --obstacle-slots nearest, and the models trained on
 #             `hard`, each unshielded and shielded.
 #
@@ -13,8 +14,8 @@
 # resumes; delete a file to redo it). Held-out seeds are evaluated once per model: never select
 # or tune on these files.
 #
-#   bash baselines/eval_1000.sh            # ≈ 1 h on 2 cores, BenchMARL's torch inference included
-#   ONLY=sb3 bash baselines/eval_1000.sh   # the experts and the SB3 models (≈ 25 min)
+#   bash baselines/eval_1000.sh            # every row
+#   SHIELD=0 bash baselines/eval_1000.sh   # without the shielded rows (the shield's QPs are most of the cost)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EP=1000
@@ -42,7 +43,7 @@ done
 
 RANDOM_MODELS="ppo ppo_3m ppo_6m ppo_margin3 mappo dagger residual_ppo residual_ppo_v2"
 SHIELDED="ppo ppo_margin3 mappo dagger residual_ppo residual_ppo_v2"
-HARD_NEAREST="ppo ppo_margin3 mappo residual_ppo"
+HARD_NEAREST=${HARD_NEAREST:-"ppo ppo_margin3 ppo_select mappo residual_ppo"}
 HARD_TRAINED="ppo_hard ppo_hard_margin3"
 for s in 0 1 2; do
   for m in $RANDOM_MODELS; do
@@ -56,6 +57,14 @@ for s in 0 1 2; do
   done
 done
 for s in 0 1 2; do
+  for a in mappo ippo masac; do
+    ev "benchmarl_${a}_s$s" random "$L/benchmarl_${a}_s$s" --policy "benchmarl:models/benchmarl_${a}_s$s.pt"
+  done
+done
+if [ "${SHIELD:-1}" = "0" ]; then
+  exit 0
+fi
+for s in 0 1 2; do
   for m in $SHIELDED; do
     ev "${m}_s${s}_shielded" random "$L/${m}_s$s" --policy "sb3:models/${m}_s$s.zip" --shield
   done
@@ -64,13 +73,5 @@ for s in 0 1 2; do
   done
   for m in $HARD_NEAREST; do
     ev "${m}_s${s}_shielded" hard "$L/${m}_s$s" --policy "sb3:models/${m}_s$s.zip" --obstacle-slots nearest --shield
-  done
-done
-if [ "${ONLY:-}" = "sb3" ]; then
-  exit 0
-fi
-for s in 0 1 2; do
-  for a in mappo ippo masac; do
-    ev "benchmarl_${a}_s$s" random "$L/benchmarl_${a}_s$s" --policy "benchmarl:models/benchmarl_${a}_s$s.pt"
   done
 done

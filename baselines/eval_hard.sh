@@ -16,5 +16,5 @@ for shield in "" "--shield"; do
       $shield --quiet --out "docs/results/learned/$m"
   done
 done
-# The experts on the same seeds and both aggregate tables (random and hard).
-EPISODES="$EP" bash baselines/tables.sh
+# The experts and the aggregate tables (the unshielded rows come from baselines/eval_1000.sh).
+bash baselines/tables.sh

@@ -1,19 +1,19 @@
 #!/usr/bin/env bash
 # The README's held-out tables from what is committed, without training: evaluates the experts
-# on the 100 held-out scenarios of `random` and `hard` (seeds 1,000,000–1,000,099; a few
-# seconds each, docs/results/expert/heldout_100/), then aggregates the learned-policy tables from the
-# committed models' per-seed evaluations (docs/results/learned/<model>/) next to them:
-# docs/results/learned/summary.json (`random`) and docs/results/learned/summary_hard.json
-# (`hard`), and docs/results/learned/summary_{quadrotor,field}.json (1,000 episodes per run,
-# docs/results/expert/heldout_1000_{quadrotor,field}/). The models' own evaluations come from
-# baselines/run_all.sh (training) and baselines/eval_hard.sh (`hard`).
+# on the 1,000 held-out scenarios of `random` and `hard` (seeds 1,000,000–1,000,999;
+# docs/results/expert/heldout_1000/) and of `quadrotor` and `field`
+# (docs/results/expert/heldout_1000_{quadrotor,field}/), then aggregates the learned-policy
+# tables from the committed models' evaluations on the same episodes (docs/results/learned/<model>/,
+# written by baselines/eval_1000.sh for `random` and `hard`, by the training runs for
+# `quadrotor` and `field`): docs/results/learned/summary.json (`random`),
+# summary_hard.json (`hard`), summary_quadrotor.json and summary_field.json.
 #
 #   bash baselines/tables.sh
 #   EVALUATE=0 bash baselines/tables.sh   # only the aggregation, from the committed expert rows
 set -euo pipefail
 cd "$(dirname "$0")/.."
-EP=${EPISODES:-100}
-OUT=docs/results/expert/heldout_100
+EP=1000
+OUT=docs/results/expert/heldout_1000
 if [ "${EVALUATE:-1}" != "0" ]; then
   for p in pso-mpc pso-mpc-legacy pso-mpc-paper no-prediction no-pso repulsion random; do
     swarm-env evaluate --policy "$p" --scenario random --episodes "$EP" --quiet --out "$OUT" >/dev/null
@@ -21,11 +21,9 @@ if [ "${EVALUATE:-1}" != "0" ]; then
   for p in pso-mpc pso-mpc-legacy; do
     swarm-env evaluate --policy "$p" --scenario hard --episodes "$EP" --quiet --out "$OUT" >/dev/null
   done
-  # The quadrotor's and the field's tables: 1,000 held-out episodes per run (seeds
-  # 1,000,000–1,000,999).
   for s in quadrotor field; do
     for p in pso-mpc pso-mpc-paper; do
-      swarm-env evaluate --policy "$p" --scenario "$s" --episodes 1000 --quiet \
+      swarm-env evaluate --policy "$p" --scenario "$s" --episodes "$EP" --quiet \
         --out "docs/results/expert/heldout_1000_$s" >/dev/null
     done
   done
@@ -33,6 +31,9 @@ fi
 
 R="random_${EP}ep_seed1000000"
 H="hard_${EP}ep_seed1000000"
+# The shielded rows: 100 held-out episodes per run (seeds 1,000,000–1,000,099; the training
+# runs' own evaluations and baselines/eval_hard.sh).
+H100="hard_100ep_seed1000000"
 L=docs/results/learned
 python3 baselines/aggregate.py \
   "adaptive expert (\`pso-mpc\`)=$OUT/eval_pso-mpc_$R.json" \
@@ -40,17 +41,18 @@ python3 baselines/aggregate.py \
   "paper expert (\`pso-mpc-paper\`)=$OUT/eval_pso-mpc-paper_$R.json" \
   "repulsion-only=$OUT/eval_repulsion_$R.json" \
   "random=$OUT/eval_random_$R.json" \
-  "PPO (shared critic)=$L/ppo_s[0-9]*/eval_ppo.json" \
-  "PPO, 3 M steps=$L/ppo_3m_s*/eval_ppo_3m.json" \
-  "PPO, 6 M steps=$L/ppo_6m_s*/eval_ppo_6m.json" \
-  "PPO, training reward margin 3 m=$L/ppo_margin3_s*/eval_ppo_margin3.json" \
-  "MAPPO (centralised critic)=$L/mappo_s*/eval_mappo.json" \
-  "DAgger=$L/dagger_s*/eval_dagger.json" \
-  "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo.json" \
-  "residual PPO over a pinned adaptive-expert config (\`residual_ppo_v2\`)=$L/residual_ppo_v2_s*/eval_residual_ppo_v2.json" \
-  "BenchMARL MAPPO (masked losses)=$L/benchmarl_mappo_s*/eval_benchmarl_mappo_s?.json" \
-  "BenchMARL IPPO (masked losses)=$L/benchmarl_ippo_s*/eval_benchmarl_ippo_s?.json" \
-  "BenchMARL MASAC (masked losses)=$L/benchmarl_masac_s*/eval_benchmarl_masac_s?.json" \
+  "PPO (shared critic)=$L/ppo_s[0-9]*/eval_ppo_s?_$R.json" \
+  "PPO, 3 M steps=$L/ppo_3m_s*/eval_ppo_3m_s?_$R.json" \
+  "PPO, 6 M steps=$L/ppo_6m_s*/eval_ppo_6m_s?_$R.json" \
+  "PPO, training reward margin 3 m=$L/ppo_margin3_s*/eval_ppo_margin3_s?_$R.json" \
+  "PPO, margin 3 m, 6 M steps, decayed learning rate, selected on validation=$L/ppo_select_s*/eval_ppo_select.json" \
+  "MAPPO (centralised critic)=$L/mappo_s*/eval_mappo_s?_$R.json" \
+  "DAgger=$L/dagger_s*/eval_dagger_s?_$R.json" \
+  "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo_s?_$R.json" \
+  "residual PPO over a pinned adaptive-expert config (\`residual_ppo_v2\`)=$L/residual_ppo_v2_s*/eval_residual_ppo_v2_s?_$R.json" \
+  "BenchMARL MAPPO (masked losses)=$L/benchmarl_mappo_s*/eval_benchmarl_mappo_s?_$R.json" \
+  "BenchMARL IPPO (masked losses)=$L/benchmarl_ippo_s*/eval_benchmarl_ippo_s?_$R.json" \
+  "BenchMARL MASAC (masked losses)=$L/benchmarl_masac_s*/eval_benchmarl_masac_s?_$R.json" \
   "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_shielded.json" \
   "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_shielded.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_shielded.json" \
@@ -63,14 +65,15 @@ python3 baselines/aggregate.py \
   "legacy adaptive expert (\`pso-mpc-legacy\`)=$OUT/eval_pso-mpc-legacy_$H.json" \
   "PPO=$L/ppo_s[0-9]*/eval_ppo_s?_$H.json" \
   "PPO, training reward margin 3 m=$L/ppo_margin3_s*/eval_ppo_margin3_s?_$H.json" \
+  "PPO, margin 3 m, 6 M steps, decayed learning rate, selected on validation=$L/ppo_select_s*/eval_ppo_select_s?_$H.json" \
   "MAPPO=$L/mappo_s*/eval_mappo_s?_$H.json" \
   "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo_s?_$H.json" \
-  "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_s?_shielded_$H.json" \
-  "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_s?_shielded_$H.json" \
-  "MAPPO + shield=$L/mappo_s*/eval_mappo_s?_shielded_$H.json" \
-  "residual PPO over \`pso-mpc-legacy\` + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$H.json" \
-  "PPO trained on hard=$L/ppo_hard_s*/eval_ppo_hard.json" \
-  "PPO trained on hard, reward margin 3 m=$L/ppo_hard_margin3_s*/eval_ppo_hard_margin3.json" \
+  "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_s?_shielded_$H100.json" \
+  "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_s?_shielded_$H100.json" \
+  "MAPPO + shield=$L/mappo_s*/eval_mappo_s?_shielded_$H100.json" \
+  "residual PPO over \`pso-mpc-legacy\` + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$H100.json" \
+  "PPO trained on hard=$L/ppo_hard_s*/eval_ppo_hard_s?_$H.json" \
+  "PPO trained on hard, reward margin 3 m=$L/ppo_hard_margin3_s*/eval_ppo_hard_margin3_s?_$H.json" \
   "PPO trained on hard + shield=$L/ppo_hard_s*/eval_ppo_hard_shielded.json" \
   "PPO trained on hard, reward margin 3 m + shield=$L/ppo_hard_margin3_s*/eval_ppo_hard_margin3_shielded.json" \
   --json docs/results/learned/summary_hard.json

@@ -47,7 +47,7 @@ def test_the_readme_and_the_docs_carry_the_main_tables():
         "expert-sealed",
         "expert-checks",
         "expert-paper",
-        "expert-heldout-100",
+        "expert-heldout-1000",
         "expert-perturbed",
     } <= found["docs/expert.md"]
     assert {"learned-full", "learned-hard-full"} <= found["docs/training.md"]

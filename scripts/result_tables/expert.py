@@ -86,10 +86,10 @@ def checks_table() -> list[str]:
     return lines
 
 
-HELDOUT_100 = ("pso-mpc", "pso-mpc-legacy", "pso-mpc-paper", "no-prediction", "no-pso", "repulsion", "random")
+HELDOUT_POLICIES = ("pso-mpc", "pso-mpc-legacy", "pso-mpc-paper", "no-prediction", "no-pso", "repulsion", "random")
 
 
-def heldout_100_table() -> list[str]:
+def heldout_1000_table() -> list[str]:
     lines = [
         "| policy | colliding episodes | 95 % Wilson (%) | min obstacle distance, continuous (m) | formation RMS (m) "
         "| final formation RMS (m) | mean agent return | PSO runs | control step, median (µs) |",
@@ -99,8 +99,8 @@ def heldout_100_table() -> list[str]:
     def ms(e: dict[str, Any], fmt: str = "{:.2f}") -> str:
         return f"{fmt.format(e['mean'])} ± {fmt.format(e['std'])}"
 
-    for policy in HELDOUT_100:
-        s = load(f"expert/heldout_100/eval_{policy}_random_100ep_seed1000000.json")
+    for policy in HELDOUT_POLICIES:
+        s = load(f"expert/heldout_1000/eval_{policy}_random_1000ep_seed1000000.json")
         k, n = colliding(s), int(s["episodes"])
         lo, hi = wilson(k, n)
         pso = ms(s["pso_runs"], "{:.1f}") if policy not in ("random", "no-pso", "repulsion") else "–"
@@ -111,7 +111,7 @@ def heldout_100_table() -> list[str]:
             f"| {ms(s['mean_agent_return'], '{:.1f}')} | {pso} | {step} |"
         )
     lines.append("")
-    lines.append("*Rendered from [`docs/results/expert/heldout_100/`](docs/results/expert/heldout_100/).*")
+    lines.append("*Rendered from [`docs/results/expert/heldout_1000/`](docs/results/expert/heldout_1000/).*")
     return lines
 
 
@@ -209,7 +209,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "expert-design": lambda: study_table("expert/design"),
     "expert-configurations": configurations_table,
     "expert-checks": checks_table,
-    "expert-heldout-100": heldout_100_table,
+    "expert-heldout-1000": heldout_1000_table,
     "expert-paper": paper_table,
     "expert-perturbed": perturbed_table,
 }
