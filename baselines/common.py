@@ -240,6 +240,8 @@ def plot_curve(points: list[tuple[float, float]], path: Path, title: str, xlabel
 def run_meta(args: argparse.Namespace, train_seeds: list[int], spec: dict[str, Any] | None) -> dict[str, Any]:
     """What a model's sidecar records about its run: the env's model spec, the training seed
     and worlds, the command, and the observation, dynamics and reward options."""
+    dynamics = scenario(args).dynamics
+    reward = reward_overrides(args)
     return {
         **(spec or {"obs": "local"}),
         "training_seed": args.seed,
@@ -251,23 +253,23 @@ def run_meta(args: argparse.Namespace, train_seeds: list[int], spec: dict[str, A
             "conflict_features": bool(getattr(args, "conflict_features", False)),
             **({"frame_stack": args.frame_stack} if getattr(args, "frame_stack", 1) > 1 else {}),
         },
-        "dynamics": {"model": scenario(args).dynamics.model, "action": scenario(args).dynamics.action},
-        **({"training_reward": reward_overrides(args)} if reward_overrides(args) else {}),
+        "dynamics": {"model": dynamics.model, "action": dynamics.action},
+        **({"training_reward": reward} if reward else {}),
     }
 
 
-def validation_selection_callback(
-    args: argparse.Namespace, every: int, episodes: int, first_seed: int, folder: Path, meta: Any
-):
-    """An SB3 callback that saves the model once it has been trained on another ``every``
-    agent-steps (checked before each rollout, and at the end of training, :meth:`finish_training`), evaluates each save on the **validation** scenarios
-    ``first_seed``… (``episodes`` of them, the evaluation preset of :func:`eval_scenario`) and
-    keeps the best: the lowest collision rate, ties broken by the lower formation RMS.
-    ``meta()`` gives the sidecar fields of a save (the run's so far). ``points`` lists
-    (agent-steps, collision rate, formation RMS) per save; ``best`` is (path, steps) of the
-    chosen one."""
+def validation_selection_callback(args: argparse.Namespace, folder: Path, meta: Any):
+    """An SB3 callback that saves the model (into ``folder``) once it has been trained on
+    another ``--select-every`` agent-steps (checked before each rollout, and at the end of
+    training, :meth:`finish_training`), evaluates each save on the **validation** scenarios
+    ``--select-seed``… (``--select-episodes`` of them, the evaluation preset of
+    :func:`eval_scenario`) and keeps the best: the lowest collision rate, ties broken by the
+    lower formation RMS. ``meta()`` gives the sidecar fields of a save (the run's so far).
+    ``points`` lists (agent-steps, collision rate, formation RMS) per save; ``best`` is
+    (path, steps) of the chosen one."""
     from stable_baselines3.common.callbacks import BaseCallback
 
+    every, episodes, first_seed = int(args.select_every), args.select_episodes, args.select_seed
     if first_seed < protocol.TUNE_SEED_BASE:
         raise SystemExit(f"--select-seed must be a validation seed (≥ {protocol.TUNE_SEED_BASE}), got {first_seed}")
 
@@ -276,7 +278,7 @@ def validation_selection_callback(
             super().__init__()
             self.points: list[tuple[int, float, float]] = []
             self.best: tuple[Path, int] | None = None
-            self._key: tuple[float, float] | None = None
+            self._best_key = (float("inf"), float("inf"))  # (collision rate, formation RMS) of best
             self._last = 0
 
         def _on_step(self) -> bool:
@@ -303,8 +305,8 @@ def validation_selection_callback(
             print(
                 f"validation at {self.num_timesteps} agent-steps: collision rate {rate:.3f}, formation RMS {rms:.2f} m"
             )
-            if self._key is None or (rate, rms) < self._key:
-                self._key = (rate, rms)
+            if (rate, rms) < self._best_key:
+                self._best_key = (rate, rms)
                 self.best = (path, self.num_timesteps)
 
     return Select()

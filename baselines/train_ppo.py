@@ -190,9 +190,6 @@ def main(argv=None) -> int:
     if args.select_every > 0:
         select = common.validation_selection_callback(
             args,
-            int(args.select_every),
-            args.select_episodes,
-            args.select_seed,
             Path(args.out) / "validation",
             lambda: {**common.run_meta(args, seeds, raw.model_spec()), "timesteps_so_far": model.num_timesteps},
         )

@@ -42,6 +42,11 @@ def check_model(path, algo):
     assert model.observation_space.shape == (68,)
 
 
+def tiny_ppo(timesteps=1500):
+    """train_ppo.py flags of a smoke run: 2 worlds, 32-step rollouts (768 agent-steps each)."""
+    return ["--timesteps", str(timesteps), "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+
+
 def run(script, *args, timeout=120):
     return subprocess.run(
         [sys.executable, str(ROOT / "baselines" / script), *args],
@@ -201,7 +206,7 @@ def test_sidecar_names_training_worlds_and_evaluation_refuses_them(tmp_path):
 
 
 def test_mappo_and_residual_smoke(tmp_path):
-    common = ["--timesteps", "1500", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    common = tiny_ppo()
     m = ["--critic", "state", "--reward", "obstacle_margin_m=4", "--eval-episodes", "1", "--out", str(tmp_path / "m")]
     r = run("train_ppo.py", *common, *m)
     assert r.returncode == 0, r.stderr
@@ -340,7 +345,7 @@ def test_conflict_shaping_potential_by_value_and_telescoping():
 
 
 def test_ppo_shaping_and_checkpoint_flags(tmp_path):
-    common = ["--timesteps", "1500", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    common = tiny_ppo()
     r = run("train_ppo.py", *common, "--shaping-weight", "5", "--eval-episodes", "0", "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and "--shaping-weight needs --conflict-features" in r.stderr
     out = tmp_path / "s"
@@ -371,7 +376,7 @@ def test_ppo_shaping_and_checkpoint_flags(tmp_path):
 
 def test_ppo_trains_and_evaluates_on_hard(tmp_path):
     """--scenario hard: 5 obstacle slots in training, and the final evaluation flies `hard`."""
-    common = ["--timesteps", "1500", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    common = tiny_ppo()
     r = run("train_ppo.py", *common, "--scenario", "hard", "--eval-episodes", "1", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     meta = json.loads((tmp_path / "ppo.swarm.json").read_text())
@@ -387,7 +392,7 @@ def test_ppo_on_the_quadrotor_at_body_rates_records_and_applies_the_action_level
 
     from swarm_env.evaluate import evaluate
 
-    common = ["--timesteps", "1500", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    common = tiny_ppo()
     r = run(
         "train_ppo.py",
         *common,
@@ -429,7 +434,7 @@ def test_ppo_frame_stack_trains_and_evaluation_stacks_as_vecframestack(tmp_path)
     from swarm_env.integrations.sb3 import SB3Policy
     from swarm_env.vector import SwarmVecEnv
 
-    common = ["--timesteps", "1500", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    common = tiny_ppo()
     r = run("train_ppo.py", *common, "--frame-stack", "3", "--eval-episodes", "1", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     meta = json.loads((tmp_path / "ppo.swarm.json").read_text())
@@ -462,7 +467,7 @@ def test_ppo_frame_stack_trains_and_evaluation_stacks_as_vecframestack(tmp_path)
 def test_ppo_curriculum_trains_in_stages_on_fresh_worlds(tmp_path):
     """--curriculum STEPS:FIELD=VALUE: the stages in order, each on its reward and its own
     block of the training seed's worlds (all in the sidecar); bad stages are refused."""
-    common = ["--timesteps", "3000", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    common = tiny_ppo(3000)
     r = run(
         "train_ppo.py",
         *common,
@@ -496,7 +501,7 @@ def test_ppo_selects_its_model_on_validation_scenarios(tmp_path):
     the sidecar records the rule, the seeds and every point; --lr-schedule linear decays to 0."""
     from stable_baselines3 import PPO
 
-    common = ["--timesteps", "3000", "--worlds", "2", "--n-steps", "32", "--batch-size", "256", "--no-progress"]
+    common = tiny_ppo(3000)
     args = ["--lr-schedule", "linear", "--select-every", "1500", "--select-episodes", "2", "--eval-episodes", "0"]
     r = run("train_ppo.py", *common, *args, "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr

@@ -10,7 +10,7 @@ Needs the ``marl`` extra (BenchMARL, TorchRL).
 The deterministic action of BenchMARL's default actor — a parameter-shared, decentralised
 ``MultiAgentMLP`` whose outputs a ``NormalParamExtractor`` splits into loc and scale, sampled
 through a ``TanhNormal`` — is ``low + (high − low)·(tanh(loc) + 1)/2``. :class:`NumpyBenchmarlActor`
-evaluates it with numpy (≈ 100× cheaper than the TensorDict call per step); the TorchRL module
+evaluates it with numpy (≈ 10× cheaper than the TensorDict call per step); the TorchRL module
 stays the reference (``BenchmarlPolicy(..., numpy_actor=False)``) and policies of any other
 structure use it.
 """
@@ -44,6 +44,7 @@ class NumpyBenchmarlActor:
 
     def __init__(self, policy: Any) -> None:
         from tensordict.nn.distributions import NormalParamExtractor
+        from torch import nn
         from torchrl.modules.distributions import TanhNormal
 
         try:
@@ -56,8 +57,6 @@ class NumpyBenchmarlActor:
             raise TypeError("NumpyBenchmarlActor needs a parameter-shared, decentralised MultiAgentMLP")
         if not isinstance(extractor, NormalParamExtractor) or dist.distribution_class is not TanhNormal:
             raise TypeError("NumpyBenchmarlActor needs a NormalParamExtractor head and a TanhNormal")
-        from torch import nn
-
         # The shared weights live in mlp.params ("<layer index>.weight"); mlp._empty_net is the
         # layer sequence on the meta device.
         params = mlp.params.flatten_keys()
