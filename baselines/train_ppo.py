@@ -149,6 +149,9 @@ def main(argv=None) -> int:
 
         policy = CentralCriticPolicy
         policy_kwargs["local_obs_dim"] = raw.local_obs_dim
+    # The schedule SB3 calls with the remaining progress (1 → 0); PPO.load gets it too, so a
+    # fine-tuned run decays as its sidecar says.
+    learning_rate = args.lr if args.lr_schedule == "constant" else (lambda left: args.lr * left)
     if args.init_from:
         model = PPO.load(
             args.init_from,
@@ -156,7 +159,7 @@ def main(argv=None) -> int:
             device="cpu",
             tensorboard_log=args.tensorboard,
             custom_objects={
-                "learning_rate": args.lr,
+                "learning_rate": learning_rate,
                 "n_steps": args.n_steps,
                 "batch_size": args.batch_size,
                 "n_epochs": args.n_epochs,
@@ -169,7 +172,7 @@ def main(argv=None) -> int:
             n_steps=args.n_steps,
             batch_size=args.batch_size,
             n_epochs=args.n_epochs,
-            learning_rate=args.lr if args.lr_schedule == "constant" else (lambda left: args.lr * left),
+            learning_rate=learning_rate,
             gamma=0.99,
             gae_lambda=0.95,
             ent_coef=0.0,

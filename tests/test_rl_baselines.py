@@ -99,6 +99,8 @@ def test_bc_then_ppo_then_evaluate(tmp_path):
         "256",
         "--init-from",
         str(bc / "bc.zip"),
+        "--lr-schedule",
+        "linear",
         "--eval-episodes",
         "2",
         "--out",
@@ -109,6 +111,11 @@ def test_bc_then_ppo_then_evaluate(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     check_model(ppo / "bc_ppo.zip", "PPO")
+    from stable_baselines3 import PPO
+
+    # --lr-schedule linear reaches the fine-tuned model, not only its sidecar.
+    assert PPO.load(ppo / "bc_ppo.zip", device="cpu").lr_schedule(0.25) == pytest.approx(0.25 * 3e-4)
+    assert json.loads((ppo / "bc_ppo.swarm.json").read_text())["lr_schedule"] == "linear"
     check_png(ppo / "bc_ppo_curve.png")
     assert any((tmp_path / "tb").iterdir()), "TensorBoard logs written"
 
