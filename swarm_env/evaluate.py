@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 import swarm_env
 from swarm_env.config import ScenarioConfig, make_config
@@ -210,13 +211,16 @@ def evaluate(
                 fn = bpol
             if fn is None:
                 raise ValueError(f"unknown policy {policy!r}; expected one of {POLICIES}, {LEARNED_FORMS}")
-            for s in seeds:
-                out.append(
-                    _recorded_episode(fn, cfg, s, recorded[s], f"{policy} on {scenario_name}, seed {s}")
-                    if s in recorded
-                    else fn(cfg, s)
-                )
-                bar.update(1)
+            # One BLAS thread for the per-step forward: a 12-row MLP is too small to share, and
+            # beside other jobs a multi-threaded BLAS spins (≈ 6× slower inference measured).
+            with threadpool_limits(limits=1, user_api="blas"):
+                for s in seeds:
+                    out.append(
+                        _recorded_episode(fn, cfg, s, recorded[s], f"{policy} on {scenario_name}, seed {s}")
+                        if s in recorded
+                        else fn(cfg, s)
+                    )
+                    bar.update(1)
     finally:
         bar.close()
     for s, m in zip(seeds, out):

@@ -44,3 +44,26 @@ def test_wilson_interval():
     assert lo == 0.0 and hi == pytest.approx(0.0370, abs=2e-4)  # the rule of three's cousin
     lo, hi = protocol.wilson(50, 100)
     assert lo == pytest.approx(0.4038, abs=2e-4) and hi == pytest.approx(0.5962, abs=2e-4)
+
+
+def test_learned_policies_are_evaluated_on_one_blas_thread():
+    """evaluate() flies a per-step policy with BLAS limited to one thread (a 12-row forward
+    gains nothing from more, and spins beside other jobs), and gives the limit back after."""
+    from threadpoolctl import threadpool_info
+
+    from swarm_env.evaluate import evaluate, run_random_policy
+
+    def blas_threads():
+        return [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+
+    before = blas_threads()
+    assert before, "numpy's BLAS is visible to threadpoolctl"
+    seen = []
+
+    def episode(cfg, seed):
+        seen.append(blas_threads())
+        return run_random_policy(cfg, seed)
+
+    rows = evaluate("random", "paper", episodes=2, progress=False, episode_fn=episode, episode_steps=5)
+    assert len(rows) == 2 and seen == [[1] * len(before)] * 2
+    assert blas_threads() == before
