@@ -2,7 +2,9 @@
 //! generic implementation of the quadrotor step serves both: the lane type applies each
 //! operation to every lane in turn, in the same order, so a drone's result does not depend on
 //! which lane or batch it is computed in (bit for bit), while the independent lanes give the
-//! CPU independent dependency chains to overlap (and the compiler SIMD to use).
+//! CPU independent dependency chains to overlap. [`Avx2Lanes`] is the same lane as one AVX
+//! register, for CPUs that have AVX2: the compiler vectorises `Lanes`' per-lane loops only in
+//! part (1.6× more instructions in the quadrotor step, callgrind).
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -116,6 +118,106 @@ impl Real for Lanes {
     }
 }
 
+/// A lane type's conversion from and to the lanes' values.
+pub trait LaneArray: Real {
+    fn from_array(a: [f64; LANES]) -> Self;
+    fn to_array(self) -> [f64; LANES];
+}
+
+impl LaneArray for Lanes {
+    #[inline(always)]
+    fn from_array(a: [f64; LANES]) -> Self {
+        Lanes(a)
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f64; LANES] {
+        self.0
+    }
+}
+
+/// [`Lanes`] as one AVX register: each operation one 4-wide instruction (the compiler
+/// vectorises [`Lanes`]' loops only in part). The same IEEE operations as [`Lanes`], so the
+/// same results bit for bit (`max`/`min` differ only for NaN operands). Only code running
+/// where AVX2 was detected may make one ([`Avx2Lanes::from_array`] is the only way).
+#[cfg(target_arch = "x86_64")]
+pub use avx2::Avx2Lanes;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{LaneArray, Real, LANES};
+    use std::arch::x86_64::{
+        __m256d, _mm256_add_pd, _mm256_div_pd, _mm256_loadu_pd, _mm256_max_pd, _mm256_min_pd,
+        _mm256_mul_pd, _mm256_set1_pd, _mm256_sqrt_pd, _mm256_storeu_pd, _mm256_sub_pd,
+        _mm256_xor_pd,
+    };
+    use std::ops::{Add, Div, Mul, Neg, Sub};
+
+    #[derive(Clone, Copy, Debug)]
+    pub struct Avx2Lanes(__m256d);
+
+    // SAFETY (every `unsafe` below): an `Avx2Lanes` exists only where AVX2 was detected
+    // (`QuadModel::step_all` checks before it makes the first one), so the AVX
+    // instructions are supported.
+    macro_rules! avx_op {
+        ($tr:ident, $f:ident, $intr:ident) => {
+            impl $tr for Avx2Lanes {
+                type Output = Avx2Lanes;
+                #[inline(always)]
+                fn $f(self, o: Avx2Lanes) -> Avx2Lanes {
+                    Avx2Lanes(unsafe { $intr(self.0, o.0) })
+                }
+            }
+        };
+    }
+    avx_op!(Add, add, _mm256_add_pd);
+    avx_op!(Sub, sub, _mm256_sub_pd);
+    avx_op!(Mul, mul, _mm256_mul_pd);
+    avx_op!(Div, div, _mm256_div_pd);
+
+    impl Neg for Avx2Lanes {
+        type Output = Avx2Lanes;
+        #[inline(always)]
+        fn neg(self) -> Avx2Lanes {
+            // Flips the sign bit, as `-x` does.
+            Avx2Lanes(unsafe { _mm256_xor_pd(self.0, _mm256_set1_pd(-0.0)) })
+        }
+    }
+
+    impl Real for Avx2Lanes {
+        #[inline(always)]
+        fn splat(x: f64) -> Self {
+            Avx2Lanes(unsafe { _mm256_set1_pd(x) })
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            Avx2Lanes(unsafe { _mm256_sqrt_pd(self.0) })
+        }
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            // maxpd returns its second operand when either is NaN: `self`, as f64::max
+            // returns the non-NaN one when `o` is NaN.
+            Avx2Lanes(unsafe { _mm256_max_pd(o.0, self.0) })
+        }
+        #[inline(always)]
+        fn min(self, o: Self) -> Self {
+            Avx2Lanes(unsafe { _mm256_min_pd(o.0, self.0) })
+        }
+    }
+
+    impl LaneArray for Avx2Lanes {
+        #[inline(always)]
+        fn from_array(a: [f64; LANES]) -> Self {
+            Avx2Lanes(unsafe { _mm256_loadu_pd(a.as_ptr()) })
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f64; LANES] {
+            let mut a = [0.0; LANES];
+            unsafe { _mm256_storeu_pd(a.as_mut_ptr(), self.0) };
+            a
+        }
+    }
+}
+
 /// A 3-vector of [`Real`]s.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct V3<T>(pub T, pub T, pub T);
@@ -192,5 +294,56 @@ impl<T: Real> M3<T> {
             }
         }
         M3(r)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each [`Avx2Lanes`] operation gives [`Lanes`]' bits, on ordinary, signed-zero, tiny,
+    /// huge and infinite values (NaN-free, as the quadrotor's states are).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_lanes_match_the_portable_lanes_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let vals = [
+            0.0,
+            -0.0,
+            1.0,
+            -2.5,
+            1e-310,
+            -3e300,
+            f64::INFINITY,
+            0.1,
+            7.0 / 3.0,
+            -1e-5,
+            f64::MAX,
+            2.0,
+        ];
+        let bits = |a: [f64; LANES]| a.map(f64::to_bits);
+        for i in 0..vals.len() {
+            for j in 0..vals.len() {
+                let x = arr4(|l| vals[(i + l) % vals.len()]);
+                let y = arr4(|l| vals[(j + 3 * l) % vals.len()]);
+                let (p, q) = (Lanes(x), Lanes(y));
+                let (a, b) = (Avx2Lanes::from_array(x), Avx2Lanes::from_array(y));
+                assert_eq!(bits((a + b).to_array()), bits((p + q).0));
+                assert_eq!(bits((a - b).to_array()), bits((p - q).0));
+                assert_eq!(bits((a * b).to_array()), bits((p * q).0));
+                assert_eq!(bits((a / b).to_array()), bits((p / q).0));
+                assert_eq!(bits((-a).to_array()), bits((-p).0));
+                assert_eq!(bits(a.sqrt().to_array()), bits(p.sqrt().0));
+                // max/min of +0 and −0 may return either zero; the values are equal.
+                assert_eq!(a.max(b).to_array(), p.max(q).0);
+                assert_eq!(a.min(b).to_array(), p.min(q).0);
+                assert_eq!(
+                    bits(Avx2Lanes::splat(vals[i]).to_array()),
+                    bits(Lanes::splat(vals[i]).0)
+                );
+            }
+        }
     }
 }

@@ -21,13 +21,15 @@
 //! controller at that rate does); the quaternion is renormalised after every substep.
 //!
 //! One generic implementation ([`Real`]) serves a single drone (`f64`) and lanes of four
-//! ([`Lanes`], [`QuadModel::step_all`]): the same operations in the same order, so both give
-//! the same bits.
+//! ([`QuadModel::step_all`]: [`Lanes`], or one AVX register per quantity, [`Avx2Lanes`], where
+//! the CPU has AVX2): the same operations in the same order, so all give the same bits.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::lanes::{arr4, map4, Lanes, Real, LANES, M3, V3};
+#[cfg(target_arch = "x86_64")]
+use super::lanes::Avx2Lanes;
+use super::lanes::{arr4, map4, LaneArray, Lanes, Real, LANES, M3, V3};
 use crate::config::{ActionLevel, QuadrotorParams};
 
 /// The state of one quadrotor beyond its position and velocity.
@@ -283,8 +285,9 @@ impl QuadModel {
 
     /// [`Self::step`] for every drone `i` with `alive[i]`, commanded `command(i)`, [`LANES`]
     /// at a time: the same result bit for bit, several times faster. Every command must be of
-    /// the same kind (one action level per scenario). On x86-64 CPUs with AVX2 the lanes run
-    /// as 4-wide vector instructions (no FMA: the same roundings as the portable code).
+    /// the same kind (one action level per scenario). On x86-64 CPUs with AVX2 the lanes are
+    /// [`Avx2Lanes`], each operation one 4-wide instruction (no FMA: the same roundings as
+    /// the portable code).
     #[allow(clippy::too_many_arguments)]
     pub fn step_all(
         &self,
@@ -302,7 +305,7 @@ impl QuadModel {
             unsafe { self.step_all_avx2(alive, pos, vel, att, &command, wind, ts) };
             return;
         }
-        self.step_all_lanes(alive, pos, vel, att, &command, wind, ts);
+        self.step_all_lanes::<Lanes>(alive, pos, vel, att, &command, wind, ts);
     }
 
     /// [`Self::step_all_lanes`] compiled with AVX2 enabled.
@@ -319,12 +322,12 @@ impl QuadModel {
         wind: Vector3<f64>,
         ts: f64,
     ) {
-        self.step_all_lanes(alive, pos, vel, att, command, wind, ts);
+        self.step_all_lanes::<Avx2Lanes>(alive, pos, vel, att, command, wind, ts);
     }
 
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn step_all_lanes(
+    fn step_all_lanes<L: LaneArray>(
         &self,
         alive: &[bool],
         pos: &mut [Vector3<f64>],
@@ -335,11 +338,7 @@ impl QuadModel {
         ts: f64,
     ) {
         let h = ts / self.substeps as f64;
-        let wl = V3(
-            Lanes::splat(wind.x),
-            Lanes::splat(wind.y),
-            Lanes::splat(wind.z),
-        );
+        let wl = V3(L::splat(wind.x), L::splat(wind.y), L::splat(wind.z));
         let mut live = (0..alive.len()).filter(|&i| alive[i]).peekable();
         while live.peek().is_some() {
             let mut chunk = [0usize; LANES];
@@ -356,7 +355,7 @@ impl QuadModel {
             let chunk = &chunk[..len];
             // A short last chunk repeats its first drone in the spare lanes (discarded).
             let lane = |l: usize| if l < chunk.len() { chunk[l] } else { chunk[0] };
-            let pick = |f: &dyn Fn(usize) -> f64| Lanes(arr4(|l| f(lane(l))));
+            let pick = |f: &dyn Fn(usize) -> f64| L::from_array(arr4(|l| f(lane(l))));
             let v3 = |f: &dyn Fn(usize) -> Vector3<f64>| {
                 V3(pick(&|i| f(i).x), pick(&|i| f(i).y), pick(&|i| f(i).z))
             };
@@ -368,18 +367,22 @@ impl QuadModel {
                 eta: arr4(|k| pick(&|i| att[i].rotor_speeds[k])),
             };
             let targets = arr4(|l| Target::of(&command(lane(l))));
-            let target = pack_targets(&targets);
+            let target = pack_targets::<L>(&targets);
             for _ in 0..self.substeps {
                 let r = rotation(&x.q);
                 let eta_cmd = self.rotor_command(&x, &r, &target);
                 x = self.rk4(&x, &r, &eta_cmd, wl, h);
             }
+            let a = |c: L| c.to_array();
+            let v3 = |v: V3<L>| (a(v.0), a(v.1), a(v.2));
+            let (p, v, w) = (v3(x.p), v3(x.v), v3(x.w));
+            let (q, eta) = (map4(x.q, a), map4(x.eta, a));
             for (l, &i) in chunk.iter().enumerate() {
-                pos[i] = Vector3::new(x.p.0 .0[l], x.p.1 .0[l], x.p.2 .0[l]);
-                vel[i] = Vector3::new(x.v.0 .0[l], x.v.1 .0[l], x.v.2 .0[l]);
-                att[i].q = map4(x.q, |c| c.0[l]);
-                att[i].omega = Vector3::new(x.w.0 .0[l], x.w.1 .0[l], x.w.2 .0[l]);
-                att[i].rotor_speeds = map4(x.eta, |c| c.0[l]);
+                pos[i] = Vector3::new(p.0[l], p.1[l], p.2[l]);
+                vel[i] = Vector3::new(v.0[l], v.1[l], v.2[l]);
+                att[i].q = map4(q, |c| c[l]);
+                att[i].omega = Vector3::new(w.0[l], w.1[l], w.2[l]);
+                att[i].rotor_speeds = map4(eta, |c| c[l]);
             }
         }
     }
@@ -414,26 +417,21 @@ impl QuadModel {
         h: f64,
     ) -> QState<T> {
         let (hh, h2, h6) = (T::splat(h), T::splat(0.5 * h), T::splat(h / 6.0));
-        let stage = |x: &QState<T>| self.derivative(x, &rotation(&x.q), eta_cmd, wind);
+        // The stages call `derivative` directly: a closure may be left out of line, outside
+        // the AVX2 function (see `arr4`).
         let k1 = self.derivative(x, r0, eta_cmd, wind);
-        let k2 = stage(&x.plus(&k1, h2));
-        let k3 = stage(&x.plus(&k2, h2));
-        let k4 = stage(&x.plus(&k3, hh));
-        let two = T::splat(2.0);
-        let comb = |a: T, b: T, c: T, d: T| a + two * b + two * c + d;
-        let cv = |a: V3<T>, b: V3<T>, c: V3<T>, d: V3<T>| {
-            V3(
-                comb(a.0, b.0, c.0, d.0),
-                comb(a.1, b.1, c.1, d.1),
-                comb(a.2, b.2, c.2, d.2),
-            )
-        };
+        let x2 = x.plus(&k1, h2);
+        let k2 = self.derivative(&x2, &rotation(&x2.q), eta_cmd, wind);
+        let x3 = x.plus(&k2, h2);
+        let k3 = self.derivative(&x3, &rotation(&x3.q), eta_cmd, wind);
+        let x4 = x.plus(&k3, hh);
+        let k4 = self.derivative(&x4, &rotation(&x4.q), eta_cmd, wind);
         let slope = QState {
-            p: cv(k1.p, k2.p, k3.p, k4.p),
-            v: cv(k1.v, k2.v, k3.v, k4.v),
-            q: arr4(|i| comb(k1.q[i], k2.q[i], k3.q[i], k4.q[i])),
-            w: cv(k1.w, k2.w, k3.w, k4.w),
-            eta: arr4(|i| comb(k1.eta[i], k2.eta[i], k3.eta[i], k4.eta[i])),
+            p: rk4_slope3(k1.p, k2.p, k3.p, k4.p),
+            v: rk4_slope3(k1.v, k2.v, k3.v, k4.v),
+            q: arr4(|i| rk4_slope(k1.q[i], k2.q[i], k3.q[i], k4.q[i])),
+            w: rk4_slope3(k1.w, k2.w, k3.w, k4.w),
+            eta: arr4(|i| rk4_slope(k1.eta[i], k2.eta[i], k3.eta[i], k4.eta[i])),
         };
         let mut out = x.plus(&slope, h6);
         let q = out.q;
@@ -604,9 +602,27 @@ impl QuadModel {
     }
 }
 
+/// RK4's slope a + 2b + 2c + d of the stages' derivatives a, b, c, d.
+#[inline(always)]
+fn rk4_slope<T: Real>(a: T, b: T, c: T, d: T) -> T {
+    let two = T::splat(2.0);
+    a + two * b + two * c + d
+}
+
+/// [`rk4_slope`] per component.
+#[inline(always)]
+fn rk4_slope3<T: Real>(a: V3<T>, b: V3<T>, c: V3<T>, d: V3<T>) -> V3<T> {
+    V3(
+        rk4_slope(a.0, b.0, c.0, d.0),
+        rk4_slope(a.1, b.1, c.1, d.1),
+        rk4_slope(a.2, b.2, c.2, d.2),
+    )
+}
+
 /// The lanes' four targets as one (all of one kind: one action level per scenario).
-fn pack_targets(t: &[Target<f64>; LANES]) -> Target<Lanes> {
-    let l = |f: &dyn Fn(&Target<f64>) -> f64| Lanes(arr4(|k| f(&t[k])));
+#[inline(always)]
+fn pack_targets<L: LaneArray>(t: &[Target<f64>; LANES]) -> Target<L> {
+    let l = |f: &dyn Fn(&Target<f64>) -> f64| L::from_array(arr4(|k| f(&t[k])));
     let v =
         |f: &dyn Fn(&Target<f64>) -> V3<f64>| V3(l(&|x| f(x).0), l(&|x| f(x).1), l(&|x| f(x).2));
     match t[0] {
@@ -619,7 +635,7 @@ fn pack_targets(t: &[Target<f64>; LANES]) -> Target<Lanes> {
                 Target::Attitude { r_des, thrust } => (*r_des, *thrust),
                 _ => unreachable!("one action level per scenario"),
             };
-            let mut r = [[Lanes::splat(0.0); 3]; 3];
+            let mut r = [[L::splat(0.0); 3]; 3];
             for (i, row) in r.iter_mut().enumerate() {
                 for (j, e) in row.iter_mut().enumerate() {
                     *e = l(&|x| get(x).0 .0[i][j]);
