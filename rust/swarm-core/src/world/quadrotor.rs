@@ -277,8 +277,9 @@ impl QuadModel {
         let h = ts / self.substeps as f64;
         for _ in 0..self.substeps {
             let r = rotation(&x.q);
-            let eta_cmd = self.rotor_command(&x, &r, &target);
-            x = self.rk4(&x, &r, &eta_cmd, wind, h);
+            let d = self.drag_body(r.tr_mul_v(x.v));
+            let eta_cmd = self.rotor_command(&x, &r, d, &target);
+            x = self.rk4(&x, &r, d, &eta_cmd, wind, h);
         }
         x.store(pos, vel, att);
     }
@@ -370,8 +371,9 @@ impl QuadModel {
             let target = pack_targets::<L>(&targets);
             for _ in 0..self.substeps {
                 let r = rotation(&x.q);
-                let eta_cmd = self.rotor_command(&x, &r, &target);
-                x = self.rk4(&x, &r, &eta_cmd, wl, h);
+                let d = self.drag_body(r.tr_mul_v(x.v));
+                let eta_cmd = self.rotor_command(&x, &r, d, &target);
+                x = self.rk4(&x, &r, d, &eta_cmd, wl, h);
             }
             let a = |c: L| c.to_array();
             let v3 = |v: V3<L>| (a(v.0), a(v.1), a(v.2));
@@ -400,18 +402,22 @@ impl QuadModel {
         h: f64,
     ) {
         let x = QState::of(pos, vel, att);
-        let x = self.rk4(&x, &rotation(&x.q), eta_cmd, V3(wind.x, wind.y, wind.z), h);
+        let r = rotation(&x.q);
+        let d = self.drag_body(r.tr_mul_v(x.v));
+        let x = self.rk4(&x, &r, d, eta_cmd, V3(wind.x, wind.y, wind.z), h);
         x.store(pos, vel, att);
     }
 
     /// One RK4 step of `h` seconds with the rotor-speed command `eta_cmd` held (`r0` = R(q)
-    /// at the start, which the flight controller computed already); the quaternion is
-    /// renormalised afterwards.
+    /// and `d0` the body drag at the start, which the flight controller computed already);
+    /// the quaternion is renormalised afterwards.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn rk4<T: Real>(
         &self,
         x: &QState<T>,
         r0: &M3<T>,
+        d0: V3<T>,
         eta_cmd: &[T; 4],
         wind: V3<T>,
         h: f64,
@@ -419,7 +425,7 @@ impl QuadModel {
         let (hh, h2, h6) = (T::splat(h), T::splat(0.5 * h), T::splat(h / 6.0));
         // The stages call `derivative` directly: a closure may be left out of line, outside
         // the AVX2 function (see `arr4`).
-        let k1 = self.derivative(x, r0, eta_cmd, wind);
+        let k1 = self.derivative_with_drag(x, r0, d0, eta_cmd, wind);
         let x2 = x.plus(&k1, h2);
         let k2 = self.derivative(&x2, &rotation(&x2.q), eta_cmd, wind);
         let x3 = x.plus(&k2, h2);
@@ -450,10 +456,22 @@ impl QuadModel {
         eta_cmd: &[T; 4],
         wind: V3<T>,
     ) -> QState<T> {
+        self.derivative_with_drag(x, r, self.drag_body(r.tr_mul_v(x.v)), eta_cmd, wind)
+    }
+
+    /// [`Self::derivative`] with the body drag `d` at `x` (N) given.
+    #[inline(always)]
+    fn derivative_with_drag<T: Real>(
+        &self,
+        x: &QState<T>,
+        r: &M3<T>,
+        d: V3<T>,
+        eta_cmd: &[T; 4],
+        wind: V3<T>,
+    ) -> QState<T> {
         let kt = T::splat(self.p.thrust_coefficient);
         let f = map4(x.eta, |e| kt * e * e);
         let thrust = f[0] + f[1] + f[2] + f[3];
-        let d = self.drag_body(r.tr_mul_v(x.v));
         let force_b = V3(d.0, d.1, d.2 + thrust);
         let acc = r.mul_v(force_b).scale(T::splat(self.inv_mass)).plus(wind);
         let tau = self.torque(&f);
@@ -527,16 +545,23 @@ impl QuadModel {
         )
     }
 
-    /// The flight controller: rotor-speed commands for `target` at state `x`.
+    /// The flight controller: rotor-speed commands for `target` at state `x` (attitude `r`,
+    /// body drag `d`, N).
     #[inline(always)]
-    fn rotor_command<T: Real>(&self, x: &QState<T>, r: &M3<T>, target: &Target<T>) -> [T; 4] {
+    fn rotor_command<T: Real>(
+        &self,
+        x: &QState<T>,
+        r: &M3<T>,
+        d: V3<T>,
+        target: &Target<T>,
+    ) -> [T; 4] {
         let (thrust, tau) = match *target {
             Target::Motors(eta) => {
                 let [lo, hi] = self.p.rotor_speed_limits_radps;
                 return map4(eta, |e| e.max(T::splat(lo)).min(T::splat(hi)));
             }
             Target::Acceleration(a) => {
-                let f = self.thrust_vector(a, x.v, r);
+                let f = self.thrust_vector(a, r.mul_v(d));
                 let r_des = rotation_from_thrust_axis(f.scale(T::splat(1.0) / f.norm()));
                 (f.dot(r.col(2)), self.attitude_torque(r, &r_des, x.w))
             }
@@ -561,12 +586,11 @@ impl QuadModel {
     }
 
     /// The thrust vector (world frame, N) that gives the net acceleration `a`: m·(a + g·e_z)
-    /// minus the drag at velocity `v`, its tilt limited to `max_tilt_deg` (the horizontal
+    /// minus the drag `drag` (world frame, N), its tilt limited to `max_tilt_deg` (the horizontal
     /// part shortened, the vertical kept; the vertical at least 0.1 % of the weight).
     #[inline(always)]
-    fn thrust_vector<T: Real>(&self, a: V3<T>, v: V3<T>, r: &M3<T>) -> V3<T> {
+    fn thrust_vector<T: Real>(&self, a: V3<T>, drag: V3<T>) -> V3<T> {
         let p = &self.p;
-        let drag = r.mul_v(self.drag_body(r.tr_mul_v(v)));
         let m = T::splat(p.mass_kg);
         let fz = (m * (a.2 + T::splat(p.gravity_mps2)) - drag.2)
             .max(T::splat(1e-3 * p.mass_kg * p.gravity_mps2));
