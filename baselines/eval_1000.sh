@@ -3,7 +3,7 @@
 # 1,000,000–1,000,999; the first 100 are the 100-episode tables' seeds), and the experts on the
 # same episodes: the rows behind the 1,000-episode learned-policy tables (baselines/tables.sh).
 #
-#   `random`: every SB3 model trained on `random` (ppo_select_s*: its training run's own 1,000),
+#   `random`: every SB3 model trained on `random` (ppo_select*_s*: its training run's own 1,000),
 #             unshielded and (where the 100-episode table has the row) with the safety shield,
 #             and the BenchMARL policies;
 #   `hard`:   the `random` models through --obstacle-slots nearest, and the models trained on
@@ -43,7 +43,7 @@ done
 
 RANDOM_MODELS="ppo ppo_3m ppo_6m ppo_margin3 mappo dagger residual_ppo residual_ppo_v2"
 SHIELDED="ppo ppo_margin3 mappo dagger residual_ppo residual_ppo_v2"
-HARD_NEAREST=${HARD_NEAREST:-"ppo ppo_margin3 ppo_select mappo residual_ppo"}
+HARD_NEAREST=${HARD_NEAREST:-"ppo ppo_margin3 ppo_select ppo_select12 mappo residual_ppo"}
 HARD_TRAINED="ppo_hard ppo_hard_margin3"
 for s in 0 1 2; do
   for m in $RANDOM_MODELS; do
