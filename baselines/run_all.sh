@@ -2,9 +2,11 @@
 # Reproduces the README's learned-policy results (evaluation protocol of swarm_env.protocol):
 # every method is trained with 3 training seeds (worlds keyed seed·10000 + e), evaluated on the
 # 100 held-out random scenarios (seeds 1,000,000–1,000,099, the default of `swarm-env
-# evaluate`), unshielded and shielded, and aggregated as mean ± 95 % t-interval over the seeds.
+# evaluate`), unshielded and shielded, and aggregated as mean ± 95 % t-interval over the seeds
+# (ppo_select and ppo_select12: chosen on validation scenarios, then 1,000 held-out episodes,
+# unshielded).
 #
-#   bash baselines/run_all.sh                 # all methods, seeds 0 1 2 (≈ 2 h on 2 cores)
+#   bash baselines/run_all.sh                 # all methods, seeds 0 1 2 (≈ 4 h on 2 cores)
 #   SEEDS="0" METHODS="dagger" bash baselines/run_all.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,13 +14,19 @@ OUT=${OUT:-runs/protocol}
 SEEDS=${SEEDS:-"0 1 2"}
 # dagger and residual use the legacy expert (pso-mpc-legacy), as the committed models did;
 # residual_v2 is the residual over the current expert.
-METHODS=${METHODS:-"ppo ppo_margin3 mappo dagger residual residual_v2"}
+METHODS=${METHODS:-"ppo ppo_margin3 ppo_select ppo_select12 mappo dagger residual residual_v2"}
 mkdir -p "$OUT"
 for s in $SEEDS; do
   for m in $METHODS; do
     case $m in
       ppo) python3 baselines/train_ppo.py --conflict-features --timesteps 1500000 --worlds 16 --seed "$s" \
              --eval-shield --out "$OUT/ppo_s$s" --no-progress ;;
+      ppo_select) python3 baselines/train_ppo.py --conflict-features --timesteps 6000000 --worlds 16 --seed "$s" \
+             --reward obstacle_margin_m=3 --lr-schedule linear --select-every 1000000 --select-episodes 200 \
+             --eval-episodes 1000 --name ppo_select --out "$OUT/ppo_select_s$s" --no-progress ;;
+      ppo_select12) python3 baselines/train_ppo.py --conflict-features --timesteps 12000000 --worlds 16 --seed "$s" \
+             --reward obstacle_margin_m=3 --lr-schedule linear --select-every 1000000 --select-episodes 200 \
+             --eval-episodes 1000 --name ppo_select12 --out "$OUT/ppo_select12_s$s" --no-progress ;;
       ppo_margin3) python3 baselines/train_ppo.py --conflict-features --reward obstacle_margin_m=3 --timesteps 3000000 \
              --worlds 16 --seed "$s" --eval-shield --name ppo_margin3 --out "$OUT/ppo_margin3_s$s" --no-progress ;;
       mappo) python3 baselines/train_ppo.py --critic state --conflict-features --timesteps 1500000 --worlds 16 \
@@ -37,6 +45,8 @@ for s in $SEEDS; do
 done
 python3 baselines/aggregate.py \
   "PPO=$OUT/ppo_s[0-9]*/eval_ppo.json" "PPO, training reward margin 3 m=$OUT/ppo_margin3_s*/eval_ppo_margin3.json" "MAPPO=$OUT/mappo_s*/eval_mappo.json" \
+  "PPO, margin 3 m, 6 M steps, selected on validation=$OUT/ppo_select_s*/eval_ppo_select.json" \
+  "PPO, margin 3 m, 12 M steps, selected on validation=$OUT/ppo_select12_s*/eval_ppo_select12.json" \
   "DAgger=$OUT/dagger_s*/eval_dagger.json" "residual PPO=$OUT/residual_s*/eval_residual_ppo.json" \
   "PPO + shield=$OUT/ppo_s*/eval_ppo_shielded.json" "MAPPO + shield=$OUT/mappo_s*/eval_mappo_shielded.json" \
   "DAgger + shield=$OUT/dagger_s*/eval_dagger_shielded.json" \
