@@ -2,7 +2,7 @@
 //! generic implementation of the quadrotor step serves both: the lane type applies each
 //! operation to every lane in turn, in the same order, so a drone's result does not depend on
 //! which lane or batch it is computed in (bit for bit), while the independent lanes give the
-//! CPU independent dependency chains to overlap. [`Avx2Lanes`] is the same lane as one AVX
+//! CPU independent dependency chains to overlap. `Avx2Lanes` is the same lane as one AVX
 //! register, for CPUs that have AVX2: the compiler vectorises `Lanes`' per-lane loops only in
 //! part (1.6× more instructions in the quadrotor step, callgrind).
 
@@ -138,9 +138,10 @@ impl LaneArray for Lanes {
 /// [`Lanes`] as one AVX register: each operation one 4-wide instruction (the compiler
 /// vectorises [`Lanes`]' loops only in part). The same IEEE operations as [`Lanes`], so the
 /// same results bit for bit (`max`/`min` differ only for NaN operands). Only code running
-/// where AVX2 was detected may make one ([`Avx2Lanes::from_array`] is the only way).
+/// where AVX2 was detected may make one: crate-private, so that safe code outside cannot
+/// run its instructions on a CPU without them.
 #[cfg(target_arch = "x86_64")]
-pub use avx2::Avx2Lanes;
+pub(crate) use avx2::Avx2Lanes;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
@@ -153,7 +154,7 @@ mod avx2 {
     use std::ops::{Add, Div, Mul, Neg, Sub};
 
     #[derive(Clone, Copy, Debug)]
-    pub struct Avx2Lanes(__m256d);
+    pub(crate) struct Avx2Lanes(__m256d);
 
     // SAFETY (every `unsafe` below): an `Avx2Lanes` exists only where AVX2 was detected
     // (`QuadModel::step_all` checks before it makes the first one), so the AVX
@@ -301,7 +302,7 @@ impl<T: Real> M3<T> {
 mod tests {
     use super::*;
 
-    /// Each [`Avx2Lanes`] operation gives [`Lanes`]' bits, on ordinary, signed-zero, tiny,
+    /// Each `Avx2Lanes` operation gives [`Lanes`]' bits, on ordinary, signed-zero, tiny,
     /// huge and infinite values (NaN-free, as the quadrotor's states are).
     #[cfg(target_arch = "x86_64")]
     #[test]

@@ -21,7 +21,7 @@
 //! controller at that rate does); the quaternion is renormalised after every substep.
 //!
 //! One generic implementation ([`Real`]) serves a single drone (`f64`) and lanes of four
-//! ([`QuadModel::step_all`]: [`Lanes`], or one AVX register per quantity, [`Avx2Lanes`], where
+//! ([`QuadModel::step_all`]: [`Lanes`], or one AVX register per quantity, `Avx2Lanes`, where
 //! the CPU has AVX2): the same operations in the same order, so all give the same bits.
 
 use nalgebra::{Matrix3, Vector3};
@@ -287,7 +287,7 @@ impl QuadModel {
     /// [`Self::step`] for every drone `i` with `alive[i]`, commanded `command(i)`, [`LANES`]
     /// at a time: the same result bit for bit, several times faster. Every command must be of
     /// the same kind (one action level per scenario). On x86-64 CPUs with AVX2 the lanes are
-    /// [`Avx2Lanes`], each operation one 4-wide instruction (no FMA: the same roundings as
+    /// `Avx2Lanes`, each operation one 4-wide instruction (no FMA: the same roundings as
     /// the portable code).
     #[allow(clippy::too_many_arguments)]
     pub fn step_all(
