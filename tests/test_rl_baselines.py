@@ -89,14 +89,7 @@ def test_bc_then_ppo_then_evaluate(tmp_path):
     ppo = tmp_path / "ppo"
     r = run(
         "train_ppo.py",
-        "--timesteps",
-        "3000",
-        "--worlds",
-        "2",
-        "--n-steps",
-        "32",
-        "--batch-size",
-        "256",
+        *tiny_ppo(3000),
         "--init-from",
         str(bc / "bc.zip"),
         "--lr-schedule",
@@ -105,7 +98,6 @@ def test_bc_then_ppo_then_evaluate(tmp_path):
         "2",
         "--out",
         str(ppo),
-        "--no-progress",
         "--tensorboard",
         str(tmp_path / "tb"),
     )

@@ -276,10 +276,7 @@ impl QuadModel {
         let wind = V3(wind.x, wind.y, wind.z);
         let h = ts / self.substeps as f64;
         for _ in 0..self.substeps {
-            let r = rotation(&x.q);
-            let d = self.drag_body(r.tr_mul_v(x.v));
-            let eta_cmd = self.rotor_command(&x, &r, d, &target);
-            x = self.rk4(&x, &r, d, &eta_cmd, wind, h);
+            x = self.substep(&x, &target, wind, h);
         }
         x.store(pos, vel, att);
     }
@@ -370,10 +367,7 @@ impl QuadModel {
             let targets = arr4(|l| Target::of(&command(lane(l))));
             let target = pack_targets::<L>(&targets);
             for _ in 0..self.substeps {
-                let r = rotation(&x.q);
-                let d = self.drag_body(r.tr_mul_v(x.v));
-                let eta_cmd = self.rotor_command(&x, &r, d, &target);
-                x = self.rk4(&x, &r, d, &eta_cmd, wl, h);
+                x = self.substep(&x, &target, wl, h);
             }
             let a = |c: L| c.to_array();
             let v3 = |v: V3<L>| (a(v.0), a(v.1), a(v.2));
@@ -387,6 +381,22 @@ impl QuadModel {
                 att[i].rotor_speeds = map4(eta, |c| c[l]);
             }
         }
+    }
+
+    /// One substep of `h` seconds: the flight controller's rotor-speed command for `target`,
+    /// held over one RK4 step.
+    #[inline(always)]
+    fn substep<T: Real>(
+        &self,
+        x: &QState<T>,
+        target: &Target<T>,
+        wind: V3<T>,
+        h: f64,
+    ) -> QState<T> {
+        let r = rotation(&x.q);
+        let d = self.drag_body(r.tr_mul_v(x.v));
+        let eta_cmd = self.rotor_command(x, &r, d, target);
+        self.rk4(x, &r, d, &eta_cmd, wind, h)
     }
 
     /// One RK4 step of `h` seconds of one drone with the rotor-speed commands `eta_cmd`
