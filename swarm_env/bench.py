@@ -27,6 +27,20 @@ def _timeit(fn: Callable[[], int | tuple[int, int]], min_seconds: float) -> tupl
             return dt, steps, agents
 
 
+def _rate_windows(fn: Callable[[], int], seconds: float, windows: int) -> tuple[float, float, float]:
+    """Steps per second of ``fn`` (which returns the steps it did) in ``windows`` consecutive
+    windows of ``seconds / windows`` each, after one warm-up call: (median, min, max) over the
+    windows, so one burst of another process's load moves the range, not the figure."""
+    fn()  # warm-up
+    rates = []
+    for _ in range(windows):
+        t0, steps = time.perf_counter(), 0
+        while (dt := time.perf_counter() - t0) < seconds / windows:
+            steps += fn()
+        rates.append(steps / dt)
+    return float(np.median(rates)), min(rates), max(rates)
+
+
 def bench_parallel_env(scenario: str, seconds: float) -> dict[str, Any]:
     """ParallelEnv with uniformly random actions (pre-drawn with numpy, as for the reference)."""
     env = swarm_env.parallel_env(scenario)
@@ -123,11 +137,16 @@ def bench_mpe2(seconds: float, n_agents: int = 12) -> dict[str, Any] | None:
     }
 
 
-def bench_batch(num_worlds: int, seconds: float, scenario: str = "random", label: str | None = None) -> dict[str, Any]:
-    """The Rust batch with random actions: ``step_into`` preallocated buffers (the engine) and
-    the SB3 ``SwarmVecEnv`` on top of it (fresh arrays, infos) when SB3 is installed.
+def bench_batch(
+    num_worlds: int, seconds: float, scenario: str = "random", label: str | None = None, windows: int = 3
+) -> dict[str, Any]:
+    """The Rust batch with random actions: ``step_into`` preallocated buffers (the engine; the
+    median over ``windows`` windows of ``seconds / windows``, with their range) and the SB3
+    ``SwarmVecEnv`` on top of it (fresh arrays, infos) when SB3 is installed.
     ``label`` names a variant of the preset (``random+range_bearing``: the preset with the
     field sensing and tracker of the ``field`` preset; no vector-env row then)."""
+    if isinstance(windows, bool) or not isinstance(windows, int) or windows < 1:
+        raise ValueError(f"windows must be an int ≥ 1, got {windows!r}")
     import dataclasses
 
     from swarm_env import _core
@@ -153,12 +172,13 @@ def bench_batch(num_worlds: int, seconds: float, scenario: str = "random", label
             k[0] += 1
         return 8
 
-    dt, steps, _ = _timeit(chunk, seconds)
+    median, lo, hi = _rate_windows(chunk, seconds, windows)
     out = {
         "scenario": label or scenario,
         "worlds": num_worlds,
         "rows": rows,
-        "engine_agent_steps_per_s": steps * rows / dt,
+        "engine_agent_steps_per_s": median * rows,
+        "engine_agent_steps_per_s_range": [lo * rows, hi * rows],
     }
     if label is not None:
         return out
@@ -485,12 +505,14 @@ def print_report(res: dict[str, Any]) -> None:
                 f"  {r['policy']:<15} {r['backend']:<9} {r['solves']:>7} {r['mean_us']:>8.1f} {r['median_us']:>8.1f}"
                 f" {r['p95_us']:>8.1f} {r['unconstrained_share']:>13.0%}"
             )
-    print("\nBatched worlds (random actions), agent-steps/s:")
-    print(f"  {'scenario':<21} {'worlds':>6} {'rows':>6} {'engine (step_into)':>20} {'SB3 SwarmVecEnv':>17}")
+    print("\nBatched worlds (random actions), agent-steps/s (engine: median [range] of 3 windows):")
+    print(f"  {'scenario':<21} {'worlds':>6} {'rows':>6} {'engine (step_into)':>34} {'SB3 SwarmVecEnv':>17}")
     for b in res.get("batch", []):
         v = b.get("vecenv_agent_steps_per_s")
+        lo, hi = b.get("engine_agent_steps_per_s_range", [None, None])
+        eng = f"{b['engine_agent_steps_per_s']:,.0f}" + ("" if lo is None else f" [{lo / 1e6:.2f}–{hi / 1e6:.2f} M]")
         print(
-            f"  {b.get('scenario', 'random'):<21} {b['worlds']:>6} {b['rows']:>6} {b['engine_agent_steps_per_s']:>20,.0f}"
+            f"  {b.get('scenario', 'random'):<21} {b['worlds']:>6} {b['rows']:>6} {eng:>34}"
             f" {'–' if v is None else f'{v:,.0f}':>17}"
         )
     if res.get("torchrl"):

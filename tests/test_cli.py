@@ -63,6 +63,17 @@ def test_bench_prints_figures(capsys):
     assert "agent-steps/s" in out and "frames/s" in out and "per control step" in out
 
 
+def test_bench_batch_reports_the_median_of_its_windows_and_their_range():
+    from swarm_env import bench
+
+    r = bench.bench_batch(2, 0.3, windows=3)
+    lo, hi = r["engine_agent_steps_per_s_range"]
+    assert 0 < lo <= r["engine_agent_steps_per_s"] <= hi
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="windows"):
+            bench.bench_batch(1, 0.1, windows=bad)
+
+
 @pytest.mark.parametrize(
     "argv, needle",
     [

@@ -362,7 +362,7 @@ impl Default for FilterConfig {
 
 /// Per-agent reward weights (SPEC §6). Each step, for drone i:
 /// r = −formation·‖p − slot‖ − proximity·Σ_obs max(0, r_safe + margin − d)²
-///     − separation·Σ_j max(0, d_sep − d_ij)² − effort·‖a‖² − collision·[crashed].
+///     − separation·Σ_j max(0, d_sep − d_ij)² − effort·‖a‖² − collision·𝟙(crashed).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardConfig {

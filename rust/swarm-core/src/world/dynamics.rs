@@ -1,6 +1,6 @@
 //! Drone dynamics: the double integrator of eq. 2–6 and the input limits of eq. 12.
 //!
-//! x = (p, v) ∈ R⁶, x(k+1) = A x(k) + B u(k), A = [[I₃, Ts·I₃], [0, I₃]], B = [[0], [Ts·I₃]]
+//! x = (p, v) ∈ R⁶, `x(k+1) = A x(k) + B u(k)`, `A = [[I₃, Ts·I₃], [0, I₃]]`, `B = [[0], [Ts·I₃]]`
 //! exactly as printed in the paper: the input changes the velocity, and the position moves with
 //! the velocity held over the step. Within a step the position is therefore exactly linear in
 //! time, which the continuous collision check relies on. Units: m, m/s, m/s², s.
