@@ -266,7 +266,9 @@ def validation_selection_callback(args: argparse.Namespace, folder: Path, meta: 
     :func:`eval_scenario`) and keeps the best: the lowest collision rate, ties broken by the
     lower formation RMS. ``meta()`` gives the sidecar fields of a save (the run's so far).
     ``points`` lists (agent-steps, collision rate, formation RMS) per save; ``best`` is
-    (path, steps) of the chosen one."""
+    (path, steps) of the chosen one. With ``--select-final-top K`` > 0, :meth:`finish_training`
+    then re-ranks the K best saves on fresh validation scenarios (:func:`final_selection`);
+    ``final`` holds that stage's record."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     every, episodes, first_seed = int(args.select_every), args.select_episodes, args.select_seed
@@ -280,6 +282,7 @@ def validation_selection_callback(args: argparse.Namespace, folder: Path, meta: 
             self.best: tuple[Path, int] | None = None
             self._best_key = (float("inf"), float("inf"))  # (collision rate, formation RMS) of best
             self._last = 0
+            self.final: dict[str, Any] | None = None
 
         def _on_step(self) -> bool:
             return True
@@ -292,6 +295,18 @@ def validation_selection_callback(args: argparse.Namespace, folder: Path, meta: 
         def finish_training(self) -> None:
             if not self.points or self.points[-1][0] != self.num_timesteps:
                 self.check()
+            top = int(getattr(args, "select_final_top", 0))
+            if top > 0:
+                self.final = final_selection(
+                    folder,
+                    self.points,
+                    eval_scenario(args),
+                    first_seed + episodes,
+                    int(args.select_final_episodes),
+                    top,
+                )
+                steps = int(self.final["chosen_agent_steps"])
+                self.best = (folder / f"model_{steps}_steps.zip", steps)
 
         def check(self) -> None:
             folder.mkdir(parents=True, exist_ok=True)
@@ -310,6 +325,47 @@ def validation_selection_callback(args: argparse.Namespace, folder: Path, meta: 
                 self.best = (path, self.num_timesteps)
 
     return Select()
+
+
+def final_selection(
+    folder: Path,
+    points: list[tuple[int, float, float]] | list[list[float]],
+    scenario: str,
+    first_seed: int,
+    episodes: int,
+    top: int,
+) -> dict[str, Any]:
+    """The second stage of validation selection: the ``top`` saves of ``points`` (agent-steps,
+    collision rate, formation RMS per save in ``folder``, as the screen of
+    :func:`validation_selection_callback` records them) with the lowest (rate, RMS) are each
+    evaluated on ``episodes`` **fresh** validation scenarios ``first_seed``… (disjoint from the
+    screen's, so the screen's luck does not carry over); the lowest collision rate there wins,
+    then the lower formation RMS, then the earlier save. Returns the stage's record for the
+    sidecar: its rule, seeds, per-candidate (agent-steps, collisions, rate, RMS) and the choice."""
+    if first_seed < protocol.TUNE_SEED_BASE:
+        raise ValueError(f"first_seed must be a validation seed (≥ {protocol.TUNE_SEED_BASE}), got {first_seed}")
+    if top < 1 or episodes < 1:
+        raise ValueError(f"top and episodes must be ≥ 1, got {top} and {episodes}")
+    ranked = sorted(((int(p[0]), float(p[1]), float(p[2])) for p in points), key=lambda p: (p[1], p[2], p[0]))
+    final: list[tuple[int, int, float, float]] = []
+    for steps, _, _ in ranked[:top]:
+        rows = ev.evaluate(
+            f"sb3:{folder / f'model_{steps}_steps.zip'}", scenario, episodes=episodes, seed=first_seed, progress=False
+        )
+        s = ev.summarize(rows)
+        rate, rms = float(s["collision_rate"]), float(s["formation_rms_m"]["mean"])
+        final.append((steps, round(rate * episodes), rate, rms))
+        print(
+            f"final validation of the save at {steps} agent-steps: collision rate {rate:.4f}, formation RMS {rms:.2f} m"
+        )
+    chosen = min(final, key=lambda p: (p[2], p[3], p[0]))
+    return {
+        "rule": f"the {top} best saves of the screen re-evaluated on fresh validation scenarios: lowest collision "
+        "rate there, then formation RMS",
+        "validation_seeds": [first_seed, first_seed + episodes - 1],
+        "points": final,
+        "chosen_agent_steps": chosen[0],
+    }
 
 
 def finish(

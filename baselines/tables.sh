@@ -46,7 +46,9 @@ python3 baselines/aggregate.py \
   "PPO, 6 M steps=$L/ppo_6m_s*/eval_ppo_6m_s?_$R.json" \
   "PPO, training reward margin 3 m=$L/ppo_margin3_s*/eval_ppo_margin3_s?_$R.json" \
   "PPO, margin 3 m, 6 M steps, decayed learning rate, selected on validation=$L/ppo_select_s*/eval_ppo_select.json" \
+  "PPO, margin 3 m, 6 M steps, decayed learning rate, selected on validation in two stages=$L/ppo_select_top4_s*/eval_ppo_select_top4.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation=$L/ppo_select12_s*/eval_ppo_select12.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation in two stages=$L/ppo_select12_top4_s*/eval_ppo_select12_top4.json" \
   "MAPPO (centralised critic)=$L/mappo_s*/eval_mappo_s?_$R.json" \
   "DAgger=$L/dagger_s*/eval_dagger_s?_$R.json" \
   "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo_s?_$R.json" \
@@ -67,7 +69,9 @@ python3 baselines/aggregate.py \
   "PPO=$L/ppo_s[0-9]*/eval_ppo_s?_$H.json" \
   "PPO, training reward margin 3 m=$L/ppo_margin3_s*/eval_ppo_margin3_s?_$H.json" \
   "PPO, margin 3 m, 6 M steps, decayed learning rate, selected on validation=$L/ppo_select_s*/eval_ppo_select_s?_$H.json" \
+  "PPO, margin 3 m, 6 M steps, decayed learning rate, selected on validation in two stages=$L/ppo_select_top4_s*/eval_ppo_select_top4_s?_$H.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation=$L/ppo_select12_s*/eval_ppo_select12_s?_$H.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation in two stages=$L/ppo_select12_top4_s*/eval_ppo_select12_top4_s?_$H.json" \
   "MAPPO=$L/mappo_s*/eval_mappo_s?_$H.json" \
   "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo_s?_$H.json" \
   "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_s?_shielded_$H100.json" \

@@ -87,12 +87,27 @@ def main(argv=None) -> int:
         "--select-seed", type=int, default=2_000_000, help="first validation seed of --select-every (≥ 2,000,000)"
     )
     p.add_argument(
+        "--select-final-top",
+        type=int,
+        default=0,
+        metavar="K",
+        help="after training, re-evaluate the K best saves of --select-every on --select-final-episodes fresh "
+        "validation scenarios (the seeds after --select-episodes') and keep the best there; 0 = off",
+    )
+    p.add_argument(
+        "--select-final-episodes", type=int, default=1000, help="validation episodes per --select-final-top save"
+    )
+    p.add_argument(
         "--checkpoint-every",
         type=float,
         default=0,
         help="also save the model every this many agent-steps (<out>/checkpoints/; 0 = off)",
     )
     args = p.parse_args(argv)
+    if args.select_final_top < 0 or args.select_final_episodes < 1:
+        p.error("--select-final-top must be ≥ 0 and --select-final-episodes ≥ 1")
+    if args.select_final_top > 0 and args.select_every <= 0:
+        p.error("--select-final-top re-ranks the saves of --select-every: set --select-every")
     if args.frame_stack < 1:
         p.error(f"--frame-stack must be ≥ 1, got {args.frame_stack}")
     if args.frame_stack > 1 and (args.critic == "state" or args.residual or args.init_from):
@@ -221,6 +236,7 @@ def main(argv=None) -> int:
             "validation_seeds": [args.select_seed, args.select_seed + args.select_episodes - 1],
             "chosen_agent_steps": select.best[1],
             "points": select.points,
+            **({"final": select.final} if select.final else {}),
         }
     name = args.name or (
         "bc_ppo"

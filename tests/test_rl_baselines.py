@@ -517,3 +517,52 @@ def test_ppo_selects_its_model_on_validation_scenarios(tmp_path):
     assert saved.lr_schedule(0.25) == pytest.approx(0.25 * 3e-4)
     r = run("train_ppo.py", *common, "--select-every", "1500", "--select-seed", "1000000", "--out", str(tmp_path / "x"))
     assert r.returncode != 0 and "validation seed" in r.stderr
+
+
+def test_ppo_final_selection_reranks_the_best_saves_on_fresh_validation_scenarios(tmp_path):
+    """--select-final-top K: the K best saves of the screen are evaluated again on the
+    validation seeds right after the screen's, and the best there is the run's model;
+    baselines/select_final.py applies the same stage to a finished run and evaluates the
+    chosen save once on the held-out seeds."""
+    from stable_baselines3 import PPO
+
+    common = tiny_ppo(3000)
+    screen = ["--select-every", "700", "--select-episodes", "2", "--eval-episodes", "0"]
+    final = ["--select-final-top", "2", "--select-final-episodes", "3"]
+    r = run("train_ppo.py", *common, *screen, *final, "--out", str(tmp_path), timeout=240)
+    assert r.returncode == 0, r.stderr
+    sel = json.loads((tmp_path / "ppo.swarm.json").read_text())["selection"]
+    assert [p[0] for p in sel["points"]] == [768, 1536, 2304, 3072]
+    top2 = [p[0] for p in sorted(sel["points"], key=lambda p: (p[1], p[2], p[0]))[:2]]
+    fin = sel["final"]
+    assert fin["validation_seeds"] == [2_000_002, 2_000_004]  # disjoint from the screen's 2,000,000–2,000,001
+    assert [p[0] for p in fin["points"]] == top2
+    for _, collisions, rate, _ in fin["points"]:
+        assert collisions == round(rate * 3) and 0 <= collisions <= 3
+    best = min(fin["points"], key=lambda p: (p[2], p[3], p[0]))
+    assert sel["chosen_agent_steps"] == fin["chosen_agent_steps"] == best[0]
+    chosen = PPO.load(tmp_path / "validation" / f"model_{best[0]}_steps.zip", device="cpu")
+    saved = PPO.load(tmp_path / "ppo.zip", device="cpu")
+    for a, b in zip(chosen.policy.parameters(), saved.policy.parameters(), strict=True):
+        assert np.array_equal(a.detach().numpy(), b.detach().numpy())
+
+    # the same stage on the finished run, one candidate: the screen's best, then held out once
+    args = ["--run", str(tmp_path), "--from", "ppo", "--name", "again", "--top", "1", "--episodes", "2"]
+    r = run("select_final.py", *args, "--eval-episodes", "2", "--no-progress", timeout=240)
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((tmp_path / "again.swarm.json").read_text())
+    assert meta["selection"]["final"]["points"][0][0] == top2[0] == meta["selection"]["chosen_agent_steps"]
+    assert meta["selection"]["final"]["validation_seeds"] == [2_000_002, 2_000_003]
+    assert meta["selection_command"].startswith("python3 baselines/select_final.py --run")
+    assert (tmp_path / "validation" / f"model_{top2[0]}_steps.zip").read_bytes() == (
+        tmp_path / "again.zip"
+    ).read_bytes()
+    held = json.loads((tmp_path / "eval_again.json").read_text())
+    assert held["episodes"] == 2 and held["seeds"][0] == 1_000_000
+    for bad, msg in [(["--name", "ppo"], "must differ"), (["--top", "0"], "≥ 1")]:
+        r = run("select_final.py", "--run", str(tmp_path), "--from", "ppo", "--name", "x", *bad)
+        assert r.returncode != 0 and msg in r.stderr, r.stderr
+    r = run("train_ppo.py", *common, "--select-final-top", "2", "--out", str(tmp_path / "y"))
+    assert r.returncode != 0 and "--select-every" in r.stderr
+    r = run("select_final.py", "--help")
+    assert r.returncode == 0 and "--top" in r.stdout and "fresh" in r.stdout
