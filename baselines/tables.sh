@@ -89,6 +89,7 @@ python3 baselines/aggregate.py \
   "paper expert (\`pso-mpc-paper\`)=$Q/eval_pso-mpc-paper_quadrotor_1000ep_seed1000000.json" \
   "PPO, training reward margin 3 m (acceleration commands)=$L/ppo_quadrotor_margin3_s*/eval_ppo_quadrotor_margin3.json" \
   "PPO, training reward margin 3 m (body rates and thrust)=$L/ppo_quadrotor_rates_margin3_s*/eval_ppo_quadrotor_rates_margin3.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation in two stages (acceleration commands)=$L/ppo_quadrotor_select12_top4_s*/eval_ppo_quadrotor_select12_top4.json" \
   --json docs/results/learned/summary_quadrotor.json
 F=docs/results/expert/heldout_1000_field
 python3 baselines/aggregate.py \
