@@ -43,6 +43,42 @@ pub struct Track {
     pub born_k: usize,
 }
 
+/// The extent of one scan's measurements: their bounding box (world frame, m) and the largest
+/// trace of their covariances (m²), for [`ScanReach::out_of_reach`].
+struct ScanReach {
+    lo: Vector3<f64>,
+    hi: Vector3<f64>,
+    max_trace: f64,
+}
+
+impl ScanReach {
+    fn of(dets: &[Detection]) -> Self {
+        let mut r = ScanReach {
+            lo: Vector3::repeat(f64::INFINITY),
+            hi: Vector3::repeat(f64::NEG_INFINITY),
+            max_trace: f64::NEG_INFINITY,
+        };
+        for d in dets {
+            r.lo = r.lo.inf(&d.z);
+            r.hi = r.hi.sup(&d.z);
+            r.max_trace = r.max_trace.max(d.cov.trace());
+        }
+        r
+    }
+
+    /// True when no measurement z of the scan can pass the gating bound
+    /// ‖z − p‖² < gate·(trace_p + tr R_z) of a track at `p`: the squared distance from `p` to
+    /// the bounding box is at least gate·(trace_p + max tr R). Exact in floating point, not
+    /// only in real arithmetic: each coordinate's distance to the box is a correctly rounded
+    /// difference with one operand moved towards `p`, so it is at most |z_i − p_i| as
+    /// computed, and the squares are summed in `norm_squared`'s order, as for ‖z − p‖².
+    fn out_of_reach(&self, p: &Vector3<f64>, gate: f64, trace_p: f64) -> bool {
+        // Branch-free (the signs are data-dependent): at most one term is positive, as lo ≤ hi.
+        let gap = |i: usize| (self.lo[i] - p[i]).max(0.0) + (p[i] - self.hi[i]).max(0.0);
+        Vector3::new(gap(0), gap(1), gap(2)).norm_squared() >= gate * (trace_p + self.max_trace)
+    }
+}
+
 /// The tracker's state (part of the world: pickled with it).
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Tracker {
@@ -102,10 +138,11 @@ impl Tracker {
         scratch.in_gate.resize(dets.len(), false);
         scratch.taken.clear();
         scratch.taken.resize(dets.len(), false);
+        let reach = ScanReach::of(dets);
         // Confirmed tracks first, then the tentative ones with what is left: a tentative
         // track's large velocity uncertainty must not draw a confirmed target's measurements.
         for confirmed in [true, false] {
-            self.associate(cfg.gate_chi2, confirmed, dets, &mut scratch);
+            self.associate(cfg.gate_chi2, confirmed, dets, &reach, &mut scratch);
         }
         for (d, _) in dets.iter().zip(&scratch.in_gate).filter(|(_, &g)| !g) {
             if self.tracks.len() >= cfg.max_tracks {
@@ -134,7 +171,14 @@ impl Tracker {
 
     /// The assignment of the untaken `dets` to the tracks whose `confirmed` flag is
     /// `confirmed`, and the updates; marks the measurements in some gate and those taken.
-    fn associate(&mut self, gate: f64, confirmed: bool, dets: &[Detection], scratch: &mut Scratch) {
+    fn associate(
+        &mut self,
+        gate: f64,
+        confirmed: bool,
+        dets: &[Detection],
+        reach: &ScanReach,
+        scratch: &mut Scratch,
+    ) {
         // The gated distances, track-major: only tracks with a measurement in their gate
         // take part in the assignment.
         let Scratch {
@@ -152,6 +196,11 @@ impl Tracker {
             let p = t.filter.position();
             let c = t.filter.covariance();
             let trace_p = c[(0, 0)] + c[(1, 1)] + c[(2, 2)];
+            // One test against the whole scan first: a track whose bound below fails for
+            // every measurement of the scan is skipped without visiting them.
+            if reach.out_of_reach(&p, gate, trace_p) {
+                continue;
+            }
             // νᵀS⁻¹ν ≥ ‖ν‖²/λ_max(S) ≥ ‖ν‖²/tr(S): most pairs are out of the gate by this
             // bound alone (exact: it never drops a pair inside the gate). A track with no
             // measurement within the bound takes no part (the usual case).
@@ -281,6 +330,69 @@ mod tests {
     use crate::config::RangeBearingConfig;
     use crate::rng::{stream_rng, Stream};
     use crate::sensing::sensor::scan;
+
+    /// `ScanReach::out_of_reach` skips a track only when the per-measurement bound of
+    /// `associate` fails for every measurement of the scan: random scans and tracks at every
+    /// scale, tracks on the box's faces and corners, and gates tuned to sit right at a
+    /// measurement's bound (where rounding decides).
+    #[test]
+    fn scan_reach_never_skips_a_track_the_bound_would_keep() {
+        use crate::rng::uniform;
+        use nalgebra::Matrix3;
+        let mut rng = stream_rng(7, Stream::Sensor);
+        let (mut skipped, mut kept) = (0, 0);
+        for case in 0..20_000 {
+            let scale = [1e-3, 1.0, 40.0, 1e4][case % 4];
+            let n = 1 + case % 5;
+            let dets: Vec<Detection> = (0..n)
+                .map(|_| {
+                    let z = Vector3::from_fn(|_, _| uniform(&mut rng, [-scale, scale]));
+                    let v = uniform(&mut rng, [1e-4, 2.0]) * scale * scale * 1e-2;
+                    Detection {
+                        z,
+                        cov: Matrix3::from_diagonal(&Vector3::new(v, 2.0 * v, 0.5 * v)),
+                        rbe: [0.0; 3],
+                        drone: 0,
+                        source: None,
+                    }
+                })
+                .collect();
+            let reach = ScanReach::of(&dets);
+            let mut p = Vector3::from_fn(|_, _| uniform(&mut rng, [-3.0 * scale, 3.0 * scale]));
+            if case % 3 == 0 {
+                // onto a face or corner of the box
+                for i in 0..3 {
+                    if uniform(&mut rng, [0.0, 1.0]) < 0.5 {
+                        p[i] = if uniform(&mut rng, [0.0, 1.0]) < 0.5 {
+                            reach.lo[i]
+                        } else {
+                            reach.hi[i]
+                        };
+                    }
+                }
+            }
+            let trace_p = uniform(&mut rng, [0.0, 1.0]) * scale * scale * 1e-2;
+            let mut gate = uniform(&mut rng, [0.5, 20.0]);
+            if case % 2 == 0 {
+                // the gate at which one measurement's bound is met exactly
+                let d = &dets[case % n];
+                gate = (d.z - p).norm_squared() / (trace_p + d.cov.trace());
+            }
+            let near = dets
+                .iter()
+                .any(|d| (d.z - p).norm_squared() < gate * (trace_p + d.cov.trace()));
+            if reach.out_of_reach(&p, gate, trace_p) {
+                assert!(!near, "case {case}: skipped a track in reach");
+                skipped += 1;
+            } else {
+                kept += 1;
+            }
+        }
+        assert!(
+            skipped > 2_000 && kept > 2_000,
+            "{skipped} skipped, {kept} kept"
+        );
+    }
 
     fn run(
         targets: &mut [(Vector3<f64>, Vector3<f64>)],
