@@ -136,12 +136,17 @@ def scenario(args: argparse.Namespace, reward: dict[str, float] | None = None):
     return cfg
 
 
+def eval_preset(training_scenario: str) -> str:
+    """The preset of the final evaluation of a model trained on ``training_scenario``:
+    ``hard``, ``quadrotor`` or ``field`` itself (``hard``'s 5 obstacle slots, the quadrotor's
+    dynamics, the field sensing; the action level comes from the sidecar), else ``random``
+    (the paper scenario is a single world)."""
+    return training_scenario if training_scenario in ("hard", "quadrotor", "field") else "random"
+
+
 def eval_scenario(args: argparse.Namespace) -> str:
-    """The preset of the final evaluation: ``hard``, ``quadrotor`` or ``field`` for a model
-    trained on it (``hard``'s 5 obstacle slots, the quadrotor's dynamics, the field sensing;
-    the action level comes from the sidecar), else ``random`` (the paper scenario is a single
-    world)."""
-    return args.scenario if args.scenario in ("hard", "quadrotor", "field") else "random"
+    """:func:`eval_preset` of the run's ``--scenario``."""
+    return eval_preset(args.scenario)
 
 
 def world_seeds(args: argparse.Namespace, num_worlds: int, offset: int = 0) -> list[int]:

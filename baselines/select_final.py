@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(
             f"{source} is not the model of a train_ppo.py --select-every run (no selection in its sidecar)"
         )
-    scenario = meta["scenario"] if meta["scenario"] in ("hard", "quadrotor", "field") else "random"
+    scenario = common.eval_preset(meta["scenario"])
     final = common.final_selection(
         args.run / "validation",
         screen["points"],

@@ -29,15 +29,9 @@ def _timeit(fn: Callable[[], int | tuple[int, int]], min_seconds: float) -> tupl
 
 def _rate_windows(fn: Callable[[], int], seconds: float, windows: int) -> tuple[float, float, float]:
     """Steps per second of ``fn`` (which returns the steps it did) in ``windows`` consecutive
-    windows of ``seconds / windows`` each, after one warm-up call: (median, min, max) over the
-    windows, so one burst of another process's load moves the range, not the figure."""
-    fn()  # warm-up
-    rates = []
-    for _ in range(windows):
-        t0, steps = time.perf_counter(), 0
-        while (dt := time.perf_counter() - t0) < seconds / windows:
-            steps += fn()
-        rates.append(steps / dt)
+    :func:`_timeit` windows of ``seconds / windows`` each: (median, min, max) over the windows,
+    so one burst of another process's load moves the range, not the figure."""
+    rates = [steps / dt for dt, steps, _ in (_timeit(fn, seconds / windows) for _ in range(windows))]
     return float(np.median(rates)), min(rates), max(rates)
 
 
