@@ -156,10 +156,17 @@ def test_skrl_trains_on_the_fixed_agent_set(algo):
         device=env.device,
         cfg=_per_agent_cfg(cfg_cls, agents, rollouts=32, learning_epochs=1, mini_batches=1),
     )
+    # The env is closed here, not by skrl's atexit hook (which logs after pytest has closed
+    # its captured streams).
     trainer = SequentialTrainer(
-        env=env, agents=agent, cfg={"timesteps": 640, "headless": True, "disable_progressbar": True}
+        env=env,
+        agents=agent,
+        cfg={"timesteps": 640, "headless": True, "disable_progressbar": True, "close_environment_at_exit": False},
     )
-    trainer.train()
+    try:
+        trainer.train()
+    finally:
+        env.close()
     assert _Counting.sat_out > 0, "the run must contain crashed drones flying on in the dicts"
     for m in models.values():
         for net in m.values():

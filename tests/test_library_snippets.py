@@ -2,6 +2,7 @@
 in a fresh namespace, in page order, with its section's libraries required (a missing one fails
 under SWARM_ENV_REQUIRE_ALL=1, as in CI; RLlib and Tianshou only in the Ray environment)."""
 
+import atexit
 import re
 from pathlib import Path
 
@@ -39,10 +40,18 @@ def test_every_section_with_code_is_known():
 
 
 @pytest.mark.parametrize(("title", "code"), _snippets(), ids=[t for t, _ in _snippets()])
-def test_snippet_runs(title, code):
+def test_snippet_runs(title, code, monkeypatch):
     for module in NEEDS[title]:
         if module in SECOND_ENV:
             require_rllib(module)
         else:
             require(module)
-    exec(compile(code, f"docs/libraries.md [{title}]", "exec"), {"__name__": "__snippet__"})
+    # Exit hooks a library registers (skrl's trainer closes the env and logs) run at the end of
+    # the snippet, as they would at the end of a script, not after pytest has closed its streams.
+    at_exit: list = []
+    monkeypatch.setattr(atexit, "register", lambda f, *a, **k: at_exit.append((f, a, k)) or f)
+    try:
+        exec(compile(code, f"docs/libraries.md [{title}]", "exec"), {"__name__": "__snippet__"})
+    finally:
+        for f, a, k in reversed(at_exit):
+            f(*a, **k)
