@@ -253,6 +253,19 @@ def test_committed_rllib_model_reproduces_its_first_held_out_episodes(name):
     assert summary["collision_rate"] == sum(int(r["collisions"]) > 0 for r in rows) / 100
 
 
+def test_an_rllib_checkpoint_given_by_a_relative_path_loads(monkeypatch):
+    """`swarm-env evaluate --policy rllib:models/rllib_s0` from the repository root: the
+    relative directory reaches RLlib as an absolute path."""
+    from swarm_env.integrations.rllib_policy import RllibPolicy, module_dir
+
+    monkeypatch.chdir(ROOT)
+    d = module_dir("models/rllib_s0")
+    assert d.is_absolute() and d == (ROOT / "models/rllib_s0/learner_group/learner/rl_module/shared").resolve()
+    pol = RllibPolicy("models/rllib_s0")
+    x = np.random.default_rng(0).uniform(-1, 1, (12, pol.module.observation_space.shape[0])).astype(np.float32)
+    np.testing.assert_allclose(pol.act(x), pol.act_torch(x), atol=1e-5)
+
+
 def test_an_rllib_checkpoint_without_its_sidecar_is_refused_in_the_users_terms(tmp_path):
     """rllib_s0 was trained with conflict features (80 entries per drone); without its
     sidecar the scenario's default observation has 68: refused before the first step."""

@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from ._common import RESULTS, ROOT, load
+from ._common import RESULTS, ROOT, colliding, load, wilson
 
 sys.path.insert(0, str(ROOT / "baselines"))
 from aggregate import FIGURES, cell
@@ -307,16 +307,24 @@ def rllib_sampling_table() -> list[str]:
     return lines
 
 
-# The RLlib runs against the SB3 baseline: (label, folder per training seed, summary file, training record).
+# The RLlib runs against the SB3 baseline: (label, folder per training seed, its 1,000-episode
+# held-out summary, training record); `{}` is the training seed.
+HELD_OUT = "random_1000ep_seed1000000.json"
 TRAINING_ROWS = (
     (
         "**RLlib PPO**, `--adapter batch`, 1 env runner × 16 worlds",
         "rllib_3m_s{}",
+        f"eval_rllib_3m_s{{}}_{HELD_OUT}",
+        "rllib_train.json",
+    ),
+    # Only seed 0's half-way checkpoint is kept (models/rllib_s0): the runs' own 100 episodes.
+    (
+        "RLlib PPO, the same runs at half-way (on the first 100 of the held-out scenarios)",
+        "rllib_s{}",
         "eval_rllib.json",
         "rllib_train.json",
     ),
-    ("RLlib PPO, the same runs at half-way", "rllib_s{}", "eval_rllib.json", "rllib_train.json"),
-    ("SB3 PPO baseline (`train_ppo.py`, same worlds)", "ppo_s{}", "eval_ppo.json", "ppo_train.json"),
+    ("SB3 PPO baseline (`train_ppo.py`, same worlds)", "ppo_s{}", f"eval_ppo_s{{}}_{HELD_OUT}", "ppo_train.json"),
 )
 TRAINING_SEEDS = (0, 1, 2)
 
@@ -346,14 +354,15 @@ def rllib_training_table() -> list[str]:
     names = {k: n for k, n, _ in FIGURES}
     fmts = {k: f for k, _, f in FIGURES}
     lines = [
-        "| policy | budget per seed | wall time per seed (loaded 2-core machine) | held-out collision rate (per seed) | "
+        "| policy | budget per seed | wall time per seed (loaded 2-core machine) "
+        "| held-out collision rate (per seed; pooled colliding episodes: Wilson 95 %) | "
         + " | ".join(names[k] for k in keys[1:])
         + " |",
         "|---|---|---|---|" + "---|" * (len(keys) - 1),
     ]
     for label, folder, summary, train in TRAINING_ROWS:
         dirs = [f"learned/{folder.format(s)}" for s in TRAINING_SEEDS]
-        evals = [load(f"{d}/{summary}") for d in dirs]
+        evals = [load(f"{d}/{summary.format(s)}") for d, s in zip(dirs, TRAINING_SEEDS)]
         trains = [load(f"{d}/{train}") for d in dirs]
         assert len({tuple(e["seeds"]) for e in evals}) == 1, label
         minutes = [float(t.get("train_seconds_total", t["train_seconds"])) / 60 for t in trains]
@@ -363,12 +372,17 @@ def rllib_training_table() -> list[str]:
             return cell(mean_ci([e[k]["mean"] if isinstance(e[k], dict) else e[k] for e in evals]), fmts[k])
 
         rate = fig("collision_rate")
-        per_seed = " / ".join(f"{e['collision_rate']:.2f}" for e in evals)
+        per_seed = " / ".join(f"{e['collision_rate']:.3f}" for e in evals)
+        hit = sum(colliding(e) for e in evals)
+        n = sum(int(e["episodes"]) for e in evals)
+        lo_w, hi_w = wilson(hit, n)
         lines.append(
             f"| {label} | {_budget(trains, bold)} | {min(minutes):.0f}–{max(minutes):.0f} min "
-            f"| {f'**{rate}**' if bold else rate} ({per_seed}) | " + " | ".join(fig(k) for k in keys[1:]) + " |"
+            f"| {f'**{rate}**' if bold else rate} ({per_seed}; {hit:,} / {n:,}: [{lo_w:.3f}, {hi_w:.3f}]) | "
+            + " | ".join(fig(k) for k in keys[1:])
+            + " |"
         )
-    first = load(f"learned/{TRAINING_ROWS[0][1].format(0)}/{TRAINING_ROWS[0][2]}")
+    first = load(f"learned/{TRAINING_ROWS[0][1].format(0)}/{TRAINING_ROWS[0][2].format(0)}")
     lo, hi = first["seeds"]
     lines += [
         "",

@@ -44,8 +44,9 @@ def read_sidecar(checkpoint: str | Path) -> dict[str, Any]:
 
 def module_dir(checkpoint: str | Path, module_id: str = "shared") -> Path:
     """The RLModule directory of ``module_id`` in an algorithm checkpoint (or ``checkpoint``
-    itself when it is a module directory). FileNotFoundError when neither."""
-    p = Path(checkpoint)
+    itself when it is a module directory), as an absolute path (RLlib reads a relative one as
+    a URI without a scheme). FileNotFoundError when neither."""
+    p = Path(checkpoint).resolve()
     if not p.is_dir():
         raise FileNotFoundError(f"no RLlib checkpoint directory at {p}")
     cand = p.joinpath(*MODULE_SUBDIR, module_id)
