@@ -91,11 +91,50 @@ def parse_reward_items(items, flag: str) -> dict[str, float]:
     return out
 
 
+def parse_obstacle_items(items, flag: str, preset: str) -> dict[str, Any]:
+    """``obstacles.FIELD=VALUE`` strings as overrides of the preset's obstacle generator
+    (``RandomObstacles``): a range field takes ``LO:HI``, a scalar one a number; ``SystemExit``
+    naming ``flag`` and the bad item. The values are checked by the config itself."""
+    import dataclasses
+
+    from swarm_env.config import RandomObstacles, make_config
+
+    if not items:
+        return {}
+    gen = make_config(preset).obstacles
+    if not isinstance(gen, RandomObstacles):
+        raise SystemExit(f"{flag}: obstacles.* needs a preset with random obstacles, not {preset!r}")
+    current = {f.name: getattr(gen, f.name) for f in dataclasses.fields(gen)}
+    out: dict[str, Any] = {}
+    for item in items:
+        name, _, value = item.partition("=")
+        field = name.removeprefix("obstacles.")
+        if field not in current:
+            raise SystemExit(f"{flag} expects obstacles.FIELD=VALUE with FIELD in {sorted(current)}, got {item!r}")
+        try:
+            if isinstance(current[field], tuple):
+                parts = [float(v) for v in value.split(":")]
+                if len(parts) != len(current[field]):
+                    raise ValueError
+                ints = all(isinstance(v, int) for v in current[field])
+                if ints and not all(v.is_integer() for v in parts):
+                    raise ValueError
+                out[field] = tuple(int(v) if ints else v for v in parts)
+            else:
+                out[field] = type(current[field])(float(value))
+        except ValueError:
+            shape = ":".join(["V"] * len(current[field])) if isinstance(current[field], tuple) else "V"
+            raise SystemExit(f"{flag} obstacles.{field}: expected {shape}, got {value!r}") from None
+    return out
+
+
 def curriculum_stages(args: argparse.Namespace, total: int) -> list[dict[str, Any]]:
     """The training stages of ``--curriculum STEPS:FIELD=VALUE[,FIELD=VALUE]`` (in order), then
-    the last stage on ``--reward`` alone for the rest of ``total`` agent-steps. Each stage is
-    ``{"timesteps": n, "reward": {field: value}}`` (a stage's fields over ``--reward``);
-    ``SystemExit`` naming a bad stage. Without ``--curriculum``: one stage."""
+    the last stage on ``--reward`` and the preset's obstacles for the rest of ``total``
+    agent-steps. A FIELD is a RewardConfig weight (over ``--reward``) or ``obstacles.FIELD``
+    of the preset's obstacle generator (``obstacles.count=1:2``). Each stage is
+    ``{"timesteps": n, "reward": {field: value}, "obstacles": {field: value}}``; ``SystemExit``
+    naming a bad stage. Without ``--curriculum``: one stage."""
     base = reward_overrides(args)
     stages: list[dict[str, Any]] = []
     for text in getattr(args, "curriculum", []) or []:
@@ -106,17 +145,36 @@ def curriculum_stages(args: argparse.Namespace, total: int) -> list[dict[str, An
             n = 0
         if not sep or n <= 0 or not rest:
             raise SystemExit(f"--curriculum expects STEPS:FIELD=VALUE[,FIELD=VALUE] with STEPS > 0, got {text!r}")
-        stages.append({"timesteps": n, "reward": {**base, **parse_reward_items(rest.split(","), "--curriculum")}})
+        items = rest.split(",")
+        obstacle_items = [i for i in items if i.startswith("obstacles.")]
+        reward = parse_reward_items([i for i in items if not i.startswith("obstacles.")], "--curriculum")
+        obstacles = parse_obstacle_items(obstacle_items, "--curriculum", getattr(args, "scenario", "random"))
+        stages.append({"timesteps": n, "reward": {**base, **reward}, "obstacles": obstacles})
     left = total - sum(s["timesteps"] for s in stages)
     if left <= 0:
         raise SystemExit(f"--curriculum stages use {total - left} agent-steps, not fewer than --timesteps {total}")
-    stages.append({"timesteps": left, "reward": base})
+    stages.append({"timesteps": left, "reward": base, "obstacles": {}})
     return stages
 
 
-def scenario(args: argparse.Namespace, reward: dict[str, float] | None = None):
+def staged_linear_lr(lr: float, start: int, length: int, total: int):
+    """The learning rate of ``--lr-schedule linear`` for a stage trained by its own
+    ``learn()`` call: ``lr·(1 − n/total)`` at ``n`` agent-steps of the whole run, from the
+    progress SB3 passes (it runs 1 → 0 over n = 0 … start + length: a call continuing from
+    ``start`` steps sets its horizon to start + length). One stage of the whole run:
+    ``lr·progress``."""
+
+    def schedule(progress: float) -> float:
+        steps = (1.0 - progress) * (start + length)
+        return lr * max(0.0, 1.0 - steps / total)
+
+    return schedule
+
+
+def scenario(args: argparse.Namespace, reward: dict[str, float] | None = None, obstacles: dict[str, Any] | None = None):
     """The training scenario config (preset + the observation options of the flags; the
-    reward overrides of ``--reward``, or ``reward`` when given, e.g. a curriculum stage's)."""
+    reward overrides of ``--reward``, or ``reward`` when given, e.g. a curriculum stage's, and
+    a stage's obstacle-generator overrides ``obstacles``)."""
     import dataclasses
 
     from swarm_env.config import make_config
@@ -133,6 +191,11 @@ def scenario(args: argparse.Namespace, reward: dict[str, float] | None = None):
         reward = reward_overrides(args)
     if reward:
         cfg = dataclasses.replace(cfg, reward=dataclasses.replace(cfg.reward, **reward))
+    if obstacles:
+        try:
+            cfg = dataclasses.replace(cfg, obstacles=dataclasses.replace(cfg.obstacles, **obstacles))
+        except (TypeError, ValueError) as e:
+            raise SystemExit(f"--curriculum obstacles {obstacles}: {e}") from None
     return cfg
 
 
@@ -192,6 +255,59 @@ def learning_curve_callback(n_drones: int = 12):
             return True
 
     return Curve()
+
+
+def throughput_callback(excluded=lambda: 0.0):
+    """An SB3 callback timing the two phases of on-policy training: the rollouts (env steps,
+    policy inference, buffer, and the callbacks' per-step work such as checkpoints) and the
+    updates (everything between a rollout's end and the next one's start, and after the
+    last). ``excluded()`` gives the seconds other callbacks have spent so far (the validation
+    screen's evaluations), left out of the updates; put this callback last, so that it runs
+    after them. :meth:`summary` gives the figures, with torch's intra-op thread count."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Throughput(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.rollout_s = self.update_s = 0.0
+            self._start: float | None = None
+            self._end: tuple[float, float] | None = None  # (time, excluded()) at a rollout's end
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _close_update(self, now: float) -> None:
+            if self._end is not None:
+                t, x = self._end
+                self.update_s += now - t - (excluded() - x)
+                self._end = None
+
+        def _on_rollout_start(self) -> None:
+            self._start = time.perf_counter()
+            self._close_update(self._start)
+
+        def _on_rollout_end(self) -> None:
+            now = time.perf_counter()
+            if self._start is not None:
+                self.rollout_s += now - self._start
+            self._end = (now, excluded())
+
+        def _on_training_end(self) -> None:
+            self._close_update(time.perf_counter())
+
+        def summary(self, agent_steps: int) -> dict[str, float]:
+            import torch
+
+            total = self.rollout_s + self.update_s
+            return {
+                "agent_steps": int(agent_steps),
+                "rollout_s": round(self.rollout_s, 3),
+                "update_s": round(self.update_s, 3),
+                "agent_steps_per_s": round(agent_steps / total, 1) if total > 0 else float("nan"),
+                "torch_threads": torch.get_num_threads(),
+            }
+
+    return Throughput()
 
 
 def plot_learning(points, path: Path, title: str, xlabel: str = "agent-steps") -> Path:
@@ -288,6 +404,7 @@ def validation_selection_callback(args: argparse.Namespace, folder: Path, meta: 
             self._best_key = (float("inf"), float("inf"))  # (collision rate, formation RMS) of best
             self._last = 0
             self.final: dict[str, Any] | None = None
+            self.seconds = 0.0  # spent in the screen's saves and evaluations
 
         def _on_step(self) -> bool:
             return True
@@ -314,6 +431,13 @@ def validation_selection_callback(args: argparse.Namespace, folder: Path, meta: 
                 self.best = (folder / f"model_{steps}_steps.zip", steps)
 
         def check(self) -> None:
+            t0 = time.perf_counter()
+            try:
+                self._check()
+            finally:
+                self.seconds += time.perf_counter() - t0
+
+        def _check(self) -> None:
             folder.mkdir(parents=True, exist_ok=True)
             path = folder / f"model_{self.num_timesteps}_steps.zip"
             self.model.save(path)

@@ -25,6 +25,9 @@ from pathlib import Path
 
 import common
 
+# --activation: the hidden layers' nonlinearity, by the name of its torch.nn class.
+ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU"}
+
 
 def main(argv=None) -> int:
     p = common.base_parser(__doc__.splitlines()[0], "runs/ppo")
@@ -40,6 +43,13 @@ def main(argv=None) -> int:
         "--critic", choices=["shared", "state"], default="shared", help="value input: own obs, or + global state"
     )
     p.add_argument("--net", type=int, nargs="+", default=[128, 128], help="hidden layer sizes (actor and critic)")
+    p.add_argument(
+        "--activation",
+        choices=list(ACTIVATIONS),
+        default="tanh",
+        help="hidden-layer activation of actor and critic (SB3's default tanh; relu is cheaper on CPU, where torch's "
+        "tanh can cost as much as a 128-wide layer's matrix product)",
+    )
     p.add_argument("--residual", default=None, metavar="EXPERT", help="learn a correction on top of this expert")
     p.add_argument("--residual-scale", type=float, default=0.3, help="bound of the residual correction")
     p.add_argument("--eval-shield", action="store_true", help="also evaluate with the safety shield")
@@ -67,7 +77,9 @@ def main(argv=None) -> int:
         default=[],
         metavar="STEPS:FIELD=VALUE[,FIELD=VALUE]",
         help="a training stage before the last: STEPS agent-steps with these RewardConfig fields over --reward "
-        "(repeatable, in order); the last stage trains the rest of --timesteps on --reward alone",
+        "and obstacles.FIELD=LO:HI overrides of the preset's obstacle generator, e.g. "
+        "2e6:obstacles.count=1:1,obstacles.speed_mps=3:6 (repeatable, in order); the last stage trains the rest "
+        "of --timesteps on --reward and the preset's obstacles",
     )
     p.add_argument(
         "--lr-schedule",
@@ -112,13 +124,12 @@ def main(argv=None) -> int:
         p.error(f"--frame-stack must be ≥ 1, got {args.frame_stack}")
     if args.frame_stack > 1 and (args.critic == "state" or args.residual or args.init_from):
         p.error("--frame-stack needs the drone's own observation alone (no --critic state, --residual, --init-from)")
-    if args.lr_schedule != "constant" and args.curriculum:
-        p.error("--lr-schedule linear decays over one run; it does not combine with --curriculum")
     if args.select_every > 0 and (args.residual or args.critic == "state"):
         p.error("--select-every evaluates shared PPO policies on the drone's own observation")
     if args.shaping_weight > 0 and not args.conflict_features:
         p.error("--shaping-weight needs --conflict-features (it reads the predicted miss vector)")
 
+    import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
 
@@ -129,12 +140,12 @@ def main(argv=None) -> int:
     if len(stages) > 1 and (args.init_from or args.residual or args.shaping_weight > 0):
         p.error("--curriculum does not combine with --init-from, --residual or --shaping-weight")
 
-    def make_venv(reward: dict[str, float], offset: int):
-        """Stage worlds: the training seed's keys offset…offset+worlds−1, this reward."""
+    def make_venv(stage: dict, offset: int):
+        """Stage worlds: the training seed's keys offset…offset+worlds−1, this stage's reward and obstacles."""
         seeds = common.world_seeds(args, args.worlds, offset)
         raw = SwarmVecEnv(
             args.worlds,
-            scenario=common.scenario(args, reward),
+            scenario=common.scenario(args, stage["reward"], stage["obstacles"]),
             seed=seeds[0],
             observe_state=args.critic == "state",
             residual=args.residual,
@@ -156,9 +167,13 @@ def main(argv=None) -> int:
         venv = VecNormalize(monitored, norm_obs=False, norm_reward=True, gamma=0.99)
         return raw, seeds, venv if args.frame_stack == 1 else VecFrameStack(venv, args.frame_stack)
 
-    raw, seeds, venv = make_venv(stages[0]["reward"], 0)
+    raw, seeds, venv = make_venv(stages[0], 0)
     policy: object = "MlpPolicy"
-    policy_kwargs: dict = {"net_arch": list(args.net), "log_std_init": args.log_std_init}
+    policy_kwargs: dict = {
+        "net_arch": list(args.net),
+        "log_std_init": args.log_std_init,
+        "activation_fn": getattr(torch.nn, ACTIVATIONS[args.activation]),
+    }
     if args.critic == "state":
         from swarm_env.integrations.sb3_mappo import CentralCriticPolicy
 
@@ -212,13 +227,21 @@ def main(argv=None) -> int:
             lambda: {**common.run_meta(args, seeds, raw.model_spec()), "timesteps_so_far": model.num_timesteps},
         )
         callbacks.append(select)
+    # Last: it times the rollouts and updates around the other callbacks' work.
+    speed = common.throughput_callback(lambda: select.seconds if select is not None else 0.0)
+    callbacks.append(speed)
     with common.Timer() as t:
         for i, stage in enumerate(stages):
             if i > 0:
-                raw, stage_seeds, venv = make_venv(stage["reward"], i * args.worlds)
+                raw, stage_seeds, venv = make_venv(stage, i * args.worlds)
                 seeds = seeds + stage_seeds
                 model.set_env(venv)
             before = model.num_timesteps if i > 0 else 0
+            if args.lr_schedule == "linear" and len(stages) > 1:
+                # One decay over the whole run, not one per stage's learn() call (the saved
+                # model keeps its last stage's, from which PPO.load rebuilds lr_schedule).
+                model.learning_rate = common.staged_linear_lr(args.lr, before, stage["timesteps"], int(args.timesteps))
+                model._setup_lr_schedule()
             model.learn(
                 total_timesteps=stage["timesteps"],
                 callback=callbacks,
@@ -226,6 +249,12 @@ def main(argv=None) -> int:
                 reset_num_timesteps=i == 0,
             )
             stage["agent_steps"] = model.num_timesteps - before  # whole rollouts: ≥ the stage's timesteps
+    throughput = speed.summary(model.num_timesteps)
+    print(
+        f"training throughput: {throughput['agent_steps_per_s']:,.0f} agent-steps/s "
+        f"(rollouts {throughput['rollout_s']:.1f} s, updates {throughput['update_s']:.1f} s; "
+        "without the validation screen)"
+    )
     selection = None
     if select is not None:
         select.finish_training()
@@ -259,10 +288,13 @@ def main(argv=None) -> int:
         {
             "timesteps": int(args.timesteps),
             "train_seconds": t.seconds,
+            "throughput": throughput,
             "worlds": args.worlds,
             "init_from": args.init_from,
             "critic": args.critic,
             "net": list(args.net),
+            # The network's own (PPO.load keeps a loaded policy's, whatever --activation says).
+            "activation": model.policy.activation_fn.__name__.lower(),
             "log_std_init": args.log_std_init,
             "shaping": None
             if args.shaping_weight <= 0

@@ -356,6 +356,8 @@ def test_ppo_shaping_and_checkpoint_flags(tmp_path):
         "5",
         "--log-std-init",
         "-1",
+        "--activation",
+        "relu",
         "--checkpoint-every",
         "768",
         "--eval-episodes",
@@ -370,7 +372,78 @@ def test_ppo_shaping_and_checkpoint_flags(tmp_path):
     assert {p.name for p in (out / "checkpoints").glob("*.zip")} == {"model_768_steps.zip", "model_1536_steps.zip"}
     from stable_baselines3 import PPO
 
-    assert float(PPO.load(out / "ppo.zip", device="cpu").policy.log_std.detach().mean()) < -0.5
+    policy = PPO.load(out / "ppo.zip", device="cpu").policy
+    assert float(policy.log_std.detach().mean()) < -0.5
+    assert meta["activation"] == "relu"
+    speed = meta["throughput"]
+    assert speed["agent_steps"] == 1536 and speed["rollout_s"] > 0 and speed["update_s"] > 0
+    assert 1536 / speed["agent_steps_per_s"] == pytest.approx(speed["rollout_s"] + speed["update_s"], abs=2e-3)
+    assert speed["torch_threads"] >= 1
+    kinds = {type(m).__name__ for m in policy.mlp_extractor.modules()}
+    assert "ReLU" in kinds and "Tanh" not in kinds, kinds
+
+
+def test_curriculum_stages_parse_obstacle_overrides_only_where_given():
+    """A reward-only stage needs no obstacle generator (the paper preset has fixed obstacles);
+    obstacle items need random obstacles and integer counts."""
+    import argparse
+
+    sys.path.insert(0, str(ROOT / "baselines"))
+    import common
+
+    def stages(preset, *items):
+        return common.curriculum_stages(argparse.Namespace(scenario=preset, curriculum=list(items), reward=[]), 1000)
+
+    assert stages("paper", "100:proximity=2") == [
+        {"timesteps": 100, "reward": {"proximity": 2.0}, "obstacles": {}},
+        {"timesteps": 900, "reward": {}, "obstacles": {}},
+    ]
+    assert stages("hard", "100:obstacles.count=1:2,obstacles.accel_sigma_mps2=0.2")[0]["obstacles"] == {
+        "count": (1, 2),
+        "accel_sigma_mps2": 0.2,
+    }
+    for preset, item, msg in [
+        ("paper", "100:obstacles.count=1:1", "needs a preset with random obstacles"),
+        ("random", "100:obstacles.count=1.5:2", "expected V:V"),
+    ]:
+        with pytest.raises(SystemExit, match=msg):
+            stages(preset, item)
+
+
+def test_staged_linear_lr_decays_once_over_the_whole_run():
+    """A stage continuing from `start` agent-steps gets SB3's progress 1 − n/(start + length)
+    and answers the whole run's linear decay lr·(1 − n/total)."""
+    sys.path.insert(0, str(ROOT / "baselines"))
+    import common
+
+    total, lr = 1000, 3e-4
+    first = common.staged_linear_lr(lr, 0, 400, total)
+    second = common.staged_linear_lr(lr, 400, 600, total)
+    for n in (0, 100, 400):
+        assert first(1 - n / 400) == pytest.approx(lr * (1 - n / total))
+    for n in (400, 700, 1000):
+        assert second(1 - n / 1000) == pytest.approx(lr * (1 - n / total))
+    assert second(0.0) == 0.0 and common.staged_linear_lr(lr, 900, 200, total)(0.0) == 0.0  # overshoot: 0
+
+
+def test_throughput_callback_splits_rollouts_from_updates_and_leaves_out_the_screen(monkeypatch):
+    sys.path.insert(0, str(ROOT / "baselines"))
+    import common
+
+    clock = iter([0.0, 2.0, 10.0, 11.0, 15.0])  # start, end, start, end, training end
+    monkeypatch.setattr(common.time, "perf_counter", lambda: next(clock))
+    screen = [0.0]
+    cb = common.throughput_callback(lambda: screen[0])
+    cb._on_rollout_start()
+    cb._on_rollout_end()
+    screen[0] = 5.0  # the screen evaluates between the update and the next rollout
+    cb._on_rollout_start()
+    cb._on_rollout_end()
+    cb._on_training_end()
+    # rollouts: 2 + 1 s; updates: (10 − 2 − 5) + (15 − 11) s.
+    summary = cb.summary(100)
+    assert summary.pop("torch_threads") >= 1
+    assert summary == {"agent_steps": 100, "rollout_s": 3.0, "update_s": 7.0, "agent_steps_per_s": 10.0}
 
 
 def test_ppo_trains_and_evaluates_on_hard(tmp_path):
@@ -475,7 +548,9 @@ def test_ppo_curriculum_trains_in_stages_on_fresh_worlds(tmp_path):
         "--reward",
         "obstacle_margin_m=3",
         "--curriculum",
-        "1000:obstacle_margin_m=4,proximity=2",
+        "1000:obstacle_margin_m=4,proximity=2,obstacles.count=1:1,obstacles.speed_mps=3:6",
+        "--lr-schedule",
+        "linear",
         "--eval-episodes",
         "0",
         "--out",
@@ -485,11 +560,27 @@ def test_ppo_curriculum_trains_in_stages_on_fresh_worlds(tmp_path):
     meta = json.loads((tmp_path / "ppo.swarm.json").read_text())
     stages = meta["curriculum"]
     assert [s["reward"] for s in stages] == [{"obstacle_margin_m": 4.0, "proximity": 2.0}, {"obstacle_margin_m": 3.0}]
+    assert [s["obstacles"] for s in stages] == [{"count": [1, 1], "speed_mps": [3.0, 6.0]}, {}]
+    assert meta["lr_schedule"] == "linear"
+    # One decay over the whole run: SB3 starts the last stage's learn() call at progress
+    # 1 − 1536/(1536 + 2000); the rate there is the run's at 1,536 of 3,000 agent-steps, not the
+    # 3e-4·progress a decay of its own would give.
+    from stable_baselines3 import PPO
+
+    schedule = PPO.load(tmp_path / "ppo.zip", device="cpu").lr_schedule
+    assert schedule(1 - 1536 / 3536) == pytest.approx(3e-4 * (1 - 1536 / 3000))
+    assert schedule(0.0) == 0.0
     assert [s["timesteps"] for s in stages] == [1000, 2000]
     # Whole rollouts of 2 worlds × 12 drones × 32 steps = 768 agent-steps.
     assert [s["agent_steps"] for s in stages] == [1536, 2304]
     assert meta["train_world_seeds"] == [[30000, 30003]] and meta["training_reward"] == {"obstacle_margin_m": 3.0}
-    for bad, msg in [("3000:obstacle_margin_m=4", "not fewer than --timesteps"), ("x:proximity=1", "STEPS > 0")]:
+    for bad, msg in [
+        ("3000:obstacle_margin_m=4", "not fewer than --timesteps"),
+        ("x:proximity=1", "STEPS > 0"),
+        ("1000:obstacles.count=2", "obstacles.count: expected V:V"),
+        ("1000:obstacles.colour=1", "obstacles.FIELD=VALUE with FIELD in"),
+        ("1000:obstacles.count=3:1", "--curriculum obstacles"),
+    ]:
         r = run("train_ppo.py", *common, "--curriculum", bad, "--out", str(tmp_path / "x"))
         assert r.returncode != 0 and msg in r.stderr, r.stderr
 
