@@ -7,7 +7,8 @@
 #             unshielded and (where the 100-episode table has the row) with the safety shield,
 #             and the BenchMARL policies;
 #   `hard`:   the `random` models through --obstacle-slots nearest, and the models trained on
-#             `hard`, each unshielded and shielded.
+#             `hard`, each unshielded and shielded;
+#   RLlib:    the committed checkpoints on `random` (needs a venv with ray[rllib]).
 #
 # Outputs: docs/results/learned/<model>_s<S>/eval_<model>_s<S>[_shielded]_<preset>_1000ep_seed1000000.{csv,json}
 # and docs/results/expert/heldout_1000/. An evaluation whose JSON exists is skipped (the script
@@ -31,7 +32,8 @@ ev() {
     return 0
   fi
   echo "evaluate $name on $preset" >&2
-  swarm-env evaluate --scenario "$preset" --episodes "$EP" --seed "$SEED" --quiet --out "$out" "$@" >/dev/null
+  "${SWARM_ENV:-swarm-env}" evaluate --scenario "$preset" --episodes "$EP" --seed "$SEED" --quiet --out "$out" "$@" \
+    >/dev/null
 }
 
 for p in pso-mpc pso-mpc-legacy pso-mpc-paper no-prediction no-pso repulsion random; do
@@ -42,8 +44,8 @@ for p in pso-mpc pso-mpc-legacy; do
 done
 
 RANDOM_MODELS="ppo ppo_3m ppo_6m ppo_margin3 mappo dagger residual_ppo residual_ppo_v2"
-SHIELDED="ppo ppo_margin3 mappo dagger residual_ppo residual_ppo_v2"
-HARD_NEAREST=${HARD_NEAREST:-"ppo ppo_margin3 ppo_select ppo_select_top4 ppo_select12 ppo_select12_top4 mappo residual_ppo"}
+SHIELDED="ppo ppo_margin3 ppo_fast12_top4 mappo dagger residual_ppo residual_ppo_v2"
+HARD_NEAREST=${HARD_NEAREST:-"ppo ppo_margin3 ppo_select ppo_select_top4 ppo_select12 ppo_select12_top4 ppo_fast12_top4 ppo_fast12_stack4_top4 ppo_fast12_curriculum_top4 mappo residual_ppo"}
 HARD_TRAINED="ppo_hard ppo_hard_margin3"
 for s in 0 1 2; do
   for m in $RANDOM_MODELS; do
@@ -61,6 +63,16 @@ for s in 0 1 2; do
     ev "benchmarl_${a}_s$s" random "$L/benchmarl_${a}_s$s" --policy "benchmarl:models/benchmarl_${a}_s$s.pt"
   done
 done
+# The RLlib checkpoints, through the swarm-env of the venv that has Ray (scripts/test.sh's
+# .venv-rllib; RLLIB_SWARM_ENV overrides). The half-way checkpoint is kept for seed 0 only.
+RLLIB_SWARM_ENV=${RLLIB_SWARM_ENV:-.venv-rllib/bin/swarm-env}
+if [ -x "$RLLIB_SWARM_ENV" ]; then
+  for m in rllib_s0 rllib_3m_s0 rllib_3m_s1 rllib_3m_s2; do
+    SWARM_ENV=$RLLIB_SWARM_ENV ev "$m" random "$L/$m" --policy "rllib:models/$m"
+  done
+else
+  echo "skipping the RLlib rows: no $RLLIB_SWARM_ENV (set RLLIB_SWARM_ENV to a swarm-env with ray[rllib])" >&2
+fi
 if [ "${SHIELD:-1}" = "0" ]; then
   exit 0
 fi

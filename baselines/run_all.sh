@@ -4,7 +4,8 @@
 # 100 held-out random scenarios (seeds 1,000,000–1,000,099, the default of `swarm-env
 # evaluate`), unshielded and shielded, and aggregated as mean ± 95 % t-interval over the seeds
 # (ppo_select and ppo_select12: chosen on validation scenarios, then 1,000 held-out episodes,
-# unshielded; ppo_select_top4 and ppo_select12_top4 re-select those runs, so they run after them).
+# unshielded; ppo_select_top4 and ppo_select12_top4 re-select those runs, so they run after them;
+# the ppo_fast12_* methods run both selection stages in training).
 #
 #   bash baselines/run_all.sh                 # all methods, seeds 0 1 2 (≈ 4 h on 2 cores)
 #   SEEDS="0" METHODS="dagger" bash baselines/run_all.sh
@@ -14,7 +15,7 @@ OUT=${OUT:-runs/protocol}
 SEEDS=${SEEDS:-"0 1 2"}
 # dagger and residual use the legacy expert (pso-mpc-legacy), as the committed models did;
 # residual_v2 is the residual over the current expert.
-METHODS=${METHODS:-"ppo ppo_margin3 ppo_select ppo_select_top4 ppo_select12 ppo_select12_top4 mappo dagger residual residual_v2"}
+METHODS=${METHODS:-"ppo ppo_margin3 ppo_select ppo_select_top4 ppo_select12 ppo_select12_top4 ppo_fast12_top4 ppo_fast12_stack4_top4 ppo_fast12_curriculum_top4 mappo dagger residual residual_v2"}
 mkdir -p "$OUT"
 for s in $SEEDS; do
   for m in $METHODS; do
@@ -31,6 +32,20 @@ for s in $SEEDS; do
              --name ppo_select_top4 --top 4 --episodes 1000 --eval-episodes 1000 --no-progress ;;
       ppo_select12_top4) python3 baselines/select_final.py --run "$OUT/ppo_select12_s$s" --from ppo_select12 \
              --name ppo_select12_top4 --top 4 --episodes 1000 --eval-episodes 1000 --no-progress ;;
+      ppo_fast12_top4) python3 baselines/train_ppo.py --conflict-features --timesteps 12000000 --worlds 16 --seed "$s" \
+             --reward obstacle_margin_m=3 --lr-schedule linear --activation relu --n-epochs 2 \
+             --select-every 1000000 --select-episodes 200 --select-final-top 4 --select-final-episodes 1000 \
+             --eval-episodes 1000 --name ppo_fast12_top4 --out "$OUT/ppo_fast12_top4_s$s" --no-progress ;;
+      ppo_fast12_stack4_top4) python3 baselines/train_ppo.py --conflict-features --timesteps 12000000 --worlds 16 \
+             --seed "$s" --reward obstacle_margin_m=3 --lr-schedule linear --activation relu --n-epochs 2 --frame-stack 4 \
+             --select-every 1000000 --select-episodes 200 --select-final-top 4 --select-final-episodes 1000 \
+             --eval-episodes 1000 --name ppo_fast12_stack4_top4 --out "$OUT/ppo_fast12_stack4_top4_s$s" --no-progress ;;
+      ppo_fast12_curriculum_top4) python3 baselines/train_ppo.py --conflict-features --timesteps 12000000 --worlds 16 \
+             --seed "$s" --reward obstacle_margin_m=3 --lr-schedule linear --activation relu --n-epochs 2 \
+             --curriculum 2e6:obstacles.count=1:1,obstacles.speed_mps=3:6 \
+             --curriculum 2e6:obstacles.count=1:2,obstacles.speed_mps=3:8 \
+             --select-every 1000000 --select-episodes 200 --select-final-top 4 --select-final-episodes 1000 \
+             --eval-episodes 1000 --name ppo_fast12_curriculum_top4 --out "$OUT/ppo_fast12_curriculum_top4_s$s" --no-progress ;;
       ppo_margin3) python3 baselines/train_ppo.py --conflict-features --reward obstacle_margin_m=3 --timesteps 3000000 \
              --worlds 16 --seed "$s" --eval-shield --name ppo_margin3 --out "$OUT/ppo_margin3_s$s" --no-progress ;;
       mappo) python3 baselines/train_ppo.py --critic state --conflict-features --timesteps 1500000 --worlds 16 \
@@ -53,6 +68,9 @@ python3 baselines/aggregate.py \
   "PPO, margin 3 m, 12 M steps, selected on validation=$OUT/ppo_select12_s*/eval_ppo_select12.json" \
   "PPO, margin 3 m, 6 M steps, selected on validation in two stages=$OUT/ppo_select_top4_s*/eval_ppo_select_top4.json" \
   "PPO, margin 3 m, 12 M steps, selected on validation in two stages=$OUT/ppo_select12_top4_s*/eval_ppo_select12_top4.json" \
+  "PPO, margin 3 m, 12 M steps, ReLU, 2 epochs per update, selected on validation in two stages=$OUT/ppo_fast12_top4_s*/eval_ppo_fast12_top4.json" \
+  "PPO, the same with the last 4 observations stacked=$OUT/ppo_fast12_stack4_top4_s*/eval_ppo_fast12_stack4_top4.json" \
+  "PPO, the same after an obstacle curriculum=$OUT/ppo_fast12_curriculum_top4_s*/eval_ppo_fast12_curriculum_top4.json" \
   "DAgger=$OUT/dagger_s*/eval_dagger.json" "residual PPO=$OUT/residual_s*/eval_residual_ppo.json" \
   "PPO + shield=$OUT/ppo_s*/eval_ppo_shielded.json" "MAPPO + shield=$OUT/mappo_s*/eval_mappo_shielded.json" \
   "DAgger + shield=$OUT/dagger_s*/eval_dagger_shielded.json" \

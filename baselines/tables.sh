@@ -49,6 +49,9 @@ python3 baselines/aggregate.py \
   "PPO, margin 3 m, 6 M steps, decayed learning rate, selected on validation in two stages=$L/ppo_select_top4_s*/eval_ppo_select_top4.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation=$L/ppo_select12_s*/eval_ppo_select12.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation in two stages=$L/ppo_select12_top4_s*/eval_ppo_select12_top4.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages=$L/ppo_fast12_top4_s*/eval_ppo_fast12_top4.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, the last 4 observations stacked, selected on validation in two stages=$L/ppo_fast12_stack4_top4_s*/eval_ppo_fast12_stack4_top4.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, obstacle curriculum (4 M steps on fewer, slower obstacles first), selected on validation in two stages=$L/ppo_fast12_curriculum_top4_s*/eval_ppo_fast12_curriculum_top4.json" \
   "MAPPO (centralised critic)=$L/mappo_s*/eval_mappo_s?_$R.json" \
   "DAgger=$L/dagger_s*/eval_dagger_s?_$R.json" \
   "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo_s?_$R.json" \
@@ -58,6 +61,7 @@ python3 baselines/aggregate.py \
   "BenchMARL MASAC (masked losses)=$L/benchmarl_masac_s*/eval_benchmarl_masac_s?_$R.json" \
   "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_shielded.json" \
   "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_shielded.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages + shield=$L/ppo_fast12_top4_s*/eval_ppo_fast12_top4_s?_shielded_$R.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_shielded.json" \
   "DAgger + shield=$L/dagger_s*/eval_dagger_shielded.json" \
   "residual PPO over \`pso-mpc-legacy\` + shield=$L/residual_ppo_s*/eval_residual_ppo_shielded.json" \
@@ -72,6 +76,9 @@ python3 baselines/aggregate.py \
   "PPO, margin 3 m, 6 M steps, decayed learning rate, selected on validation in two stages=$L/ppo_select_top4_s*/eval_ppo_select_top4_s?_$H.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation=$L/ppo_select12_s*/eval_ppo_select12_s?_$H.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation in two stages=$L/ppo_select12_top4_s*/eval_ppo_select12_top4_s?_$H.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages=$L/ppo_fast12_top4_s*/eval_ppo_fast12_top4_s?_$H.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, the last 4 observations stacked, selected on validation in two stages=$L/ppo_fast12_stack4_top4_s*/eval_ppo_fast12_stack4_top4_s?_$H.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, obstacle curriculum (4 M steps on fewer, slower obstacles first), selected on validation in two stages=$L/ppo_fast12_curriculum_top4_s*/eval_ppo_fast12_curriculum_top4_s?_$H.json" \
   "MAPPO=$L/mappo_s*/eval_mappo_s?_$H.json" \
   "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo_s?_$H.json" \
   "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_s?_shielded_$H100.json" \
