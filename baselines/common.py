@@ -16,6 +16,9 @@ from swarm_env import protocol
 from swarm_env.config import ACTION_LEVELS
 from swarm_env.integrations.sb3 import write_sidecar
 
+# --activation: the hidden layers' nonlinearity, by the name of its torch.nn class.
+ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU"}
+
 
 def base_parser(description: str, out_default: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)

@@ -2,6 +2,8 @@
 """DAgger with the batched PSO-MPC expert: the learner flies, the expert labels what it visits.
 
     python baselines/train_dagger.py --rounds 12 --round-steps 480 --worlds 16 --seed 0
+    python baselines/train_dagger.py --teacher runs/teacher/ppo_privileged.zip --conflict-features
+                                     # distil a (privileged) trained policy instead of the expert
 
 Round 0 is behaviour cloning: the expert flies (β = 1). In round i ≥ 1 each world is flown, at
 every step, by the expert with probability β_i = β₀ · decay^(i−1) and by the current learner
@@ -16,8 +18,15 @@ residual's maximum-likelihood value (so PPO can fine-tune the result).
 Validation: a disjoint block of worlds of the same training seed is flown by the current
 learner alone (β = 0) each round and labelled by the expert; its loss (mean squared error to
 the expert's labels on the learner's own state distribution, never trained on) and its crash
-rate are the learning curve. Everything lands in <out>/dagger.zip (+ sidecar), the curve
-<out>/dagger_curve.png, TensorBoard (--tensorboard) and the final held-out evaluation.
+rate are the learning curve. Everything lands in <out>/NAME.zip (+ sidecar; ``--name``, default
+dagger), the curve <out>/NAME_curve.png, TensorBoard (--tensorboard) and the final held-out evaluation.
+
+``--teacher ZIP`` labels with a trained shared SB3 policy instead (:class:`TeacherLabels`):
+teacher → student distillation. A privileged teacher (``train_ppo.py --privileged``: it reads
+the world's global state, true obstacle states included) labels each drone's state from its
+own observation and the global state; the student learns from the drone's observation alone,
+on the states its own flying reaches. The student's scenario and observation flags must be
+the teacher's (checked against its sidecar).
 """
 
 from __future__ import annotations
@@ -47,6 +56,50 @@ class Dataset:
         self.obs[self.n : self.n + m] = obs
         self.act[self.n : self.n + m] = np.clip(act, -1.0, 1.0)
         self.n += m
+
+
+class TeacherLabels:
+    """A trained shared SB3 policy as DAgger's labeller: ``act(batch)`` is its deterministic
+    action for every row of ``batch`` from the input it was trained on — the drone's
+    observation, followed by the world's global state for a privileged teacher (sidecar
+    ``"obs": "local+state"``). Raises ValueError for a teacher of another kind or of another
+    scenario or observation layout than ``args``'s."""
+
+    def __init__(self, path: str, batch, args) -> None:
+        from swarm_env.integrations.sb3 import NumpyActor, load_model
+
+        model, self.meta = load_model(path)
+        obs_mode = self.meta.get("obs", "local")
+        if self.meta.get("mode") != "shared" or obs_mode not in ("local", "local+state"):
+            raise ValueError(
+                f"--teacher {path}: needs a shared policy on the drone's observation (+ the global state), got mode "
+                f"{self.meta.get('mode')!r} with obs {obs_mode!r}"
+            )
+        if self.meta.get("residual") or int(self.meta.get("observation", {}).get("frame_stack", 1)) != 1:
+            raise ValueError(f"--teacher {path}: a residual or frame-stacked teacher cannot label single states")
+        for field, want, got in (
+            ("scenario", args.scenario, self.meta.get("scenario", "random")),
+            (
+                "conflict_features",
+                args.conflict_features,
+                self.meta.get("observation", {}).get("conflict_features", False),
+            ),
+        ):
+            if want != got:
+                raise ValueError(f"--teacher {path} was trained with {field} = {got!r}, this run has {want!r}")
+        self.with_state = obs_mode == "local+state"
+        width = batch.obs_dim + (batch.state_dim if self.with_state else 0)
+        if model.observation_space.shape != (width,):
+            raise ValueError(
+                f"--teacher {path} reads {model.observation_space.shape} per drone; this scenario gives ({width},)"
+            )
+        self.actor = NumpyActor(model.policy)
+
+    def act(self, batch) -> np.ndarray:
+        obs = batch.observations()
+        if self.with_state:
+            obs = np.concatenate([obs, np.repeat(batch.states(), batch.n_drones, axis=0)], axis=1)
+        return self.actor(obs)
 
 
 def rollout(batch, expert, policy, steps: int, beta: float, rng: np.random.Generator, data: Dataset | None):
@@ -114,6 +167,12 @@ def fit(model, data: Dataset, steps: int, batch_size: int, lr: float, gen) -> fl
 def main(argv=None) -> int:
     p = common.base_parser(__doc__.splitlines()[0], "runs/dagger")
     p.add_argument("--expert", default="pso-mpc", help="expert policy that labels the states")
+    p.add_argument(
+        "--teacher",
+        default=None,
+        metavar="ZIP",
+        help="label with this trained shared SB3 policy instead of --expert (e.g. train_ppo.py --privileged's)",
+    )
     p.add_argument("--worlds", type=int, default=16, help="training worlds (rows = worlds × 12)")
     p.add_argument("--val-worlds", type=int, default=4, help="validation worlds (flown by the learner alone)")
     p.add_argument("--rounds", type=int, default=12, help="DAgger rounds, the behaviour-cloning one (i = 0) included")
@@ -124,7 +183,9 @@ def main(argv=None) -> int:
     p.add_argument("--fit-steps", type=int, default=600, help="gradient steps per round")
     p.add_argument("--batch-size", type=int, default=2048)
     p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--name", default="dagger", help="model name (<out>/NAME.zip, eval_NAME.*)")
     p.add_argument("--net", type=int, nargs="+", default=[128, 128], help="hidden layer sizes")
+    p.add_argument("--activation", choices=list(common.ACTIVATIONS), default="tanh", help="hidden-layer activation")
     p.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (the expert uses the cores)")
     p.add_argument("--eval-shield", action="store_true", help="also evaluate with the safety shield")
     args = p.parse_args(argv)
@@ -146,14 +207,27 @@ def main(argv=None) -> int:
     cfg_json = cfg.to_json()
     ex_json = expert_config(args.expert).to_json()
     batch = _core.BatchEnv(cfg_json, seeds)
-    expert = _core.BatchExpert(ex_json, batch)
     vbatch = _core.BatchEnv(cfg_json, val_seeds)
-    vexpert = _core.BatchExpert(ex_json, vbatch)
+    teacher = None
+    if args.teacher:
+        try:
+            teacher = TeacherLabels(args.teacher, batch, args)
+        except (ValueError, FileNotFoundError) as e:
+            p.error(str(e))
+        expert = vexpert = teacher
+        teacher_worlds = [k for a, b in teacher.meta.get("train_world_seeds", []) for k in range(a, b + 1)]
+    else:
+        teacher_worlds = []
+        expert = _core.BatchExpert(ex_json, batch)
+        vexpert = _core.BatchExpert(ex_json, vbatch)
     venv = SwarmVecEnv(args.worlds, scenario=cfg, seed=seeds[0])
     model = PPO(
         "MlpPolicy",
         venv,
-        policy_kwargs={"net_arch": list(args.net)},
+        policy_kwargs={
+            "net_arch": list(args.net),
+            "activation_fn": getattr(torch.nn, common.ACTIVATIONS[args.activation]),
+        },
         device="cpu",
         tensorboard_log=args.tensorboard,
     )
@@ -214,27 +288,40 @@ def main(argv=None) -> int:
     out = Path(args.out)
     common.plot_learning(
         [(c["samples"], c["val_return"], c["val_episodes"], c["val_crash_rate"]) for c in curve],
-        out / "dagger_curve.png",
+        out / f"{args.name}_curve.png",
         "DAgger: the learner on its own validation worlds",
         xlabel="labelled states",
     )
     common.finish(
         model,
         out,
-        "dagger",
+        args.name,
         "PPO",
         "shared",
         args,
         {
-            "expert": args.expert,
+            "expert": None if teacher else args.expert,
+            **(
+                {
+                    "teacher": {
+                        "path": args.teacher,
+                        "obs": teacher.meta.get("obs", "local"),
+                        "train_world_seeds": teacher.meta.get("train_world_seeds"),
+                    }
+                }
+                if teacher
+                else {}
+            ),
             "rounds": args.rounds,
             "labelled_states": int(data.n),
             "train_seconds": t.seconds,
             "net": list(args.net),
+            "activation": args.activation,
             "val_world_seeds": val_seeds,
             "curve_rounds": curve,
         },
-        seeds + val_seeds,
+        # The student learnt from the teacher's worlds too: its evaluation refuses them as well.
+        sorted(set(seeds + val_seeds + teacher_worlds)),
     )
     return 0
 

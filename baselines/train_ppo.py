@@ -5,6 +5,7 @@
     python baselines/train_ppo.py --init-from runs/bc/bc.zip     # BC → PPO
     python baselines/train_ppo.py --critic state                 # MAPPO: centralised critic
     python baselines/train_ppo.py --residual pso-mpc             # residual on top of the expert
+    python baselines/train_ppo.py --privileged                   # a teacher for train_dagger.py --teacher
     python baselines/train_ppo.py --reward obstacle_margin_m=3 --curriculum 2e6:obstacle_margin_m=4
                                                                  # 2 M steps at a 4 m margin, then 3 m
 
@@ -13,7 +14,10 @@ Writes <out>/ppo.zip (+ .swarm.json), <out>/ppo_curve.png, the final evaluation 
 
 ``--critic state`` trains swarm_env.integrations.sb3_mappo.CentralCriticPolicy: the shared actor reads each drone's
 own observation, the critic the world's global state as well (rows of SwarmVecEnv with
-observe_state=True). ``--residual EXPERT`` makes the learner output a bounded correction
+observe_state=True). ``--privileged`` gives the actor that input too: a privileged teacher (it
+reads the true obstacle states and every drone's state, so it is no standalone policy) for
+``train_dagger.py --teacher`` to distil into a student on the drone's own observation.
+``--residual EXPERT`` makes the learner output a bounded correction
 (``--residual-scale``) on top of the batched expert's action. ``--curriculum`` trains in stages, each on its own reward
 overrides and on fresh training worlds (the next block of the training seed's keys); the
 sidecar lists the stages (``curriculum``) and every world (``train_world_seeds``).
@@ -25,8 +29,7 @@ from pathlib import Path
 
 import common
 
-# --activation: the hidden layers' nonlinearity, by the name of its torch.nn class.
-ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU"}
+ACTIVATIONS = common.ACTIVATIONS
 
 
 def main(argv=None) -> int:
@@ -41,6 +44,12 @@ def main(argv=None) -> int:
     p.add_argument("--name", default=None, help="model name (default: ppo, mappo, residual_ppo or bc_ppo)")
     p.add_argument(
         "--critic", choices=["shared", "state"], default="shared", help="value input: own obs, or + global state"
+    )
+    p.add_argument(
+        "--privileged",
+        action="store_true",
+        help="actor and critic read the drone's observation and the world's global state (true obstacle states, "
+        "every drone's state): a privileged teacher for train_dagger.py --teacher, not a standalone policy",
     )
     p.add_argument("--net", type=int, nargs="+", default=[128, 128], help="hidden layer sizes (actor and critic)")
     p.add_argument(
@@ -124,6 +133,11 @@ def main(argv=None) -> int:
         p.error(f"--frame-stack must be ≥ 1, got {args.frame_stack}")
     if args.frame_stack > 1 and (args.critic == "state" or args.residual or args.init_from):
         p.error("--frame-stack needs the drone's own observation alone (no --critic state, --residual, --init-from)")
+    if args.privileged and (args.critic == "state" or args.residual or args.init_from or args.frame_stack > 1):
+        p.error(
+            "--privileged trains a plain shared policy on [observation, global state] (no --critic state, "
+            "--residual, --init-from or --frame-stack)"
+        )
     if args.select_every > 0 and (args.residual or args.critic == "state"):
         p.error("--select-every evaluates shared PPO policies on the drone's own observation")
     if args.shaping_weight > 0 and not args.conflict_features:
@@ -147,7 +161,7 @@ def main(argv=None) -> int:
             args.worlds,
             scenario=common.scenario(args, stage["reward"], stage["obstacles"]),
             seed=seeds[0],
-            observe_state=args.critic == "state",
+            observe_state=args.critic == "state" or args.privileged,
             residual=args.residual,
             residual_scale=args.residual_scale,
         )
@@ -274,6 +288,8 @@ def main(argv=None) -> int:
         if args.critic == "state"
         else "residual_ppo"
         if args.residual
+        else "ppo_privileged"
+        if args.privileged
         else "ppo"
     )
     out = Path(args.out)
@@ -292,6 +308,7 @@ def main(argv=None) -> int:
             "worlds": args.worlds,
             "init_from": args.init_from,
             "critic": args.critic,
+            "privileged": args.privileged,
             "net": list(args.net),
             # The network's own (PPO.load keeps a loaded policy's, whatever --activation says).
             "activation": model.policy.activation_fn.__name__.lower(),

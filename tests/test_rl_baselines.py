@@ -657,3 +657,52 @@ def test_ppo_final_selection_reranks_the_best_saves_on_fresh_validation_scenario
     assert r.returncode != 0 and "--select-every" in r.stderr
     r = run("select_final.py", "--help")
     assert r.returncode == 0 and "--top" in r.stdout and "fresh" in r.stdout
+
+
+def test_privileged_teacher_distils_into_a_student_on_the_drones_own_observation(tmp_path):
+    """train_ppo.py --privileged: the actor reads [observation, global state] (sidecar
+    "local+state"); train_dagger.py --teacher labels every visited state with that teacher's
+    deterministic action on exactly that input, and the student reads the observation alone."""
+    teacher = tmp_path / "t" / "ppo_privileged.zip"
+    r = run("train_ppo.py", *tiny_ppo(), "--privileged", "--eval-episodes", "1", "--out", str(tmp_path / "t"))
+    assert r.returncode == 0, r.stderr
+    meta = json.loads(teacher.with_name("ppo_privileged.swarm.json").read_text())
+    assert meta["obs"] == "local+state" and meta["privileged"] is True and meta["local_obs_dim"] == 68
+    r = run("train_ppo.py", *tiny_ppo(), "--privileged", "--critic", "state", "--out", str(tmp_path / "bad"))
+    assert r.returncode != 0 and "--privileged" in r.stderr
+
+    sys.path.insert(0, str(ROOT / "baselines"))
+    import train_dagger
+    from stable_baselines3 import PPO
+
+    from swarm_env import _core
+    from swarm_env.config import make_config
+
+    b = _core.BatchEnv(make_config("random").to_json(), [7, 8])
+    args = type("Args", (), {"scenario": "random", "conflict_features": False})()
+    labels = train_dagger.TeacherLabels(str(teacher), b, args)
+    model = PPO.load(teacher, device="cpu")
+    for _ in range(3):
+        x = np.concatenate([b.observations(), np.repeat(b.states(), b.n_drones, axis=0)], axis=1)
+        want, _ = model.predict(x, deterministic=True)
+        np.testing.assert_allclose(labels.act(b), want, atol=1e-5)
+        b.step(np.ascontiguousarray(want, dtype=np.float32))
+    args.conflict_features = True
+    with pytest.raises(ValueError, match="conflict_features"):
+        train_dagger.TeacherLabels(str(teacher), b, args)
+
+    out = tmp_path / "s"
+    r = run(
+        "train_dagger.py",
+        *("--teacher", str(teacher), "--rounds", "2", "--round-steps", "30", "--val-steps", "30", "--worlds", "2"),
+        *("--val-worlds", "1", "--fit-steps", "40", "--batch-size", "256", "--net", "32", "32", "--activation", "relu"),
+        *("--eval-episodes", "1", "--out", str(out), "--no-progress"),
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    student = json.loads((out / "dagger.swarm.json").read_text())
+    assert student["obs"] == "local" and student["expert"] is None and student["activation"] == "relu"
+    assert student["teacher"]["obs"] == "local+state" and student["teacher"]["path"] == str(teacher)
+    assert PPO.load(out / "dagger.zip", device="cpu").observation_space.shape == (68,)
+    r = run("train_dagger.py", "--teacher", str(teacher), "--conflict-features", "--out", str(tmp_path / "x"))
+    assert r.returncode != 0 and "conflict_features" in r.stderr
