@@ -5,7 +5,8 @@
 # evaluate`), unshielded and shielded, and aggregated as mean ± 95 % t-interval over the seeds
 # (ppo_select and ppo_select12: chosen on validation scenarios, then 1,000 held-out episodes,
 # unshielded; ppo_select_top4 and ppo_select12_top4 re-select those runs, so they run after them;
-# the ppo_fast12_* methods run both selection stages in training).
+# the ppo_fast12_* methods run both selection stages in training; ppo_student distils the
+# privileged teacher ppo_privileged_top4 of the same seed, so it runs after it).
 #
 #   bash baselines/run_all.sh                 # all methods, seeds 0 1 2 (≈ 4 h on 2 cores)
 #   SEEDS="0" METHODS="dagger" bash baselines/run_all.sh
@@ -15,7 +16,7 @@ OUT=${OUT:-runs/protocol}
 SEEDS=${SEEDS:-"0 1 2"}
 # dagger and residual use the legacy expert (pso-mpc-legacy), as the committed models did;
 # residual_v2 is the residual over the current expert.
-METHODS=${METHODS:-"ppo ppo_margin3 ppo_select ppo_select_top4 ppo_select12 ppo_select12_top4 ppo_fast12_top4 ppo_fast12_stack4_top4 ppo_fast12_curriculum_top4 mappo dagger residual residual_v2"}
+METHODS=${METHODS:-"ppo ppo_margin3 ppo_select ppo_select_top4 ppo_select12 ppo_select12_top4 ppo_fast12_top4 ppo_fast12_stack4_top4 ppo_fast12_curriculum_top4 ppo_privileged_top4 ppo_student mappo dagger residual residual_v2"}
 mkdir -p "$OUT"
 for s in $SEEDS; do
   for m in $METHODS; do
@@ -46,6 +47,13 @@ for s in $SEEDS; do
              --curriculum 2e6:obstacles.count=1:2,obstacles.speed_mps=3:8 \
              --select-every 1000000 --select-episodes 200 --select-final-top 4 --select-final-episodes 1000 \
              --eval-episodes 1000 --name ppo_fast12_curriculum_top4 --out "$OUT/ppo_fast12_curriculum_top4_s$s" --no-progress ;;
+      ppo_privileged_top4) python3 baselines/train_ppo.py --privileged --conflict-features --timesteps 12000000 --worlds 16 \
+             --seed "$s" --reward obstacle_margin_m=3 --lr-schedule linear --activation relu --n-epochs 2 \
+             --select-every 1000000 --select-episodes 200 --select-final-top 4 --select-final-episodes 1000 \
+             --eval-episodes 1000 --name ppo_privileged_top4 --out "$OUT/ppo_privileged_top4_s$s" --no-progress ;;
+      ppo_student) python3 baselines/train_dagger.py --teacher "$OUT/ppo_privileged_top4_s$s/ppo_privileged_top4.zip" \
+             --conflict-features --seed "$s" --worlds 16 --rounds 16 --round-steps 960 --fit-steps 1500 --batch-size 4096 \
+             --activation relu --eval-episodes 1000 --name ppo_student --out "$OUT/ppo_student_s$s" --no-progress ;;
       ppo_margin3) python3 baselines/train_ppo.py --conflict-features --reward obstacle_margin_m=3 --timesteps 3000000 \
              --worlds 16 --seed "$s" --eval-shield --name ppo_margin3 --out "$OUT/ppo_margin3_s$s" --no-progress ;;
       mappo) python3 baselines/train_ppo.py --critic state --conflict-features --timesteps 1500000 --worlds 16 \

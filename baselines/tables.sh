@@ -52,6 +52,8 @@ python3 baselines/aggregate.py \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages=$L/ppo_fast12_top4_s*/eval_ppo_fast12_top4.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, the last 4 observations stacked, selected on validation in two stages=$L/ppo_fast12_stack4_top4_s*/eval_ppo_fast12_stack4_top4.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, obstacle curriculum (4 M steps on fewer, slower obstacles first), selected on validation in two stages=$L/ppo_fast12_curriculum_top4_s*/eval_ppo_fast12_curriculum_top4.json" \
+  "student of a privileged PPO teacher (DAgger on its own states; reads its observation only)=$L/ppo_student_s*/eval_ppo_student.json" \
+  "privileged PPO teacher (reads the global state: true obstacle states; not standalone)=$L/ppo_privileged_top4_s*/eval_ppo_privileged_top4.json" \
   "MAPPO (centralised critic)=$L/mappo_s*/eval_mappo_s?_$R.json" \
   "DAgger=$L/dagger_s*/eval_dagger_s?_$R.json" \
   "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo_s?_$R.json" \
@@ -79,6 +81,7 @@ python3 baselines/aggregate.py \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages=$L/ppo_fast12_top4_s*/eval_ppo_fast12_top4_s?_$H.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, the last 4 observations stacked, selected on validation in two stages=$L/ppo_fast12_stack4_top4_s*/eval_ppo_fast12_stack4_top4_s?_$H.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, obstacle curriculum (4 M steps on fewer, slower obstacles first), selected on validation in two stages=$L/ppo_fast12_curriculum_top4_s*/eval_ppo_fast12_curriculum_top4_s?_$H.json" \
+  "student of a privileged PPO teacher (DAgger on its own states; reads its observation only)=$L/ppo_student_s*/eval_ppo_student_s?_$H.json" \
   "MAPPO=$L/mappo_s*/eval_mappo_s?_$H.json" \
   "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo_s?_$H.json" \
   "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_s?_shielded_$H100.json" \
