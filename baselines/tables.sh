@@ -31,9 +31,8 @@ fi
 
 R="random_${EP}ep_seed1000000"
 H="hard_${EP}ep_seed1000000"
-# The shielded rows: 100 held-out episodes per run (seeds 1,000,000–1,000,099; the training
-# runs' own evaluations and baselines/eval_hard.sh).
-H100="hard_100ep_seed1000000"
+# Every learned row, shielded or not: the 1,000 held-out episodes per run of
+# baselines/eval_1000.sh or of the training run's own final evaluation.
 L=docs/results/learned
 python3 baselines/aggregate.py \
   "adaptive expert (\`pso-mpc\`)=$OUT/eval_pso-mpc_$R.json" \
@@ -61,13 +60,13 @@ python3 baselines/aggregate.py \
   "BenchMARL MAPPO (masked losses)=$L/benchmarl_mappo_s*/eval_benchmarl_mappo_s?_$R.json" \
   "BenchMARL IPPO (masked losses)=$L/benchmarl_ippo_s*/eval_benchmarl_ippo_s?_$R.json" \
   "BenchMARL MASAC (masked losses)=$L/benchmarl_masac_s*/eval_benchmarl_masac_s?_$R.json" \
-  "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_shielded.json" \
-  "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_shielded.json" \
+  "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_s?_shielded_$R.json" \
+  "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_s?_shielded_$R.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages + shield=$L/ppo_fast12_top4_s*/eval_ppo_fast12_top4_s?_shielded_$R.json" \
-  "MAPPO + shield=$L/mappo_s*/eval_mappo_shielded.json" \
-  "DAgger + shield=$L/dagger_s*/eval_dagger_shielded.json" \
-  "residual PPO over \`pso-mpc-legacy\` + shield=$L/residual_ppo_s*/eval_residual_ppo_shielded.json" \
-  "residual PPO over a pinned adaptive-expert config (\`residual_ppo_v2\`) + shield=$L/residual_ppo_v2_s*/eval_residual_ppo_v2_shielded.json" \
+  "MAPPO + shield=$L/mappo_s*/eval_mappo_s?_shielded_$R.json" \
+  "DAgger + shield=$L/dagger_s*/eval_dagger_s?_shielded_$R.json" \
+  "residual PPO over \`pso-mpc-legacy\` + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$R.json" \
+  "residual PPO over a pinned adaptive-expert config (\`residual_ppo_v2\`) + shield=$L/residual_ppo_v2_s*/eval_residual_ppo_v2_s?_shielded_$R.json" \
   --json docs/results/learned/summary.json
 python3 baselines/aggregate.py \
   "adaptive expert (\`pso-mpc\`)=$OUT/eval_pso-mpc_$H.json" \
@@ -84,14 +83,15 @@ python3 baselines/aggregate.py \
   "student of a privileged PPO teacher (DAgger on its own states; reads its observation only)=$L/ppo_student_s*/eval_ppo_student_s?_$H.json" \
   "MAPPO=$L/mappo_s*/eval_mappo_s?_$H.json" \
   "residual PPO over \`pso-mpc-legacy\`=$L/residual_ppo_s*/eval_residual_ppo_s?_$H.json" \
-  "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_s?_shielded_$H100.json" \
-  "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_s?_shielded_$H100.json" \
-  "MAPPO + shield=$L/mappo_s*/eval_mappo_s?_shielded_$H100.json" \
-  "residual PPO over \`pso-mpc-legacy\` + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$H100.json" \
+  "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_s?_shielded_$H.json" \
+  "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_s?_shielded_$H.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages + shield=$L/ppo_fast12_top4_s*/eval_ppo_fast12_top4_s?_shielded_$H.json" \
+  "MAPPO + shield=$L/mappo_s*/eval_mappo_s?_shielded_$H.json" \
+  "residual PPO over \`pso-mpc-legacy\` + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$H.json" \
   "PPO trained on hard=$L/ppo_hard_s*/eval_ppo_hard_s?_$H.json" \
   "PPO trained on hard, reward margin 3 m=$L/ppo_hard_margin3_s*/eval_ppo_hard_margin3_s?_$H.json" \
-  "PPO trained on hard + shield=$L/ppo_hard_s*/eval_ppo_hard_shielded.json" \
-  "PPO trained on hard, reward margin 3 m + shield=$L/ppo_hard_margin3_s*/eval_ppo_hard_margin3_shielded.json" \
+  "PPO trained on hard + shield=$L/ppo_hard_s*/eval_ppo_hard_s?_shielded_$H.json" \
+  "PPO trained on hard, reward margin 3 m + shield=$L/ppo_hard_margin3_s*/eval_ppo_hard_margin3_s?_shielded_$H.json" \
   --json docs/results/learned/summary_hard.json
 Q=docs/results/expert/heldout_1000_quadrotor
 python3 baselines/aggregate.py \
