@@ -154,6 +154,8 @@ def main(argv=None) -> int:
     if len(stages) > 1 and (args.init_from or args.residual or args.shaping_weight > 0):
         p.error("--curriculum does not combine with --init-from, --residual or --shaping-weight")
 
+    norms: list = []  # each stage's VecNormalize, in order
+
     def make_venv(stage: dict, offset: int):
         """Stage worlds: the training seed's keys offset…offset+worlds−1, this stage's reward and obstacles."""
         seeds = common.world_seeds(args, args.worlds, offset)
@@ -179,6 +181,12 @@ def main(argv=None) -> int:
                 gamma=0.99,
             )
         venv = VecNormalize(monitored, norm_obs=False, norm_reward=True, gamma=0.99)
+        if norms:
+            # A later curriculum stage keeps the running return statistics the critic's value
+            # scale was learnt with (a fresh normaliser would restart them at each switch).
+            venv.ret_rms = norms[-1].ret_rms
+        norms.append(venv)
+        stage["return_stats_count_at_start"] = float(venv.ret_rms.count)  # provenance, in the sidecar
         return raw, seeds, venv if args.frame_stack == 1 else VecFrameStack(venv, args.frame_stack)
 
     raw, seeds, venv = make_venv(stages[0], 0)

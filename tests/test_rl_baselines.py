@@ -573,6 +573,10 @@ def test_ppo_curriculum_trains_in_stages_on_fresh_worlds(tmp_path):
     assert [s["timesteps"] for s in stages] == [1000, 2000]
     # Whole rollouts of 2 worlds × 12 drones × 32 steps = 768 agent-steps.
     assert [s["agent_steps"] for s in stages] == [1536, 2304]
+    # The reward normaliser's running return statistics carry over into the second stage (one
+    # sample per row and step of the first: 1,536), not restarted at SB3's epsilon count.
+    assert stages[0]["return_stats_count_at_start"] < 1.0
+    assert stages[1]["return_stats_count_at_start"] == pytest.approx(1536, abs=1)
     assert meta["train_world_seeds"] == [[30000, 30003]] and meta["training_reward"] == {"obstacle_margin_m": 3.0}
     for bad, msg in [
         ("3000:obstacle_margin_m=4", "not fewer than --timesteps"),
