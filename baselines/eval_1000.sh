@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Every committed model, once, on 1,000 held-out episodes of its preset (seeds
-# 1,000,000–1,000,999; the first 100 are the 100-episode tables' seeds), and the experts on the
-# same episodes: the rows behind the 1,000-episode learned-policy tables (baselines/tables.sh).
+# 1,000,000–1,000,999), and the experts on the same episodes: the rows behind the
+# learned-policy tables (baselines/tables.sh).
 #
 #   `random`: every SB3 model trained on `random` (ppo_select*_s*: its training run's own 1,000),
-#             unshielded and (where the 100-episode table has the row) with the safety shield,
-#             and the BenchMARL policies;
-#   `hard`:   the `random` models through --obstacle-slots nearest, and the models trained on
-#             `hard`, each unshielded and shielded;
+#             unshielded and (the table's shielded rows, SHIELDED) with the safety shield, and
+#             the BenchMARL policies;
+#   `hard`:   the `random` models through --obstacle-slots nearest (shielded: HARD_SHIELDED),
+#             and the models trained on `hard`, unshielded and shielded;
 #   RLlib:    the committed checkpoints on `random` (needs a venv with ray[rllib]).
 #
 # Outputs: docs/results/learned/<model>_s<S>/eval_<model>_s<S>[_shielded]_<preset>_1000ep_seed1000000.{csv,json}
@@ -46,6 +46,7 @@ done
 RANDOM_MODELS="ppo ppo_3m ppo_6m ppo_margin3 mappo dagger residual_ppo residual_ppo_v2"
 SHIELDED="ppo ppo_margin3 ppo_fast12_top4 mappo dagger residual_ppo residual_ppo_v2"
 HARD_NEAREST=${HARD_NEAREST:-"ppo ppo_margin3 ppo_select ppo_select_top4 ppo_select12 ppo_select12_top4 ppo_fast12_top4 ppo_fast12_stack4_top4 ppo_fast12_curriculum_top4 ppo_student mappo residual_ppo"}
+HARD_SHIELDED=${HARD_SHIELDED:-"ppo ppo_margin3 ppo_fast12_top4 mappo residual_ppo"}
 HARD_TRAINED="ppo_hard ppo_hard_margin3"
 for s in 0 1 2; do
   for m in $RANDOM_MODELS; do
@@ -83,7 +84,7 @@ for s in 0 1 2; do
   for m in $HARD_TRAINED; do
     ev "${m}_s${s}_shielded" hard "$L/${m}_s$s" --policy "sb3:models/${m}_s$s.zip" --shield
   done
-  for m in $HARD_NEAREST; do
+  for m in $HARD_SHIELDED; do
     ev "${m}_s${s}_shielded" hard "$L/${m}_s$s" --policy "sb3:models/${m}_s$s.zip" --obstacle-slots nearest --shield
   done
 done

@@ -2,7 +2,8 @@
 # Held-out `hard` evaluation of the committed models trained on `random` (3 obstacle slots;
 # `hard` has 5): each sees the 3 nearest visible obstacle estimates (--obstacle-slots nearest,
 # swarm_env.integrations.policy_runner.NearestObstacles), unshielded and shielded, on seeds 1,000,000–1,000,099,
-# then the experts on the same seeds and the aggregate tables (baselines/tables.sh).
+# then the experts on the same seeds and the aggregate tables (baselines/tables.sh). A quick
+# check: the tables read baselines/eval_1000.sh's 1,000 episodes per model.
 #
 #   bash baselines/eval_hard.sh                      # PPO, PPO margin 3 m, MAPPO, residual PPO × seeds 0 1 2
 #   MODELS="ppo_s0" bash baselines/eval_hard.sh

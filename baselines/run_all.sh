@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Reproduces the README's learned-policy results (evaluation protocol of swarm_env.protocol):
-# every method is trained with 3 training seeds (worlds keyed seed·10000 + e), evaluated on the
-# 100 held-out random scenarios (seeds 1,000,000–1,000,099, the default of `swarm-env
-# evaluate`), unshielded and shielded, and aggregated as mean ± 95 % t-interval over the seeds
+# every method is trained with 3 training seeds (worlds keyed seed·10000 + e), evaluated by its
+# training run on held-out random scenarios (seeds 1,000,000+: the first 100, unshielded and
+# shielded, or 1,000 where the method says --eval-episodes 1000; baselines/eval_1000.sh then
+# gives every model the README's 1,000), and aggregated as mean ± 95 % t-interval over the seeds
 # (ppo_select and ppo_select12: chosen on validation scenarios, then 1,000 held-out episodes,
 # unshielded; ppo_select_top4 and ppo_select12_top4 re-select those runs, so they run after them;
 # the ppo_fast12_* methods run both selection stages in training; ppo_student distils the
@@ -79,6 +80,8 @@ python3 baselines/aggregate.py \
   "PPO, margin 3 m, 12 M steps, ReLU, 2 epochs per update, selected on validation in two stages=$OUT/ppo_fast12_top4_s*/eval_ppo_fast12_top4.json" \
   "PPO, the same with the last 4 observations stacked=$OUT/ppo_fast12_stack4_top4_s*/eval_ppo_fast12_stack4_top4.json" \
   "PPO, the same after an obstacle curriculum=$OUT/ppo_fast12_curriculum_top4_s*/eval_ppo_fast12_curriculum_top4.json" \
+  "privileged PPO teacher (reads the global state; not standalone)=$OUT/ppo_privileged_top4_s*/eval_ppo_privileged_top4.json" \
+  "student of the privileged teacher=$OUT/ppo_student_s*/eval_ppo_student.json" \
   "DAgger=$OUT/dagger_s*/eval_dagger.json" "residual PPO=$OUT/residual_s*/eval_residual_ppo.json" \
   "PPO + shield=$OUT/ppo_s*/eval_ppo_shielded.json" "MAPPO + shield=$OUT/mappo_s*/eval_mappo_shielded.json" \
   "DAgger + shield=$OUT/dagger_s*/eval_dagger_shielded.json" \

@@ -80,6 +80,11 @@ class TeacherLabels:
         for field, want, got in (
             ("scenario", args.scenario, self.meta.get("scenario", "random")),
             (
+                "dynamics.action",
+                getattr(args, "action_level", None) or "acceleration",  # every preset flies at acceleration by default
+                self.meta.get("dynamics", {}).get("action", "acceleration"),
+            ),
+            (
                 "conflict_features",
                 args.conflict_features,
                 self.meta.get("observation", {}).get("conflict_features", False),
@@ -93,7 +98,10 @@ class TeacherLabels:
             raise ValueError(
                 f"--teacher {path} reads {model.observation_space.shape} per drone; this scenario gives ({width},)"
             )
-        self.actor = NumpyActor(model.policy)
+        try:
+            self.actor = NumpyActor(model.policy)
+        except TypeError as e:  # e.g. a SAC policy: not a diagonal-Gaussian actor-critic MLP
+            raise ValueError(f"--teacher {path}: {e}") from None
 
     def act(self, batch) -> np.ndarray:
         obs = batch.observations()
@@ -166,7 +174,7 @@ def fit(model, data: Dataset, steps: int, batch_size: int, lr: float, gen) -> fl
 
 def main(argv=None) -> int:
     p = common.base_parser(__doc__.splitlines()[0], "runs/dagger")
-    p.add_argument("--expert", default="pso-mpc", help="expert policy that labels the states")
+    p.add_argument("--expert", default=None, help="expert policy that labels the states (default: pso-mpc)")
     p.add_argument(
         "--teacher",
         default=None,
@@ -189,6 +197,9 @@ def main(argv=None) -> int:
     p.add_argument("--torch-threads", type=int, default=1, help="torch intra-op threads (the expert uses the cores)")
     p.add_argument("--eval-shield", action="store_true", help="also evaluate with the safety shield")
     args = p.parse_args(argv)
+    if args.teacher and args.expert:
+        p.error("--teacher and --expert are two labellers: give one")
+    args.expert = args.expert or ("pso-mpc" if not args.teacher else None)
 
     import torch
     from stable_baselines3 import PPO
@@ -205,7 +216,6 @@ def main(argv=None) -> int:
     val_seeds = common.world_seeds(args, args.val_worlds, offset=args.worlds)
     cfg = common.scenario(args)
     cfg_json = cfg.to_json()
-    ex_json = expert_config(args.expert).to_json()
     batch = _core.BatchEnv(cfg_json, seeds)
     vbatch = _core.BatchEnv(cfg_json, val_seeds)
     teacher = None
@@ -218,6 +228,7 @@ def main(argv=None) -> int:
         teacher_worlds = [k for a, b in teacher.meta.get("train_world_seeds", []) for k in range(a, b + 1)]
     else:
         teacher_worlds = []
+        ex_json = expert_config(args.expert).to_json()
         expert = _core.BatchExpert(ex_json, batch)
         vexpert = _core.BatchExpert(ex_json, vbatch)
     venv = SwarmVecEnv(args.worlds, scenario=cfg, seed=seeds[0])
@@ -300,7 +311,7 @@ def main(argv=None) -> int:
         "shared",
         args,
         {
-            "expert": None if teacher else args.expert,
+            "expert": args.expert,
             **(
                 {
                     "teacher": {

@@ -154,7 +154,7 @@ def main(argv=None) -> int:
     if len(stages) > 1 and (args.init_from or args.residual or args.shaping_weight > 0):
         p.error("--curriculum does not combine with --init-from, --residual or --shaping-weight")
 
-    norms: list = []  # each stage's VecNormalize, in order
+    last_norm: list = []  # the latest stage's VecNormalize (its running return statistics carry over)
 
     def make_venv(stage: dict, offset: int):
         """Stage worlds: the training seed's keys offset…offset+worlds−1, this stage's reward and obstacles."""
@@ -181,11 +181,11 @@ def main(argv=None) -> int:
                 gamma=0.99,
             )
         venv = VecNormalize(monitored, norm_obs=False, norm_reward=True, gamma=0.99)
-        if norms:
+        if last_norm:
             # A later curriculum stage keeps the running return statistics the critic's value
             # scale was learnt with (a fresh normaliser would restart them at each switch).
-            venv.ret_rms = norms[-1].ret_rms
-        norms.append(venv)
+            venv.ret_rms = last_norm.pop().ret_rms
+        last_norm.append(venv)
         stage["return_stats_count_at_start"] = float(venv.ret_rms.count)  # provenance, in the sidecar
         return raw, seeds, venv if args.frame_stack == 1 else VecFrameStack(venv, args.frame_stack)
 

@@ -700,13 +700,29 @@ def test_privileged_teacher_distils_into_a_student_on_the_drones_own_observation
         "train_dagger.py",
         *("--teacher", str(teacher), "--rounds", "2", "--round-steps", "30", "--val-steps", "30", "--worlds", "2"),
         *("--val-worlds", "1", "--fit-steps", "40", "--batch-size", "256", "--net", "32", "32", "--activation", "relu"),
-        *("--eval-episodes", "1", "--out", str(out), "--no-progress"),
+        *("--seed", "3", "--eval-episodes", "1", "--out", str(out), "--no-progress"),
         timeout=300,
     )
     assert r.returncode == 0, r.stderr
     student = json.loads((out / "dagger.swarm.json").read_text())
     assert student["obs"] == "local" and student["expert"] is None and student["activation"] == "relu"
     assert student["teacher"]["obs"] == "local+state" and student["teacher"]["path"] == str(teacher)
+    # Its own worlds (seed 3: 2 training + 1 validation) and the teacher's (seed 0) are all training worlds.
+    assert student["train_world_seeds"] == [[0, 1], [30000, 30002]]
     assert PPO.load(out / "dagger.zip", device="cpu").observation_space.shape == (68,)
     r = run("train_dagger.py", "--teacher", str(teacher), "--conflict-features", "--out", str(tmp_path / "x"))
     assert r.returncode != 0 and "conflict_features" in r.stderr
+    r = run("train_dagger.py", "--teacher", str(teacher), "--expert", "pso-mpc", "--out", str(tmp_path / "x"))
+    assert r.returncode != 0 and "give one" in r.stderr
+    r = run(
+        "train_dagger.py",
+        "--teacher",
+        str(teacher),
+        "--scenario",
+        "quadrotor",
+        "--action-level",
+        "body_rates_thrust",
+        "--out",
+        str(tmp_path / "x"),
+    )
+    assert r.returncode != 0 and "scenario" in r.stderr

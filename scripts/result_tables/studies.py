@@ -388,9 +388,9 @@ def reward_table() -> list[str]:
 # (row label, file name in learned/ppo_margin3_sS/ with {s} for the training seed).
 HELDOUT = (
     ("`random`, held-out (1,000 per seed)", "eval_ppo_margin3_s{s}_random_1000ep_seed1000000.json"),
-    ("`random`, held-out, shielded (100 per seed)", "eval_ppo_margin3_shielded.json"),
+    ("`random`, held-out, shielded (1,000 per seed)", "eval_ppo_margin3_s{s}_shielded_random_1000ep_seed1000000.json"),
     ("`hard`, held-out, never trained on (1,000 per seed)", "eval_ppo_margin3_s{s}_hard_1000ep_seed1000000.json"),
-    ("`hard`, held-out, shielded (100 per seed)", "eval_ppo_margin3_s{s}_shielded_hard_100ep_seed1000000.json"),
+    ("`hard`, held-out, shielded (1,000 per seed)", "eval_ppo_margin3_s{s}_shielded_hard_1000ep_seed1000000.json"),
 )
 HELDOUT_SEEDS = (0, 1, 2)
 
