@@ -29,8 +29,6 @@ from pathlib import Path
 
 import common
 
-ACTIVATIONS = common.ACTIVATIONS
-
 
 def main(argv=None) -> int:
     p = common.base_parser(__doc__.splitlines()[0], "runs/ppo")
@@ -54,7 +52,7 @@ def main(argv=None) -> int:
     p.add_argument("--net", type=int, nargs="+", default=[128, 128], help="hidden layer sizes (actor and critic)")
     p.add_argument(
         "--activation",
-        choices=list(ACTIVATIONS),
+        choices=list(common.ACTIVATIONS),
         default="tanh",
         help="hidden-layer activation of actor and critic (SB3's default tanh; relu is cheaper on CPU, where torch's "
         "tanh can cost as much as a 128-wide layer's matrix product)",
@@ -154,10 +152,11 @@ def main(argv=None) -> int:
     if len(stages) > 1 and (args.init_from or args.residual or args.shaping_weight > 0):
         p.error("--curriculum does not combine with --init-from, --residual or --shaping-weight")
 
-    last_norm: list = []  # the latest stage's VecNormalize (its running return statistics carry over)
+    last_norm = None  # the latest stage's VecNormalize (its running return statistics carry over)
 
     def make_venv(stage: dict, offset: int):
         """Stage worlds: the training seed's keys offset…offset+worlds−1, this stage's reward and obstacles."""
+        nonlocal last_norm
         seeds = common.world_seeds(args, args.worlds, offset)
         raw = SwarmVecEnv(
             args.worlds,
@@ -181,11 +180,11 @@ def main(argv=None) -> int:
                 gamma=0.99,
             )
         venv = VecNormalize(monitored, norm_obs=False, norm_reward=True, gamma=0.99)
-        if last_norm:
+        if last_norm is not None:
             # A later curriculum stage keeps the running return statistics the critic's value
             # scale was learnt with (a fresh normaliser would restart them at each switch).
-            venv.ret_rms = last_norm.pop().ret_rms
-        last_norm.append(venv)
+            venv.ret_rms = last_norm.ret_rms
+        last_norm = venv
         stage["return_stats_count_at_start"] = float(venv.ret_rms.count)  # provenance, in the sidecar
         return raw, seeds, venv if args.frame_stack == 1 else VecFrameStack(venv, args.frame_stack)
 
@@ -194,7 +193,7 @@ def main(argv=None) -> int:
     policy_kwargs: dict = {
         "net_arch": list(args.net),
         "log_std_init": args.log_std_init,
-        "activation_fn": getattr(torch.nn, ACTIVATIONS[args.activation]),
+        "activation_fn": getattr(torch.nn, common.ACTIVATIONS[args.activation]),
     }
     if args.critic == "state":
         from swarm_env.integrations.sb3_mappo import CentralCriticPolicy
