@@ -1,0 +1,111 @@
+#!/usr/bin/env python3
+"""An expert's (by default the adaptive one's) contact rate on a large range of tuning seeds of one preset (rates near
+0.1 % need tens of thousands of episodes to be resolved), every contact classified and checked
+for avoidability as in ``scripts/hard_study.py``.
+
+    python scripts/expert_survey.py --scenario quadrotor --seed 2110000 --episodes 20000
+    python scripts/expert_survey.py --scenario field --seed 2210000 --episodes 10000
+
+Writes ``docs/results/<scenario>/survey_<seed>_<episodes>.json``: the colliding episodes with
+their Wilson interval, the mean formation RMS and minimum obstacle distance, and one record
+per contact (cause, warning time, the avoidability LP's verdict on the point mass's limits —
+a relaxation on the quadrotor, which must first turn its thrust axis). The avoidability check
+needs scipy (``pip install -e '.[analysis]'``). Only tuning seeds (2,000,000–2,999,999) are
+accepted: held-out ranges are evaluated once, by the scripts that report them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import swarm_env
+from swarm_env import _core
+from swarm_env.expert import expert_config, run_expert_episode
+from swarm_env.protocol import wilson
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import hard_study  # the contact classification and the avoidability LP
+
+ROOT = Path(__file__).resolve().parent.parent
+TUNING = (2_000_000, 3_000_000)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default="quadrotor", help="a preset of swarm_env.config.PRESETS")
+    ap.add_argument("--policy", default="pso-mpc", choices=["pso-mpc", "pso-mpc-paper"], help="the expert variant")
+    ap.add_argument("--seed", type=int, required=True, help="first tuning seed")
+    ap.add_argument("--episodes", type=int, default=10_000)
+    ap.add_argument(
+        "--out", default=None, help="output JSON (default docs/results/<scenario>/survey_<seed>_<episodes>.json)"
+    )
+    args = ap.parse_args(argv)
+    if args.episodes < 1:
+        ap.error(f"--episodes must be ≥ 1, got {args.episodes}")
+    if not (TUNING[0] <= args.seed and args.seed + args.episodes <= TUNING[1]):
+        ap.error(
+            f"--seed/--episodes must stay in the tuning seeds {TUNING[0]:,}–{TUNING[1] - 1:,}, "
+            f"got {args.seed:,}–{args.seed + args.episodes - 1:,}"
+        )
+    cfg = swarm_env.make_config(args.scenario)
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    t0 = time.perf_counter()
+    ms = _core.evaluate_expert(cfg.to_json(), expert_config(args.policy).to_json(), seeds)
+    wall = time.perf_counter() - t0
+    colliding = [s for s, m in zip(seeds, ms) if m["collisions"] > 0]
+    lo, hi = wilson(len(colliding), len(seeds))
+    contacts = []
+    for seed in colliding:
+        m, tr = run_expert_episode(cfg, args.policy, seed=seed, record=True)
+        assert tr is not None
+        wind = hard_study._recover_wind(tr, cfg.ts)
+        info = hard_study._obstacle_info(tr, cfg.ts)
+        for c in hard_study.classify(m, tr, cfg):
+            onset = m["encounter_start_s"][c["obstacle"]]
+            k_on = 0 if onset is None else round(onset / cfg.ts)
+            escape = hard_study.avoidable_from(tr, cfg, c["drone"], k_on, c["crash_step"] + 20, wind)
+            c.update(
+                seed=seed,
+                obstacle_motion=info["motion"][c["obstacle"]],
+                cause=hard_study._cause(c, info, cfg),
+                avoidable_from_trigger=escape,
+                verdict="avoidable (point-mass relaxation)" if escape else "no escape found (not a proof)",
+            )
+            contacts.append(c)
+            print(json.dumps({k: c[k] for k in ("seed", "drone", "obstacle", "cause", "verdict")}), flush=True)
+    out = (
+        Path(args.out)
+        if args.out
+        else ROOT / "docs" / "results" / args.scenario / f"survey_{args.seed}_{args.episodes}.json"
+    )
+    summary = {
+        "command": "python scripts/expert_survey.py " + " ".join(sys.argv[1:] if argv is None else argv),
+        "scenario": args.scenario,
+        "policy": args.policy,
+        "seeds": [seeds[0], seeds[-1]],
+        "episodes": len(seeds),
+        "colliding_episodes": len(colliding),
+        "collision_rate_wilson95": [lo, hi],
+        "colliding_seeds": colliding,
+        "formation_rms_m": float(np.mean([m["formation_rms_m"] for m in ms])),
+        "min_obstacle_distance_continuous_m": float(np.mean([m["min_obstacle_distance_continuous_m"] for m in ms])),
+        "wall_s": wall,
+        "contacts": contacts,
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(summary, indent=1, default=hard_study._json_default) + "\n")
+    print(
+        f"{args.scenario}: {len(colliding)} / {len(seeds):,} colliding (Wilson {100 * lo:.3f}–{100 * hi:.3f} %), "
+        f"{wall:.0f} s; wrote {out}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
