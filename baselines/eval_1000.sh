@@ -44,9 +44,9 @@ for p in pso-mpc pso-mpc-legacy; do
 done
 
 RANDOM_MODELS="ppo ppo_3m ppo_6m ppo_margin3 mappo dagger residual_ppo residual_ppo_v2"
-SHIELDED="ppo ppo_margin3 ppo_fast12_top4 mappo dagger residual_ppo residual_ppo_v2"
-HARD_NEAREST=${HARD_NEAREST:-"ppo ppo_margin3 ppo_select ppo_select_top4 ppo_select12 ppo_select12_top4 ppo_fast12_top4 ppo_fast12_stack4_top4 ppo_fast12_curriculum_top4 ppo_student mappo residual_ppo"}
-HARD_SHIELDED=${HARD_SHIELDED:-"ppo ppo_margin3 ppo_fast12_top4 mappo residual_ppo"}
+SHIELDED="ppo ppo_margin3 ppo_fast12_top4 ppo_fast12_b8192_top4 mappo dagger residual_ppo residual_ppo_v2"
+HARD_NEAREST=${HARD_NEAREST:-"ppo ppo_margin3 ppo_select ppo_select_top4 ppo_select12 ppo_select12_top4 ppo_fast12_top4 ppo_fast12_b8192_top4 ppo_fast12_stack4_top4 ppo_fast12_curriculum_top4 ppo_student mappo residual_ppo"}
+HARD_SHIELDED=${HARD_SHIELDED:-"ppo ppo_margin3 ppo_fast12_top4 ppo_fast12_b8192_top4 mappo residual_ppo"}
 HARD_TRAINED="ppo_hard ppo_hard_margin3"
 for s in 0 1 2; do
   for m in $RANDOM_MODELS; do

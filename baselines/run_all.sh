@@ -17,7 +17,7 @@ OUT=${OUT:-runs/protocol}
 SEEDS=${SEEDS:-"0 1 2"}
 # dagger and residual use the legacy expert (pso-mpc-legacy), as the committed models did;
 # residual_v2 is the residual over the current expert.
-METHODS=${METHODS:-"ppo ppo_margin3 ppo_select ppo_select_top4 ppo_select12 ppo_select12_top4 ppo_fast12_top4 ppo_fast12_stack4_top4 ppo_fast12_curriculum_top4 ppo_privileged_top4 ppo_student mappo dagger residual residual_v2"}
+METHODS=${METHODS:-"ppo ppo_margin3 ppo_select ppo_select_top4 ppo_select12 ppo_select12_top4 ppo_fast12_top4 ppo_fast12_b8192_top4 ppo_fast12_stack4_top4 ppo_fast12_curriculum_top4 ppo_privileged_top4 ppo_student mappo dagger residual residual_v2"}
 mkdir -p "$OUT"
 for s in $SEEDS; do
   for m in $METHODS; do
@@ -38,6 +38,10 @@ for s in $SEEDS; do
              --reward obstacle_margin_m=3 --lr-schedule linear --activation relu --n-epochs 2 \
              --select-every 1000000 --select-episodes 200 --select-final-top 4 --select-final-episodes 1000 \
              --eval-episodes 1000 --name ppo_fast12_top4 --out "$OUT/ppo_fast12_top4_s$s" --no-progress ;;
+      ppo_fast12_b8192_top4) python3 baselines/train_ppo.py --conflict-features --timesteps 12000000 --worlds 32 --n-steps 64 \
+             --batch-size 8192 --seed "$s" --reward obstacle_margin_m=3 --lr-schedule linear --activation relu --n-epochs 2 \
+             --select-every 1000000 --select-episodes 200 --select-final-top 4 --select-final-episodes 1000 \
+             --eval-episodes 1000 --name ppo_fast12_b8192_top4 --out "$OUT/ppo_fast12_b8192_top4_s$s" --no-progress ;;
       ppo_fast12_stack4_top4) python3 baselines/train_ppo.py --conflict-features --timesteps 12000000 --worlds 16 \
              --seed "$s" --reward obstacle_margin_m=3 --lr-schedule linear --activation relu --n-epochs 2 --frame-stack 4 \
              --select-every 1000000 --select-episodes 200 --select-final-top 4 --select-final-episodes 1000 \
@@ -78,6 +82,7 @@ python3 baselines/aggregate.py \
   "PPO, margin 3 m, 6 M steps, selected on validation in two stages=$OUT/ppo_select_top4_s*/eval_ppo_select_top4.json" \
   "PPO, margin 3 m, 12 M steps, selected on validation in two stages=$OUT/ppo_select12_top4_s*/eval_ppo_select12_top4.json" \
   "PPO, margin 3 m, 12 M steps, ReLU, 2 epochs per update, selected on validation in two stages=$OUT/ppo_fast12_top4_s*/eval_ppo_fast12_top4.json" \
+  "PPO, the same with 8,192-row minibatches (32 worlds × 64 steps per rollout)=$OUT/ppo_fast12_b8192_top4_s*/eval_ppo_fast12_b8192_top4.json" \
   "PPO, the same with the last 4 observations stacked=$OUT/ppo_fast12_stack4_top4_s*/eval_ppo_fast12_stack4_top4.json" \
   "PPO, the same after an obstacle curriculum=$OUT/ppo_fast12_curriculum_top4_s*/eval_ppo_fast12_curriculum_top4.json" \
   "privileged PPO teacher (reads the global state; not standalone)=$OUT/ppo_privileged_top4_s*/eval_ppo_privileged_top4.json" \

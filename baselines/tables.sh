@@ -49,6 +49,7 @@ python3 baselines/aggregate.py \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation=$L/ppo_select12_s*/eval_ppo_select12.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation in two stages=$L/ppo_select12_top4_s*/eval_ppo_select12_top4.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages=$L/ppo_fast12_top4_s*/eval_ppo_fast12_top4.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, minibatches of 8,192 rows (32 worlds × 64 steps per rollout), selected on validation in two stages=$L/ppo_fast12_b8192_top4_s*/eval_ppo_fast12_b8192_top4.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, the last 4 observations stacked, selected on validation in two stages=$L/ppo_fast12_stack4_top4_s*/eval_ppo_fast12_stack4_top4.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, obstacle curriculum (4 M steps on fewer, slower obstacles first), selected on validation in two stages=$L/ppo_fast12_curriculum_top4_s*/eval_ppo_fast12_curriculum_top4.json" \
   "student of a privileged PPO teacher (DAgger on its own states; reads its observation only)=$L/ppo_student_s*/eval_ppo_student.json" \
@@ -63,6 +64,7 @@ python3 baselines/aggregate.py \
   "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_s?_shielded_$R.json" \
   "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_s?_shielded_$R.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages + shield=$L/ppo_fast12_top4_s*/eval_ppo_fast12_top4_s?_shielded_$R.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, minibatches of 8,192 rows (32 worlds × 64 steps per rollout), selected on validation in two stages + shield=$L/ppo_fast12_b8192_top4_s*/eval_ppo_fast12_b8192_top4_s?_shielded_$R.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_s?_shielded_$R.json" \
   "DAgger + shield=$L/dagger_s*/eval_dagger_s?_shielded_$R.json" \
   "residual PPO over \`pso-mpc-legacy\` + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$R.json" \
@@ -78,6 +80,7 @@ python3 baselines/aggregate.py \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation=$L/ppo_select12_s*/eval_ppo_select12_s?_$H.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation in two stages=$L/ppo_select12_top4_s*/eval_ppo_select12_top4_s?_$H.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages=$L/ppo_fast12_top4_s*/eval_ppo_fast12_top4_s?_$H.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, minibatches of 8,192 rows (32 worlds × 64 steps per rollout), selected on validation in two stages=$L/ppo_fast12_b8192_top4_s*/eval_ppo_fast12_b8192_top4_s?_$H.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, the last 4 observations stacked, selected on validation in two stages=$L/ppo_fast12_stack4_top4_s*/eval_ppo_fast12_stack4_top4_s?_$H.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, obstacle curriculum (4 M steps on fewer, slower obstacles first), selected on validation in two stages=$L/ppo_fast12_curriculum_top4_s*/eval_ppo_fast12_curriculum_top4_s?_$H.json" \
   "student of a privileged PPO teacher (DAgger on its own states; reads its observation only)=$L/ppo_student_s*/eval_ppo_student_s?_$H.json" \
@@ -86,6 +89,7 @@ python3 baselines/aggregate.py \
   "PPO + shield=$L/ppo_s[0-9]*/eval_ppo_s?_shielded_$H.json" \
   "PPO, training reward margin 3 m + shield=$L/ppo_margin3_s*/eval_ppo_margin3_s?_shielded_$H.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages + shield=$L/ppo_fast12_top4_s*/eval_ppo_fast12_top4_s?_shielded_$H.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, minibatches of 8,192 rows (32 worlds × 64 steps per rollout), selected on validation in two stages + shield=$L/ppo_fast12_b8192_top4_s*/eval_ppo_fast12_b8192_top4_s?_shielded_$H.json" \
   "MAPPO + shield=$L/mappo_s*/eval_mappo_s?_shielded_$H.json" \
   "residual PPO over \`pso-mpc-legacy\` + shield=$L/residual_ppo_s*/eval_residual_ppo_s?_shielded_$H.json" \
   "PPO trained on hard=$L/ppo_hard_s*/eval_ppo_hard_s?_$H.json" \
@@ -100,6 +104,7 @@ python3 baselines/aggregate.py \
   "PPO, training reward margin 3 m (acceleration commands)=$L/ppo_quadrotor_margin3_s*/eval_ppo_quadrotor_margin3.json" \
   "PPO, training reward margin 3 m (body rates and thrust)=$L/ppo_quadrotor_rates_margin3_s*/eval_ppo_quadrotor_rates_margin3.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation in two stages (acceleration commands)=$L/ppo_quadrotor_select12_top4_s*/eval_ppo_quadrotor_select12_top4.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages (acceleration commands)=$L/ppo_quadrotor_fast12_top4_s*/eval_ppo_quadrotor_fast12_top4.json" \
   --json docs/results/learned/summary_quadrotor.json
 F=docs/results/expert/heldout_1000_field
 python3 baselines/aggregate.py \
@@ -107,4 +112,5 @@ python3 baselines/aggregate.py \
   "paper expert (\`pso-mpc-paper\`)=$F/eval_pso-mpc-paper_field_1000ep_seed1000000.json" \
   "PPO, training reward margin 3 m=$L/ppo_field_margin3_s*/eval_ppo_field_margin3.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation in two stages=$L/ppo_field_select12_top4_s*/eval_ppo_field_select12_top4.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages=$L/ppo_field_fast12_top4_s*/eval_ppo_field_fast12_top4.json" \
   --json docs/results/learned/summary_field.json
