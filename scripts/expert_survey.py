@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""An expert's (by default the adaptive one's) contact rate on a large range of tuning seeds of one preset (rates near
-0.1 % need tens of thousands of episodes to be resolved), every contact classified and checked
-for avoidability as in ``scripts/hard_study.py``.
+"""An expert's (by default the adaptive one's) contact rate on a large range of tuning seeds of
+one preset (rates near 0.1 % need tens of thousands of episodes to be resolved), every contact
+classified and checked for avoidability (``hard_study.contacts_with_escapes``).
 
     python scripts/expert_survey.py --scenario quadrotor --seed 2110000 --episodes 20000
     python scripts/expert_survey.py --scenario field --seed 2210000 --episodes 10000
@@ -64,18 +64,10 @@ def main(argv: list[str] | None = None) -> int:
     for seed in colliding:
         m, tr = run_expert_episode(cfg, args.policy, seed=seed, record=True)
         assert tr is not None
-        wind = hard_study._recover_wind(tr, cfg.ts)
-        info = hard_study._obstacle_info(tr, cfg.ts)
-        for c in hard_study.classify(m, tr, cfg):
-            onset = m["encounter_start_s"][c["obstacle"]]
-            k_on = 0 if onset is None else round(onset / cfg.ts)
-            escape = hard_study.avoidable_from(tr, cfg, c["drone"], k_on, c["crash_step"] + 20, wind)
-            c.update(
-                seed=seed,
-                obstacle_motion=info["motion"][c["obstacle"]],
-                cause=hard_study._cause(c, info, cfg),
-                avoidable_from_trigger=escape,
-                verdict="avoidable (point-mass relaxation)" if escape else "no escape found (not a proof)",
+        for c in hard_study.contacts_with_escapes(m, tr, cfg):
+            c["seed"] = seed
+            c["verdict"] = (
+                "avoidable (point-mass relaxation)" if c["avoidable_from_trigger"] else "no escape found (not a proof)"
             )
             contacts.append(c)
             print(json.dumps({k: c[k] for k in ("seed", "drone", "obstacle", "cause", "verdict")}), flush=True)

@@ -75,20 +75,12 @@ def cmd_collisions(args: argparse.Namespace) -> int:
         summary = json.loads((out / f"{sensing}_{args.policy}.json").read_text())
         for seed in summary["colliding_seeds"]:
             m, tr = run_expert_episode(cfg, args.policy, seed=seed, record=True)
-            wind = hard_study._recover_wind(tr, cfg.ts)
-            info = hard_study._obstacle_info(tr, cfg.ts)
-            for c in hard_study.classify(m, tr, cfg):
-                onset = m["encounter_start_s"][c["obstacle"]]
-                k_on = 0 if onset is None else round(onset / cfg.ts)
-                k_end = c["crash_step"] + 20
-                c["avoidable_from_trigger"] = hard_study.avoidable_from(tr, cfg, c["drone"], k_on, k_end, wind)
+            for c in hard_study.contacts_with_escapes(m, tr, cfg):
                 c["verdict"] = (
                     "avoidable (point-mass relaxation)"
                     if c["avoidable_from_trigger"]
                     else "no escape found (not a proof: see scripts/hard_study.py)"
                 )
-                c["obstacle_motion"] = info["motion"][c["obstacle"]]
-                c["cause"] = hard_study._cause(c, info, cfg)
                 c.update(sensing=sensing, seed=seed, policy=args.policy)
                 c["episode_gospa_m"] = m.get("gospa_m")
                 records.append(c)

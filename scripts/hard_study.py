@@ -394,6 +394,22 @@ def cmd_collisions(args: argparse.Namespace) -> int:
     return 0
 
 
+def contacts_with_escapes(m: dict, tr: dict, cfg: swarm_env.ScenarioConfig) -> list[dict[str, Any]]:
+    """``classify``'s records of one recorded episode, each with the obstacle's motion model, a
+    first cause and the avoidability LP's plan from the encounter's onset to 2 s after the
+    contact (``avoidable_from_trigger``; None when no escape was found)."""
+    wind = _recover_wind(tr, cfg.ts)
+    info = _obstacle_info(tr, cfg.ts)
+    contacts = classify(m, tr, cfg)
+    for c in contacts:
+        onset = m["encounter_start_s"][c["obstacle"]]
+        k_on = 0 if onset is None else round(onset / cfg.ts)
+        c["avoidable_from_trigger"] = avoidable_from(tr, cfg, c["drone"], k_on, c["crash_step"] + 20, wind)
+        c["obstacle_motion"] = info["motion"][c["obstacle"]]
+        c["cause"] = _cause(c, info, cfg)
+    return contacts
+
+
 def _json_default(o: Any) -> Any:
     if isinstance(o, (np.integer,)):
         return int(o)
