@@ -330,6 +330,9 @@ class SensorConfig:
         return d
 
 
+TRACK_INITIATIONS = ("single_point", "two_point")
+
+
 @dataclass(frozen=True)
 class TrackerConfig:
     """The multi-target tracker run with ``range_bearing`` sensing (docs: *Field sensing*).
@@ -359,9 +362,19 @@ class TrackerConfig:
     Mahalanobis distance (6 degrees of freedom) are one: the younger is deleted."""
     max_tracks: int = 128
     """The most tracks kept at once (tentative and confirmed)."""
+    initiation: str = "single_point"
+    """How a measurement in no track's gate starts a track: ``"single_point"`` (a tentative
+    track at once, velocity unknown) or ``"two_point"`` (two-point differencing: held one step
+    as a candidate, a track only when a measurement of the next step lies within the velocity
+    gate ``max_speed_mps``·Ts + √(gate_chi2·(tr R + tr R_c)); it starts with the pair's
+    velocity and two hits, and clutter seldom forms a pair)."""
+    max_speed_mps: float = 30.0
+    """With ``"two_point"``: the fastest target the velocity gate admits, m/s."""
 
     def __post_init__(self) -> None:
         _coerce(self, "tracker.")
+        if self.initiation not in TRACK_INITIATIONS:
+            raise ValueError(f"tracker.initiation must be one of {TRACK_INITIATIONS}, got {self.initiation!r}")
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,7 @@ def test_the_field_preset_and_its_id():
         (lambda: RangeBearingConfig(fov_deg=float("nan")), "sensor.range_bearing.fov_deg"),
         (lambda: RangeBearingConfig(p_detect="high"), "sensor.range_bearing.p_detect"),
         (lambda: TrackerConfig(confirm_window=2.5), "tracker.confirm_window"),
+        (lambda: TrackerConfig(initiation="three_point"), "tracker.initiation"),
         (lambda: SensorConfig(range_bearing=3), "sensor.range_bearing"),
     ],
 )
@@ -52,6 +53,7 @@ def test_bad_values_name_their_field(make, field):
     ("change", "field"),
     [
         (lambda c: dataclasses.replace(c, tracker=TrackerConfig(confirm_hits=5)), "tracker.confirm_hits"),
+        (lambda c: dataclasses.replace(c, tracker=TrackerConfig(max_speed_mps=0.0)), "tracker.max_speed_mps"),
         (
             lambda c: dataclasses.replace(
                 c, sensor=dataclasses.replace(c.sensor, range_bearing=RangeBearingConfig(fov_deg=400.0))
@@ -71,8 +73,11 @@ def test_values_the_core_refuses_name_their_field(change, field):
         change(ScenarioConfig.field())
 
 
-def test_pickling_mid_episode_keeps_the_tracker():
-    env = swarm_env.parallel_env("field", seed=11)
+@pytest.mark.parametrize("initiation", ["single_point", "two_point"])
+def test_pickling_mid_episode_keeps_the_tracker(initiation):
+    cfg = make_config("field")
+    cfg = dataclasses.replace(cfg, tracker=dataclasses.replace(cfg.tracker, initiation=initiation))
+    env = swarm_env.parallel_env(cfg, seed=11)
     env.reset(seed=11)
     rng = np.random.default_rng(0)
     acts = [{a: rng.uniform(-0.3, 0.3, 3).astype(np.float32) for a in env.possible_agents} for _ in range(40)]

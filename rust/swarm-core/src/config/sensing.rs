@@ -235,6 +235,30 @@ pub struct TrackerConfig {
     /// The most tracks kept at once (tentative and confirmed); an unassigned measurement
     /// starts no track beyond it.
     pub max_tracks: usize,
+    /// How a measurement in no track's gate starts a track.
+    pub initiation: Initiation,
+    /// With [`Initiation::TwoPoint`]: the fastest target the velocity gate admits, m/s
+    /// (default 30: twice the fastest obstacle the presets' generators draw, 15 m/s).
+    pub max_speed_mps: f64,
+}
+
+/// How the tracker starts a track ([`TrackerConfig::initiation`]).
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Initiation {
+    /// A tentative track from each measurement in no track's gate, at the measured position
+    /// with the velocity unknown (σ = `filter.initial_velocity_std_mps` per axis).
+    #[default]
+    SinglePoint,
+    /// Two-point differencing (Bar-Shalom, Willett & Tian, *Tracking and Data Fusion*, 2011,
+    /// §3.2): a measurement in no track's gate is held as a candidate for one step; a
+    /// measurement of the next step that lies in no track's gate and within the velocity gate
+    /// of a candidate — ‖z − z_c‖ ≤ `max_speed_mps`·Ts + √(gate_chi2·(tr R + tr R_c)) —
+    /// starts a tentative track with two hits, at z with the velocity (z − z_c)/Ts and the
+    /// pair's covariance (position R; velocity (R + R_c)/Ts²; cross term R/Ts). Clutter,
+    /// uniform over the sensed volume, seldom forms a pair, so far fewer tentative tracks
+    /// are born and carried.
+    TwoPoint,
 }
 
 impl Default for TrackerConfig {
@@ -246,6 +270,8 @@ impl Default for TrackerConfig {
             max_coast_steps: 10,
             merge_chi2: 2.0,
             max_tracks: 128,
+            initiation: Initiation::SinglePoint,
+            max_speed_mps: 30.0,
         }
     }
 }
@@ -273,6 +299,7 @@ impl TrackerConfig {
         pos_int("tracker.max_coast_steps", self.max_coast_steps)?;
         non_negative("tracker.merge_chi2", self.merge_chi2)?;
         pos_int("tracker.max_tracks", self.max_tracks)?;
+        positive("tracker.max_speed_mps", self.max_speed_mps)?;
         at_most("tracker.max_tracks", self.max_tracks, MAX_TRACKS)
     }
 }

@@ -71,6 +71,37 @@ impl CvKalman {
         kf
     }
 
+    /// A filter initialised by two-point differencing from a measurement `z0` (covariance
+    /// `r0`) and a later one `z1` (covariance `r1`) `dt` seconds apart (> 0): position z1,
+    /// velocity (z1 − z0)/dt, covariance [[R1, R1/dt], [R1/dt, (R0 + R1)/dt²]] (the two
+    /// measurement errors independent), m, m/s, m².
+    pub fn from_two_points(
+        z0: &Vector3<f64>,
+        r0: &Matrix3<f64>,
+        z1: &Vector3<f64>,
+        r1: &Matrix3<f64>,
+        dt: f64,
+        ts: f64,
+        process_noise: f64,
+    ) -> Self {
+        let mut x = V6::zeros();
+        x.fixed_rows_mut::<3>(0).copy_from(z1);
+        x.fixed_rows_mut::<3>(3).copy_from(&((z1 - z0) / dt));
+        let mut p = M6::zeros();
+        p.fixed_view_mut::<3, 3>(0, 0).copy_from(r1);
+        p.fixed_view_mut::<3, 3>(0, 3).copy_from(&(r1 / dt));
+        p.fixed_view_mut::<3, 3>(3, 0).copy_from(&(r1 / dt));
+        p.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&((r0 + r1) / (dt * dt)));
+        Self {
+            x,
+            p,
+            ts,
+            q: process_noise,
+            r: (r1.trace() / 3.0).max(MIN_MEASUREMENT_VAR),
+        }
+    }
+
     /// Squared Mahalanobis distance of the innovation of a measurement `z` with covariance
     /// `r_cov`: νᵀ S⁻¹ ν, S = P_pp + R (None when S is singular).
     pub fn mahalanobis_sq(&self, z: &Vector3<f64>, r_cov: &Matrix3<f64>) -> Option<f64> {

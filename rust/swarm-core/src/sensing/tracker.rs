@@ -15,10 +15,10 @@
 //! `max_coast_steps` steps without a hit, and the deletion of the younger of two tracks whose
 //! states coincide (`merge_chi2`).
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{FilterConfig, TrackerConfig};
+use crate::config::{FilterConfig, Initiation, TrackerConfig};
 use crate::sensing::assign::assign;
 use crate::sensing::kalman::CvKalman;
 use crate::sensing::sensor::Detection;
@@ -79,10 +79,23 @@ impl ScanReach {
     }
 }
 
+/// A measurement in no track's gate, held for [`Initiation::TwoPoint`].
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Candidate {
+    /// Position and covariance of the measurement, world frame, m and m².
+    pub z: Vector3<f64>,
+    pub cov: Matrix3<f64>,
+    /// The step it was measured at.
+    pub k: usize,
+}
+
 /// The tracker's state (part of the world: pickled with it).
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Tracker {
     pub tracks: Vec<Track>,
+    /// Two-point initiation's candidates of the last two steps (empty with single-point).
+    #[serde(default)]
+    pub candidates: Vec<Candidate>,
     next_id: u64,
     /// Buffers reused from scan to scan (no state: skipped by serde, equal in `==`).
     #[serde(skip)]
@@ -109,6 +122,7 @@ impl Tracker {
     /// Forgets every track (a new episode).
     pub fn clear(&mut self) {
         self.tracks.clear();
+        self.candidates.clear();
         self.next_id = 0;
     }
 
@@ -148,25 +162,75 @@ impl Tracker {
             if self.tracks.len() >= cfg.max_tracks {
                 break;
             }
-            self.tracks.push(Track {
-                id: self.next_id,
-                filter: CvKalman::with_covariance(
-                    d.z,
-                    &d.cov,
-                    ts,
-                    filter.process_noise,
-                    filter.initial_velocity_std_mps,
-                ),
-                confirmed: false,
-                hits: 0,
-                age: 0,
-                misses: 0,
-                hit_now: true,
-                born_k: k,
-            });
-            self.next_id += 1;
+            match cfg.initiation {
+                Initiation::SinglePoint => {
+                    let f = CvKalman::with_covariance(
+                        d.z,
+                        &d.cov,
+                        ts,
+                        filter.process_noise,
+                        filter.initial_velocity_std_mps,
+                    );
+                    self.start_track(f, 0, k);
+                }
+                Initiation::TwoPoint => match self.pair_of(cfg, ts, k, d) {
+                    Some(i) => {
+                        let c = self.candidates.remove(i);
+                        let f = CvKalman::from_two_points(
+                            &c.z,
+                            &c.cov,
+                            &d.z,
+                            &d.cov,
+                            ts,
+                            ts,
+                            filter.process_noise,
+                        );
+                        // The candidate's step counts as the track's first hit.
+                        self.start_track(f, 1, k);
+                    }
+                    None => self.candidates.push(Candidate {
+                        z: d.z,
+                        cov: d.cov,
+                        k,
+                    }),
+                },
+            }
         }
         self.scratch = scratch;
+    }
+
+    /// A tentative track with filter `filter`, hit in this step, with `earlier_hits` hits
+    /// booked before it (bit 0: the previous step), created at step `k`.
+    fn start_track(&mut self, filter: CvKalman, earlier_hits: u32, k: usize) {
+        self.tracks.push(Track {
+            id: self.next_id,
+            filter,
+            confirmed: false,
+            hits: earlier_hits,
+            age: earlier_hits.count_ones() as usize,
+            misses: 0,
+            hit_now: true,
+            born_k: k,
+        });
+        self.next_id += 1;
+    }
+
+    /// The candidate of step `k` − 1 nearest the measurement `d` of step `k` within the
+    /// velocity gate of [`Initiation::TwoPoint`], if any.
+    fn pair_of(&self, cfg: &TrackerConfig, ts: f64, k: usize, d: &Detection) -> Option<usize> {
+        let reach = cfg.max_speed_mps * ts;
+        let mut best: Option<(f64, usize)> = None;
+        for (i, c) in self.candidates.iter().enumerate() {
+            if c.k + 1 != k {
+                continue;
+            }
+            let dist = (d.z - c.z).norm();
+            let gate = reach + (cfg.gate_chi2 * (d.cov.trace() + c.cov.trace())).sqrt();
+            if dist <= gate && best.is_none_or(|(b, _)| dist < b) {
+                best = Some((dist, i));
+            }
+        }
+        best.map(|(_, i)| i)
     }
 
     /// The assignment of the untaken `dets` to the tracks whose `confirmed` flag is
@@ -242,8 +306,10 @@ impl Tracker {
         }
     }
 
-    /// Books the step's hits: confirmation, deletion and merging (module doc).
-    pub fn end_step(&mut self, cfg: &TrackerConfig) {
+    /// Books the hits of step `k`: confirmation, deletion and merging (module doc); of the
+    /// two-point candidates only step `k`'s are kept (the next step's may pair with them).
+    pub fn end_step(&mut self, cfg: &TrackerConfig, k: usize) {
+        self.candidates.retain(|c| c.k >= k);
         let n = cfg.confirm_window;
         let mask = if n >= 32 { u32::MAX } else { (1u32 << n) - 1 };
         for t in &mut self.tracks {
@@ -399,9 +465,34 @@ mod tests {
         sensor: &RangeBearingConfig,
         steps: usize,
         seed: u64,
+        each: impl FnMut(usize, &Tracker, &[(Vector3<f64>, Vector3<f64>)]),
+    ) -> Tracker {
+        run_with(
+            &TrackerConfig::default(),
+            targets,
+            sensor,
+            steps,
+            seed,
+            each,
+        )
+    }
+
+    fn two_point() -> TrackerConfig {
+        TrackerConfig {
+            initiation: Initiation::TwoPoint,
+            ..Default::default()
+        }
+    }
+
+    fn run_with(
+        cfg: &TrackerConfig,
+        targets: &mut [(Vector3<f64>, Vector3<f64>)],
+        sensor: &RangeBearingConfig,
+        steps: usize,
+        seed: u64,
         mut each: impl FnMut(usize, &Tracker, &[(Vector3<f64>, Vector3<f64>)]),
     ) -> Tracker {
-        let cfg = TrackerConfig::default();
+        let cfg = cfg.clone();
         let filt = FilterConfig::default();
         let mut tr = Tracker::default();
         let mut rng = stream_rng(seed, Stream::Sensor);
@@ -420,7 +511,7 @@ mod tests {
                 scan(sensor, i as u32, d, 0.0, &pos, &mut rng, &mut dets);
                 tr.process_scan(&cfg, &filt, ts, k, &dets);
             }
-            tr.end_step(&cfg);
+            tr.end_step(&cfg, k);
             each(k, &tr, targets);
         }
         tr
@@ -428,6 +519,12 @@ mod tests {
 
     #[test]
     fn crossing_targets_keep_their_identities() {
+        for cfg in [TrackerConfig::default(), two_point()] {
+            crossing_targets_keep_their_identities_with(&cfg);
+        }
+    }
+
+    fn crossing_targets_keep_their_identities_with(cfg: &TrackerConfig) {
         // Two targets crossing in an X, 4 m apart vertically at the crossing.
         let sensor = RangeBearingConfig::default();
         for seed in 0..20 {
@@ -436,7 +533,7 @@ mod tests {
                 (Vector3::new(30.0, 20.0, 12.0), Vector3::new(0.0, -8.0, 0.0)),
             ];
             let mut ids: [Option<u64>; 2] = [None, None];
-            run(&mut targets, &sensor, 50, seed, |k, tr, tg| {
+            run_with(cfg, &mut targets, &sensor, 50, seed, |k, tr, tg| {
                 for (j, t) in tg.iter().enumerate() {
                     let near = tr
                         .confirmed()
@@ -473,6 +570,62 @@ mod tests {
     }
 
     #[test]
+    fn two_point_clutter_seldom_starts_a_track() {
+        // The default clutter over 60 s of scans: single-point initiation carries several
+        // tentative tracks at every step, two-point initiation nearly none, and neither
+        // confirms one; candidates never outlive the step after theirs.
+        let sensor = RangeBearingConfig::default();
+        let mut none: [(Vector3<f64>, Vector3<f64>); 0] = [];
+        let mut alive = [0usize; 2];
+        for (c, cfg) in [TrackerConfig::default(), two_point()].iter().enumerate() {
+            run_with(cfg, &mut none, &sensor, 600, 3, |k, tr, _| {
+                assert_eq!(tr.confirmed().count(), 0, "confirmed at step {k}");
+                assert!(tr.candidates.iter().all(|d| d.k == k), "stale candidate");
+                alive[c] += tr.tracks.len();
+            });
+        }
+        assert!(alive[0] >= 600, "single-point: {} track-steps", alive[0]);
+        assert!(
+            alive[1] * 20 <= alive[0],
+            "two-point: {} track-steps vs {}",
+            alive[1],
+            alive[0]
+        );
+    }
+
+    #[test]
+    fn two_point_initiation_starts_with_the_pairs_velocity() {
+        // Noise-free measurements of a target at 7 m/s: the track starts at the second with
+        // the exact velocity, and confirms on the third, as single-point initiation does.
+        let sensor = RangeBearingConfig {
+            clutter_rate: 0.0,
+            p_detect: 1.0,
+            range_sigma_m: 0.0,
+            azimuth_sigma_deg: 0.0,
+            elevation_sigma_deg: 0.0,
+            ..Default::default()
+        };
+        let v = Vector3::new(-3.0, 6.0, 2.0);
+        for (cfg, born) in [(TrackerConfig::default(), 0), (two_point(), 1)] {
+            let mut targets = [(Vector3::new(30.0, -5.0, 9.0), v)];
+            run_with(&cfg, &mut targets, &sensor, 4, 0, |k, tr, tg| {
+                let first = tr.tracks.iter().map(|t| t.born_k).min();
+                assert_eq!(first, if k >= born { Some(born) } else { None }, "step {k}");
+                assert_eq!(tr.confirmed().count(), usize::from(k >= 2), "step {k}");
+                if k == 1 && born == 1 {
+                    let t = &tr.tracks[0];
+                    assert!(
+                        (t.filter.velocity() - v).norm() < 1e-6,
+                        "{:?}",
+                        t.filter.velocity()
+                    );
+                    assert!((t.filter.position() - tg[0].0).norm() < 1e-6);
+                }
+            });
+        }
+    }
+
+    #[test]
     fn a_lost_target_is_deleted_after_coasting() {
         let sensor = RangeBearingConfig {
             clutter_rate: 0.0,
@@ -500,7 +653,7 @@ mod tests {
                 &mut dets,
             );
             assert!(dets.is_empty());
-            tr2.end_step(&cfg);
+            tr2.end_step(&cfg, 20 + k);
             far[0].x += 1.0;
         }
         assert_eq!(tr2.tracks.len(), 0);

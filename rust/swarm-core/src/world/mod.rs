@@ -235,7 +235,7 @@ impl World {
             self.tracker
                 .process_scan(cfg, filt, ts, k, &self.scan[from..]);
         }
-        self.tracker.end_step(cfg);
+        self.tracker.end_step(cfg, k);
         self.filters.clear();
         self.track_ids.clear();
         self.track_hit.clear();
