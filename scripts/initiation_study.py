@@ -7,7 +7,7 @@ what each costs per step and how the adaptive expert tracks and flies with each,
 Cost: CPU time per agent-step of a 256-world batch with random actions (``step_into``, as
 ``swarm-env bench``), ``random`` with position fixes against ``random`` with the ``field`` preset's
 sensing (range–bearing, clutter, dropouts, delay) under each initiation, in ``--rounds``
-interleaved rounds (this machine's speed drifts; compare within a round). Quality: the adaptive
+interleaved rounds (compare the variants within a round). Quality: the adaptive
 expert on the ``field`` preset under each initiation on the same seeds — colliding episodes,
 GOSPA, ID switches, false tracks, track latency, prediction RMSE, formation RMS. Only tuning
 seeds (2,000,000–2,999,999) are accepted. Writes ``docs/results/field/initiation_<seed>_<episodes>.json``.

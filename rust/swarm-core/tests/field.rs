@@ -118,3 +118,40 @@ fn bad_tracker_and_sensor_settings_name_their_field() {
         "sensor.range_bearing.p_detect"
     );
 }
+
+#[test]
+fn more_confirmed_tracks_than_obstacle_slots_are_observed_without_fault() {
+    // Heavy clutter confirmed at once (1 of 1): well over MAX_OBSTACLES (64) confirmed
+    // tracks after the first step, under both initiations and both pair searches. The
+    // observation keeps its nearest slots; every value stays finite.
+    use swarm_core::config::{Initiation, MAX_OBSTACLES};
+    use swarm_core::world::spatial::PairSearch;
+    for initiation in [Initiation::SinglePoint, Initiation::TwoPoint] {
+        for search in [PairSearch::Grid, PairSearch::AllPairs] {
+            let mut c = ScenarioConfig::field();
+            c.sensor.range_bearing.clutter_rate = 12.0;
+            c.tracker = TrackerConfig {
+                confirm_hits: 1,
+                confirm_window: 1,
+                max_tracks: 1024,
+                max_speed_mps: 200.0,
+                initiation,
+                ..Default::default()
+            };
+            let mut env = SwarmEnv::new(c.clone(), 5).unwrap();
+            env.set_pair_search(search);
+            env.reset(Some(5));
+            let a = vec![0.0f32; env.action_dim() * c.n_drones()];
+            let mut most = 0;
+            for _ in 0..6 {
+                env.step(&a).unwrap();
+                most = most.max(env.world.filters.len());
+                assert!(env.observations().iter().all(|x| x.is_finite()));
+            }
+            assert!(
+                most > MAX_OBSTACLES,
+                "{initiation:?}: at most {most} confirmed tracks"
+            );
+        }
+    }
+}

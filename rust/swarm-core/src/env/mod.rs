@@ -674,6 +674,10 @@ impl SwarmEnv {
             let p = &mut self.pairs;
             obstacle_views(&self.world, &mut p.views);
             let m = p.views.len();
+            // More confirmed tracks than MAX_OBSTACLES are possible (clutter): grow, once.
+            if p.every_obstacle.len() < m {
+                p.every_obstacle.resize(m, true);
+            }
             p.ob_pos.clear();
             p.ob_pos.extend(p.views.iter().map(|v| v.est));
             // Cells about as wide as the visibility range: a query covers 2 × 2 to 3 × 3.

@@ -441,4 +441,45 @@ mod tests {
         // Centripetal acceleration 1.6 m/s²: a CV filter lags by a bounded amount.
         assert!(worst_vel < 1.5, "velocity error {worst_vel}");
     }
+
+    #[test]
+    fn two_point_initialisation_has_the_covariance_of_its_errors() {
+        // x = (z1, (z1 − z0)/dt) from two measurements with independent errors of
+        // covariances R0 ≠ R1 (full matrices): the sample covariance of the state error over
+        // many draws matches P (each block, cross terms included) and the NEES is 6.
+        let r0 = Matrix3::new(0.5, 0.1, 0.0, 0.1, 0.3, -0.05, 0.0, -0.05, 0.2);
+        let r1 = Matrix3::new(0.2, -0.04, 0.02, -0.04, 0.4, 0.0, 0.02, 0.0, 0.1);
+        let (l0, l1) = (r0.cholesky().unwrap().l(), r1.cholesky().unwrap().l());
+        let dt = 0.1;
+        let (p0, v) = (Vector3::new(3.0, -1.0, 9.0), Vector3::new(4.0, 2.0, -1.0));
+        let p1 = p0 + v * dt;
+        let mut r = stream_rng(9, Stream::Sensor);
+        let mut n3 = || Vector3::new(normal(&mut r), normal(&mut r), normal(&mut r));
+        let n = 40_000;
+        let mut cov = M6::zeros();
+        let mut nees = 0.0;
+        let mut p_ref = None;
+        for _ in 0..n {
+            let (z0, z1) = (p0 + l0 * n3(), p1 + l1 * n3());
+            let kf = CvKalman::from_two_points(&z0, &r0, &z1, &r1, dt, dt, 0.5);
+            let mut e = V6::zeros();
+            e.fixed_rows_mut::<3>(0).copy_from(&(kf.position() - p1));
+            e.fixed_rows_mut::<3>(3).copy_from(&(kf.velocity() - v));
+            cov += e * e.transpose();
+            nees += e.dot(&kf.p.cholesky().unwrap().solve(&e));
+            p_ref = Some(kf.p);
+        }
+        let p = p_ref.unwrap();
+        cov /= n as f64;
+        for (rows, cols) in [(0, 0), (0, 3), (3, 3)] {
+            let (a, b) = (
+                cov.fixed_view::<3, 3>(rows, cols),
+                p.fixed_view::<3, 3>(rows, cols),
+            );
+            let rel = (a - b).norm() / b.norm();
+            assert!(rel < 0.03, "block ({rows}, {cols}): {rel}");
+        }
+        let mean = nees / n as f64;
+        assert!((mean - 6.0).abs() < 0.1, "NEES {mean}");
+    }
 }

@@ -93,9 +93,16 @@ pub struct Candidate {
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Tracker {
     pub tracks: Vec<Track>,
-    /// Two-point initiation's candidates of the last two steps (empty with single-point).
+    /// Two-point initiation's candidates of the current step (empty with single-point).
     #[serde(default)]
     pub candidates: Vec<Candidate>,
+    /// Those of the previous step, the ones this step's measurements may pair with, sorted by
+    /// their x coordinate (a pairing search visits only the slab its gate can reach).
+    #[serde(default)]
+    pub previous: Vec<Candidate>,
+    /// The largest covariance trace among `previous`, m².
+    #[serde(default)]
+    previous_max_trace: f64,
     next_id: u64,
     /// Buffers reused from scan to scan (no state: skipped by serde, equal in `==`).
     #[serde(skip)]
@@ -123,6 +130,8 @@ impl Tracker {
     pub fn clear(&mut self) {
         self.tracks.clear();
         self.candidates.clear();
+        self.previous.clear();
+        self.previous_max_trace = 0.0;
         self.next_id = 0;
     }
 
@@ -175,7 +184,7 @@ impl Tracker {
                 }
                 Initiation::TwoPoint => match self.pair_of(cfg, ts, k, d) {
                     Some(i) => {
-                        let c = self.candidates.remove(i);
+                        let c = self.previous.remove(i);
                         let f = CvKalman::from_two_points(
                             &c.z,
                             &c.cov,
@@ -216,17 +225,20 @@ impl Tracker {
     }
 
     /// The candidate of step `k` − 1 nearest the measurement `d` of step `k` within the
-    /// velocity gate of [`Initiation::TwoPoint`], if any.
+    /// velocity gate of [`Initiation::TwoPoint`], if any (ties: the smaller x).
     fn pair_of(&self, cfg: &TrackerConfig, ts: f64, k: usize, d: &Detection) -> Option<usize> {
         let reach = cfg.max_speed_mps * ts;
+        let gate = |tr_c: f64| reach + (cfg.gate_chi2 * (d.cov.trace() + tr_c)).sqrt();
+        // No candidate farther than the widest gate in x can pass: visit that slab only.
+        let widest = gate(self.previous_max_trace);
+        let from = self.previous.partition_point(|c| c.z.x < d.z.x - widest);
         let mut best: Option<(f64, usize)> = None;
-        for (i, c) in self.candidates.iter().enumerate() {
-            if c.k + 1 != k {
-                continue;
+        for (i, c) in self.previous.iter().enumerate().skip(from) {
+            if c.z.x > d.z.x + widest {
+                break;
             }
             let dist = (d.z - c.z).norm();
-            let gate = reach + (cfg.gate_chi2 * (d.cov.trace() + c.cov.trace())).sqrt();
-            if dist <= gate && best.is_none_or(|(b, _)| dist < b) {
+            if c.k + 1 == k && dist <= gate(c.cov.trace()) && best.is_none_or(|(b, _)| dist < b) {
                 best = Some((dist, i));
             }
         }
@@ -307,9 +319,19 @@ impl Tracker {
     }
 
     /// Books the hits of step `k`: confirmation, deletion and merging (module doc); of the
-    /// two-point candidates only step `k`'s are kept (the next step's may pair with them).
+    /// two-point candidates step `k`'s become the ones the next step's may pair with.
     pub fn end_step(&mut self, cfg: &TrackerConfig, k: usize) {
-        self.candidates.retain(|c| c.k >= k);
+        self.previous.clear();
+        if !self.candidates.is_empty() {
+            std::mem::swap(&mut self.previous, &mut self.candidates);
+            self.previous.retain(|c| c.k == k);
+            self.previous.sort_by(|a, b| a.z.x.total_cmp(&b.z.x));
+        }
+        self.previous_max_trace = self
+            .previous
+            .iter()
+            .map(|c| c.cov.trace())
+            .fold(0.0, f64::max);
         let n = cfg.confirm_window;
         let mask = if n >= 32 { u32::MAX } else { (1u32 << n) - 1 };
         for t in &mut self.tracks {
@@ -375,13 +397,19 @@ impl Tracker {
         self.tracks.iter().filter(|t| t.confirmed)
     }
 
-    /// True when every track's filter is valid and the ids are unique and below the next id.
+    /// True when every track's filter is valid, the ids are unique and below the next id, and
+    /// every two-point candidate is finite.
     pub fn is_valid(&self) -> bool {
         let mut ids: Vec<u64> = self.tracks.iter().map(|t| t.id).collect();
         ids.sort_unstable();
         ids.windows(2).all(|w| w[0] < w[1])
             && ids.last().is_none_or(|&l| l < self.next_id)
             && self.tracks.iter().all(|t| t.filter.is_valid())
+            && self
+                .candidates
+                .iter()
+                .chain(&self.previous)
+                .all(|c| c.z.iter().chain(c.cov.iter()).all(|v| v.is_finite()))
     }
 
     /// The estimated position of every confirmed track.
@@ -580,13 +608,16 @@ mod tests {
         for (c, cfg) in [TrackerConfig::default(), two_point()].iter().enumerate() {
             run_with(cfg, &mut none, &sensor, 600, 3, |k, tr, _| {
                 assert_eq!(tr.confirmed().count(), 0, "confirmed at step {k}");
-                assert!(tr.candidates.iter().all(|d| d.k == k), "stale candidate");
+                // After the step: this step's candidates wait, sorted, for the next one.
+                assert!(tr.candidates.is_empty(), "step {k}");
+                assert!(tr.previous.iter().all(|d| d.k == k), "stale candidate");
+                assert!(tr.previous.windows(2).all(|w| w[0].z.x <= w[1].z.x));
                 alive[c] += tr.tracks.len();
             });
         }
         assert!(alive[0] >= 600, "single-point: {} track-steps", alive[0]);
         assert!(
-            alive[1] * 20 <= alive[0],
+            alive[1] * 100 <= alive[0],
             "two-point: {} track-steps vs {}",
             alive[1],
             alive[0]
@@ -623,6 +654,64 @@ mod tests {
                 }
             });
         }
+    }
+
+    /// The measurements `scans[k]` of each step k, noise-free, through a two-point tracker;
+    /// the tracker after each step.
+    fn two_point_run(scans: &[Vec<Vector3<f64>>]) -> Vec<Tracker> {
+        let cfg = two_point();
+        let filt = FilterConfig::default();
+        let mut tr = Tracker::default();
+        let cov = nalgebra::Matrix3::identity() * crate::sensing::kalman::MIN_MEASUREMENT_VAR;
+        scans
+            .iter()
+            .enumerate()
+            .map(|(k, zs)| {
+                tr.begin_step();
+                let dets: Vec<Detection> = zs
+                    .iter()
+                    .map(|&z| Detection {
+                        z,
+                        cov,
+                        rbe: [0.0; 3],
+                        drone: 0,
+                        source: None,
+                    })
+                    .collect();
+                tr.process_scan(&cfg, &filt, 0.1, k, &dets);
+                tr.end_step(&cfg, k);
+                tr.clone()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn two_point_pairs_within_the_velocity_gate_of_the_previous_step_only() {
+        // max_speed 30 m/s, Ts 0.1 s: a 3 m reach (plus √(χ²·2e-8) ≈ 5e-4 m of noise).
+        let z0 = Vector3::new(10.0, -4.0, 8.0);
+        let dir = Vector3::new(0.6, 0.0, 0.8);
+        let at = |m: f64| z0 + dir * m;
+        let tracks = |scans: &[Vec<Vector3<f64>>]| -> Vec<usize> {
+            two_point_run(scans)
+                .iter()
+                .map(|t| t.tracks.len())
+                .collect()
+        };
+        assert_eq!(tracks(&[vec![at(0.0)], vec![at(2.99)]]), [0, 1], "inside");
+        assert_eq!(tracks(&[vec![at(0.0)], vec![at(3.01)]]), [0, 0], "outside");
+        // A candidate two steps back does not pair (its step passed without a partner).
+        assert_eq!(tracks(&[vec![at(0.0)], vec![], vec![at(1.0)]]), [0, 0, 0]);
+        // Of two candidates the nearer is taken: the track's velocity is from that pair.
+        let run = two_point_run(&[vec![at(2.5), at(0.0)], vec![at(1.0)]]);
+        assert_eq!(run[0].previous.len(), 2);
+        let t = &run[1].tracks;
+        assert_eq!(t.len(), 1);
+        assert!(
+            (t[0].filter.velocity() - dir * 10.0).norm() < 1e-9,
+            "{:?}",
+            t[0].filter.velocity()
+        );
+        assert_eq!(run[1].previous.len(), 0, "the unpaired candidate lapses");
     }
 
     #[test]
