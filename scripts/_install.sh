@@ -84,7 +84,7 @@ swarm_python() {
     PY="$PWD/.venv/bin/python"
   fi
   command -v cargo >/dev/null 2>&1 ||
-    swarm_die "swarm-env builds a Rust extension: install Rust (cargo ≥ 1.85) first, e.g. with rustup"
+    swarm_die "swarm-env builds a Rust extension: install Rust (cargo ≥ 1.89) first, e.g. with rustup"
   export PY
   swarm_use_env_path
 }

@@ -277,13 +277,17 @@ fn flight_controller_step_responses_are_within_documented_bounds() {
 fn lanes_match_single_drones_bit_for_bit() {
     let p = QuadrotorParams::px4_sih_quadx();
     let m = QuadModel::new(&p, 0.1);
-    for level in [
+    // 6, 12 and 20 live drones: with AVX-512 one padded 8-wide lane; one 8-wide and one
+    // 4-wide; two 8-wide and one 4-wide (with AVX2 alone: 4-wide lanes, the last padded).
+    for (level, n) in [
         ActionLevel::Acceleration,
         ActionLevel::AttitudeThrust,
         ActionLevel::BodyRatesThrust,
         ActionLevel::MotorSpeeds,
-    ] {
-        let n = 7;
+    ]
+    .into_iter()
+    .flat_map(|l| [(l, 7), (l, 13), (l, 21)])
+    {
         let mut pos: Vec<Vector3<f64>> = (0..n)
             .map(|i| Vector3::new(i as f64, 0.5 * i as f64, 10.0))
             .collect();
@@ -311,9 +315,9 @@ fn lanes_match_single_drones_bit_for_bit() {
                 m.step(&mut p2[i], &mut v2[i], &mut a2[i], &cmd(i), wind, 0.1);
             }
         }
-        assert_eq!(pos, p2, "{level:?}");
-        assert_eq!(vel, v2, "{level:?}");
-        assert_eq!(att, a2, "{level:?}");
+        assert_eq!(pos, p2, "{level:?} n {n}");
+        assert_eq!(vel, v2, "{level:?} n {n}");
+        assert_eq!(att, a2, "{level:?} n {n}");
         assert_eq!(
             pos[3],
             Vector3::new(3.0, 1.5, 10.0),

@@ -4,12 +4,15 @@
 //! which lane or batch it is computed in (bit for bit), while the independent lanes give the
 //! CPU independent dependency chains to overlap. `Avx2Lanes` is the same lane as one AVX
 //! register, for CPUs that have AVX2: the compiler vectorises `Lanes`' per-lane loops only in
-//! part (1.6× more instructions in the quadrotor step, callgrind).
+//! part (1.6× more instructions in the quadrotor step, callgrind). `Avx512Lanes` is a lane of
+//! eight drones in one AVX-512 register, for CPUs that have AVX-512F.
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
-/// Drones per lane.
+/// Drones per lane of [`Lanes`] and `Avx2Lanes`.
 pub const LANES: usize = 4;
+/// The most drones per lane of any lane type (`Avx512Lanes`).
+pub const MAX_LANES: usize = 8;
 
 /// The operations the quadrotor step needs, elementwise.
 pub trait Real:
@@ -51,6 +54,12 @@ impl Real for f64 {
 #[inline(always)]
 pub fn arr4<B>(f: impl Fn(usize) -> B) -> [B; 4] {
     [f(0), f(1), f(2), f(3)]
+}
+
+/// `[f(0), …, f(7)]`, inlined (see [`arr4`]).
+#[inline(always)]
+pub fn arr8<B>(f: impl Fn(usize) -> B) -> [B; MAX_LANES] {
+    [f(0), f(1), f(2), f(3), f(4), f(5), f(6), f(7)]
 }
 
 /// `a.map(f)` for a 4-array, inlined (see [`arr4`]).
@@ -118,20 +127,23 @@ impl Real for Lanes {
     }
 }
 
-/// A lane type's conversion from and to the lanes' values.
+/// A lane type's width and its conversion from and to the lanes' values: the first
+/// [`LaneArray::WIDTH`] entries of a [`MAX_LANES`]-array (the others are ignored, and 0 out).
 pub trait LaneArray: Real {
-    fn from_array(a: [f64; LANES]) -> Self;
-    fn to_array(self) -> [f64; LANES];
+    const WIDTH: usize;
+    fn from_array(a: [f64; MAX_LANES]) -> Self;
+    fn to_array(self) -> [f64; MAX_LANES];
 }
 
 impl LaneArray for Lanes {
+    const WIDTH: usize = LANES;
     #[inline(always)]
-    fn from_array(a: [f64; LANES]) -> Self {
-        Lanes(a)
+    fn from_array(a: [f64; MAX_LANES]) -> Self {
+        Lanes(arr4(|l| a[l]))
     }
     #[inline(always)]
-    fn to_array(self) -> [f64; LANES] {
-        self.0
+    fn to_array(self) -> [f64; MAX_LANES] {
+        arr8(|l| if l < LANES { self.0[l] } else { 0.0 })
     }
 }
 
@@ -145,7 +157,7 @@ pub(crate) use avx2::Avx2Lanes;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{LaneArray, Real, LANES};
+    use super::{LaneArray, Real, LANES, MAX_LANES};
     use std::arch::x86_64::{
         __m256d, _mm256_add_pd, _mm256_div_pd, _mm256_loadu_pd, _mm256_max_pd, _mm256_min_pd,
         _mm256_mul_pd, _mm256_set1_pd, _mm256_sqrt_pd, _mm256_storeu_pd, _mm256_sub_pd,
@@ -206,14 +218,103 @@ mod avx2 {
     }
 
     impl LaneArray for Avx2Lanes {
+        const WIDTH: usize = LANES;
         #[inline(always)]
-        fn from_array(a: [f64; LANES]) -> Self {
+        fn from_array(a: [f64; MAX_LANES]) -> Self {
+            // The first LANES of the array's MAX_LANES ≥ LANES values.
             Avx2Lanes(unsafe { _mm256_loadu_pd(a.as_ptr()) })
         }
         #[inline(always)]
-        fn to_array(self) -> [f64; LANES] {
-            let mut a = [0.0; LANES];
+        fn to_array(self) -> [f64; MAX_LANES] {
+            let mut a = [0.0; MAX_LANES];
             unsafe { _mm256_storeu_pd(a.as_mut_ptr(), self.0) };
+            a
+        }
+    }
+}
+
+/// Eight drones' values of one quantity in one AVX-512 register: each operation one 8-wide
+/// instruction, the same IEEE operations as [`Lanes`] (no FMA), so the same results bit for
+/// bit. Only code running where AVX-512F was detected may make one (crate-private, as
+/// `Avx2Lanes`).
+#[cfg(target_arch = "x86_64")]
+pub(crate) use avx512::Avx512Lanes;
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use super::{LaneArray, Real, MAX_LANES};
+    use std::arch::x86_64::{
+        __m512d, _mm512_add_pd, _mm512_castpd_si512, _mm512_castsi512_pd, _mm512_div_pd,
+        _mm512_loadu_pd, _mm512_max_pd, _mm512_min_pd, _mm512_mul_pd, _mm512_set1_epi64,
+        _mm512_set1_pd, _mm512_sqrt_pd, _mm512_storeu_pd, _mm512_sub_pd, _mm512_xor_si512,
+    };
+    use std::ops::{Add, Div, Mul, Neg, Sub};
+
+    #[derive(Clone, Copy, Debug)]
+    pub(crate) struct Avx512Lanes(__m512d);
+
+    // SAFETY (every `unsafe` below): an `Avx512Lanes` exists only where AVX-512F was
+    // detected (`QuadModel::step_all` checks before it makes the first one).
+    macro_rules! avx512_op {
+        ($tr:ident, $f:ident, $intr:ident) => {
+            impl $tr for Avx512Lanes {
+                type Output = Avx512Lanes;
+                #[inline(always)]
+                fn $f(self, o: Avx512Lanes) -> Avx512Lanes {
+                    Avx512Lanes(unsafe { $intr(self.0, o.0) })
+                }
+            }
+        };
+    }
+    avx512_op!(Add, add, _mm512_add_pd);
+    avx512_op!(Sub, sub, _mm512_sub_pd);
+    avx512_op!(Mul, mul, _mm512_mul_pd);
+    avx512_op!(Div, div, _mm512_div_pd);
+
+    impl Neg for Avx512Lanes {
+        type Output = Avx512Lanes;
+        #[inline(always)]
+        fn neg(self) -> Avx512Lanes {
+            // Flips the sign bit, as `-x` does (an integer xor: `_mm512_xor_pd` needs AVX-512DQ).
+            Avx512Lanes(unsafe {
+                _mm512_castsi512_pd(_mm512_xor_si512(
+                    _mm512_castpd_si512(self.0),
+                    _mm512_set1_epi64(i64::MIN),
+                ))
+            })
+        }
+    }
+
+    impl Real for Avx512Lanes {
+        #[inline(always)]
+        fn splat(x: f64) -> Self {
+            Avx512Lanes(unsafe { _mm512_set1_pd(x) })
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            Avx512Lanes(unsafe { _mm512_sqrt_pd(self.0) })
+        }
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            // As `Avx2Lanes::max`: the second operand is returned when either is NaN.
+            Avx512Lanes(unsafe { _mm512_max_pd(o.0, self.0) })
+        }
+        #[inline(always)]
+        fn min(self, o: Self) -> Self {
+            Avx512Lanes(unsafe { _mm512_min_pd(o.0, self.0) })
+        }
+    }
+
+    impl LaneArray for Avx512Lanes {
+        const WIDTH: usize = MAX_LANES;
+        #[inline(always)]
+        fn from_array(a: [f64; MAX_LANES]) -> Self {
+            Avx512Lanes(unsafe { _mm512_loadu_pd(a.as_ptr()) })
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f64; MAX_LANES] {
+            let mut a = [0.0; MAX_LANES];
+            unsafe { _mm512_storeu_pd(a.as_mut_ptr(), self.0) };
             a
         }
     }
@@ -302,14 +403,10 @@ impl<T: Real> M3<T> {
 mod tests {
     use super::*;
 
-    /// Each `Avx2Lanes` operation gives [`Lanes`]' bits, on ordinary, signed-zero, tiny,
-    /// huge and infinite values (NaN-free, as the quadrotor's states are).
-    #[cfg(target_arch = "x86_64")]
-    #[test]
-    fn avx2_lanes_match_the_portable_lanes_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx2") {
-            return;
-        }
+    /// Each operation of a lane type gives, in every lane, the bits of the same `f64`
+    /// operation (as [`Lanes`] does by construction), on ordinary, signed-zero, tiny, huge
+    /// and infinite values (NaN-free, as the quadrotor's states are).
+    fn lanes_match_f64_bit_for_bit<L: LaneArray>() {
         let vals = [
             0.0,
             -0.0,
@@ -324,27 +421,61 @@ mod tests {
             f64::MAX,
             2.0,
         ];
-        let bits = |a: [f64; LANES]| a.map(f64::to_bits);
-        for i in 0..vals.len() {
-            for j in 0..vals.len() {
-                let x = arr4(|l| vals[(i + l) % vals.len()]);
-                let y = arr4(|l| vals[(j + 3 * l) % vals.len()]);
-                let (p, q) = (Lanes(x), Lanes(y));
-                let (a, b) = (Avx2Lanes::from_array(x), Avx2Lanes::from_array(y));
-                assert_eq!(bits((a + b).to_array()), bits((p + q).0));
-                assert_eq!(bits((a - b).to_array()), bits((p - q).0));
-                assert_eq!(bits((a * b).to_array()), bits((p * q).0));
-                assert_eq!(bits((a / b).to_array()), bits((p / q).0));
-                assert_eq!(bits((-a).to_array()), bits((-p).0));
-                assert_eq!(bits(a.sqrt().to_array()), bits(p.sqrt().0));
+        let n = vals.len();
+        let w = L::WIDTH;
+        for i in 0..n {
+            for j in 0..n {
+                let x = arr8(|l| vals[(i + l) % n]);
+                let y = arr8(|l| vals[(j + 3 * l) % n]);
+                let (a, b) = (L::from_array(x), L::from_array(y));
+                let same = |got: L, want: &dyn Fn(f64, f64) -> f64, what: &str| {
+                    let g = got.to_array();
+                    for l in 0..w {
+                        assert_eq!(
+                            g[l].to_bits(),
+                            want(x[l], y[l]).to_bits(),
+                            "{what} lane {l}"
+                        );
+                    }
+                };
+                same(a + b, &|p, q| p + q, "+");
+                same(a - b, &|p, q| p - q, "-");
+                same(a * b, &|p, q| p * q, "*");
+                same(a / b, &|p, q| p / q, "/");
+                same(-a, &|p, _| -p, "neg");
+                same(a.sqrt(), &|p, _| p.sqrt(), "sqrt");
+                same(L::splat(vals[i]), &|_, _| vals[i], "splat");
                 // max/min of +0 and −0 may return either zero; the values are equal.
-                assert_eq!(a.max(b).to_array(), p.max(q).0);
-                assert_eq!(a.min(b).to_array(), p.min(q).0);
-                assert_eq!(
-                    bits(Avx2Lanes::splat(vals[i]).to_array()),
-                    bits(Lanes::splat(vals[i]).0)
-                );
+                let (mx, mn) = (a.max(b).to_array(), a.min(b).to_array());
+                for l in 0..w {
+                    assert_eq!(mx[l], x[l].max(y[l]));
+                    assert_eq!(mn[l], x[l].min(y[l]));
+                }
+                // The round trip keeps the lanes.
+                let r = a.to_array();
+                assert!((0..w).all(|l| r[l].to_bits() == x[l].to_bits()));
             }
+        }
+    }
+
+    #[test]
+    fn portable_lanes_match_f64_bit_for_bit() {
+        lanes_match_f64_bit_for_bit::<Lanes>();
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_lanes_match_f64_bit_for_bit() {
+        if std::is_x86_feature_detected!("avx2") {
+            lanes_match_f64_bit_for_bit::<Avx2Lanes>();
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx512_lanes_match_f64_bit_for_bit() {
+        if std::is_x86_feature_detected!("avx512f") {
+            lanes_match_f64_bit_for_bit::<Avx512Lanes>();
         }
     }
 }

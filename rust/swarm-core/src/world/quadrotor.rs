@@ -20,16 +20,17 @@
 //! controller runs once per substep and holds η_cmd over it (zero-order hold, as a flight
 //! controller at that rate does); the quaternion is renormalised after every substep.
 //!
-//! One generic implementation ([`Real`]) serves a single drone (`f64`) and lanes of four
-//! ([`QuadModel::step_all`]: [`Lanes`], or one AVX register per quantity, `Avx2Lanes`, where
-//! the CPU has AVX2): the same operations in the same order, so all give the same bits.
+//! One generic implementation ([`Real`]) serves a single drone (`f64`) and lanes of drones
+//! ([`QuadModel::step_all`]: four in [`Lanes`] or in one AVX register per quantity,
+//! `Avx2Lanes`, where the CPU has AVX2; eight in one AVX-512 register, `Avx512Lanes`, where it
+//! has AVX-512F): the same operations in the same order, so all give the same bits.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use super::lanes::{arr4, arr8, map4, LaneArray, Lanes, Real, M3, MAX_LANES, V3};
 #[cfg(target_arch = "x86_64")]
-use super::lanes::Avx2Lanes;
-use super::lanes::{arr4, map4, LaneArray, Lanes, Real, LANES, M3, V3};
+use super::lanes::{Avx2Lanes, Avx512Lanes};
 use crate::config::{ActionLevel, QuadrotorParams};
 
 /// The state of one quadrotor beyond its position and velocity.
@@ -99,6 +100,13 @@ impl Target<f64> {
             InnerCommand::MotorSpeeds(eta) => Self::Motors(eta),
         }
     }
+}
+
+/// The per-drone states [`QuadModel::step_all`] advances.
+struct LaneStates<'a> {
+    pos: &'a mut [Vector3<f64>],
+    vel: &'a mut [Vector3<f64>],
+    att: &'a mut [Attitude],
 }
 
 /// The 17 states p, v, q, ω, η of one drone or one lane.
@@ -281,11 +289,12 @@ impl QuadModel {
         x.store(pos, vel, att);
     }
 
-    /// [`Self::step`] for every drone `i` with `alive[i]`, commanded `command(i)`, [`LANES`]
-    /// at a time: the same result bit for bit, several times faster. Every command must be of
-    /// the same kind (one action level per scenario). On x86-64 CPUs with AVX2 the lanes are
-    /// `Avx2Lanes`, each operation one 4-wide instruction (no FMA: the same roundings as
-    /// the portable code).
+    /// [`Self::step`] for every drone `i` with `alive[i]`, commanded `command(i)`, a lane of
+    /// drones at a time: the same result bit for bit, several times faster. Every command
+    /// must be of the same kind (one action level per scenario). On x86-64 CPUs with AVX-512F
+    /// the drones go eight at a time in `Avx512Lanes` (a last group of at most four in
+    /// `Avx2Lanes`), with AVX2 four at a time in `Avx2Lanes`, each operation one 8- or 4-wide
+    /// instruction (no FMA: the same roundings as the portable code); elsewhere in [`Lanes`].
     #[allow(clippy::too_many_arguments)]
     pub fn step_all(
         &self,
@@ -297,51 +306,82 @@ impl QuadModel {
         wind: Vector3<f64>,
         ts: f64,
     ) {
+        let mut s = LaneStates { pos, vel, att };
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2, checked just above.
-            unsafe { self.step_all_avx2(alive, pos, vel, att, &command, wind, ts) };
-            return;
+        {
+            if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX-512F and AVX2, checked just above.
+                unsafe { self.step_all_avx512(alive, &mut s, &command, wind, ts) };
+                return;
+            }
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                unsafe { self.step_all_avx2(alive, &mut s, &command, wind, ts) };
+                return;
+            }
         }
-        self.step_all_lanes::<Lanes>(alive, pos, vel, att, &command, wind, ts);
+        let live = (0..alive.len()).filter(|&i| alive[i]);
+        self.step_all_lanes::<Lanes>(live, &mut s, &command, wind, ts);
     }
 
-    /// [`Self::step_all_lanes`] compiled with AVX2 enabled.
+    /// [`Self::step_all_lanes`] over every live drone, compiled with AVX2 enabled.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    #[allow(clippy::too_many_arguments)]
     unsafe fn step_all_avx2(
         &self,
         alive: &[bool],
-        pos: &mut [Vector3<f64>],
-        vel: &mut [Vector3<f64>],
-        att: &mut [Attitude],
+        s: &mut LaneStates<'_>,
         command: &dyn Fn(usize) -> InnerCommand,
         wind: Vector3<f64>,
         ts: f64,
     ) {
-        self.step_all_lanes::<Avx2Lanes>(alive, pos, vel, att, command, wind, ts);
+        let live = (0..alive.len()).filter(|&i| alive[i]);
+        self.step_all_lanes::<Avx2Lanes>(live, s, command, wind, ts);
     }
 
-    #[allow(clippy::too_many_arguments)]
+    /// [`Self::step_all_lanes`] compiled with AVX-512F and AVX2 enabled: the live drones in
+    /// lanes of eight, except a last group of one to four, which goes in a lane of four (an
+    /// 8-wide lane costs about what a 4-wide one does, so 12 drones take one of each).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx2")]
+    unsafe fn step_all_avx512(
+        &self,
+        alive: &[bool],
+        s: &mut LaneStates<'_>,
+        command: &dyn Fn(usize) -> InnerCommand,
+        wind: Vector3<f64>,
+        ts: f64,
+    ) {
+        let n = alive.iter().filter(|&&a| a).count();
+        let rest = n % MAX_LANES;
+        let wide = if rest <= Avx2Lanes::WIDTH {
+            n - rest
+        } else {
+            n
+        };
+        let live = || (0..alive.len()).filter(|&i| alive[i]);
+        self.step_all_lanes::<Avx512Lanes>(live().take(wide), s, command, wind, ts);
+        self.step_all_lanes::<Avx2Lanes>(live().skip(wide), s, command, wind, ts);
+    }
+
+    /// Steps the drones `live` yields, [`LaneArray::WIDTH`] at a time in lanes of `L`.
     #[inline(always)]
     fn step_all_lanes<L: LaneArray>(
         &self,
-        alive: &[bool],
-        pos: &mut [Vector3<f64>],
-        vel: &mut [Vector3<f64>],
-        att: &mut [Attitude],
+        live: impl Iterator<Item = usize>,
+        s: &mut LaneStates<'_>,
         command: &dyn Fn(usize) -> InnerCommand,
         wind: Vector3<f64>,
         ts: f64,
     ) {
+        let LaneStates { pos, vel, att } = s;
         let h = ts / self.substeps as f64;
         let wl = V3(L::splat(wind.x), L::splat(wind.y), L::splat(wind.z));
-        let mut live = (0..alive.len()).filter(|&i| alive[i]).peekable();
+        let mut live = live.peekable();
         while live.peek().is_some() {
-            let mut chunk = [0usize; LANES];
+            let mut chunk = [0usize; MAX_LANES];
             let mut len = 0;
-            for slot in chunk.iter_mut() {
+            for slot in chunk.iter_mut().take(L::WIDTH) {
                 match live.next() {
                     Some(i) => {
                         *slot = i;
@@ -353,7 +393,7 @@ impl QuadModel {
             let chunk = &chunk[..len];
             // A short last chunk repeats its first drone in the spare lanes (discarded).
             let lane = |l: usize| if l < chunk.len() { chunk[l] } else { chunk[0] };
-            let pick = |f: &dyn Fn(usize) -> f64| L::from_array(arr4(|l| f(lane(l))));
+            let pick = |f: &dyn Fn(usize) -> f64| L::from_array(arr8(|l| f(lane(l))));
             let v3 = |f: &dyn Fn(usize) -> Vector3<f64>| {
                 V3(pick(&|i| f(i).x), pick(&|i| f(i).y), pick(&|i| f(i).z))
             };
@@ -364,7 +404,14 @@ impl QuadModel {
                 w: v3(&|i| att[i].omega),
                 eta: arr4(|k| pick(&|i| att[i].rotor_speeds[k])),
             };
-            let targets = arr4(|l| Target::of(&command(lane(l))));
+            let first = Target::of(&command(lane(0)));
+            let targets = arr8(|l| {
+                if l > 0 && l < chunk.len() {
+                    Target::of(&command(lane(l)))
+                } else {
+                    first
+                }
+            });
             let target = pack_targets::<L>(&targets);
             for _ in 0..self.substeps {
                 x = self.substep(&x, &target, wl, h);
@@ -653,10 +700,10 @@ fn rk4_slope3<T: Real>(a: V3<T>, b: V3<T>, c: V3<T>, d: V3<T>) -> V3<T> {
     )
 }
 
-/// The lanes' four targets as one (all of one kind: one action level per scenario).
+/// The lanes' targets as one (all of one kind: one action level per scenario).
 #[inline(always)]
-fn pack_targets<L: LaneArray>(t: &[Target<f64>; LANES]) -> Target<L> {
-    let l = |f: &dyn Fn(&Target<f64>) -> f64| L::from_array(arr4(|k| f(&t[k])));
+fn pack_targets<L: LaneArray>(t: &[Target<f64>; MAX_LANES]) -> Target<L> {
+    let l = |f: &dyn Fn(&Target<f64>) -> f64| L::from_array(arr8(|k| f(&t[k])));
     let v =
         |f: &dyn Fn(&Target<f64>) -> V3<f64>| V3(l(&|x| f(x).0), l(&|x| f(x).1), l(&|x| f(x).2));
     match t[0] {

@@ -528,7 +528,9 @@ mod tests {
         let before = caps(&g);
         for s in 0..20 {
             let p = swarm(500, s, s % 2 == 0);
-            let inc: Vec<bool> = (0..500).map(|i| (i + s as usize) % 3 != 0).collect();
+            let inc: Vec<bool> = (0..500)
+                .map(|i| !(i + s as usize).is_multiple_of(3))
+                .collect();
             g.build(&p, &inc, 0.5 + s as f64);
         }
         assert_eq!(caps(&g), before);
