@@ -231,10 +231,11 @@ impl Tracker {
         let gate = |tr_c: f64| reach + (cfg.gate_chi2 * (d.cov.trace() + tr_c)).sqrt();
         // No candidate farther than the widest gate in x can pass: visit that slab only.
         let widest = gate(self.previous_max_trace);
-        let from = self.previous.partition_point(|c| c.z.x < d.z.x - widest);
+        // (Differences, not shifted bounds: |Δx| ≤ ‖Δz‖ holds exactly in floating point.)
+        let from = self.previous.partition_point(|c| d.z.x - c.z.x > widest);
         let mut best: Option<(f64, usize)> = None;
         for (i, c) in self.previous.iter().enumerate().skip(from) {
-            if c.z.x > d.z.x + widest {
+            if c.z.x - d.z.x > widest {
                 break;
             }
             let dist = (d.z - c.z).norm();
@@ -398,7 +399,8 @@ impl Tracker {
     }
 
     /// True when every track's filter is valid, the ids are unique and below the next id, and
-    /// every two-point candidate is finite.
+    /// every two-point candidate is finite, the previous step's sorted by x and within their
+    /// recorded largest trace.
     pub fn is_valid(&self) -> bool {
         let mut ids: Vec<u64> = self.tracks.iter().map(|t| t.id).collect();
         ids.sort_unstable();
@@ -410,6 +412,11 @@ impl Tracker {
                 .iter()
                 .chain(&self.previous)
                 .all(|c| c.z.iter().chain(c.cov.iter()).all(|v| v.is_finite()))
+            && self.previous.windows(2).all(|w| w[0].z.x <= w[1].z.x)
+            && self
+                .previous
+                .iter()
+                .all(|c| c.cov.trace() <= self.previous_max_trace)
     }
 
     /// The estimated position of every confirmed track.

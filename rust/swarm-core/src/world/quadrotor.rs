@@ -793,3 +793,82 @@ fn rotation_from_thrust_axis<T: Real>(b3: V3<T>) -> M3<T> {
     let b1 = b2.cross(b3);
     M3([[b1.0, b2.0, b3.0], [b1.1, b2.1, b3.1], [b1.2, b2.2, b3.2]])
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bits(pos: &[Vector3<f64>], vel: &[Vector3<f64>], att: &[Attitude]) -> Vec<u64> {
+        let mut out = Vec::new();
+        for i in 0..pos.len() {
+            let a = &att[i];
+            let vals = pos[i]
+                .iter()
+                .chain(vel[i].iter())
+                .chain(a.q.iter())
+                .chain(a.omega.iter())
+                .chain(a.rotor_speeds.iter());
+            out.extend(vals.map(|x| x.to_bits()));
+        }
+        out
+    }
+
+    /// Every lane type the CPU has, and every split of 0–17 live drones into lanes (full,
+    /// padded, 8-wide with a 4-wide remainder), gives one drone's `step`, compared as bits.
+    #[test]
+    fn every_lane_type_and_split_matches_single_drones_bit_for_bit() {
+        let m = QuadModel::new(&QuadrotorParams::px4_sih_quadx(), 0.1);
+        let wind = Vector3::new(0.1, -0.05, 0.0);
+        for n in 0..=17usize {
+            let alive: Vec<bool> = (0..n).map(|i| i % 5 != 2).collect();
+            let init = || {
+                let pos: Vec<Vector3<f64>> = (0..n)
+                    .map(|i| Vector3::new(i as f64, -0.3 * i as f64, 10.0))
+                    .collect();
+                let vel: Vec<Vector3<f64>> = (0..n)
+                    .map(|i| Vector3::new(12.0 - i as f64, 0.2, -0.1))
+                    .collect();
+                let att: Vec<Attitude> = vel.iter().map(|v| m.trim(v)).collect();
+                (pos, vel, att)
+            };
+            let cmd = |i: usize| {
+                InnerCommand::Acceleration(Vector3::new(
+                    0.5 * (i as f64).sin(),
+                    -0.3,
+                    0.2 * i as f64 - 1.0,
+                ))
+            };
+            let (mut p0, mut v0, mut a0) = init();
+            for i in (0..n).filter(|&i| alive[i]) {
+                m.step(&mut p0[i], &mut v0[i], &mut a0[i], &cmd(i), wind, 0.1);
+            }
+            let want = bits(&p0, &v0, &a0);
+            let run = |f: &dyn Fn(&mut LaneStates<'_>)| {
+                let (mut pos, mut vel, mut att) = init();
+                f(&mut LaneStates {
+                    pos: &mut pos,
+                    vel: &mut vel,
+                    att: &mut att,
+                });
+                bits(&pos, &vel, &att)
+            };
+            let live = || (0..n).filter(|&i| alive[i]);
+            let portable = run(&|s| m.step_all_lanes::<Lanes>(live(), s, &cmd, wind, 0.1));
+            assert_eq!(portable, want, "portable lanes, n = {n}");
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::is_x86_feature_detected!("avx2") {
+                    // SAFETY: AVX2 detected just above.
+                    let got = run(&|s| unsafe { m.step_all_avx2(&alive, s, &cmd, wind, 0.1) });
+                    assert_eq!(got, want, "AVX2 lanes, n = {n}");
+                }
+                if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx2")
+                {
+                    // SAFETY: AVX-512F and AVX2 detected just above.
+                    let got = run(&|s| unsafe { m.step_all_avx512(&alive, s, &cmd, wind, 0.1) });
+                    assert_eq!(got, want, "AVX-512 lanes, n = {n}");
+                }
+            }
+        }
+    }
+}
