@@ -2,7 +2,7 @@
 
 The env ids carry a version (``swarm_env/Swarm-v0``, ``swarm_v0``) that must be bumped when the
 default observation, the reward or the dynamics change (the environment's version history).
-``test_v0_episodes_match_their_fingerprint`` replays fixed episodes of both presets and
+``test_v0_episodes_match_their_fingerprint`` replays fixed episodes of the paper, random, quadrotor and field presets and
 compares observations, rewards, ends and metrics with the recorded ones; when it fails
 because of an intended change, bump the ids, add the version to the history in
 ``SwarmParallelEnv``'s docstring and re-record: ``python tests/test_versioning.py --record``.
@@ -39,6 +39,15 @@ METRICS = (
     "kf_prediction_rmse_m",
     "mean_agent_return",
 )
+# The tracker's metrics, pinned for the presets sensed by range and bearing.
+TRACKING_METRICS = (
+    "gospa_m",
+    "gospa_localisation_m",
+    "missed_targets_per_step",
+    "false_tracks_per_step",
+    "id_switches",
+)
+EPISODES = (("paper", 7), ("random", 7), ("random", 11), ("quadrotor", 7), ("field", 7))
 
 
 def _toml(path: Path) -> dict:
@@ -111,6 +120,7 @@ def _episode(scenario: str, seed: int) -> dict[str, np.ndarray]:
             state_snap[(k + 1) // SNAPSHOT_EVERY - 1] = env.state()
         k += 1
     m = env.metrics()
+    keys = METRICS + (TRACKING_METRICS if env.config.sensor.model == "range_bearing" else ())
     return {
         "steps": np.array(k),
         "rewards": rewards,
@@ -118,13 +128,13 @@ def _episode(scenario: str, seed: int) -> dict[str, np.ndarray]:
         "causes": causes,
         "obs": obs_snap,
         "state": state_snap,
-        "metrics": np.array([float(m[key]) for key in METRICS]),
+        "metrics": np.array([float(m[key]) for key in keys]),
     }
 
 
 def _fingerprint() -> dict[str, np.ndarray]:
     out = {}
-    for scenario, seed in (("paper", 7), ("random", 7), ("random", 11)):
+    for scenario, seed in EPISODES:
         for key, value in _episode(scenario, seed).items():
             out[f"{scenario}_{seed}_{key}"] = value
     return out
