@@ -17,15 +17,46 @@ pub fn assign(
     rows: usize,
     cols: usize,
     unassigned: f64,
-    mut cost: impl FnMut(usize, usize) -> Option<f64>,
+    cost: impl FnMut(usize, usize) -> Option<f64>,
 ) -> Vec<Option<usize>> {
+    let mut out = Vec::new();
+    assign_into(
+        &mut Workspace::default(),
+        rows,
+        cols,
+        unassigned,
+        cost,
+        &mut out,
+    );
+    out
+}
+
+/// [`assign`]'s buffers, kept by a caller that solves many problems.
+#[derive(Clone, Debug, Default)]
+pub struct Workspace {
+    own: Vec<Option<(usize, f64)>>,
+    taken: Vec<bool>,
+}
+
+/// [`assign`] into `out` (cleared first), with the buffers of `ws`.
+pub fn assign_into(
+    ws: &mut Workspace,
+    rows: usize,
+    cols: usize,
+    unassigned: f64,
+    mut cost: impl FnMut(usize, usize) -> Option<f64>,
+    out: &mut Vec<Option<usize>>,
+) {
+    out.clear();
     if rows == 0 {
-        return Vec::new();
+        return;
     }
     // Rows that compete for no column are independent: each takes its one column when that
     // is cheaper than staying unassigned (the usual case of well-separated tracks).
-    let mut own: Vec<Option<(usize, f64)>> = Vec::with_capacity(rows);
-    let mut taken = vec![false; cols];
+    let Workspace { own, taken } = ws;
+    own.clear();
+    taken.clear();
+    taken.resize(cols, false);
     let mut independent = true;
     'rows: for r in 0..rows {
         let mut one = None;
@@ -42,10 +73,11 @@ pub fn assign(
         own.push(one);
     }
     if independent {
-        return own
-            .into_iter()
-            .map(|o| o.and_then(|(c, x)| (x < unassigned).then_some(c)))
-            .collect();
+        out.extend(
+            own.iter()
+                .map(|o| o.and_then(|(c, x)| (x < unassigned).then_some(c))),
+        );
+        return;
     }
     let width = cols + rows;
     let q = |x: f64| (x.clamp(0.0, 1e9) * SCALE).round() as i64;
@@ -64,11 +96,12 @@ pub fn assign(
         row[cols + r] = none;
     }
     let (_, cols_of) = kuhn_munkres_min(&m);
-    cols_of
-        .into_iter()
-        .enumerate()
-        .map(|(r, c)| (c < cols && m[(r, c)] < FORBIDDEN).then_some(c))
-        .collect()
+    out.extend(
+        cols_of
+            .into_iter()
+            .enumerate()
+            .map(|(r, c)| (c < cols && m[(r, c)] < FORBIDDEN).then_some(c)),
+    );
 }
 
 #[cfg(test)]

@@ -94,6 +94,35 @@ fn converted_covariance_from(r: f64, t: Trig, sigmas: &[f64; 3]) -> Matrix3<f64>
         0.0,
         r * ce,
     );
+    let var = [
+        sigmas[0] * sigmas[0],
+        sigmas[1] * sigmas[1],
+        sigmas[2] * sigmas[2],
+    ];
+    // J·diag(σ²) is J's columns scaled; then (J D)·Jᵀ summed over the columns in order, as the
+    // dense product sums them (bit for bit the reference below, tested).
+    let jd = Matrix3::from_fn(|i, k| j[(i, k)] * var[k]);
+    let c = Matrix3::from_fn(|i, l| {
+        jd[(i, 0)] * j[(l, 0)] + jd[(i, 1)] * j[(l, 1)] + jd[(i, 2)] * j[(l, 2)]
+    });
+    (c + c.transpose()) * 0.5 + Matrix3::identity() * MIN_MEASUREMENT_VAR
+}
+
+/// [`converted_covariance`] by dense products J·diag(σ²)·Jᵀ: the reference.
+pub fn converted_covariance_dense(rbe: &[f64; 3], sigmas: &[f64; 3]) -> Matrix3<f64> {
+    let Trig { sa, ca, se, ce } = Trig::of(rbe);
+    let r = rbe[0];
+    let j = Matrix3::new(
+        ce * ca,
+        -r * ce * sa,
+        -r * se * ca,
+        ce * sa,
+        r * ce * ca,
+        -r * se * sa,
+        se,
+        0.0,
+        r * ce,
+    );
     let d = Matrix3::from_diagonal(&Vector3::new(
         sigmas[0] * sigmas[0],
         sigmas[1] * sigmas[1],
@@ -125,11 +154,8 @@ pub fn in_view(cfg: &RangeBearingConfig, rbe: &[f64; 3], yaw: f64) -> bool {
 }
 
 /// One scan of drone `drone` at `pos` heading `yaw` (rad) over the obstacles at `targets`
-/// (true positions the sensor sees, in obstacle order), appended to `out`.
-///
-/// Draws, in order: per obstacle in view one uniform (detection) and, when detected, three
-/// normals (r, α, ε errors); then the Poisson clutter count and three uniforms per clutter
-/// point. A range below 0 after noise is reflected (|r|).
+/// (true positions the sensor sees, in obstacle order), appended to `out`:
+/// [`Scanner::scan`] for one scan (many scans: build the [`Scanner`] once).
 pub fn scan(
     cfg: &RangeBearingConfig,
     drone: u32,
@@ -139,43 +165,87 @@ pub fn scan(
     rng: &mut ChaCha8Rng,
     out: &mut Vec<Detection>,
 ) {
-    let sig = cfg.sigmas();
-    for (j, t) in targets.iter().enumerate() {
-        let d = t - pos;
-        // Out of range: no angles needed (the same test as in_view's first).
-        if d.norm() > cfg.max_range_m {
-            continue;
+    Scanner::new(cfg).scan(drone, pos, yaw, targets, rng, out);
+}
+
+/// The sensor of a [`RangeBearingConfig`] with what every scan shares worked out once: the
+/// error deviations, the clutter count's distribution and the sector's half-angles.
+pub struct Scanner<'a> {
+    cfg: &'a RangeBearingConfig,
+    sig: [f64; 3],
+    /// The clutter count per scan (None: no clutter).
+    clutter: Option<Poisson<f64>>,
+    half_azimuth: f64,
+    /// sin of the half elevation (at most π/2): the clutter's sin ε is uniform in ±this.
+    sin_half_elevation: f64,
+}
+
+impl<'a> Scanner<'a> {
+    pub fn new(cfg: &'a RangeBearingConfig) -> Self {
+        Self {
+            cfg,
+            sig: cfg.sigmas(),
+            clutter: (cfg.clutter_rate > 0.0)
+                .then(|| Poisson::new(cfg.clutter_rate).ok())
+                .flatten(),
+            half_azimuth: cfg.half_azimuth_rad(),
+            sin_half_elevation: cfg
+                .half_elevation_rad()
+                .min(std::f64::consts::FRAC_PI_2)
+                .sin(),
         }
-        let rbe = spherical(&d);
-        if !in_view(cfg, &rbe, yaw) {
-            continue;
-        }
-        let u: f64 = rng.random();
-        if u >= cfg.p_detect {
-            continue;
-        }
-        let m = [
-            (rbe[0] + sig[0] * normal(rng)).abs(),
-            rbe[1] + sig[1] * normal(rng),
-            rbe[2] + sig[2] * normal(rng),
-        ];
-        out.push(detection(m, &sig, pos, drone, Some(j as u32)));
     }
-    if cfg.clutter_rate > 0.0 {
-        let n = Poisson::new(cfg.clutter_rate)
-            .map(|p| p.sample(rng))
-            .unwrap_or(0.0) as usize;
-        let (ha, he) = (cfg.half_azimuth_rad(), cfg.half_elevation_rad());
-        let s = he.min(std::f64::consts::FRAC_PI_2).sin();
-        for _ in 0..n {
-            // Uniform in the sector: r³, azimuth and sin(elevation) uniform.
-            let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
+
+    /// One scan of drone `drone` at `pos` heading `yaw` (rad) over the obstacles at
+    /// `targets` (true positions the sensor sees, in obstacle order), appended to `out`.
+    ///
+    /// Draws, in order: per obstacle in view one uniform (detection) and, when detected,
+    /// three normals (r, α, ε errors); then the Poisson clutter count and three uniforms per
+    /// clutter point. A range below 0 after noise is reflected (|r|).
+    pub fn scan(
+        &self,
+        drone: u32,
+        pos: &Vector3<f64>,
+        yaw: f64,
+        targets: &[Vector3<f64>],
+        rng: &mut ChaCha8Rng,
+        out: &mut Vec<Detection>,
+    ) {
+        let (cfg, sig) = (self.cfg, &self.sig);
+        for (j, t) in targets.iter().enumerate() {
+            let d = t - pos;
+            // Out of range: no angles needed (the same test as in_view's first).
+            if d.norm() > cfg.max_range_m {
+                continue;
+            }
+            let rbe = spherical(&d);
+            if !in_view(cfg, &rbe, yaw) {
+                continue;
+            }
+            let u: f64 = rng.random();
+            if u >= cfg.p_detect {
+                continue;
+            }
             let m = [
-                cfg.max_range_m * u1.cbrt(),
-                wrap(yaw + (2.0 * u2 - 1.0) * ha),
-                ((2.0 * u3 - 1.0) * s).asin(),
+                (rbe[0] + sig[0] * normal(rng)).abs(),
+                rbe[1] + sig[1] * normal(rng),
+                rbe[2] + sig[2] * normal(rng),
             ];
-            out.push(detection(m, &sig, pos, drone, None));
+            out.push(detection(m, sig, pos, drone, Some(j as u32)));
+        }
+        if let Some(p) = &self.clutter {
+            let n = p.sample(rng) as usize;
+            let (ha, s) = (self.half_azimuth, self.sin_half_elevation);
+            for _ in 0..n {
+                // Uniform in the sector: r³, azimuth and sin(elevation) uniform.
+                let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
+                let m = [
+                    cfg.max_range_m * u1.cbrt(),
+                    wrap(yaw + (2.0 * u2 - 1.0) * ha),
+                    ((2.0 * u3 - 1.0) * s).asin(),
+                ];
+                out.push(detection(m, sig, pos, drone, None));
+            }
         }
     }
 }
@@ -213,6 +283,33 @@ mod tests {
         }
         assert_eq!(wrap(3.0 * std::f64::consts::PI), std::f64::consts::PI);
         assert!((wrap(-0.25) + 0.25).abs() < 1e-15);
+    }
+
+    #[test]
+    fn converted_covariance_is_the_dense_products_bit_for_bit() {
+        use crate::rng::uniform;
+        let mut g = stream_rng(12, Stream::Sensor);
+        for case in 0..50_000 {
+            let rbe = [
+                uniform(&mut g, [0.0, 80.0]),
+                uniform(&mut g, [-4.0, 4.0]),
+                uniform(&mut g, [-1.6, 1.6]),
+            ];
+            let mut sig = [
+                uniform(&mut g, [0.0, 1.0]),
+                uniform(&mut g, [0.0, 0.05]),
+                uniform(&mut g, [0.0, 0.05]),
+            ];
+            if case % 10 == 0 {
+                sig[case % 3] = 0.0;
+            }
+            let (a, b) = (
+                converted_covariance(&rbe, &sig),
+                converted_covariance_dense(&rbe, &sig),
+            );
+            let bits = |m: &Matrix3<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a), bits(&b), "case {case}: {rbe:?} {sig:?}");
+        }
     }
 
     #[test]

@@ -19,9 +19,49 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{FilterConfig, Initiation, TrackerConfig};
-use crate::sensing::assign::assign;
+use crate::sensing::assign::{assign_into, Workspace};
 use crate::sensing::kalman::CvKalman;
 use crate::sensing::sensor::Detection;
+
+/// Two tracks whose positions lie farther apart than this (squared, m²) are never merged:
+/// [`Tracker::merge`]'s cheap bound before the Mahalanobis tests.
+const MERGE_DISTANCE_SQ: f64 = 100.0;
+/// Above this many tracks, [`Tracker::merge`] finds the close pairs by a sweep in x
+/// (O(m log m) for spread-out tracks) instead of visiting all m(m − 1)/2.
+const MERGE_SWEEP_ABOVE: usize = 48;
+
+/// The pairs (a, b), a < b, of `points` (position, index a or b) no farther apart than
+/// √[`MERGE_DISTANCE_SQ`], in lexicographic order, into `out`: by visiting every pair of
+/// `points` in their order (which must then be by index), or, with `sweep`, by sorting them by
+/// x and visiting only the pairs within that distance in x. Both give the same pairs.
+fn close_pairs(points: &mut [(Vector3<f64>, usize)], sweep: bool, out: &mut Vec<(usize, usize)>) {
+    out.clear();
+    if !sweep {
+        for (s, (pa, a)) in points.iter().enumerate() {
+            for (pb, b) in &points[s + 1..] {
+                if (pa - pb).norm_squared() <= MERGE_DISTANCE_SQ {
+                    out.push((*a, *b));
+                }
+            }
+        }
+        return;
+    }
+    points.sort_unstable_by(|a, b| a.0.x.total_cmp(&b.0.x));
+    for (s, (pa, a)) in points.iter().enumerate() {
+        for (pb, b) in &points[s + 1..] {
+            // ‖Δ‖² ≥ Δx² exactly (a rounded sum of non-negative terms), so a pair beyond the
+            // slab is beyond the bound.
+            let dx = pb.x - pa.x;
+            if dx * dx > MERGE_DISTANCE_SQ {
+                break;
+            }
+            if (pa - pb).norm_squared() <= MERGE_DISTANCE_SQ {
+                out.push(((*a).min(*b), (*a).max(*b)));
+            }
+        }
+    }
+    out.sort_unstable();
+}
 
 /// One track.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -74,7 +114,9 @@ impl ScanReach {
     /// computed, and the squares are summed in `norm_squared`'s order, as for ‖z − p‖².
     fn out_of_reach(&self, p: &Vector3<f64>, gate: f64, trace_p: f64) -> bool {
         // Branch-free (the signs are data-dependent): at most one term is positive, as lo ≤ hi.
-        let gap = |i: usize| (self.lo[i] - p[i]).max(0.0) + (p[i] - self.hi[i]).max(0.0);
+        // (A comparison, not `f64::max`: one `maxsd` each; a NaN difference counts as 0 in both.)
+        let pos = |x: f64| if x > 0.0 { x } else { 0.0 };
+        let gap = |i: usize| pos(self.lo[i] - p[i]) + pos(p[i] - self.hi[i]);
         Vector3::new(gap(0), gap(1), gap(2)).norm_squared() >= gate * (trace_p + self.max_trace)
     }
 }
@@ -116,6 +158,18 @@ struct Scratch {
     taken: Vec<bool>,
     rows: Vec<usize>,
     d2: Vec<Option<f64>>,
+    /// The tracks the scan's bounding box may reach (index, position m, trace of the
+    /// position covariance m²) and the trace of each measurement's covariance, m².
+    reachable: Vec<(usize, Vector3<f64>, f64)>,
+    det_trace: Vec<f64>,
+    /// The assignment's buffers and its result (the measurement of each row).
+    assignment: Workspace,
+    chosen: Vec<Option<usize>>,
+    /// [`Tracker::merge`]'s: the tracks' positions and indices sorted by x, the pairs within
+    /// [`MERGE_DISTANCE_SQ`] and the deleted tracks.
+    order: Vec<(Vector3<f64>, usize)>,
+    close: Vec<(usize, usize)>,
+    dead: Vec<bool>,
 }
 
 impl PartialEq for Scratch {
@@ -164,8 +218,22 @@ impl Tracker {
         let reach = ScanReach::of(dets);
         // Confirmed tracks first, then the tentative ones with what is left: a tentative
         // track's large velocity uncertainty must not draw a confirmed target's measurements.
+        // One test against the whole scan first: a track whose per-measurement bound (in
+        // `associate`) fails for every measurement of the scan takes no part. Neither pass
+        // moves the other's tracks, so one list serves both.
+        scratch.reachable.clear();
+        for (ti, t) in self.tracks.iter().enumerate() {
+            let p = t.filter.position();
+            let c = t.filter.covariance();
+            let trace_p = c[(0, 0)] + c[(1, 1)] + c[(2, 2)];
+            if !reach.out_of_reach(&p, cfg.gate_chi2, trace_p) {
+                scratch.reachable.push((ti, p, trace_p));
+            }
+        }
+        scratch.det_trace.clear();
+        scratch.det_trace.extend(dets.iter().map(|d| d.cov.trace()));
         for confirmed in [true, false] {
-            self.associate(cfg.gate_chi2, confirmed, dets, &reach, &mut scratch);
+            self.associate(cfg.gate_chi2, confirmed, dets, &mut scratch);
         }
         for (d, _) in dets.iter().zip(&scratch.in_gate).filter(|(_, &g)| !g) {
             if self.tracks.len() >= cfg.max_tracks {
@@ -248,14 +316,7 @@ impl Tracker {
 
     /// The assignment of the untaken `dets` to the tracks whose `confirmed` flag is
     /// `confirmed`, and the updates; marks the measurements in some gate and those taken.
-    fn associate(
-        &mut self,
-        gate: f64,
-        confirmed: bool,
-        dets: &[Detection],
-        reach: &ScanReach,
-        scratch: &mut Scratch,
-    ) {
+    fn associate(&mut self, gate: f64, confirmed: bool, dets: &[Detection], scratch: &mut Scratch) {
         // The gated distances, track-major: only tracks with a measurement in their gate
         // take part in the assignment.
         let Scratch {
@@ -263,33 +324,32 @@ impl Tracker {
             taken,
             rows,
             d2,
+            reachable,
+            det_trace,
+            assignment,
+            chosen,
+            ..
         } = scratch;
         rows.clear();
         d2.clear();
-        for (ti, t) in self.tracks.iter().enumerate() {
+        for &(ti, p, trace_p) in reachable.iter() {
+            let t = &self.tracks[ti];
             if t.confirmed != confirmed {
-                continue;
-            }
-            let p = t.filter.position();
-            let c = t.filter.covariance();
-            let trace_p = c[(0, 0)] + c[(1, 1)] + c[(2, 2)];
-            // One test against the whole scan first: a track whose bound below fails for
-            // every measurement of the scan is skipped without visiting them.
-            if reach.out_of_reach(&p, gate, trace_p) {
                 continue;
             }
             // νᵀS⁻¹ν ≥ ‖ν‖²/λ_max(S) ≥ ‖ν‖²/tr(S): most pairs are out of the gate by this
             // bound alone (exact: it never drops a pair inside the gate). A track with no
             // measurement within the bound takes no part (the usual case).
-            let near = |d: &Detection| (d.z - p).norm_squared() < gate * (trace_p + d.cov.trace());
-            let Some(first) = dets.iter().position(near) else {
+            let near =
+                |(d, tr_r): (&Detection, &f64)| (d.z - p).norm_squared() < gate * (trace_p + tr_r);
+            let Some(first) = dets.iter().zip(det_trace.iter()).position(near) else {
                 continue;
             };
             let at = d2.len();
             d2.resize(at + first, None);
             let mut any = false;
             for (di, d) in dets.iter().enumerate().skip(first) {
-                let x = if near(d) {
+                let x = if near((d, &det_trace[di])) {
                     t.filter.mahalanobis_sq(&d.z, &d.cov).filter(|&x| x < gate)
                 } else {
                     None
@@ -308,8 +368,15 @@ impl Tracker {
             }
         }
         let nz = dets.len();
-        let chosen = assign(rows.len(), nz, gate, |r, c| d2[r * nz + c]);
-        for (r, c) in chosen.into_iter().enumerate() {
+        assign_into(
+            assignment,
+            rows.len(),
+            nz,
+            gate,
+            |r, c| d2[r * nz + c],
+            chosen,
+        );
+        for (r, &c) in chosen.iter().enumerate() {
             if let Some(c) = c {
                 let t = &mut self.tracks[rows[r]];
                 t.filter.update_with_covariance(&dets[c].z, &dets[c].cov);
@@ -360,30 +427,42 @@ impl Tracker {
     /// the younger (larger id) of two tracks whose state distance is below `merge_chi2`.
     fn merge(&mut self, cfg: &TrackerConfig) {
         let m = self.tracks.len();
-        let mut dead = vec![false; m];
-        for a in 0..m {
-            for b in (a + 1)..m {
-                if dead[a] || dead[b] {
+        let Scratch {
+            dead, order, close, ..
+        } = &mut self.scratch;
+        // The pairs whose positions lie within 10 m (the only ones that can be one target),
+        // visited in the order of the all-pairs loop (a < b, lexicographic), as the deletions
+        // of earlier pairs decide later ones.
+        order.clear();
+        order.extend(
+            self.tracks
+                .iter()
+                .enumerate()
+                .map(|(i, t)| (t.filter.position(), i)),
+        );
+        close_pairs(order, m > MERGE_SWEEP_ABOVE, close);
+        if close.is_empty() {
+            return;
+        }
+        dead.clear();
+        dead.resize(m, false);
+        for &(a, b) in close.iter() {
+            if dead[a] || dead[b] {
+                continue;
+            }
+            let (ta, tb) = (&self.tracks[a], &self.tracks[b]);
+            if ta.confirmed != tb.confirmed {
+                let near = ta.filter.position_distance_sq(&tb.filter);
+                if near.is_some_and(|x| x < cfg.gate_chi2) {
+                    dead[if ta.confirmed { b } else { a }] = true;
                     continue;
                 }
-                let (ta, tb) = (&self.tracks[a], &self.tracks[b]);
-                // A cheap bound first: positions far apart cannot be one target.
-                if (ta.filter.position() - tb.filter.position()).norm_squared() > 100.0 {
-                    continue;
-                }
-                if ta.confirmed != tb.confirmed {
-                    let close = ta.filter.position_distance_sq(&tb.filter);
-                    if close.is_some_and(|x| x < cfg.gate_chi2) {
-                        dead[if ta.confirmed { b } else { a }] = true;
-                        continue;
-                    }
-                }
-                let same = ta.filter.state_distance_sq(&tb.filter);
-                if cfg.merge_chi2 > 0.0 && same.is_some_and(|x| x < cfg.merge_chi2) {
-                    let keep_a = (ta.confirmed, std::cmp::Reverse(ta.id))
-                        >= (tb.confirmed, std::cmp::Reverse(tb.id));
-                    dead[if keep_a { b } else { a }] = true;
-                }
+            }
+            let same = ta.filter.state_distance_sq(&tb.filter);
+            if cfg.merge_chi2 > 0.0 && same.is_some_and(|x| x < cfg.merge_chi2) {
+                let keep_a = (ta.confirmed, std::cmp::Reverse(ta.id))
+                    >= (tb.confirmed, std::cmp::Reverse(tb.id));
+                dead[if keep_a { b } else { a }] = true;
             }
         }
         let mut i = 0;
@@ -493,6 +572,39 @@ mod tests {
             skipped > 2_000 && kept > 2_000,
             "{skipped} skipped, {kept} kept"
         );
+    }
+
+    /// The sweep finds exactly the pairs of the all-pairs loop, in its order: random points
+    /// at several densities, points on the slab's edge (Δx = 10 m) and repeated x.
+    #[test]
+    fn close_pairs_by_sweep_match_all_pairs() {
+        use crate::rng::uniform;
+        let mut rng = stream_rng(11, Stream::Sensor);
+        let mut total = 0;
+        for case in 0..400 {
+            let n = case % 90;
+            let side = [15.0, 60.0, 400.0][case % 3];
+            let mut pts: Vec<(Vector3<f64>, usize)> = (0..n)
+                .map(|i| {
+                    let mut p = Vector3::from_fn(|_, _| uniform(&mut rng, [-side, side]));
+                    if i % 7 == 3 && i > 0 {
+                        p.x = [p.x + 10.0, p.x - 10.0, p.x][i % 3];
+                    }
+                    (p, i)
+                })
+                .collect();
+            for i in (1..n).step_by(5) {
+                pts[i].0.x = pts[i - 1].0.x + 10.0;
+                pts[i].0.y = pts[i - 1].0.y;
+                pts[i].0.z = pts[i - 1].0.z;
+            }
+            let (mut all, mut swept) = (Vec::new(), Vec::new());
+            close_pairs(&mut pts.clone(), false, &mut all);
+            close_pairs(&mut pts, true, &mut swept);
+            assert_eq!(all, swept, "case {case}");
+            total += all.len();
+        }
+        assert!(total > 1_000, "{total} close pairs");
     }
 
     fn run(

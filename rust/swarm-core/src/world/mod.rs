@@ -210,7 +210,7 @@ impl World {
         let targets: Vec<Vector3<f64>> = (0..m).map(|j| self.sensed_position(j)).collect();
         self.scan.clear();
         let (cfg, filt, ts, k) = (&self.cfg.tracker, &self.cfg.filter, self.cfg.ts, self.k);
-        let rb = &self.cfg.sensor.range_bearing;
+        let scanner = sensor::Scanner::new(&self.cfg.sensor.range_bearing);
         for i in 0..self.n_drones() {
             if !self.alive[i] {
                 continue;
@@ -223,8 +223,7 @@ impl World {
             }
             let from = self.scan.len();
             let yaw = self.heading(i);
-            sensor::scan(
-                rb,
+            scanner.scan(
                 i as u32,
                 &self.pos[i],
                 yaw,
