@@ -165,6 +165,8 @@ struct Scratch {
     /// The assignment's buffers and its result (the measurement of each row).
     assignment: Workspace,
     chosen: Vec<Option<usize>>,
+    /// The measurements of the scan in no track's gate.
+    fresh: Vec<usize>,
     /// [`Tracker::merge`]'s: the tracks' positions and indices sorted by x, the pairs within
     /// [`MERGE_DISTANCE_SQ`] and the deleted tracks.
     order: Vec<(Vector3<f64>, usize)>,
@@ -210,7 +212,7 @@ impl Tracker {
         if dets.is_empty() {
             return;
         }
-        let mut scratch = std::mem::take(&mut self.scratch);
+        let scratch = &mut self.scratch;
         scratch.in_gate.clear();
         scratch.in_gate.resize(dets.len(), false);
         scratch.taken.clear();
@@ -233,9 +235,14 @@ impl Tracker {
         scratch.det_trace.clear();
         scratch.det_trace.extend(dets.iter().map(|d| d.cov.trace()));
         for confirmed in [true, false] {
-            self.associate(cfg.gate_chi2, confirmed, dets, &mut scratch);
+            associate(&mut self.tracks, cfg.gate_chi2, confirmed, dets, scratch);
         }
-        for (d, _) in dets.iter().zip(&scratch.in_gate).filter(|(_, &g)| !g) {
+        // The measurements in no gate start tracks (a buffer of its own, as starting one
+        // needs the whole tracker).
+        let mut fresh = std::mem::take(&mut scratch.fresh);
+        fresh.clear();
+        fresh.extend((0..dets.len()).filter(|&i| !scratch.in_gate[i]));
+        for d in fresh.iter().map(|&i| &dets[i]) {
             if self.tracks.len() >= cfg.max_tracks {
                 break;
             }
@@ -273,7 +280,7 @@ impl Tracker {
                 },
             }
         }
-        self.scratch = scratch;
+        self.scratch.fresh = fresh;
     }
 
     /// A tentative track with filter `filter`, hit in this step, with `earlier_hits` hits
@@ -312,78 +319,6 @@ impl Tracker {
             }
         }
         best.map(|(_, i)| i)
-    }
-
-    /// The assignment of the untaken `dets` to the tracks whose `confirmed` flag is
-    /// `confirmed`, and the updates; marks the measurements in some gate and those taken.
-    fn associate(&mut self, gate: f64, confirmed: bool, dets: &[Detection], scratch: &mut Scratch) {
-        // The gated distances, track-major: only tracks with a measurement in their gate
-        // take part in the assignment.
-        let Scratch {
-            in_gate,
-            taken,
-            rows,
-            d2,
-            reachable,
-            det_trace,
-            assignment,
-            chosen,
-            ..
-        } = scratch;
-        rows.clear();
-        d2.clear();
-        for &(ti, p, trace_p) in reachable.iter() {
-            let t = &self.tracks[ti];
-            if t.confirmed != confirmed {
-                continue;
-            }
-            // νᵀS⁻¹ν ≥ ‖ν‖²/λ_max(S) ≥ ‖ν‖²/tr(S): most pairs are out of the gate by this
-            // bound alone (exact: it never drops a pair inside the gate). A track with no
-            // measurement within the bound takes no part (the usual case).
-            let near =
-                |(d, tr_r): (&Detection, &f64)| (d.z - p).norm_squared() < gate * (trace_p + tr_r);
-            let Some(first) = dets.iter().zip(det_trace.iter()).position(near) else {
-                continue;
-            };
-            let at = d2.len();
-            d2.resize(at + first, None);
-            let mut any = false;
-            for (di, d) in dets.iter().enumerate().skip(first) {
-                let x = if near((d, &det_trace[di])) {
-                    t.filter.mahalanobis_sq(&d.z, &d.cov).filter(|&x| x < gate)
-                } else {
-                    None
-                };
-                if x.is_some() {
-                    in_gate[di] = true;
-                }
-                let x = x.filter(|_| !taken[di]);
-                any |= x.is_some();
-                d2.push(x);
-            }
-            if any {
-                rows.push(ti);
-            } else {
-                d2.truncate(at);
-            }
-        }
-        let nz = dets.len();
-        assign_into(
-            assignment,
-            rows.len(),
-            nz,
-            gate,
-            |r, c| d2[r * nz + c],
-            chosen,
-        );
-        for (r, &c) in chosen.iter().enumerate() {
-            if let Some(c) = c {
-                let t = &mut self.tracks[rows[r]];
-                t.filter.update_with_covariance(&dets[c].z, &dets[c].cov);
-                t.hit_now = true;
-                taken[c] = true;
-            }
-        }
     }
 
     /// Books the hits of step `k`: confirmation, deletion and merging (module doc); of the
@@ -501,6 +436,84 @@ impl Tracker {
     /// The estimated position of every confirmed track.
     pub fn confirmed_positions(&self) -> Vec<Vector3<f64>> {
         self.confirmed().map(|t| t.filter.position()).collect()
+    }
+}
+
+/// The assignment of the untaken `dets` to the tracks whose `confirmed` flag is
+/// `confirmed`, and the updates; marks the measurements in some gate and those taken.
+fn associate(
+    tracks: &mut [Track],
+    gate: f64,
+    confirmed: bool,
+    dets: &[Detection],
+    scratch: &mut Scratch,
+) {
+    // The gated distances, track-major: only tracks with a measurement in their gate
+    // take part in the assignment.
+    let Scratch {
+        in_gate,
+        taken,
+        rows,
+        d2,
+        reachable,
+        det_trace,
+        assignment,
+        chosen,
+        ..
+    } = scratch;
+    rows.clear();
+    d2.clear();
+    for &(ti, p, trace_p) in reachable.iter() {
+        let t = &tracks[ti];
+        if t.confirmed != confirmed {
+            continue;
+        }
+        // νᵀS⁻¹ν ≥ ‖ν‖²/λ_max(S) ≥ ‖ν‖²/tr(S): most pairs are out of the gate by this
+        // bound alone (exact: it never drops a pair inside the gate). A track with no
+        // measurement within the bound takes no part (the usual case).
+        let near =
+            |(d, tr_r): (&Detection, &f64)| (d.z - p).norm_squared() < gate * (trace_p + tr_r);
+        let Some(first) = dets.iter().zip(det_trace.iter()).position(near) else {
+            continue;
+        };
+        let at = d2.len();
+        d2.resize(at + first, None);
+        let mut any = false;
+        for (di, d) in dets.iter().enumerate().skip(first) {
+            let x = if near((d, &det_trace[di])) {
+                t.filter.mahalanobis_sq(&d.z, &d.cov).filter(|&x| x < gate)
+            } else {
+                None
+            };
+            if x.is_some() {
+                in_gate[di] = true;
+            }
+            let x = x.filter(|_| !taken[di]);
+            any |= x.is_some();
+            d2.push(x);
+        }
+        if any {
+            rows.push(ti);
+        } else {
+            d2.truncate(at);
+        }
+    }
+    let nz = dets.len();
+    assign_into(
+        assignment,
+        rows.len(),
+        nz,
+        gate,
+        |r, c| d2[r * nz + c],
+        chosen,
+    );
+    for (r, &c) in chosen.iter().enumerate() {
+        if let Some(c) = c {
+            let t = &mut tracks[rows[r]];
+            t.filter.update_with_covariance(&dets[c].z, &dets[c].cov);
+            t.hit_now = true;
+            taken[c] = true;
+        }
     }
 }
 
