@@ -83,17 +83,23 @@ def field_speed_table() -> list[str]:
     def us(model: str) -> str:
         return f"{core[12, model]:.2f} / {core[1200, model]:.2f} µs"
 
-    ratio = instructions["range_bearing"] / instructions["position"]
+    def ratio(model: str) -> str:
+        return f"{instructions[model] / instructions['position']:.2f}×"
+
+    two = "range_bearing_two_point"
     return [
-        "| figure | position fixes | range–bearing + tracker |",
-        "|---|---|---|",
+        "| figure | position fixes | range–bearing + tracker | the same, two-point initiation |",
+        "|---|---|---|---|",
         f"| `random`, 1 world × 12 drones (engine `step_into`) | {m(rate[1, 'random'])} agent-steps/s "
-        f"| {m(rate[1, 'random+range_bearing'])} |",
-        f"| `random`, 256 worlds × 12 drones | {m(rate[256, 'random'])} | {m(rate[256, 'random+range_bearing'])} |",
+        f"| {m(rate[1, 'random+range_bearing'])} | {m(rate[1, 'random+' + two])} |",
+        f"| `random`, 256 worlds × 12 drones | {m(rate[256, 'random'])} | {m(rate[256, 'random+range_bearing'])} "
+        f"| {m(rate[256, 'random+' + two])} |",
         "| `quadrotor` vs `field` (which adds `hard`'s wind, dropouts and delay), 256 worlds × 12 drones "
-        f"| {m(rate[256, 'quadrotor'])} | {m(rate[256, 'field'])} |",
-        f"| instructions per 12-drone step, `random` (callgrind) | {k('position')} | {k('range_bearing')} ({ratio:.2f}×) |",
-        f"| core step per drone, 12 / 1,200 drones (one thread) | {us('position')} | {us('range_bearing')} |",
+        f"| {m(rate[256, 'quadrotor'])} | {m(rate[256, 'field'])} | – |",
+        f"| instructions per 12-drone step, `random` (callgrind) | {k('position')} "
+        f"| {k('range_bearing')} ({ratio('range_bearing')}) | {k(two)} ({ratio(two)}) |",
+        f"| core step per drone, 12 / 1,200 drones (one thread) | {us('position')} | {us('range_bearing')} "
+        f"| {us(two)} |",
         "",
         "*Rendered from [`docs/results/field/bench.txt`](docs/results/field/bench.txt).*",
     ]
