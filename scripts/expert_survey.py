@@ -27,13 +27,12 @@ import numpy as np
 import swarm_env
 from swarm_env import _core
 from swarm_env.expert import expert_config, run_expert_episode
-from swarm_env.protocol import wilson
+from swarm_env.protocol import TUNING_SEEDS, wilson
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import hard_study  # the contact classification and the avoidability LP
 
 ROOT = Path(__file__).resolve().parent.parent
-TUNING = (2_000_000, 3_000_000)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -48,9 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error(f"--episodes must be ≥ 1, got {args.episodes}")
-    if not (TUNING[0] <= args.seed and args.seed + args.episodes <= TUNING[1]):
+    if not (TUNING_SEEDS.start <= args.seed and args.seed + args.episodes <= TUNING_SEEDS.stop):
         ap.error(
-            f"--seed/--episodes must stay in the tuning seeds {TUNING[0]:,}–{TUNING[1] - 1:,}, "
+            f"--seed/--episodes must stay in the tuning seeds {TUNING_SEEDS.start:,}–{TUNING_SEEDS.stop - 1:,}, "
             f"got {args.seed:,}–{args.seed + args.episodes - 1:,}"
         )
     cfg = swarm_env.make_config(args.scenario)

@@ -29,9 +29,9 @@ import swarm_env
 from swarm_env import _core
 from swarm_env.config import ScenarioConfig
 from swarm_env.expert import expert_config
+from swarm_env.protocol import TUNING_SEEDS
 
 ROOT = Path(__file__).resolve().parent.parent
-TUNING = (2_000_000, 3_000_000)
 INITIATIONS = ("single_point", "two_point")
 
 
@@ -105,8 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.episodes < 1 or args.rounds < 1 or args.steps < 1:
         ap.error("--episodes, --rounds and --steps must be ≥ 1")
-    if not (TUNING[0] <= args.seed and args.seed + args.episodes <= TUNING[1]):
-        ap.error(f"--seed/--episodes must stay in the tuning seeds {TUNING[0]:,}–{TUNING[1] - 1:,}")
+    if not (TUNING_SEEDS.start <= args.seed and args.seed + args.episodes <= TUNING_SEEDS.stop):
+        ap.error(f"--seed/--episodes must stay in the tuning seeds {TUNING_SEEDS.start:,}–{TUNING_SEEDS.stop - 1:,}")
     summary = {
         "command": "python scripts/initiation_study.py " + " ".join(sys.argv[1:] if argv is None else argv),
         "seeds": [args.seed, args.seed + args.episodes - 1],

@@ -32,6 +32,9 @@ from typing import Any
 EVAL_SEED_BASE = 1_000_000
 #: First seed of validation and tuning (read freely while designing).
 TUNE_SEED_BASE = 2_000_000
+#: The tuning seeds the design studies (``scripts/expert_survey.py``,
+#: ``scripts/initiation_study.py``) accept; 3 000 000 and up hold held-out sets.
+TUNING_SEEDS = range(TUNE_SEED_BASE, 3_000_000)
 #: First seed of the sealed evaluation set of the expert's tables (evaluated once, never read while designing).
 SEALED_SEED_BASE = 9_000_000
 #: Training seed ``t`` keys its worlds with ``t · TRAIN_SEED_STRIDE + e``.

@@ -21,6 +21,12 @@ def test_training_worlds_never_reach_the_evaluation_seeds():
         protocol.train_world_seeds(1.5, 1)
 
 
+def test_the_tuning_seeds_lie_between_the_evaluation_and_the_sealed_seeds():
+    t = protocol.TUNING_SEEDS
+    assert t.start == protocol.TUNE_SEED_BASE > protocol.EVAL_SEED_BASE + 999_999
+    assert t.stop <= protocol.SEALED_SEED_BASE and t.step == 1
+
+
 def test_seed_ranges_and_disjointness_check():
     assert protocol.seed_ranges([5, 1, 2, 3, 9, 10]) == [[1, 3], [5, 5], [9, 10]]
     meta = {"train_world_seeds": [[0, 15], [100, 100]]}
