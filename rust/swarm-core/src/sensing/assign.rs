@@ -135,6 +135,7 @@ mod tests {
         // Dense matrices go through Kuhn–Munkres; sparse ones mostly through the
         // independent-rows shortcut (counted: both paths must be exercised).
         let mut shortcut = 0;
+        let (mut ws, mut reused) = (Workspace::default(), vec![Some(7); 3]);
         for i in 0..600 {
             let allowed = if i % 2 == 0 { 3.0 } else { 0.9 };
             let rows = (uniform(&mut g, [0.0, 5.0]) as usize).min(4);
@@ -151,6 +152,9 @@ mod tests {
                 })
                 .collect();
             let a = assign(rows, cols, none, |r, j| c[r][j]);
+            // One workspace and output kept across problems of every size: the same answers.
+            assign_into(&mut ws, rows, cols, none, |r, j| c[r][j], &mut reused);
+            assert_eq!(a, reused, "case {i}: a reused workspace");
             let independent = (0..cols)
                 .all(|j| c.iter().filter(|row| row[j].is_some()).count() <= 1)
                 && c.iter()

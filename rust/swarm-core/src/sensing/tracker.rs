@@ -588,28 +588,35 @@ mod tests {
     }
 
     /// The sweep finds exactly the pairs of the all-pairs loop, in its order: random points
-    /// at several densities, points on the slab's edge (Δx = 10 m) and repeated x.
+    /// at several densities, pairs exactly 10 m apart in x (the slab's edge), repeated x and
+    /// repeated points, and non-finite coordinates (which pair with nothing in either).
     #[test]
     fn close_pairs_by_sweep_match_all_pairs() {
         use crate::rng::uniform;
         let mut rng = stream_rng(11, Stream::Sensor);
-        let mut total = 0;
-        for case in 0..400 {
+        let (mut total, mut odd) = (0, 0);
+        for case in 0..600 {
             let n = case % 90;
             let side = [15.0, 60.0, 400.0][case % 3];
             let mut pts: Vec<(Vector3<f64>, usize)> = (0..n)
-                .map(|i| {
-                    let mut p = Vector3::from_fn(|_, _| uniform(&mut rng, [-side, side]));
-                    if i % 7 == 3 && i > 0 {
-                        p.x = [p.x + 10.0, p.x - 10.0, p.x][i % 3];
-                    }
-                    (p, i)
-                })
+                .map(|i| (Vector3::from_fn(|_, _| uniform(&mut rng, [-side, side])), i))
                 .collect();
-            for i in (1..n).step_by(5) {
-                pts[i].0.x = pts[i - 1].0.x + 10.0;
-                pts[i].0.y = pts[i - 1].0.y;
-                pts[i].0.z = pts[i - 1].0.z;
+            for i in 1..n {
+                let prev = pts[i - 1].0;
+                match (i + case) % 9 {
+                    // 10 m further in x only: on the bound.
+                    0 => pts[i].0 = prev + Vector3::new(10.0, 0.0, 0.0),
+                    // the same x
+                    1 => pts[i].0.x = prev.x,
+                    // the same point
+                    2 => pts[i].0 = prev,
+                    // non-finite coordinates, some cases only
+                    3 if case % 4 == 0 => {
+                        pts[i].0[i % 3] = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][i % 3];
+                        odd += 1;
+                    }
+                    _ => {}
+                }
             }
             let (mut all, mut swept) = (Vec::new(), Vec::new());
             close_pairs(&mut pts.clone(), false, &mut all);
@@ -617,7 +624,10 @@ mod tests {
             assert_eq!(all, swept, "case {case}");
             total += all.len();
         }
-        assert!(total > 1_000, "{total} close pairs");
+        assert!(
+            total > 2_000 && odd > 100,
+            "{total} close pairs, {odd} odd points"
+        );
     }
 
     fn run(
