@@ -81,9 +81,10 @@ pub fn converted_covariance(rbe: &[f64; 3], sigmas: &[f64; 3]) -> Matrix3<f64> {
     converted_covariance_from(rbe[0], Trig::of(rbe), sigmas)
 }
 
-fn converted_covariance_from(r: f64, t: Trig, sigmas: &[f64; 3]) -> Matrix3<f64> {
+/// J = ∂d/∂(r, α, ε) at range `r` and direction `t`.
+fn jacobian(r: f64, t: Trig) -> Matrix3<f64> {
     let Trig { sa, ca, se, ce } = t;
-    let j = Matrix3::new(
+    Matrix3::new(
         ce * ca,
         -r * ce * sa,
         -r * se * ca,
@@ -93,12 +94,17 @@ fn converted_covariance_from(r: f64, t: Trig, sigmas: &[f64; 3]) -> Matrix3<f64>
         se,
         0.0,
         r * ce,
-    );
-    let var = [
-        sigmas[0] * sigmas[0],
-        sigmas[1] * sigmas[1],
-        sigmas[2] * sigmas[2],
-    ];
+    )
+}
+
+/// (σ_r², σ_α², σ_ε²).
+fn variances(sigmas: &[f64; 3]) -> [f64; 3] {
+    sigmas.map(|s| s * s)
+}
+
+fn converted_covariance_from(r: f64, t: Trig, sigmas: &[f64; 3]) -> Matrix3<f64> {
+    let j = jacobian(r, t);
+    let var = variances(sigmas);
     // J·diag(σ²) is J's columns scaled; then (J D)·Jᵀ summed over the columns in order, as the
     // dense product sums them (bit for bit the reference below, tested).
     let jd = Matrix3::from_fn(|i, k| j[(i, k)] * var[k]);
@@ -110,24 +116,8 @@ fn converted_covariance_from(r: f64, t: Trig, sigmas: &[f64; 3]) -> Matrix3<f64>
 
 /// [`converted_covariance`] by dense products J·diag(σ²)·Jᵀ: the reference.
 pub fn converted_covariance_dense(rbe: &[f64; 3], sigmas: &[f64; 3]) -> Matrix3<f64> {
-    let Trig { sa, ca, se, ce } = Trig::of(rbe);
-    let r = rbe[0];
-    let j = Matrix3::new(
-        ce * ca,
-        -r * ce * sa,
-        -r * se * ca,
-        ce * sa,
-        r * ce * ca,
-        -r * se * sa,
-        se,
-        0.0,
-        r * ce,
-    );
-    let d = Matrix3::from_diagonal(&Vector3::new(
-        sigmas[0] * sigmas[0],
-        sigmas[1] * sigmas[1],
-        sigmas[2] * sigmas[2],
-    ));
+    let j = jacobian(rbe[0], Trig::of(rbe));
+    let d = Matrix3::from_diagonal(&Vector3::from(variances(sigmas)));
     let c = j * d * j.transpose();
     (c + c.transpose()) * 0.5 + Matrix3::identity() * MIN_MEASUREMENT_VAR
 }
