@@ -5,6 +5,7 @@ classified and checked for avoidability (``hard_study.contacts_with_escapes``).
 
     python scripts/expert_survey.py --scenario quadrotor --seed 2110000 --episodes 20000
     python scripts/expert_survey.py --scenario field --seed 2210000 --episodes 10000
+    python scripts/expert_survey.py --scenario quadrotor --seed 2400000 --episodes 100000 --shield off
 
 Writes ``docs/results/<scenario>/survey_<seed>_<episodes>.json``: the colliding episodes with
 their Wilson interval, the mean formation RMS and minimum obstacle distance, and one record
@@ -17,6 +18,7 @@ accepted: held-out ranges are evaluated once, by the scripts that report them.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -42,7 +44,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, required=True, help="first tuning seed")
     ap.add_argument("--episodes", type=int, default=10_000)
     ap.add_argument(
-        "--out", default=None, help="output JSON (default docs/results/<scenario>/survey_<seed>_<episodes>.json)"
+        "--shield",
+        default="default",
+        choices=["default", "off", "escape"],
+        help="the expert's quadrotor shield stage: the policy's own (default), none (off), or the "
+        "policy's with escape_search on (escape)",
+    )
+    ap.add_argument(
+        "--out",
+        default=None,
+        help="output JSON (default docs/results/<scenario>/survey_<seed>_<episodes>[_<shield>].json)",
     )
     args = ap.parse_args(argv)
     if args.episodes < 1:
@@ -53,15 +64,24 @@ def main(argv: list[str] | None = None) -> int:
             f"got {args.seed:,}–{args.seed + args.episodes - 1:,}"
         )
     cfg = swarm_env.make_config(args.scenario)
+    expert = expert_config(args.policy)
+    if args.shield == "off":
+        expert = dataclasses.replace(expert, quadrotor_shield=None)
+    elif args.shield == "escape":
+        if expert.quadrotor_shield is None:
+            ap.error(f"--shield escape: the {args.policy} policy has no quadrotor shield stage")
+        expert = dataclasses.replace(
+            expert, quadrotor_shield=dataclasses.replace(expert.quadrotor_shield, escape_search=True)
+        )
     seeds = list(range(args.seed, args.seed + args.episodes))
     t0 = time.perf_counter()
-    ms = _core.evaluate_expert(cfg.to_json(), expert_config(args.policy).to_json(), seeds)
+    ms = _core.evaluate_expert(cfg.to_json(), expert.to_json(), seeds)
     wall = time.perf_counter() - t0
     colliding = [s for s, m in zip(seeds, ms) if m["collisions"] > 0]
     lo, hi = wilson(len(colliding), len(seeds))
     contacts = []
     for seed in colliding:
-        m, tr = run_expert_episode(cfg, args.policy, seed=seed, record=True)
+        m, tr = run_expert_episode(cfg, expert, seed=seed, record=True)
         assert tr is not None
         for c in hard_study.contacts_with_escapes(m, tr, cfg):
             c["seed"] = seed
@@ -73,12 +93,17 @@ def main(argv: list[str] | None = None) -> int:
     out = (
         Path(args.out)
         if args.out
-        else ROOT / "docs" / "results" / args.scenario / f"survey_{args.seed}_{args.episodes}.json"
+        else ROOT
+        / "docs"
+        / "results"
+        / args.scenario
+        / f"survey_{args.seed}_{args.episodes}{'' if args.shield == 'default' else '_shield_' + args.shield}.json"
     )
     summary = {
         "command": "python scripts/expert_survey.py " + " ".join(sys.argv[1:] if argv is None else argv),
         "scenario": args.scenario,
         "policy": args.policy,
+        "quadrotor_shield": dataclasses.asdict(expert.quadrotor_shield) if expert.quadrotor_shield else None,
         "seeds": [seeds[0], seeds[-1]],
         "episodes": len(seeds),
         "colliding_episodes": len(colliding),

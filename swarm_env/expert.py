@@ -28,6 +28,7 @@ import numpy as np
 
 from swarm_env import _core
 from swarm_env.config import ScenarioConfig, _coerce, make_config
+from swarm_env.shield import ShieldConfig
 
 VARIANTS = ("paper", "adaptive")
 ABLATIONS = ("none", "no_prediction", "no_pso", "repulsion_only")
@@ -193,6 +194,14 @@ class ExpertConfig:
     quadrotor_r: float = 1.0
     """On a quadrotor scenario: the MPC's effort weight R in place of ``r`` (smoother commands,
     which the attitude loop can follow). Unused on the point mass."""
+    quadrotor_shield: ShieldConfig | None = field(
+        default_factory=lambda: ShieldConfig(horizon_steps=15, actuator_lag_s=0.15)
+    )
+    """On a quadrotor scenario: a :class:`~swarm_env.shield.SafetyShield` as the controller's last
+    stage, so each drone's command keeps its predicted distance to every obstacle estimate and
+    neighbour above the shield's margins over its look-ahead, the flight controller's lag
+    modelled by the shield's ``actuator_lag_s`` (a dict is taken as ``ShieldConfig`` fields;
+    None = off). Unused on the point mass."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -207,6 +216,12 @@ class ExpertConfig:
             )
         if not isinstance(self.pso, PsoConfig):
             raise TypeError(f"expert.pso must be a PsoConfig, got {self.pso!r}")
+        if isinstance(self.quadrotor_shield, dict):
+            object.__setattr__(self, "quadrotor_shield", ShieldConfig(**self.quadrotor_shield))
+        if not (self.quadrotor_shield is None or isinstance(self.quadrotor_shield, ShieldConfig)):
+            raise TypeError(
+                f"expert.quadrotor_shield must be a ShieldConfig, a dict or None, got {self.quadrotor_shield!r}"
+            )
         _coerce(self, "expert.")
         object.__setattr__(self, "shift_bounds_z_m", _pair("expert.shift_bounds_z_m", self.shift_bounds_z_m))
         _core.validate_expert_config(self.to_json())
@@ -240,6 +255,7 @@ PAPER_FIELDS: dict[str, Any] = {
     "clamp_repulsion_to_spacing": False,
     "quadrotor_lag_s": 0.0,
     "quadrotor_r": 0.1,
+    "quadrotor_shield": None,
 }
 """The paper variant's fields that differ from the defaults (:meth:`ExpertConfig.paper`)."""
 
@@ -260,6 +276,7 @@ ISSUE8_OFF: dict[str, Any] = {
     "clamp_repulsion_to_spacing": False,
     "quadrotor_lag_s": 0.0,
     "quadrotor_r": 0.1,
+    "quadrotor_shield": None,
 }
 """The "off" values of the adaptive variant's robustness fields: :meth:`ExpertConfig.adaptive_legacy`."""
 

@@ -62,6 +62,16 @@ class ShieldConfig:
     """ρ, cost per metre of constraint violation, in units of ‖Δa‖² (exact penalty)."""
     max_rounds: int = 3
     """QP solves per drone and step at most (each further solve adds the pairs the last one violates)."""
+    actuator_lag_s: float = 0.0
+    """τ of a first-order lag from the command to the achieved acceleration, s (0: the point mass,
+    which applies a command at once). With τ > 0 the look-ahead starts from the acceleration the
+    drone achieved in the last step and approaches the held command as e^(−t/τ): a quadrotor's
+    flight controller must first turn its thrust axis."""
+    escape_search: bool = False
+    """When no action keeps every barrier on the proposal's side (the QP stays infeasible), also
+    solve with each obstacle's barrier turned to pass it on each side in turn (±x, ±y, ±z, across
+    the relative velocity) and keep the action whose predicted path enters the balls least
+    (False: the proposal's side only)."""
 
     def __post_init__(self) -> None:
         _coerce(self, "shield.")  # bool fields too (shield.neighbors)

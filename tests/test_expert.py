@@ -146,6 +146,9 @@ def test_forced_solver_failure_applies_zero_and_counts():
         (lambda: ExpertConfig(manoeuvre_margin_gain=20.0), "expert.manoeuvre_margin_gain"),
         (lambda: ExpertConfig(manoeuvre_margin_max_m=0.0), "expert.manoeuvre_margin_max_m"),
         (lambda: ExpertConfig(pso_decomposition="clusters"), "expert.pso_decomposition"),
+        (lambda: ExpertConfig(quadrotor_shield="on"), "expert.quadrotor_shield"),
+        (lambda: ExpertConfig(quadrotor_shield={"horizon_steps": 1}), "shield.horizon_steps"),
+        (lambda: ExpertConfig(quadrotor_shield={"actuator_lag_s": -0.1}), "shield.actuator_lag_s"),
         (lambda: swarm_env.expert.expert_config("telepathy"), "policy"),
     ],
 )
@@ -169,6 +172,25 @@ def test_expert_defaults_match_rust():
     )
     for name, cfg in presets:
         assert json.loads(cfg.to_json()) == json.loads(_core.expert_preset_json(name))
+
+
+def test_the_quadrotor_shield_is_a_shield_config_and_only_the_adaptive_variant_has_one():
+    from swarm_env.shield import ShieldConfig
+
+    assert ExpertConfig.paper().quadrotor_shield is None
+    assert ExpertConfig.adaptive_legacy().quadrotor_shield is None
+    sh = ExpertConfig().quadrotor_shield
+    assert isinstance(sh, ShieldConfig) and sh.actuator_lag_s > 0
+    # A dict is taken as ShieldConfig fields; None switches the stage off.
+    cfg = ExpertConfig(quadrotor_shield={"horizon_steps": 12, "actuator_lag_s": 0.1})
+    assert cfg.quadrotor_shield == ShieldConfig(horizon_steps=12, actuator_lag_s=0.1)
+    assert json.loads(ExpertConfig(quadrotor_shield=None).to_json())["quadrotor_shield"] is None
+    # Nothing changes on the point mass (the quadrotor's case is in the Rust tests,
+    # rust/swarm-core/tests/expert_quadrotor.rs).
+    _, tr_on = run_expert_episode("random", "pso-mpc", seed=3, record=True)
+    _, tr_off = run_expert_episode("random", ExpertConfig(quadrotor_shield=None), seed=3, record=True)
+    np.testing.assert_array_equal(tr_on["drones"], tr_off["drones"])
+    np.testing.assert_array_equal(tr_on["accel"], tr_off["accel"])
 
 
 def test_adaptive_legacy_is_the_expert_before_issue_8():

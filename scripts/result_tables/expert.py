@@ -15,10 +15,10 @@ EXPERT_ROWS = (
     ("random", "pso-mpc-paper", "expert/sealed/random_pso-mpc-paper.json"),
     ("hard", "pso-mpc", "expert/sealed/hard_pso-mpc.json"),
     ("hard", "pso-mpc-paper", "expert/sealed/hard_pso-mpc-paper.json"),
-    ("quadrotor", "pso-mpc", "quadrotor/heldout/eval_pso-mpc_quadrotor_1000ep_seed7000000.json"),
-    ("quadrotor", "pso-mpc-paper", "quadrotor/heldout/eval_pso-mpc-paper_quadrotor_1000ep_seed7000000.json"),
-    ("field", "pso-mpc", "field/heldout/range_bearing_pso-mpc.json"),
-    ("field", "pso-mpc-paper", "field/heldout/range_bearing_pso-mpc-paper.json"),
+    ("quadrotor", "pso-mpc", "quadrotor/heldout_10000000/eval_pso-mpc_quadrotor_1000ep_seed10000000.json"),
+    ("quadrotor", "pso-mpc-paper", "quadrotor/heldout_10000000/eval_pso-mpc-paper_quadrotor_1000ep_seed10000000.json"),
+    ("field", "pso-mpc", "field/heldout_11000000/range_bearing_pso-mpc.json"),
+    ("field", "pso-mpc-paper", "field/heldout_11000000/range_bearing_pso-mpc-paper.json"),
 )
 
 

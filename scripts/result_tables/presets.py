@@ -11,14 +11,14 @@ from typing import Any
 from ._common import RESULTS, colliding, load, pct, script, wilson
 
 
-def field_table() -> list[str]:
+def field_table(directory: str = "heldout_11000000") -> list[str]:
     field_eval = script("field_eval")
-    lines = list(field_eval.table_rows(RESULTS / "field" / "heldout"))
-    lines += ["", "*Rendered from [`docs/results/field/heldout/`](docs/results/field/heldout/).*"]
+    lines = list(field_eval.table_rows(RESULTS / "field" / directory))
+    lines += ["", f"*Rendered from [`docs/results/field/{directory}/`](docs/results/field/{directory}/).*"]
     return lines
 
 
-def quadrotor_table() -> list[str]:
+def quadrotor_table(directory: str = "heldout_10000000", seed: int = 10_000_000) -> list[str]:
     lines = [
         "| expert | dynamics | colliding episodes (95 % Wilson) | min obstacle distance, continuous (m) "
         "| min inter-drone distance (m) | formation RMS (m) |",
@@ -26,7 +26,7 @@ def quadrotor_table() -> list[str]:
     ]
     for policy in ("pso-mpc", "pso-mpc-paper"):
         for dynamics, scenario in (("quadrotor", "quadrotor"), ("point mass", "random")):
-            s = load(f"quadrotor/heldout/eval_{policy}_{scenario}_1000ep_seed7000000.json")
+            s = load(f"quadrotor/{directory}/eval_{policy}_{scenario}_1000ep_seed{seed}.json")
             k, n = colliding(s), int(s["episodes"])
             lo, hi = wilson(k, n)
 
@@ -38,7 +38,7 @@ def quadrotor_table() -> list[str]:
                 f"| {ms('min_obstacle_distance_continuous_m')} | {ms('min_interdrone_distance_m')} "
                 f"| {ms('formation_rms_m')} |"
             )
-    lines += ["", "*Rendered from [`docs/results/quadrotor/heldout/`](docs/results/quadrotor/heldout/).*"]
+    lines += ["", f"*Rendered from [`docs/results/quadrotor/{directory}/`](docs/results/quadrotor/{directory}/).*"]
     return lines
 
 
@@ -182,7 +182,9 @@ def quadrotor_speed_table() -> list[str]:
 
 TABLES: dict[str, Callable[[], list[str]]] = {
     "field-heldout": field_table,
+    "field-heldout-no-shield": lambda: field_table("heldout"),
     "quadrotor-heldout": quadrotor_table,
+    "quadrotor-heldout-no-shield": lambda: quadrotor_table("heldout", 7_000_000),
     "field-speed": field_speed_table,
     "quadrotor-step-responses": quadrotor_steps_table,
     "quadrotor-speed": quadrotor_speed_table,

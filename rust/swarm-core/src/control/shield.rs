@@ -16,7 +16,10 @@
 //! exact discrete dynamics (eq. 2–6, `dynamics::closed_form`: p ← p + Ts·v, v ← v + Ts·u)
 //! p(l; a) = p + l·Ts·v + c_l·S·a, c_l = Ts²·l(l−1)/2 — affine in a. p(1) does not depend on
 //! a (the position one step ahead is already fixed by the current velocity), so constraints
-//! start at l = 2. The drone's own state is its true one. Obstacles follow the Kalman filters'
+//! start at l = 2. With a flight controller's lag τ = `actuator_lag_s` (> 0: the quadrotor) the
+//! acceleration moves from the last achieved one a_prev to the held command as
+//! a_k = u + (a_prev − u)·β^(k+1), β = e^(−Ts/τ); p(l; a) stays affine in a, with c_l less the
+//! share of a_prev (`Scene::set_coefficients`). The drone's own state is its true one. Obstacles follow the Kalman filters'
 //! constant-velocity predictions p̂_j(l) = p̂_j + l·Ts·v̂_j (`world.filters`: exactly what the
 //! expert and the observations see, never the true obstacle states). Live neighbours within
 //! `neighbor_range_m` follow constant velocity (their current true state, as the observation
@@ -119,6 +122,17 @@ pub struct ShieldConfig {
     pub slack_penalty: f64,
     /// QP solves per drone and step at most (each further solve adds the pairs the last one violates).
     pub max_rounds: usize,
+    /// τ of a first-order lag between the command and the acceleration the drone achieves, s
+    /// (0 = none: the point mass, which applies a command at once). With τ > 0 the prediction
+    /// starts from the acceleration achieved in the last step (`World::applied`) and moves to
+    /// the held command as a_k = u + (a_prev − u)·β^(k+1), β = exp(−Ts/τ): a quadrotor's
+    /// flight controller must first turn its thrust axis (≈ 0.15 s, docs: *Quadrotor dynamics*).
+    pub actuator_lag_s: f64,
+    /// When no action keeps every barrier on the proposal's side (the QP stays infeasible),
+    /// also solve with each obstacle's barrier turned to pass it on each side in turn (±x, ±y,
+    /// ±z, across the relative velocity) and keep the action whose predicted path enters the
+    /// balls least (false = off: the proposal's side only).
+    pub escape_search: bool,
 }
 
 impl Default for ShieldConfig {
@@ -134,6 +148,8 @@ impl Default for ShieldConfig {
             max_constraints: 64,
             slack_penalty: 1000.0,
             max_rounds: 3,
+            actuator_lag_s: 0.0,
+            escape_search: false,
         }
     }
 }
@@ -172,6 +188,7 @@ impl ShieldConfig {
         for (f, v) in [
             ("activation_band_m", self.activation_band_m),
             ("covariance_sigmas", self.covariance_sigmas),
+            ("actuator_lag_s", self.actuator_lag_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(f, format!("must be finite and ≥ 0, got {v}"));
@@ -258,6 +275,42 @@ struct Scene {
     /// Obstacle margins d_j(l), same layout.
     obs_margin: Vec<f64>,
     n_obs: usize,
+    /// The held command's share of the predicted position and velocity after l steps,
+    /// l = 0..=H: c_l = Ts²·l(l−1)/2 and l·Ts without a lag, less the last achieved
+    /// acceleration's share `prev_pos[l]`, `prev_vel[l]` with one (`actuator_lag_s`).
+    cmd_pos: Vec<f64>,
+    cmd_vel: Vec<f64>,
+    prev_pos: Vec<f64>,
+    prev_vel: Vec<f64>,
+    /// Whether the prediction has a lag (the `prev_*` shares are non-zero).
+    lagged: bool,
+}
+
+impl Scene {
+    /// The coefficients of [`Scene::cmd_pos`] … for step `ts`, look-ahead `h` and lag `tau`
+    /// (the env's discrete update p ← p + Ts·v, v ← v + Ts·a_k, eq. 2–6, with a_k as in
+    /// [`ShieldConfig::actuator_lag_s`]).
+    fn set_coefficients(&mut self, ts: f64, h: usize, tau: f64) {
+        self.cmd_pos.clear();
+        self.cmd_vel.clear();
+        self.prev_pos.clear();
+        self.prev_vel.clear();
+        self.lagged = tau > 0.0;
+        let beta = if self.lagged { (-ts / tau).exp() } else { 0.0 };
+        // vel_prev(l) = Ts·Σ_{k<l} β^(k+1); pos_prev(l) = Ts·Σ_{m<l} vel_prev(m).
+        let (mut pv, mut pp, mut bk) = (0.0, 0.0, beta);
+        for l in 0..=h {
+            let lf = l as f64;
+            let c = ts * ts * lf * (lf - 1.0) / 2.0;
+            self.cmd_pos.push(c - pp);
+            self.cmd_vel.push(lf * ts - pv);
+            self.prev_pos.push(pp);
+            self.prev_vel.push(pv);
+            pp += ts * pv;
+            pv += ts * bk;
+            bk *= beta;
+        }
+    }
 }
 
 /// The shield for one [`SwarmEnv`] at a time (buffers are sized on first use and reused).
@@ -313,6 +366,11 @@ impl SafetyShield {
                 obs_vel: Vec::new(),
                 obs_margin: Vec::new(),
                 n_obs: 0,
+                cmd_pos: Vec::new(),
+                cmd_vel: Vec::new(),
+                prev_pos: Vec::new(),
+                prev_vel: Vec::new(),
+                lagged: false,
             },
             targets: Vec::new(),
             candidates: Vec::new(),
@@ -414,6 +472,7 @@ impl SafetyShield {
         s.h = h;
         s.scale = Vector3::new(cfg.swarm.max_acc, cfg.swarm.max_acc, cfg.swarm.max_acc_z);
         s.n_obs = w.filters.len();
+        s.set_coefficients(cfg.ts, h, self.cfg.actuator_lag_s);
         s.obs_pos.clear();
         s.obs_vel.clear();
         s.obs_margin.clear();
@@ -465,12 +524,23 @@ impl SafetyShield {
     ) -> (Vector3<f64>, Vector3<f64>) {
         let s = &self.scene;
         let u = a.component_mul(&s.scale);
-        let lf = l as f64;
+        let (p, v) = self.free_at(env, i, l);
+        (p + u * s.cmd_pos[l], v + u * s.cmd_vel[l])
+    }
+
+    /// Drone i's predicted position and velocity after l steps without the held command's
+    /// share: its current motion, and with a lag the last achieved acceleration's share.
+    #[inline]
+    fn free_at(&self, env: &SwarmEnv, i: usize, l: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let s = &self.scene;
         let w = &env.world;
-        (
-            w.pos[i] + w.vel[i] * (lf * s.ts) + u * (s.ts * s.ts * lf * (lf - 1.0) / 2.0),
-            w.vel[i] + u * (lf * s.ts),
-        )
+        let p = w.pos[i] + w.vel[i] * (l as f64 * s.ts);
+        if s.lagged {
+            let a = w.applied[i];
+            (p + a * s.prev_pos[l], w.vel[i] + a * s.prev_vel[l])
+        } else {
+            (p, w.vel[i])
+        }
     }
 
     /// Decides drone i's action for the proposal `a_in` (finite).
@@ -538,63 +608,31 @@ impl SafetyShield {
         self.candidates
             .sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
         self.candidates.truncate(self.cfg.max_constraints);
-        self.barriers.clear();
-        for k in 0..self.candidates.len() {
-            let (_, ti, l) = self.candidates[k];
-            let b = self.linearise(env, i, ti, l, &a_prop);
-            self.barriers.push(b);
-        }
-        let mut a = a_prop;
-        let mut solved_any = false;
-        for _round in 0..self.cfg.max_rounds {
-            match self.solve_qp(&a_prop) {
-                Some(sol) => {
-                    a = sol;
-                    solved_any = true;
-                }
-                None => {
-                    self.stats.solver_failures += 1;
-                    break;
-                }
-            }
-            // Pairs the solution brings inside a ball that are not constrained yet.
-            if self.barriers.len() >= self.cfg.max_constraints {
-                break;
-            }
-            let mut added = false;
-            for ti in 0..self.targets.len() {
-                for l in 2..=self.scene.h {
-                    if self.barriers.iter().any(|b| b.target == ti && b.l == l) {
-                        continue;
-                    }
-                    let (po, _, d) = self.target_at(env, self.targets[ti], l);
-                    let (p, _) = self.own_at(env, i, &a, l);
-                    if (p - po).norm() < d - 1e-4 && self.barriers.len() < self.cfg.max_constraints
-                    {
-                        let b = self.linearise(env, i, ti, l, &a);
-                        self.barriers.push(b);
-                        added = true;
-                    }
-                }
-            }
-            if !added {
-                break;
-            }
-        }
-        if !solved_any {
+        let Some(mut a) = self.solve_rounds(env, i, &a_prop, None) else {
             return DroneDecision {
                 action: a_in,
                 intervened: false,
                 infeasible: true,
             };
+        };
+        let mut violation = self.barrier_violation(&a);
+        if violation > INFEASIBLE_TOL_M && self.cfg.escape_search {
+            // No action keeps the proposal's side: try an escape to each side and keep the
+            // action with the least predicted intrusion into the balls.
+            let mut best = (self.intrusion(env, i, &a), a, violation);
+            for side in ESCAPE_SIDES {
+                let Some(b) = self.solve_rounds(env, i, &a_prop, Some(Vector3::from(side))) else {
+                    continue;
+                };
+                let cand = (self.intrusion(env, i, &b), b, self.barrier_violation(&b));
+                if cand.0 < best.0 - 1e-9 {
+                    best = cand;
+                }
+            }
+            (_, a, violation) = best;
         }
         let out = to_action(a);
         let changed = (0..3).any(|c| ((out[c] as f64) - (a_in[c] as f64)).abs() > INTERVENTION_TOL);
-        let violation = self
-            .barriers
-            .iter()
-            .map(|b| b.h - (b.g[0] * a.x + b.g[1] * a.y + b.g[2] * a.z))
-            .fold(0.0f64, f64::max);
         let infeasible = violation > INFEASIBLE_TOL_M;
         if changed {
             self.stats.interventions += 1;
@@ -609,6 +647,82 @@ impl SafetyShield {
         }
     }
 
+    /// The QP over the candidate pairs (barriers on the proposal's side, or with their
+    /// miss direction turned towards `side`), re-solved with the pairs each solution brings
+    /// inside a ball, at most `max_rounds` times; the last solution, or None if no solve
+    /// finished. The barriers of the last solve stay in `self.barriers`.
+    fn solve_rounds(
+        &mut self,
+        env: &SwarmEnv,
+        i: usize,
+        a_prop: &Vector3<f64>,
+        side: Option<Vector3<f64>>,
+    ) -> Option<Vector3<f64>> {
+        self.barriers.clear();
+        for k in 0..self.candidates.len() {
+            let (_, ti, l) = self.candidates[k];
+            let b = self.linearise(env, i, ti, l, a_prop, side);
+            self.barriers.push(b);
+        }
+        let mut a = None;
+        for _round in 0..self.cfg.max_rounds {
+            match self.solve_qp(a_prop) {
+                Some(sol) => a = Some(sol),
+                None => {
+                    self.stats.solver_failures += 1;
+                    break;
+                }
+            }
+            // Pairs the solution brings inside a ball that are not constrained yet.
+            if self.barriers.len() >= self.cfg.max_constraints {
+                break;
+            }
+            let sol = a.expect("set above");
+            let mut added = false;
+            for ti in 0..self.targets.len() {
+                for l in 2..=self.scene.h {
+                    if self.barriers.iter().any(|b| b.target == ti && b.l == l) {
+                        continue;
+                    }
+                    let (po, _, d) = self.target_at(env, self.targets[ti], l);
+                    let (p, _) = self.own_at(env, i, &sol, l);
+                    if (p - po).norm() < d - 1e-4 && self.barriers.len() < self.cfg.max_constraints
+                    {
+                        let b = self.linearise(env, i, ti, l, &sol, side);
+                        self.barriers.push(b);
+                        added = true;
+                    }
+                }
+            }
+            if !added {
+                break;
+            }
+        }
+        a
+    }
+
+    /// The largest violation of the current barriers at normalised action `a`, m.
+    fn barrier_violation(&self, a: &Vector3<f64>) -> f64 {
+        self.barriers
+            .iter()
+            .map(|b| b.h - (b.g[0] * a.x + b.g[1] * a.y + b.g[2] * a.z))
+            .fold(0.0f64, f64::max)
+    }
+
+    /// How far drone i's predicted path under `a` enters the balls: Σ over targets and
+    /// l = 2..=H of max(0, d_l − ‖r(l; a)‖), m.
+    fn intrusion(&self, env: &SwarmEnv, i: usize, a: &Vector3<f64>) -> f64 {
+        let mut sum = 0.0;
+        for &t in &self.targets {
+            for l in 2..=self.scene.h {
+                let (po, _, d) = self.target_at(env, t, l);
+                let (p, _) = self.own_at(env, i, a, l);
+                sum += (d - (p - po).norm()).max(0.0);
+            }
+        }
+        sum
+    }
+
     /// The half-space of pair (target ti, step l) linearised at normalised action `a_lin`
     /// (see the module docs for the choice of the normal).
     fn linearise(
@@ -618,18 +732,21 @@ impl SafetyShield {
         ti: usize,
         l: usize,
         a_lin: &Vector3<f64>,
+        side: Option<Vector3<f64>>,
     ) -> Barrier {
         let s = &self.scene;
-        let (po, vo, d) = self.target_at(env, self.targets[ti], l);
+        let t = self.targets[ti];
+        let (po, vo, d) = self.target_at(env, t, l);
         let (p, v) = self.own_at(env, i, a_lin, l);
         let r = p - po;
         let w = v - vo;
-        let n = barrier_normal(r, w, d);
+        let n = match (side, t) {
+            (Some(side), Target::Obstacle(_)) => barrier_normal_towards(r, w, d, side),
+            _ => barrier_normal(r, w, d),
+        };
         // r(l; a) = r_free + c_l·S·a  ⇒  n·r = n·r_free + c_l·(S n)·a ≥ d.
-        let lf = l as f64;
-        let c = s.ts * s.ts * lf * (lf - 1.0) / 2.0;
-        let w0 = &env.world;
-        let r_free = w0.pos[i] + w0.vel[i] * (lf * s.ts) - po;
+        let c = s.cmd_pos[l];
+        let r_free = self.free_at(env, i, l).0 - po;
         Barrier {
             g: [
                 c * s.scale.x * n.x,
@@ -763,6 +880,39 @@ fn barrier_normal(r: Vector3<f64>, w: Vector3<f64>, d: f64) -> Vector3<f64> {
             Vector3::y()
         }
     };
+    ((wh * long + m * (d * d - long * long).sqrt()) / d).normalize()
+}
+
+/// The sides [`ShieldConfig::escape_search`] tries (world frame: ±x, ±y, ±z).
+const ESCAPE_SIDES: [[f64; 3]; 6] = [
+    [0.0, 0.0, 1.0],
+    [0.0, 0.0, -1.0],
+    [0.0, 1.0, 0.0],
+    [0.0, -1.0, 0.0],
+    [1.0, 0.0, 0.0],
+    [-1.0, 0.0, 0.0],
+];
+
+/// [`barrier_normal`] with the miss direction m̂ taken from `side` (its part across the
+/// relative velocity) instead of from `r`: the half-space of passing the target on that side.
+/// Where `side` is (nearly) along the relative velocity, or |L| ≥ d, the plain normal.
+fn barrier_normal_towards(
+    r: Vector3<f64>,
+    w: Vector3<f64>,
+    d: f64,
+    side: Vector3<f64>,
+) -> Vector3<f64> {
+    let wn = w.norm();
+    if wn < 1e-6 {
+        return side.normalize();
+    }
+    let wh = w / wn;
+    let long = r.dot(&wh);
+    let across = side - wh * side.dot(&wh);
+    if long.abs() >= d || across.norm() < 0.3 {
+        return barrier_normal(r, w, d);
+    }
+    let m = across.normalize();
     ((wh * long + m * (d * d - long * long).sqrt()) / d).normalize()
 }
 
@@ -928,6 +1078,7 @@ mod tests {
             (r#"{"slack_penalty": 0.0}"#, "shield.slack_penalty"),
             (r#"{"max_rounds": 0}"#, "shield.max_rounds"),
             (r#"{"neighbor_range_m": 0.0}"#, "shield.neighbor_range_m"),
+            (r#"{"actuator_lag_s": -0.1}"#, "shield.actuator_lag_s"),
             (r#"{"bogus": 1}"#, "shield"),
         ] {
             let e = ShieldConfig::from_json(json).unwrap_err();
@@ -1133,5 +1284,100 @@ mod tests {
             s.filter(&env, &a),
             Err(EnvError::NonFiniteAction { drone: 2, .. })
         ));
+    }
+
+    #[test]
+    fn the_lag_free_prediction_is_the_closed_form_and_the_lagged_one_the_discrete_lag() {
+        let mut sc = Scene {
+            ts: 0.1,
+            h: 0,
+            scale: Vector3::zeros(),
+            obs_pos: Vec::new(),
+            obs_vel: Vec::new(),
+            obs_margin: Vec::new(),
+            n_obs: 0,
+            cmd_pos: Vec::new(),
+            cmd_vel: Vec::new(),
+            prev_pos: Vec::new(),
+            prev_vel: Vec::new(),
+            lagged: false,
+        };
+        let ts = 0.1;
+        sc.set_coefficients(ts, 20, 0.0);
+        assert!(!sc.lagged);
+        for l in 0..=20 {
+            let lf = l as f64;
+            assert_eq!(sc.cmd_pos[l], ts * ts * lf * (lf - 1.0) / 2.0);
+            assert_eq!(sc.cmd_vel[l], lf * ts);
+            assert_eq!((sc.prev_pos[l], sc.prev_vel[l]), (0.0, 0.0));
+        }
+        // With a lag: one scalar axis stepped as the env does (p += Ts·v, v += Ts·a_k) with
+        // a_k = u + (a_prev − u)·β^(k+1); the prediction is p0 + l·Ts·v0 + prev·a_prev + cmd·u.
+        for tau in [0.05, 0.15, 0.6] {
+            sc.set_coefficients(ts, 20, tau);
+            assert!(sc.lagged);
+            let beta = (-ts / tau).exp();
+            let (p0, v0, a_prev, u) = (3.0, -2.0, 4.0, -5.0);
+            let (mut p, mut v) = (p0, v0);
+            for l in 0..=20 {
+                let pred = p0 + l as f64 * ts * v0 + sc.prev_pos[l] * a_prev + sc.cmd_pos[l] * u;
+                let pred_v = v0 + sc.prev_vel[l] * a_prev + sc.cmd_vel[l] * u;
+                assert!(
+                    (pred - p).abs() < 1e-12 && (pred_v - v).abs() < 1e-12,
+                    "tau {tau} l {l}"
+                );
+                let a = u + (a_prev - u) * beta.powi(l as i32 + 1);
+                p += ts * v;
+                v += ts * a;
+            }
+        }
+        // A longer lag leaves less of the command in the same look-ahead.
+        sc.set_coefficients(ts, 10, 0.1);
+        let short = sc.cmd_pos[10];
+        sc.set_coefficients(ts, 10, 0.5);
+        assert!(sc.cmd_pos[10] < short && short < ts * ts * 45.0);
+    }
+
+    #[test]
+    fn on_the_quadrotor_the_lagged_prediction_follows_a_reversal_better() {
+        // Cruise, then swing the command to full lateral acceleration and hold it for 1 s:
+        // the flight controller turns the thrust axis first, which only the lagged
+        // prediction expects.
+        let mut env = running_env(ScenarioConfig::quadrotor(), 3);
+        let n = env.n_drones();
+        let mut fwd = vec![0.0f32; 3 * n];
+        for i in 0..n {
+            fwd[3 * i + 1] = -1.0;
+        }
+        for _ in 0..5 {
+            env.step(&fwd).unwrap();
+        }
+        let held = Vector3::new(0.0, 1.0, 0.0);
+        let err = |tau: f64| {
+            let mut sh = SafetyShield::new(ShieldConfig {
+                actuator_lag_s: tau,
+                ..ShieldConfig::default()
+            })
+            .unwrap();
+            sh.prepare_scene(&env);
+            let pred: Vec<Vector3<f64>> = (0..n).map(|i| sh.own_at(&env, i, &held, 10).0).collect();
+            let mut e2 = env.clone();
+            let mut act = vec![0.0f32; 3 * n];
+            for i in 0..n {
+                act[3 * i + 1] = 1.0;
+            }
+            for _ in 0..10 {
+                e2.step(&act).unwrap();
+            }
+            (0..n)
+                .map(|i| (pred[i] - e2.world.pos[i]).norm())
+                .fold(0.0f64, f64::max)
+        };
+        let (free, lagged) = (err(0.0), err(0.15));
+        // (A full reversal also meets the tilt limit, so the lag model stays optimistic.)
+        assert!(
+            lagged < 0.7 * free,
+            "lagged {lagged} m vs lag-free {free} m"
+        );
     }
 }

@@ -3,8 +3,9 @@
 //!
 //! Each control step, in this order: (1) the filters have been updated with this step's
 //! measurement (by the world); (2) trigger check; (3) PSO if scheduled; (4) references;
-//! (5) MPC per drone; (6) repulsion and return terms added, saturation; (7) the env applies
-//! the input. The controller reads its own drones' states and the filters' estimates, never
+//! (5) MPC per drone; (6) repulsion and return terms added, saturation; on a quadrotor
+//! scenario with `quadrotor_shield`, the [`SafetyShield`] over the commands (its look-ahead
+//! modelling the flight controller's lag); (7) the env applies the input. The controller reads its own drones' states and the filters' estimates, never
 //! the true obstacle states.
 //!
 //! What differs between the two variants (`variant`) is a `Planner`
@@ -34,6 +35,7 @@ use crate::control::mpc::{
 };
 use crate::control::pso::{Pso, PsoError, PsoParams};
 use crate::control::repulsion;
+use crate::control::shield::{SafetyShield, ShieldConfig};
 use crate::env::metrics::ControllerReport;
 use crate::env::{Status, SwarmEnv};
 use crate::error::{ConfigError, EnvError};
@@ -253,6 +255,12 @@ pub struct ExpertConfig {
     /// On a quadrotor scenario: the MPC's effort weight R in place of `r` (smoother commands,
     /// which the attitude loop can follow). Unused on the point mass.
     pub quadrotor_r: f64,
+    /// On a quadrotor scenario: a [`SafetyShield`] as the controller's last stage (after
+    /// saturation), so each drone's command keeps its predicted distance to every obstacle
+    /// estimate and neighbour above the shield's margins over its look-ahead — with the
+    /// shield's `actuator_lag_s` modelling the flight controller's lag (`null` = off).
+    /// Unused on the point mass.
+    pub quadrotor_shield: Option<ShieldConfig>,
 }
 
 impl Default for ExpertConfig {
@@ -318,6 +326,15 @@ impl Default for ExpertConfig {
             // weight alone (first set), 0 + 0 with both.
             quadrotor_lag_s: 0.15,
             quadrotor_r: 1.0,
+            // The flight controller's lag as the Smith predictor's τ, a 1.5 s look-ahead (the
+            // shield's default 1 s saved 3 of the 5 contacts of the quadrotor and field surveys,
+            // seeds 2,110,000+ and 2,210,000+; 1.5 s all 5), checked on 100,000 + 100,000 further
+            // tuning episodes (docs/results/quadrotor/README.md).
+            quadrotor_shield: Some(ShieldConfig {
+                horizon_steps: 15,
+                actuator_lag_s: 0.15,
+                ..ShieldConfig::default()
+            }),
         }
     }
 }
@@ -334,6 +351,7 @@ impl ExpertConfig {
             clamp_repulsion_to_spacing: false,
             quadrotor_lag_s: 0.0,
             quadrotor_r: 0.1,
+            quadrotor_shield: None,
             ..Self::default()
         }
     }
@@ -367,6 +385,7 @@ impl ExpertConfig {
             clamp_repulsion_to_spacing: false,
             quadrotor_lag_s: 0.0,
             quadrotor_r: 0.1,
+            quadrotor_shield: None,
             ..Self::default()
         }
     }
@@ -518,6 +537,12 @@ impl ExpertConfig {
             return bad("return_threshold_steps", "must be ≥ 1".into());
         }
         self.pso.validate().map_err(|e| pso_err(&e))?;
+        if let Some(sh) = &self.quadrotor_shield {
+            sh.validate().map_err(|e| ConfigError {
+                field: format!("expert.quadrotor_{}", e.field),
+                reason: e.reason,
+            })?;
+        }
         Ok(())
     }
 }
@@ -546,6 +571,14 @@ fn parse_error(json: &str, e: &serde_json::Error) -> ConfigError {
                 if let Some((k2, why2)) = first_bad::<PsoParams>(sub) {
                     return ConfigError::new(
                         format!("expert.pso.{k2}"),
+                        format!("cannot parse: {why2}"),
+                    );
+                }
+            }
+            if let Some(Value::Object(sub)) = map.get(&k).filter(|_| k == "quadrotor_shield") {
+                if let Some((k2, why2)) = first_bad::<ShieldConfig>(sub) {
+                    return ConfigError::new(
+                        format!("expert.quadrotor_shield.{k2}"),
                         format!("cannot parse: {why2}"),
                     );
                 }
@@ -756,6 +789,8 @@ pub struct Expert {
     repulsion_distance: f64,
     /// τ of [`ExpertConfig::quadrotor_lag_s`] on a quadrotor scenario, else 0, s.
     actuation_lag: f64,
+    /// The last stage of [`ExpertConfig::quadrotor_shield`] on a quadrotor scenario.
+    shield: Option<SafetyShield>,
     /// The formation `repulsion_distance` was computed for.
     spacing_of: crate::config::SwarmConfig,
     pub info: StepInfo,
@@ -843,6 +878,12 @@ impl Expert {
                 cfg.quadrotor_lag_s
             } else {
                 0.0
+            },
+            shield: match &cfg.quadrotor_shield {
+                Some(sh) if sc.dynamics.model == DynamicsModel::Quadrotor => {
+                    Some(SafetyShield::new(sh.clone())?)
+                }
+                _ => None,
             },
             spacing_of: sc.swarm.clone(),
             info: StepInfo {
@@ -1076,6 +1117,10 @@ impl Expert {
             self.actions[3 * i] = sx(u.x, self.max_acc);
             self.actions[3 * i + 1] = sx(u.y, self.max_acc);
             self.actions[3 * i + 2] = sx(u.z, self.max_acc_z);
+        }
+        if let Some(sh) = self.shield.as_mut() {
+            let out = sh.filter(env, &self.actions)?;
+            self.actions.copy_from_slice(out);
         }
         let total = t0.elapsed().as_secs_f64() * 1e6;
         self.step.step_us = total;
