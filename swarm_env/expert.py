@@ -200,8 +200,9 @@ class ExpertConfig:
     """On a quadrotor scenario: a :class:`~swarm_env.shield.SafetyShield` as the controller's last
     stage, so each drone's command keeps its predicted distance to every obstacle estimate and
     neighbour above the shield's margins over its look-ahead, the flight controller's lag
-    modelled by the shield's ``actuator_lag_s`` (a dict is taken as ``ShieldConfig`` fields;
-    None = off). Unused on the point mass."""
+    modelled by the shield's ``actuator_lag_s`` (a dict is taken as ``ShieldConfig`` fields, the
+    ones it leaves out at ``ShieldConfig``'s own defaults — a 1 s look-ahead and no lag — not at
+    this stage's; None = off). Unused on the point mass."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -217,7 +218,11 @@ class ExpertConfig:
         if not isinstance(self.pso, PsoConfig):
             raise TypeError(f"expert.pso must be a PsoConfig, got {self.pso!r}")
         if isinstance(self.quadrotor_shield, dict):
-            object.__setattr__(self, "quadrotor_shield", ShieldConfig(**self.quadrotor_shield))
+            try:
+                stage = ShieldConfig(**self.quadrotor_shield)
+            except (TypeError, ValueError) as e:
+                raise type(e)(f"expert.quadrotor_shield: {e}") from e
+            object.__setattr__(self, "quadrotor_shield", stage)
         if not (self.quadrotor_shield is None or isinstance(self.quadrotor_shield, ShieldConfig)):
             raise TypeError(
                 f"expert.quadrotor_shield must be a ShieldConfig, a dict or None, got {self.quadrotor_shield!r}"

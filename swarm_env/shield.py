@@ -65,8 +65,8 @@ class ShieldConfig:
     actuator_lag_s: float = 0.0
     """τ of a first-order lag from the command to the achieved acceleration, s (0: the point mass,
     which applies a command at once). With τ > 0 the look-ahead starts from the acceleration the
-    drone achieved in the last step and approaches the held command as e^(−t/τ): a quadrotor's
-    flight controller must first turn its thrust axis."""
+    drone achieved in the last step, and the gap to the held command decays as e^(−t/τ): a
+    quadrotor's flight controller must first turn its thrust axis."""
     escape_search: bool = False
     """When no action keeps every barrier on the proposal's side (the QP stays infeasible), also
     solve with each obstacle's barrier turned to pass it on each side in turn (±x, ±y, ±z, across

@@ -147,8 +147,15 @@ def test_forced_solver_failure_applies_zero_and_counts():
         (lambda: ExpertConfig(manoeuvre_margin_max_m=0.0), "expert.manoeuvre_margin_max_m"),
         (lambda: ExpertConfig(pso_decomposition="clusters"), "expert.pso_decomposition"),
         (lambda: ExpertConfig(quadrotor_shield="on"), "expert.quadrotor_shield"),
-        (lambda: ExpertConfig(quadrotor_shield={"horizon_steps": 1}), "shield.horizon_steps"),
-        (lambda: ExpertConfig(quadrotor_shield={"actuator_lag_s": -0.1}), "shield.actuator_lag_s"),
+        (
+            lambda: ExpertConfig(quadrotor_shield={"horizon_steps": 1}),
+            "expert.quadrotor_shield: invalid configuration field `shield.horizon_steps`",
+        ),
+        (
+            lambda: ExpertConfig(quadrotor_shield={"actuator_lag_s": -0.1}),
+            "expert.quadrotor_shield: invalid configuration field `shield.actuator_lag_s`",
+        ),
+        (lambda: ExpertConfig(quadrotor_shield={"bogus": 1}), "expert.quadrotor_shield: ShieldConfig"),
         (lambda: swarm_env.expert.expert_config("telepathy"), "policy"),
     ],
 )

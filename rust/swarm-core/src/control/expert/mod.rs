@@ -258,8 +258,9 @@ pub struct ExpertConfig {
     /// On a quadrotor scenario: a [`SafetyShield`] as the controller's last stage (after
     /// saturation), so each drone's command keeps its predicted distance to every obstacle
     /// estimate and neighbour above the shield's margins over its look-ahead — with the
-    /// shield's `actuator_lag_s` modelling the flight controller's lag (`null` = off).
-    /// Unused on the point mass.
+    /// shield's `actuator_lag_s` modelling the flight controller's lag (`null` = off; a JSON
+    /// object takes [`ShieldConfig`]'s own defaults for the fields it leaves out, not this
+    /// stage's). Unused on the point mass.
     pub quadrotor_shield: Option<ShieldConfig>,
 }
 
@@ -326,10 +327,10 @@ impl Default for ExpertConfig {
             // weight alone (first set), 0 + 0 with both.
             quadrotor_lag_s: 0.15,
             quadrotor_r: 1.0,
-            // The flight controller's lag as the Smith predictor's τ, a 1.5 s look-ahead (the
-            // shield's default 1 s saved 3 of the 5 contacts of the quadrotor and field surveys,
-            // seeds 2,110,000+ and 2,210,000+; 1.5 s all 5), checked on 100,000 + 100,000 further
-            // tuning episodes (docs/results/quadrotor/README.md).
+            // The flight controller's lag, the Smith predictor's τ above (the two are meant to
+            // match), and a 1.5 s look-ahead; on 100,000 quadrotor tuning episodes (seeds
+            // 2,400,000+) 22 colliding without the stage, 5 with it
+            // (docs/results/quadrotor/README.md).
             quadrotor_shield: Some(ShieldConfig {
                 horizon_steps: 15,
                 actuator_lag_s: 0.15,
