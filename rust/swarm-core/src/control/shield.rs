@@ -265,6 +265,7 @@ struct Barrier {
 }
 
 /// Per-step view of one world shared by its drones' QPs.
+#[derive(Default)]
 struct Scene {
     ts: f64,
     h: usize,
@@ -361,16 +362,7 @@ impl SafetyShield {
             scene: Scene {
                 ts: 0.1,
                 h: cfg.horizon_steps,
-                scale: Vector3::zeros(),
-                obs_pos: Vec::new(),
-                obs_vel: Vec::new(),
-                obs_margin: Vec::new(),
-                n_obs: 0,
-                cmd_pos: Vec::new(),
-                cmd_vel: Vec::new(),
-                prev_pos: Vec::new(),
-                prev_vel: Vec::new(),
-                lagged: false,
+                ..Scene::default()
             },
             targets: Vec::new(),
             candidates: Vec::new(),
@@ -1288,20 +1280,7 @@ mod tests {
 
     #[test]
     fn the_lag_free_prediction_is_the_closed_form_and_the_lagged_one_the_discrete_lag() {
-        let mut sc = Scene {
-            ts: 0.1,
-            h: 0,
-            scale: Vector3::zeros(),
-            obs_pos: Vec::new(),
-            obs_vel: Vec::new(),
-            obs_margin: Vec::new(),
-            n_obs: 0,
-            cmd_pos: Vec::new(),
-            cmd_vel: Vec::new(),
-            prev_pos: Vec::new(),
-            prev_vel: Vec::new(),
-            lagged: false,
-        };
+        let mut sc = Scene::default();
         let ts = 0.1;
         sc.set_coefficients(ts, 20, 0.0);
         assert!(!sc.lagged);
