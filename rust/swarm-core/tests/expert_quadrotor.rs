@@ -4,10 +4,10 @@
 
 mod common;
 
-use common::{assert_same_trace, episode};
+use common::{assert_same_trace, bits, episode};
 use swarm_core::control::expert::ExpertConfig;
 use swarm_core::control::shield::ShieldConfig;
-use swarm_core::ScenarioConfig;
+use swarm_core::{ScenarioConfig, SwarmEnv};
 
 #[test]
 fn the_quadrotor_settings_leave_the_point_mass_bit_identical() {
@@ -77,6 +77,37 @@ fn the_shield_stage_keeps_a_quadrotor_survey_contact_away() {
         "{}",
         m.min_obstacle_distance_continuous_m
     );
+}
+
+#[test]
+fn the_trace_holds_the_commands_the_shield_stage_sent() {
+    // On seed 2,124,048 the stage changes the commands (it turns the contact above into a
+    // miss). The trace's accelerations, replayed open loop on a fresh env, must fly the
+    // recorded episode bit for bit: they are what the env was sent, not the proposals.
+    let seed = 2_124_048;
+    let cfg = ScenarioConfig::quadrotor();
+    let (_, tr) = episode(cfg.clone(), ExpertConfig::adaptive(), seed);
+    let mut env = SwarmEnv::new(cfg.clone(), seed).unwrap();
+    env.reset(Some(seed));
+    let n = env.n_drones();
+    let (ma, mz) = (cfg.swarm.max_acc, cfg.swarm.max_acc_z);
+    for k in 0..tr.steps {
+        let pos: Vec<f64> = env
+            .world
+            .pos
+            .iter()
+            .flat_map(|p| p.iter().copied())
+            .collect();
+        assert_eq!(
+            bits(&pos),
+            bits(&tr.drones[3 * n * k..3 * n * (k + 1)]),
+            "step {k}"
+        );
+        let a: Vec<f32> = (0..3 * n)
+            .map(|j| (tr.accel[3 * n * k + j] / if j % 3 == 2 { mz } else { ma }) as f32)
+            .collect();
+        env.step(&a).unwrap();
+    }
 }
 
 #[test]
