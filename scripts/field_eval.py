@@ -5,12 +5,14 @@ misses, the multi-target tracker) against the same scenario sensed as labelled p
 preset's wind, dropouts and delay), each with the adaptive and the paper expert; every
 adaptive-expert contact classified and checked for avoidability as in ``scripts/hard_study.py``.
 
-    nice -n 10 python scripts/field_eval.py evaluate --episodes 1000 --seed 11000000
+    nice -n 10 python scripts/field_eval.py evaluate --episodes 1000 --seed 12000000
     python scripts/field_eval.py collisions      # traces + avoidability (needs scipy: .[analysis])
     python scripts/field_eval.py table           # the docs/field.md table from the files
 
-Outputs in ``docs/results/field/heldout_11000000/`` (``--out``; ``heldout/`` holds the set of seeds
-8,000,000+, evaluated with the expert before its quadrotor shield stage): ``{sensing}_{policy}.{json,csv}`` (summary with
+Outputs in ``docs/results/field/heldout_12000000/`` (``--out``; earlier sets, each kept with the
+configuration it was run with: ``heldout_11000000/`` — ``SwarmField-v0``, single-point track
+initiation — and ``heldout/`` — seeds 8,000,000+, ``SwarmField-v0`` and the expert before its
+quadrotor shield stage): ``{sensing}_{policy}.{json,csv}`` (summary with
 95 % intervals, per episode), ``collisions.json`` (one record per adaptive-expert contact: cause, warning time,
 avoidability).
 """
@@ -32,7 +34,7 @@ from swarm_env.expert import run_expert_episode
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import hard_study  # the contact classification and the avoidability LP
 
-OUT = Path(__file__).resolve().parent.parent / "docs" / "results" / "field" / "heldout_11000000"
+OUT = Path(__file__).resolve().parent.parent / "docs" / "results" / "field" / "heldout_12000000"
 SENSING = ("range_bearing", "position")
 POLICIES = ("pso-mpc", "pso-mpc-paper")
 
@@ -127,7 +129,7 @@ def main() -> int:
     sub = p.add_subparsers(dest="cmd", required=True)
     e = sub.add_parser("evaluate")
     e.add_argument("--episodes", type=int, default=1000)
-    e.add_argument("--seed", type=int, default=11_000_000)
+    e.add_argument("--seed", type=int, default=12_000_000)
     e.add_argument("--sensing", nargs="+", choices=SENSING, default=list(SENSING))
     e.add_argument("--policies", nargs="+", choices=POLICIES, default=list(POLICIES))
     e.set_defaults(func=cmd_evaluate)

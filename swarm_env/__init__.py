@@ -84,7 +84,7 @@ def _register() -> None:
         ("swarm_env/SwarmRandom-v0", "random"),
         ("swarm_env/SwarmHard-v0", "hard"),
         ("swarm_env/SwarmQuadrotor-v0", "quadrotor"),
-        ("swarm_env/SwarmField-v0", "field"),
+        ("swarm_env/SwarmField-v1", "field"),
     )
     for env_id, scenario in ids:
         if env_id not in gymnasium.registry:

@@ -138,8 +138,8 @@ def bench_batch(
     median over ``windows`` windows of ``seconds / windows``, with their range) and the SB3
     ``SwarmVecEnv`` on top of it (fresh arrays, infos) when SB3 is installed.
     ``label`` names a variant of the preset (``random+range_bearing``: the preset with the
-    field sensing and tracker of the ``field`` preset; ``random+range_bearing_two_point``: the
-    same with two-point track initiation; no vector-env row then)."""
+    field sensing and tracker of the ``field`` preset; ``random+range_bearing_single_point``: the
+    same with single-point track initiation; no vector-env row then)."""
     if isinstance(windows, bool) or not isinstance(windows, int) or windows < 1:
         raise ValueError(f"windows must be an int ≥ 1, got {windows!r}")
     import dataclasses
@@ -148,11 +148,11 @@ def bench_batch(
     from swarm_env.config import make_config
 
     cfg = make_config(scenario)
-    variants = (f"{scenario}+range_bearing", f"{scenario}+range_bearing_two_point")
+    variants = (f"{scenario}+range_bearing", f"{scenario}+range_bearing_single_point")
     if label in variants:
         cfg = dataclasses.replace(cfg, sensor=make_config("field").sensor)
         if label == variants[1]:
-            cfg = dataclasses.replace(cfg, tracker=dataclasses.replace(cfg.tracker, initiation="two_point"))
+            cfg = dataclasses.replace(cfg, tracker=dataclasses.replace(cfg.tracker, initiation="single_point"))
     elif label is not None:
         raise ValueError(f"label must be None or one of {variants}, got {label!r}")
     batch = _core.BatchEnv(cfg.to_json(), list(range(num_worlds)))
@@ -442,7 +442,7 @@ def run(seconds: float = 3.0) -> dict[str, Any]:
     solves = [r for p in ("pso-mpc-paper", "pso-mpc") for r in bench_mpc_solves(p, repeats=1 if seconds < 1 else 3)]
     batches = [bench_batch(e, seconds) for e in (1, 16, 256)] + [bench_batch(256, seconds, "quadrotor")]
     # Field sensing's cost: one world (12 drones) with and without the sensors and the tracker.
-    batches += [bench_batch(1, seconds, "random", label=f"random+range_bearing{v}") for v in ("", "_two_point")]
+    batches += [bench_batch(1, seconds, "random", label=f"random+range_bearing{v}") for v in ("", "_single_point")]
     batches += [
         bench_batch(1, seconds, "quadrotor"),
         bench_batch(1, seconds, "field"),

@@ -341,8 +341,9 @@ class TrackerConfig:
     initial velocity σ) fed with converted measurements (each range–bearing measurement as a
     world position with its linearised covariance); per drone's scan, gating on the squared
     Mahalanobis distance of the innovation and global-nearest-neighbour association by an
-    optimal assignment (Kuhn–Munkres), confirmed tracks first; a tentative track from each
-    measurement in no gate; M-of-N confirmation; deletion of a confirmed track after
+    optimal assignment (Kuhn–Munkres), confirmed tracks first; a tentative track from two
+    measurements of consecutive steps in no gate (``initiation``); M-of-N confirmation;
+    deletion of a confirmed track after
     ``max_coast_steps`` steps without a hit and of a tentative one that can no longer reach M.
 
     Defaults: the 99 % gate of a 3-D innovation (χ²₃ = 11.34), 3 hits in 4 steps, 1 s (10 steps)
@@ -362,12 +363,13 @@ class TrackerConfig:
     Mahalanobis distance (6 degrees of freedom) are one: the younger is deleted."""
     max_tracks: int = 128
     """The most tracks kept at once (tentative and confirmed)."""
-    initiation: str = "single_point"
-    """How a measurement in no track's gate starts a track: ``"single_point"`` (a tentative
-    track at once, velocity unknown) or ``"two_point"`` (two-point differencing: held one step
-    as a candidate, a track only when a measurement of the next step lies within the velocity
-    gate ``max_speed_mps``·Ts + √(gate_chi2·(tr R + tr R_c)); it starts with the pair's
-    velocity and two hits, and clutter seldom forms a pair)."""
+    initiation: str = "two_point"
+    """How a measurement in no track's gate starts a track: ``"two_point"``, the default
+    (two-point differencing: held one step as a candidate, a track only when a measurement of
+    the next step lies within the velocity gate ``max_speed_mps``·Ts + √(gate_chi2·(tr R +
+    tr R_c)); it starts with the pair's velocity and two hits, and clutter seldom forms a
+    pair) or ``"single_point"`` (a tentative track at once, velocity unknown: the tracker of
+    ``SwarmField-v0``)."""
     max_speed_mps: float = 30.0
     """With ``"two_point"``: the fastest target the velocity gate admits, m/s."""
 

@@ -139,9 +139,10 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     The ids (``swarm_env/Swarm-v0``, ``swarm_env/SwarmRandom-v0``, ``swarm_env/SwarmHard-v0``
     — added after 0.1.0, with the disturbance options that are off by default elsewhere —,
     ``swarm_env/SwarmQuadrotor-v0`` — added after 0.1.0: ``random`` on the rigid-body
-    quadrotor —, ``swarm_env/SwarmField-v0`` — added after 0.1.0: the quadrotor with
-    range–bearing sensing, clutter and the multi-target tracker —, module ``swarm_v0``) carry
-    a version that is bumped (``-v1``, ``swarm_v1``) by any change of the default observation
+    quadrotor —, ``swarm_env/SwarmField-v1`` — the quadrotor with range–bearing sensing,
+    clutter and the multi-target tracker —, module ``swarm_v0``) carry a version, each its
+    own, that is bumped (``-v1``, ``-v2``; the module's with the paper scenario's id) by any
+    change of the default observation
     (content, layout, scaling), the reward, or the dynamics (motion, sensing, filtering,
     collision and termination rules, the presets' scenarios), so that results reported
     against an id stay comparable; ``tests/test_versioning.py`` holds a fingerprint of v0
@@ -154,6 +155,13 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
       paper scenario); the reward above with −100 on a crash; termination on obstacle
       contact (continuous check, r = 1 m), drone contact (0.5 m), the ground or a 30 m slot
       deviation; truncation of every agent at 160 steps.
+    * **SwarmField-v1** (after 0.1.0; ``SwarmField-v0`` is no longer registered): the
+      ``field`` tracker starts a track by two-point differencing (``TrackerConfig.initiation``
+      now defaults to ``"two_point"``; v0 started one from every measurement in no gate),
+      updates its filters in the standard form P − K S Kᵀ (v0: the Joseph form), and an
+      all-round sensor's clutter azimuth no longer depends on the heading. Same spaces and
+      reward; other tracks, so other observations. ``TrackerConfig(initiation="single_point")``
+      gives v0's initiation, not its episodes bit for bit.
     """
 
     # An instance attribute of ParallelEnv (each instance sets its own, render_fps = 1 / Ts);

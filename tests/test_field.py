@@ -102,13 +102,14 @@ N_EPISODES = 50
 STEPS = 60
 
 
-def _recorded_episodes() -> list[dict[str, Any]]:
+def _recorded_episodes(initiation: str) -> list[dict[str, Any]]:
     """The ``field`` preset with one diamond (4 drones) flying straight (zero actions), 50 episodes
     of 6 s: per step the detections (in the order the tracker took them), the true obstacles,
     the live drones, our confirmed tracks, and at the end our metrics."""
     base = json.loads(_core.preset_config_json("field"))
     base["swarm"]["n_groups"] = 1
     base["episode_steps"] = STEPS
+    base["tracker"]["initiation"] = initiation
     out = []
     for e in range(N_EPISODES):
         env = _core.CoreEnv(json.dumps(base), 500 + e)
@@ -133,9 +134,11 @@ def _recorded_episodes() -> list[dict[str, Any]]:
 
 class _StoneSoupTracker:
     """Stone Soup's Kalman predictor and updater (the same white-noise-acceleration CV model,
-    Joseph form), its squared-Mahalanobis distance hypothesiser with the same gate, and its
-    ``GNNWith2DAssignment``, driven scan by scan with the same track management as the env's
-    tracker (confirmed tracks first, births outside every gate, M-of-N, coasting, merging)."""
+    the standard-form covariance update), its squared-Mahalanobis distance hypothesiser with
+    the same gate, and its ``GNNWith2DAssignment``, driven scan by scan with the same track
+    management as the env's tracker (confirmed tracks first, births from the detections outside
+    every gate — one- or two-point, as ``tracker.initiation`` says —, M-of-N, coasting,
+    merging)."""
 
     def __init__(self, cfg: ScenarioConfig):
         from stonesoup.dataassociator.neighbour import GNNWith2DAssignment
@@ -151,7 +154,7 @@ class _StoneSoupTracker:
         self.ts = cfg.ts
         transition = CombinedLinearGaussianTransitionModel([ConstantVelocity(q)] * 3)
         self.predictor = KalmanPredictor(transition)
-        self.updater = KalmanUpdater(measurement_model=None, use_joseph_cov=True)
+        self.updater = KalmanUpdater(measurement_model=None, use_joseph_cov=False)
 
         class Gated(DistanceHypothesiser):  # type: ignore[misc]
             """Stone Soup's hypothesiser on the detections that can be in the track's gate
@@ -180,6 +183,10 @@ class _StoneSoupTracker:
         self.hyp.gated = set()
         self.gnn = GNNWith2DAssignment(self.hyp)
         self.tracks: list[dict[str, Any]] = []
+        # Two-point initiation: this step's unpaired detections (z, R, k) and the previous
+        # step's, sorted by x (ties: in the order they came).
+        self.candidates: list[tuple[np.ndarray, np.ndarray, int]] = []
+        self.previous: list[tuple[np.ndarray, np.ndarray, int]] = []
         self.next_id = 0
         self.t0 = datetime(2026, 1, 1)
 
@@ -225,25 +232,50 @@ class _StoneSoupTracker:
             for i, dt in enumerate(dets):
                 if in_gate[i] or len(self.tracks) >= self.tc.max_tracks:
                     continue
-                cov = np.zeros((6, 6))
-                cov[np.ix_((0, 2, 4), (0, 2, 4))] = scan["covariance"][rows[i]]
-                cov[(1, 3, 5), (1, 3, 5)] = self.v0**2
-                mean = np.zeros(6)
-                mean[[0, 2, 4]] = np.asarray(dt.state_vector).ravel()
+                z, r = np.asarray(dt.state_vector).ravel(), scan["covariance"][rows[i]]
+                p, v = (0, 2, 4), (1, 3, 5)
+                cov, mean, earlier = np.zeros((6, 6)), np.zeros(6), 0
+                mean[list(p)] = z
+                cov[np.ix_(p, p)] = r
+                if self.tc.initiation == "two_point":
+                    j = self._pair(z, r)
+                    if j is None:
+                        self.candidates.append((z, r, k))
+                        continue
+                    z0, r0, _ = self.previous.pop(j)
+                    mean[list(v)] = (z - z0) / self.ts
+                    cov[np.ix_(p, v)] = cov[np.ix_(v, p)] = r / self.ts
+                    cov[np.ix_(v, v)] = (r0 + r) / self.ts**2
+                    earlier = 1  # the candidate's step is the track's first hit
+                else:
+                    cov[v, v] = self.v0**2
                 state = GaussianState(StateVector(mean), CovarianceMatrix(cov), timestamp=t)
                 self.tracks.append(
                     {
                         "id": self.next_id,
                         "track": Track([state]),
                         "confirmed": False,
-                        "hits": 0,
-                        "age": 0,
+                        "hits": earlier,
+                        "age": earlier,
                         "misses": 0,
                         "hit_now": True,
                     }
                 )
                 self.next_id += 1
+        self.previous = sorted((c for c in self.candidates if c[2] == k), key=lambda c: c[0][0])
+        self.candidates = []
         self._book(t)
+
+    def _pair(self, z: np.ndarray, r: np.ndarray) -> int | None:
+        """The previous step's candidate nearest ``z`` within the velocity gate
+        max_speed·Ts + √(gate·(tr R + tr R_c)), if any (ties: the first by x)."""
+        best: tuple[float, int] | None = None
+        for j, (zc, rc, _) in enumerate(self.previous):
+            dist = float(np.linalg.norm(z - zc))
+            gate = self.tc.max_speed_mps * self.ts + np.sqrt(self.tc.gate_chi2 * (np.trace(r) + np.trace(rc)))
+            if dist <= gate and (best is None or dist < best[0]):
+                best = (dist, j)
+        return None if best is None else best[1]
 
     def _book(self, t: datetime) -> None:
         n, m = self.tc.confirm_window, self.tc.confirm_hits
@@ -297,7 +329,8 @@ def _gospa(metric: Any, truth: np.ndarray, est: np.ndarray, t: datetime) -> floa
     return float(g.value["distance"])
 
 
-def test_the_tracker_agrees_with_stone_soup_on_recorded_episodes():
+@pytest.mark.parametrize("initiation", ["two_point", "single_point"])
+def test_the_tracker_agrees_with_stone_soup_on_recorded_episodes(initiation):
     """Both trackers on the same detections of 50 recorded episodes; GOSPA (Stone Soup's
     ``GOSPAMetric``, c = 5 m, p = 2) of each against the truth in the surveillance region. Stated
     tolerance: the episode means agree within 0.05 m in at least 48 of 50 episodes and within
@@ -306,10 +339,11 @@ def test_the_tracker_agrees_with_stone_soup_on_recorded_episodes():
     from stonesoup.metricgenerator.ospametric import GOSPAMetric
 
     cfg = ScenarioConfig.field()
+    cfg = dataclasses.replace(cfg, tracker=dataclasses.replace(cfg.tracker, initiation=initiation))
     metric = GOSPAMetric(c=5.0, p=2.0)
     rng = cfg.sensor.range_bearing.max_range_m
     diffs, ours_vs_env = [], []
-    for ep in _recorded_episodes():
+    for ep in _recorded_episodes(initiation):
         ref = _StoneSoupTracker(cfg)
         g_ours, g_ref = [], []
         for k, st in enumerate(ep["steps"]):

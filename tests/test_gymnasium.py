@@ -20,7 +20,7 @@ IDS = [
     "large-120",
     "swarm_env/SwarmQuadrotor-v0",
     *(f"quadrotor-{level}" for level in QUADROTOR_LEVELS),
-    "swarm_env/SwarmField-v0",
+    "swarm_env/SwarmField-v1",
 ]
 
 

@@ -1,8 +1,8 @@
-"""Versions: one version for the crates and the package, and v0 env ids pinned by a fingerprint.
+"""Versions: one version for the crates and the package, and the env ids pinned by a fingerprint.
 
 The env ids carry a version (``swarm_env/Swarm-v0``, ``swarm_v0``) that must be bumped when the
 default observation, the reward or the dynamics change (the environment's version history).
-``test_v0_episodes_match_their_fingerprint`` replays fixed episodes of the paper, random, quadrotor and field presets and
+``test_the_episodes_match_their_fingerprint`` replays fixed episodes of the paper, random, quadrotor and field presets and
 compares observations, rewards, ends and metrics with the recorded ones; when it fails
 because of an intended change, bump the ids, add the version to the history in
 ``SwarmParallelEnv``'s docstring and re-record: ``python tests/test_versioning.py --record``.
@@ -19,6 +19,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from packaging.version import Version
 
 import swarm_env
@@ -69,11 +70,11 @@ def test_one_version_for_the_crates_the_package_and_the_changelog():
     assert re.search(r"^## \[Unreleased\]", changelog, re.M)
 
 
-def test_the_ids_are_v0_and_the_version_history_says_what_v0_is():
+def test_the_ids_and_the_version_history_say_what_each_version_is():
     ids = sorted(i for i in gym.registry if i.startswith("swarm_env/"))
     assert ids == [
         "swarm_env/Swarm-v0",
-        "swarm_env/SwarmField-v0",
+        "swarm_env/SwarmField-v1",
         "swarm_env/SwarmHard-v0",
         "swarm_env/SwarmQuadrotor-v0",
         "swarm_env/SwarmRandom-v0",
@@ -82,6 +83,10 @@ def test_the_ids_are_v0_and_the_version_history_says_what_v0_is():
     doc = inspect.getdoc(swarm_env.SwarmParallelEnv) or ""
     history = doc.split("## Version History", 1)[1]
     assert "**v0**" in history and "bumped" in history
+    assert "**SwarmField-v1**" in history
+    # An id of an earlier version is refused by Gymnasium's registry, naming the current one.
+    with pytest.raises(gym.error.DeprecatedEnv, match="SwarmField-v1"):
+        gym.make("swarm_env/SwarmField-v0")
 
 
 def _action(k: int, i: int) -> np.ndarray:
@@ -140,11 +145,11 @@ def _fingerprint() -> dict[str, np.ndarray]:
     return out
 
 
-def test_v0_episodes_match_their_fingerprint():
+def test_the_episodes_match_their_fingerprint():
     want = np.load(FINGERPRINT)
     got = _fingerprint()
     assert sorted(want.files) == sorted(got), "the fingerprint's layout changed"
-    bump = "the v0 observation, reward or dynamics changed: bump the env ids (see this module's docstring)"
+    bump = "the observation, reward or dynamics changed: bump the env id (see this module's docstring)"
     for key in sorted(got):
         if key.endswith(("_steps", "_ended", "_causes")):
             np.testing.assert_array_equal(got[key], want[key], err_msg=f"{key}: {bump}")

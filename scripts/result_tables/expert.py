@@ -17,8 +17,8 @@ EXPERT_ROWS = (
     ("hard", "pso-mpc-paper", "expert/sealed/hard_pso-mpc-paper.json"),
     ("quadrotor", "pso-mpc", "quadrotor/heldout_10000000/eval_pso-mpc_quadrotor_1000ep_seed10000000.json"),
     ("quadrotor", "pso-mpc-paper", "quadrotor/heldout_10000000/eval_pso-mpc-paper_quadrotor_1000ep_seed10000000.json"),
-    ("field", "pso-mpc", "field/heldout_11000000/range_bearing_pso-mpc.json"),
-    ("field", "pso-mpc-paper", "field/heldout_11000000/range_bearing_pso-mpc-paper.json"),
+    ("field", "pso-mpc", "field/heldout_12000000/range_bearing_pso-mpc.json"),
+    ("field", "pso-mpc-paper", "field/heldout_12000000/range_bearing_pso-mpc-paper.json"),
 )
 
 

@@ -11,7 +11,7 @@ from typing import Any
 from ._common import RESULTS, colliding, load, pct, script, wilson
 
 
-def field_table(directory: str = "heldout_11000000") -> list[str]:
+def field_table(directory: str = "heldout_12000000") -> list[str]:
     field_eval = script("field_eval")
     lines = list(field_eval.table_rows(RESULTS / "field" / directory))
     lines += ["", f"*Rendered from [`docs/results/field/{directory}/`](docs/results/field/{directory}/).*"]
@@ -60,9 +60,13 @@ def field_speed_table() -> list[str]:
     rate: dict[tuple[int, str], float] = {}
     core: dict[tuple[int, str], float] = {}
     instructions: dict[str, int] = {}
+    paired: dict[tuple[int, str], str] = {}
     steps = 0
     for head, rows in _sections("field/bench.txt"):
-        if "bench_batch" in head:
+        if head.startswith("# paired"):
+            for worlds, variant, median, *_ in rows[1:]:
+                paired[int(worlds), variant] = median
+        elif "bench_batch" in head:
             for worlds, scenario, engine, *_ in rows[1:]:
                 rate[int(worlds), scenario] = float(engine.replace(",", ""))
         elif "env_profile --" in head:
@@ -83,23 +87,28 @@ def field_speed_table() -> list[str]:
     def us(model: str) -> str:
         return f"{core[12, model]:.2f} / {core[1200, model]:.2f} µs"
 
+    def x(worlds: int, model: str) -> str:
+        return f"{float(paired[worlds, 'random+' + model]):.2f}×"
+
     def ratio(model: str) -> str:
         return f"{instructions[model] / instructions['position']:.2f}×"
 
-    two = "range_bearing_two_point"
+    single = "range_bearing_single_point"
     return [
-        "| figure | position fixes | range–bearing + tracker | the same, two-point initiation |",
+        "| figure | position fixes | range–bearing + tracker | the same, single-point initiation |",
         "|---|---|---|---|",
         f"| `random`, 1 world × 12 drones (engine `step_into`) | {m(rate[1, 'random'])} agent-steps/s "
-        f"| {m(rate[1, 'random+range_bearing'])} | {m(rate[1, 'random+' + two])} |",
+        f"| {m(rate[1, 'random+range_bearing'])} | {m(rate[1, 'random+' + single])} |",
         f"| `random`, 256 worlds × 12 drones | {m(rate[256, 'random'])} | {m(rate[256, 'random+range_bearing'])} "
-        f"| {m(rate[256, 'random+' + two])} |",
+        f"| {m(rate[256, 'random+' + single])} |",
+        "| time per agent-step in units of `random`'s, 1 / 256 worlds (paired rounds, median) | 1 "
+        f"| {x(1, 'range_bearing')} / {x(256, 'range_bearing')} | {x(1, single)} / {x(256, single)} |",
         "| `quadrotor` vs `field` (which adds `hard`'s wind, dropouts and delay), 256 worlds × 12 drones "
         f"| {m(rate[256, 'quadrotor'])} | {m(rate[256, 'field'])} | – |",
         f"| instructions per 12-drone step, `random` (callgrind) | {k('position')} "
-        f"| {k('range_bearing')} ({ratio('range_bearing')}) | {k(two)} ({ratio(two)}) |",
+        f"| {k('range_bearing')} ({ratio('range_bearing')}) | {k(single)} ({ratio(single)}) |",
         f"| core step per drone, 12 / 1,200 drones (one thread) | {us('position')} | {us('range_bearing')} "
-        f"| {us(two)} |",
+        f"| {us(single)} |",
         "",
         "*Rendered from [`docs/results/field/bench.txt`](docs/results/field/bench.txt).*",
     ]
@@ -182,6 +191,7 @@ def quadrotor_speed_table() -> list[str]:
 
 TABLES: dict[str, Callable[[], list[str]]] = {
     "field-heldout": field_table,
+    "field-heldout-v0": lambda: field_table("heldout_11000000"),
     "field-heldout-no-shield": lambda: field_table("heldout"),
     "quadrotor-heldout": quadrotor_table,
     "quadrotor-heldout-no-shield": lambda: quadrotor_table("heldout", 7_000_000),

@@ -1,11 +1,11 @@
 //! Core env step timing for profiling (also the run used under perf / callgrind): the `large`
 //! family with uniformly random actions, one thread, thread CPU time per drone-step.
-//! `cargo run --release --example env_profile -- [groups=300] [steps=400] [grid|all_pairs] [batch worlds=0] [position|range_bearing|range_bearing_two_point|quadrotor]`
+//! `cargo run --release --example env_profile -- [groups=300] [steps=400] [grid|all_pairs] [batch worlds=0] [position|range_bearing|range_bearing_single_point|quadrotor]`
 //! (`groups` diamonds of 4 drones: 3 → 12 drones, 30 → 120, 300 → 1,200). The env resets
 //! when its episode is done, as `swarm-env bench` does. With `batch worlds` > 0 a
 //! `BatchEnv` of that many worlds is stepped instead (sequentially, on this thread). The last
 //! argument picks the sensor model (`range_bearing`: the field sensors and the tracker at
-//! their defaults; `range_bearing_two_point`: with two-point track initiation) or, with
+//! their defaults; `range_bearing_single_point`: with single-point track initiation) or, with
 //! `quadrotor`, the rigid-body dynamics (position sensing).
 use swarm_core::config::{DynamicsModel, Initiation, SensorModel};
 use swarm_core::env::batch::BatchEnv;
@@ -34,9 +34,9 @@ fn main() {
     let mut cfg = ScenarioConfig::large_with(groups);
     match args.get(5).map(String::as_str) {
         Some("range_bearing") => cfg.sensor.model = SensorModel::RangeBearing,
-        Some("range_bearing_two_point") => {
+        Some("range_bearing_single_point") => {
             cfg.sensor.model = SensorModel::RangeBearing;
-            cfg.tracker.initiation = Initiation::TwoPoint;
+            cfg.tracker.initiation = Initiation::SinglePoint;
         }
         Some("quadrotor") => cfg.dynamics.model = DynamicsModel::Quadrotor,
         _ => {}

@@ -211,7 +211,8 @@ impl RangeBearingConfig {
 /// filter per track (the [`super::FilterConfig`] process noise and initial velocity σ), fed
 /// with converted measurements (each scan's range–bearing measurement turned into a world
 /// position with its linearised covariance), global-nearest-neighbour association per scan
-/// by an optimal assignment, M-of-N confirmation and deletion after a run of misses.
+/// by an optimal assignment, two-point track initiation, M-of-N confirmation and deletion
+/// after a run of misses.
 ///
 /// Defaults: the 99 % gate of a 3-D innovation (χ²₃ = 11.34); confirmation on 3 hits in the
 /// last 4 steps (a clutter-born track needs two more clutter points inside its gate within
@@ -248,7 +249,6 @@ pub struct TrackerConfig {
 pub enum Initiation {
     /// A tentative track from each measurement in no track's gate, at the measured position
     /// with the velocity unknown (σ = `filter.initial_velocity_std_mps` per axis).
-    #[default]
     SinglePoint,
     /// Two-point differencing (Bar-Shalom, Willett & Tian, *Tracking and Data Fusion*, 2011,
     /// §3.2): a measurement in no track's gate is held as a candidate for one step; a
@@ -257,7 +257,8 @@ pub enum Initiation {
     /// starts a tentative track with two hits, at z with the velocity (z − z_c)/Ts and the
     /// pair's covariance (position R; velocity (R + R_c)/Ts²; cross term R/Ts). Clutter,
     /// uniform over the sensed volume, seldom forms a pair, so far fewer tentative tracks
-    /// are born and carried.
+    /// are born and carried. The default.
+    #[default]
     TwoPoint,
 }
 
@@ -270,7 +271,7 @@ impl Default for TrackerConfig {
             max_coast_steps: 10,
             merge_chi2: 2.0,
             max_tracks: 128,
-            initiation: Initiation::SinglePoint,
+            initiation: Initiation::TwoPoint,
             max_speed_mps: 30.0,
         }
     }

@@ -645,7 +645,8 @@ impl SwarmEnv {
         let region: Vec<usize> = (0..w.obstacles.len())
             .filter(|&j| {
                 let p = w.obstacles[j].pos;
-                (0..w.n_drones()).any(|i| w.alive[i] && (w.pos[i] - p).norm() <= range)
+                (0..w.n_drones())
+                    .any(|i| w.alive[i] && (w.pos[i] - p).norm_squared() <= range * range)
             })
             .collect();
         let truth: Vec<Vector3<f64>> = region.iter().map(|&j| w.obstacles[j].pos).collect();

@@ -25,18 +25,27 @@ pub struct Gospa {
 
 /// GOSPA (α = 2) of `truth` against `tracks` with cut-off `c` (m) and order `p` (≥ 1).
 pub fn gospa(truth: &[Vector3<f64>], tracks: &[Vector3<f64>], c: f64, p: f64) -> Gospa {
-    let cp = c.powf(p);
+    // d^p of a difference (p = 2, the usual order: the squared norm, no root and power).
+    let dist_p = |v: Vector3<f64>| {
+        if p == 2.0 {
+            v.norm_squared()
+        } else {
+            v.norm().powf(p)
+        }
+    };
+    // d ≤ c ⇔ d^p ≤ c^p (p ≥ 1).
+    let cp = if p == 2.0 { c * c } else { c.powf(p) };
     // Each assigned pair changes the total by d^p − c^p (it removes a missed target and a
     // false track), so the optimal γ minimises Σ_rows (d^p if assigned, c^p if not).
     let a = assign(truth.len(), tracks.len(), cp, |i, j| {
-        let d = (truth[i] - tracks[j]).norm();
-        (d <= c).then(|| d.powf(p))
+        let x = dist_p(truth[i] - tracks[j]);
+        (x <= cp).then_some(x)
     });
     let mut loc = 0.0;
     let mut n = 0;
     for (i, j) in a.iter().enumerate() {
         if let Some(j) = *j {
-            loc += (truth[i] - tracks[j]).norm().powf(p);
+            loc += dist_p(truth[i] - tracks[j]);
             n += 1;
         }
     }
@@ -44,7 +53,11 @@ pub fn gospa(truth: &[Vector3<f64>], tracks: &[Vector3<f64>], c: f64, p: f64) ->
     let false_tracks = tracks.len() - n;
     let total = loc + 0.5 * cp * (missed + false_tracks) as f64;
     Gospa {
-        distance: total.powf(1.0 / p),
+        distance: if p == 2.0 {
+            total.sqrt()
+        } else {
+            total.powf(1.0 / p)
+        },
         localisation: loc,
         missed,
         false_tracks,

@@ -156,6 +156,29 @@ impl CvKalman {
         self.p = (out + out.transpose()) * 0.5;
     }
 
+    /// Measurement update with a position measurement `z` (m) of covariance `r_cov` (m²) in
+    /// the standard form P ← P − K S Kᵀ = P − K (H P) (Stone Soup's `KalmanUpdater`), the
+    /// tracker's: each entry of the upper triangle computed once and mirrored, so P stays
+    /// exactly symmetric, at about a third of [`Self::update_with_covariance`]'s (Joseph
+    /// form's) arithmetic. Equal to it in exact arithmetic (tested to rounding).
+    pub fn update_standard(&mut self, z: &Vector3<f64>, r_cov: &Matrix3<f64>) {
+        let s = self.p.fixed_view::<3, 3>(0, 0) + r_cov;
+        let Some(s_inv) = s.try_inverse() else { return };
+        // P Hᵀ: P's first three columns (and, P symmetric, H P's rows transposed).
+        let ph: M63 = self.p.fixed_view::<6, 3>(0, 0).into_owned();
+        let k: M63 = ph * s_inv;
+        let innov = z - self.x.fixed_rows::<3>(0);
+        self.x += k * innov;
+        for j in 0..6 {
+            for i in 0..=j {
+                let v = self.p[(i, j)]
+                    - (k[(i, 0)] * ph[(j, 0)] + k[(i, 1)] * ph[(j, 1)] + k[(i, 2)] * ph[(j, 2)]);
+                self.p[(i, j)] = v;
+                self.p[(j, i)] = v;
+            }
+        }
+    }
+
     /// [`Self::update_with_covariance`] by dense 6 × 6 products: the reference.
     pub fn update_with_covariance_dense(&mut self, z: &Vector3<f64>, r_cov: &Matrix3<f64>) {
         let mut h = M36::zeros();
@@ -354,6 +377,51 @@ mod tests {
                 a.update_with_covariance(&z, &r_cov);
                 b.update_with_covariance_dense(&z, &r_cov);
                 assert_eq!(a, b, "update, case {case}");
+            }
+        }
+    }
+
+    /// The standard-form update against the Joseph form over random states, covariances and
+    /// measurement sequences: the same state and covariance to rounding (relative 1e-9 of the
+    /// covariance's scale), exactly symmetric, with a positive definite covariance — also for
+    /// a measurement far more precise than the prior (R = 1e-6 m² against metres of spread).
+    #[test]
+    fn standard_form_update_equals_the_joseph_form() {
+        let mut g = stream_rng(23, Stream::Sensor);
+        let mut n = || normal(&mut g);
+        for case in 0..500 {
+            let ts = 0.05 + 0.1 * n().abs();
+            let precise = case % 5 == 0;
+            let r_cov = {
+                let l = Matrix3::from_fn(|_, _| n());
+                let r = l * l.transpose() + Matrix3::identity() * 0.01;
+                if precise {
+                    r * 1e-4
+                } else {
+                    r
+                }
+            };
+            let z0 = Vector3::new(n(), n(), n()) * 30.0;
+            let mut a = CvKalman::with_covariance(z0, &(r_cov * 100.0), ts, 0.5 + n().abs(), 3.0);
+            let mut b = a.clone();
+            for step in 0..(1 + case % 9) {
+                let z = z0 + Vector3::new(n(), n(), n());
+                a.predict();
+                b.predict();
+                a.update_standard(&z, &r_cov);
+                b.update_with_covariance(&z, &r_cov);
+                let scale = b.p.amax();
+                assert!(
+                    (a.p - b.p).amax() <= 1e-9 * scale,
+                    "P, case {case} step {step}: {:e} of {scale:e}",
+                    (a.p - b.p).amax()
+                );
+                assert!(
+                    (a.x - b.x).amax() <= 1e-9 * (1.0 + b.x.amax()),
+                    "x, case {case}"
+                );
+                assert_eq!(a.p, a.p.transpose(), "symmetric, case {case}");
+                assert!(a.p.cholesky().is_some(), "positive definite, case {case}");
             }
         }
     }

@@ -229,12 +229,21 @@ impl<'a> Scanner<'a> {
             for _ in 0..n {
                 // Uniform in the sector: r³, azimuth and sin(elevation) uniform.
                 let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
+                let sin_el = (2.0 * u3 - 1.0) * s;
                 let m = [
                     cfg.max_range_m * u1.cbrt(),
                     wrap(yaw + (2.0 * u2 - 1.0) * ha),
-                    ((2.0 * u3 - 1.0) * s).asin(),
+                    sin_el.asin(),
                 ];
-                out.push(detection(m, sig, pos, drone, None));
+                // The elevation's sine is the one drawn (its cosine ≥ 0, |ε| ≤ π/2).
+                let (sa, ca) = m[1].sin_cos();
+                let t = Trig {
+                    sa,
+                    ca,
+                    se: sin_el,
+                    ce: (1.0 - sin_el * sin_el).sqrt(),
+                };
+                out.push(detection_from(m, t, sig, pos, drone, None));
             }
         }
     }
@@ -247,7 +256,18 @@ fn detection(
     drone: u32,
     source: Option<u32>,
 ) -> Detection {
-    let t = Trig::of(&rbe);
+    detection_from(rbe, Trig::of(&rbe), sig, pos, drone, source)
+}
+
+/// [`detection`] with the direction's sines and cosines `t` of `rbe` given.
+fn detection_from(
+    rbe: [f64; 3],
+    t: Trig,
+    sig: &[f64; 3],
+    pos: &Vector3<f64>,
+    drone: u32,
+    source: Option<u32>,
+) -> Detection {
     Detection {
         z: pos + cartesian_from(rbe[0], t),
         cov: converted_covariance_from(rbe[0], t, sig),

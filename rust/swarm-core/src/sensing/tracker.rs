@@ -8,9 +8,10 @@
 //! takes one drone's scan — gating on the squared Mahalanobis distance of the innovation
 //! (χ² with 3 degrees of freedom), then the global-nearest-neighbour association (the
 //! assignment of least total distance, a track unassigned at the gate's cost, by
-//! Kuhn–Munkres), an update per assigned pair, and a tentative track from each measurement
-//! in no track's gate; the scans of the step are processed one after another (sequential
-//! multi-sensor fusion). [`Tracker::end_step`] books the hits: M-of-N confirmation, deletion of a
+//! Kuhn–Munkres), an update per assigned pair (the standard form, [`CvKalman::update_standard`]),
+//! and, from the measurements in no track's gate, tentative tracks ([`Initiation`]: by default
+//! a pair of such measurements of consecutive steps within a velocity gate); the scans of the
+//! step are processed one after another (sequential multi-sensor fusion). [`Tracker::end_step`] books the hits: M-of-N confirmation, deletion of a
 //! tentative track that can no longer reach M hits in its window and of a confirmed one after
 //! `max_coast_steps` steps without a hit, and the deletion of the younger of two tracks whose
 //! states coincide (`merge_chi2`).
@@ -510,7 +511,7 @@ fn associate(
     for (r, &c) in chosen.iter().enumerate() {
         if let Some(c) = c {
             let t = &mut tracks[rows[r]];
-            t.filter.update_with_covariance(&dets[c].z, &dets[c].cov);
+            t.filter.update_standard(&dets[c].z, &dets[c].cov);
             t.hit_now = true;
             taken[c] = true;
         }
@@ -654,6 +655,13 @@ mod tests {
         }
     }
 
+    fn single_point() -> TrackerConfig {
+        TrackerConfig {
+            initiation: Initiation::SinglePoint,
+            ..Default::default()
+        }
+    }
+
     fn run_with(
         cfg: &TrackerConfig,
         targets: &mut [(Vector3<f64>, Vector3<f64>)],
@@ -689,7 +697,7 @@ mod tests {
 
     #[test]
     fn crossing_targets_keep_their_identities() {
-        for cfg in [TrackerConfig::default(), two_point()] {
+        for cfg in [single_point(), two_point()] {
             crossing_targets_keep_their_identities_with(&cfg);
         }
     }
@@ -747,7 +755,7 @@ mod tests {
         let sensor = RangeBearingConfig::default();
         let mut none: [(Vector3<f64>, Vector3<f64>); 0] = [];
         let mut alive = [0usize; 2];
-        for (c, cfg) in [TrackerConfig::default(), two_point()].iter().enumerate() {
+        for (c, cfg) in [single_point(), two_point()].iter().enumerate() {
             run_with(cfg, &mut none, &sensor, 600, 3, |k, tr, _| {
                 assert_eq!(tr.confirmed().count(), 0, "confirmed at step {k}");
                 // After the step: this step's candidates wait, sorted, for the next one.
@@ -779,7 +787,7 @@ mod tests {
             ..Default::default()
         };
         let v = Vector3::new(-3.0, 6.0, 2.0);
-        for (cfg, born) in [(TrackerConfig::default(), 0), (two_point(), 1)] {
+        for (cfg, born) in [(single_point(), 0), (two_point(), 1)] {
             let mut targets = [(Vector3::new(30.0, -5.0, 9.0), v)];
             run_with(&cfg, &mut targets, &sensor, 4, 0, |k, tr, tg| {
                 let first = tr.tracks.iter().map(|t| t.born_k).min();

@@ -211,6 +211,7 @@ impl World {
         self.scan.clear();
         let (cfg, filt, ts, k) = (&self.cfg.tracker, &self.cfg.filter, self.cfg.ts, self.k);
         let scanner = sensor::Scanner::new(&self.cfg.sensor.range_bearing);
+        let all_round = self.cfg.sensor.range_bearing.fov_deg >= 360.0;
         for i in 0..self.n_drones() {
             if !self.alive[i] {
                 continue;
@@ -222,7 +223,8 @@ impl World {
                 }
             }
             let from = self.scan.len();
-            let yaw = self.heading(i);
+            // All round, the sector does not depend on the heading.
+            let yaw = if all_round { 0.0 } else { self.heading(i) };
             scanner.scan(
                 i as u32,
                 &self.pos[i],
