@@ -428,6 +428,31 @@ def bench_torchrl(num_worlds: int = 256, seconds: float = 2.0, n_agents: int = 1
     return rows
 
 
+def bench_field_cost(worlds: int, rounds: int = 15, seconds: float = 1.0) -> dict[str, Any]:
+    """The cost of field sensing as a ratio, robust to a shared machine's drift: ``rounds``
+    rounds of the ``random`` batch's engine rate (:func:`bench_batch`, one window of
+    ``seconds``) with position fixes, ``random+range_bearing`` and
+    ``random+range_bearing_single_point`` in turn; per round the ratio of the position fixes'
+    rate to each variant's (the variant's time per agent-step in units of ``random``'s), and
+    per variant the median, quartiles and range of those ratios."""
+    import statistics
+
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 2:
+        raise ValueError(f"rounds must be an int ≥ 2, got {rounds!r}")
+    labels = (None, "random+range_bearing", "random+range_bearing_single_point")
+    rates: dict[str | None, list[float]] = {label: [] for label in labels}
+    for _ in range(rounds):
+        for label in labels:
+            row = bench_batch(worlds, seconds, "random", label=label, windows=1)
+            rates[label].append(row["engine_agent_steps_per_s"])
+    out: dict[str, Any] = {"worlds": worlds, "rounds": rounds, "random_median": statistics.median(rates[None])}
+    for label in labels[1:]:
+        r = [a / b for a, b in zip(rates[None], rates[label], strict=True)]
+        q = statistics.quantiles(r, n=4)
+        out[str(label)] = {"median": statistics.median(r), "quartiles": [q[0], q[2]], "range": [min(r), max(r)]}
+    return out
+
+
 SOLVERS = ("fast", "clarabel")
 
 

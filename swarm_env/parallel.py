@@ -158,9 +158,10 @@ class SwarmParallelEnv(RenderMixin, ParallelEnv[str, npt.NDArray[Any], Any]):
     * **SwarmField-v1** (after 0.1.0; ``SwarmField-v0`` is no longer registered): the
       ``field`` tracker starts a track by two-point differencing (``TrackerConfig.initiation``
       now defaults to ``"two_point"``; v0 started one from every measurement in no gate),
-      updates its filters in the standard form P − K S Kᵀ (v0: the Joseph form), and an
-      all-round sensor's clutter azimuth no longer depends on the heading. Same spaces and
-      reward; other tracks, so other observations. ``TrackerConfig(initiation="single_point")``
+      updates its filters in the standard form P − K S Kᵀ (v0: the Joseph form), an all-round
+      sensor's clutter azimuth no longer depends on the heading, a clutter point's elevation
+      cosine comes from its drawn sine, and GOSPA at p = 2 (a metric) sums squared distances.
+      Same spaces and reward; other tracks, so other observations. ``TrackerConfig(initiation="single_point")``
       gives v0's initiation, not its episodes bit for bit.
     """
 

@@ -74,6 +74,18 @@ def test_bench_batch_reports_the_median_of_its_windows_and_their_range():
             bench.bench_batch(1, 0.1, windows=bad)
 
 
+def test_bench_field_cost_reports_paired_ratios():
+    from swarm_env import bench
+
+    r = bench.bench_field_cost(1, rounds=2, seconds=0.1)
+    for variant in ("random+range_bearing", "random+range_bearing_single_point"):
+        v = r[variant]
+        assert 0 < v["range"][0] <= v["median"] <= v["range"][1]
+    for bad in (1, 2.0, True):
+        with pytest.raises(ValueError, match="rounds"):
+            bench.bench_field_cost(1, rounds=bad)
+
+
 @pytest.mark.parametrize(
     "argv, needle",
     [

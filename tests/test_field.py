@@ -333,8 +333,8 @@ def _gospa(metric: Any, truth: np.ndarray, est: np.ndarray, t: datetime) -> floa
 def test_the_tracker_agrees_with_stone_soup_on_recorded_episodes(initiation):
     """Both trackers on the same detections of 50 recorded episodes; GOSPA (Stone Soup's
     ``GOSPAMetric``, c = 5 m, p = 2) of each against the truth in the surveillance region. Stated
-    tolerance: the episode means agree within 0.05 m in at least 48 of 50 episodes and within
-    0.01 m on average; and the env's own ``gospa_m`` is Stone Soup's GOSPA of the env's tracks."""
+    tolerance: the episode means agree within 1e-4 m in every episode (the same tracks up to
+    rounding); and the env's own ``gospa_m`` is Stone Soup's GOSPA of the env's tracks."""
     require("stonesoup")
     from stonesoup.metricgenerator.ospametric import GOSPAMetric
 
@@ -357,6 +357,5 @@ def test_the_tracker_agrees_with_stone_soup_on_recorded_episodes(initiation):
         diffs.append(abs(np.mean(g_ours) - np.mean(g_ref)))
         ours_vs_env.append(abs(np.mean(g_ours) - ep["metrics"]["gospa_m"]))
     diffs_a = np.array(diffs)
-    assert np.sum(diffs_a <= 0.05) >= 48, f"episode |ΔGOSPA| (m): {np.round(diffs_a, 3)}"
-    assert diffs_a.mean() <= 0.01, f"mean |ΔGOSPA| {diffs_a.mean():.4f} m"
+    assert diffs_a.max() <= 1e-4, f"episode |ΔGOSPA| (m): {diffs_a}"
     assert max(ours_vs_env) < 1e-6, f"env gospa_m vs Stone Soup's GOSPA of the same tracks: {max(ours_vs_env)}"

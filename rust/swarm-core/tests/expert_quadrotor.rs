@@ -87,6 +87,17 @@ fn the_trace_holds_the_commands_the_shield_stage_sent() {
     let seed = 2_124_048;
     let cfg = ScenarioConfig::quadrotor();
     let (_, tr) = episode(cfg.clone(), ExpertConfig::adaptive(), seed);
+    // (The stage acts on this seed: without it the same expert flies other commands.)
+    let off = ExpertConfig {
+        quadrotor_shield: None,
+        ..ExpertConfig::adaptive()
+    };
+    let (_, plain) = episode(cfg.clone(), off, seed);
+    assert_ne!(
+        bits(&plain.accel),
+        bits(&tr.accel),
+        "the stage changed nothing"
+    );
     let mut env = SwarmEnv::new(cfg.clone(), seed).unwrap();
     env.reset(Some(seed));
     let n = env.n_drones();

@@ -215,7 +215,8 @@ impl RangeBearingConfig {
 /// after a run of misses.
 ///
 /// Defaults: the 99 % gate of a 3-D innovation (χ²₃ = 11.34); confirmation on 3 hits in the
-/// last 4 steps (a clutter-born track needs two more clutter points inside its gate within
+/// last 4 steps (a clutter-born track needs a clutter pair within the velocity gate and then
+/// one more clutter point inside its gate; with single-point initiation two more within
 /// 0.3 s); a confirmed track coasts 1 s (10 steps) without a hit before it is deleted — the
 /// longest outage the default dropouts produce with probability ≥ 0.999.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]

@@ -382,44 +382,56 @@ mod tests {
     }
 
     /// The standard-form update against the Joseph form over random states, covariances and
-    /// measurement sequences: the same state and covariance to rounding (relative 1e-9 of the
-    /// covariance's scale), exactly symmetric, with a positive definite covariance — also for
-    /// a measurement far more precise than the prior (R = 1e-6 m² against metres of spread).
+    /// measurement sequences: the same state and covariance to rounding (each entry within
+    /// 1e-9 of √(P_ii P_jj), its natural scale, plus 1e-14 of the prior's largest entry: the
+    /// standard form's cancellation when R ≪ P), exactly symmetric, positive definite — also
+    /// for measurements far more precise than the prior (R = 1e-4 of the usual, and
+    /// R = 1e-8 m²·I, the floor, against a prior of 100 m² per axis).
     #[test]
     fn standard_form_update_equals_the_joseph_form() {
         let mut g = stream_rng(23, Stream::Sensor);
         let mut n = || normal(&mut g);
-        for case in 0..500 {
+        for case in 0..600 {
             let ts = 0.05 + 0.1 * n().abs();
-            let precise = case % 5 == 0;
             let r_cov = {
                 let l = Matrix3::from_fn(|_, _| n());
                 let r = l * l.transpose() + Matrix3::identity() * 0.01;
-                if precise {
-                    r * 1e-4
-                } else {
-                    r
+                match case % 3 {
+                    0 => r,
+                    1 => r * 1e-4,
+                    _ => Matrix3::identity() * MIN_MEASUREMENT_VAR,
                 }
             };
+            let prior = if case % 3 == 2 {
+                Matrix3::identity() * 100.0
+            } else {
+                r_cov * 100.0
+            };
             let z0 = Vector3::new(n(), n(), n()) * 30.0;
-            let mut a = CvKalman::with_covariance(z0, &(r_cov * 100.0), ts, 0.5 + n().abs(), 3.0);
+            let mut a = CvKalman::with_covariance(z0, &prior, ts, 0.5 + n().abs(), 3.0);
             let mut b = a.clone();
             for step in 0..(1 + case % 9) {
                 let z = z0 + Vector3::new(n(), n(), n());
                 a.predict();
                 b.predict();
+                let prior_scale = b.p.amax();
                 a.update_standard(&z, &r_cov);
                 b.update_with_covariance(&z, &r_cov);
-                let scale = b.p.amax();
-                assert!(
-                    (a.p - b.p).amax() <= 1e-9 * scale,
-                    "P, case {case} step {step}: {:e} of {scale:e}",
-                    (a.p - b.p).amax()
-                );
-                assert!(
-                    (a.x - b.x).amax() <= 1e-9 * (1.0 + b.x.amax()),
-                    "x, case {case}"
-                );
+                for i in 0..6 {
+                    for j in 0..6 {
+                        let scale = (b.p[(i, i)] * b.p[(j, j)]).sqrt();
+                        let d = (a.p[(i, j)] - b.p[(i, j)]).abs();
+                        assert!(
+                            d <= 1e-9 * scale + 1e-14 * prior_scale,
+                            "P[{i},{j}], case {case} step {step}: {d:e} of {scale:e}"
+                        );
+                    }
+                    let sd = b.p[(i, i)].sqrt().max(1e-12);
+                    assert!(
+                        (a.x[i] - b.x[i]).abs() <= 1e-9 * (sd + b.x[i].abs()),
+                        "x[{i}], case {case} step {step}"
+                    );
+                }
                 assert_eq!(a.p, a.p.transpose(), "symmetric, case {case}");
                 assert!(a.p.cholesky().is_some(), "positive definite, case {case}");
             }

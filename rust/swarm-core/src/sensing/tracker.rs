@@ -733,18 +733,22 @@ mod tests {
 
     #[test]
     fn clutter_alone_confirms_nothing() {
-        // The default clutter rate (one per drone and scan) over 60 s of scans.
+        // The default clutter rate (one per drone and scan) over 60 s of scans, each
+        // initiation.
         let sensor = RangeBearingConfig::default();
-        let mut none: [(Vector3<f64>, Vector3<f64>); 0] = [];
-        let tr = run(&mut none, &sensor, 600, 3, |k, tr, _| {
-            assert_eq!(
-                tr.confirmed().count(),
-                0,
-                "a clutter track confirmed at step {k}"
-            );
-        });
-        // Tentative clutter tracks die within the window.
-        assert!(tr.tracks.len() <= 8, "{} tracks", tr.tracks.len());
+        for cfg in [single_point(), two_point()] {
+            let mut none: [(Vector3<f64>, Vector3<f64>); 0] = [];
+            let tr = run_with(&cfg, &mut none, &sensor, 600, 3, |k, tr, _| {
+                assert_eq!(
+                    tr.confirmed().count(),
+                    0,
+                    "{:?}: a clutter track confirmed at step {k}",
+                    cfg.initiation
+                );
+            });
+            // Tentative clutter tracks die within the window.
+            assert!(tr.tracks.len() <= 8, "{} tracks", tr.tracks.len());
+        }
     }
 
     #[test]

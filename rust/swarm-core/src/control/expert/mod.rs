@@ -1121,14 +1121,13 @@ impl Expert {
         }
         if let Some(sh) = self.shield.as_mut() {
             let out = sh.filter(env, &self.actions)?;
-            if out != self.actions.as_slice() {
-                self.actions.copy_from_slice(out);
-                // The commands sent are the stage's: `accel` (and so the trace) holds them as
-                // the env maps them back.
-                for (i, u) in self.accel.iter_mut().enumerate() {
-                    let a = [0, 1, 2].map(|j| self.actions[3 * i + j]);
-                    *u = crate::world::dynamics::action_to_accel(a, self.max_acc, self.max_acc_z);
-                }
+            self.actions.copy_from_slice(out);
+            // The commands sent are the stage's: `accel` (and so the trace) holds them as the
+            // env maps them back. (The step report's `front_response` stays the proposals':
+            // it reports the expert's own decision.)
+            for (i, u) in self.accel.iter_mut().enumerate() {
+                let a = [0, 1, 2].map(|j| self.actions[3 * i + j]);
+                *u = crate::world::dynamics::action_to_accel(a, self.max_acc, self.max_acc_z);
             }
         }
         let total = t0.elapsed().as_secs_f64() * 1e6;
