@@ -434,7 +434,9 @@ def bench_field_cost(worlds: int, rounds: int = 15, seconds: float = 1.0) -> dic
     ``seconds``) with position fixes, ``random+range_bearing`` and
     ``random+range_bearing_single_point`` in turn; per round the ratio of the position fixes'
     rate to each variant's (the variant's time per agent-step in units of ``random``'s), and
-    per variant the median, quartiles and range of those ratios."""
+    per variant the median, quartiles and range of those ratios. (With SB3 installed the
+    position fixes' leg also times the SB3 ``SwarmVecEnv``, one more window; only engine rates
+    enter the ratios.)"""
     import statistics
 
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 2:

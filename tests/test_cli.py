@@ -74,13 +74,28 @@ def test_bench_batch_reports_the_median_of_its_windows_and_their_range():
             bench.bench_batch(1, 0.1, windows=bad)
 
 
-def test_bench_field_cost_reports_paired_ratios():
+def test_bench_field_cost_reports_paired_ratios(monkeypatch):
     from swarm_env import bench
 
-    r = bench.bench_field_cost(1, rounds=2, seconds=0.1)
-    for variant in ("random+range_bearing", "random+range_bearing_single_point"):
-        v = r[variant]
-        assert 0 < v["range"][0] <= v["median"] <= v["range"][1]
+    # Rates per label and round (agent-steps/s): the ratios are random's over the variant's.
+    rates = {
+        None: [4.0, 6.0, 5.0],
+        "random+range_bearing": [2.0, 2.0, 2.5],
+        "random+range_bearing_single_point": [1.0, 2.0, 1.0],
+    }
+    calls = dict.fromkeys(rates, 0)
+
+    def fake(worlds, seconds, scenario, label=None, windows=3):
+        assert (worlds, seconds, scenario, windows) == (1, 0.5, "random", 1)
+        calls[label] += 1
+        return {"engine_agent_steps_per_s": rates[label][calls[label] - 1]}
+
+    monkeypatch.setattr(bench, "bench_batch", fake)
+    r = bench.bench_field_cost(1, rounds=3, seconds=0.5)
+    assert r["random+range_bearing"]["median"] == 2.0  # ratios 2, 3, 2
+    assert r["random+range_bearing"]["range"] == [2.0, 3.0]
+    assert r["random+range_bearing_single_point"]["median"] == 4.0  # ratios 4, 3, 5
+    assert r["random_median"] == 5.0
     for bad in (1, 2.0, True):
         with pytest.raises(ValueError, match="rounds"):
             bench.bench_field_cost(1, rounds=bad)

@@ -94,8 +94,8 @@ fn the_trace_holds_the_commands_the_shield_stage_sent() {
     };
     let (_, plain) = episode(cfg.clone(), off, seed);
     assert_ne!(
-        bits(&plain.accel),
-        bits(&tr.accel),
+        bits(&plain.drones),
+        bits(&tr.drones),
         "the stage changed nothing"
     );
     let mut env = SwarmEnv::new(cfg.clone(), seed).unwrap();
