@@ -112,5 +112,5 @@ python3 baselines/aggregate.py \
   "paper expert (\`pso-mpc-paper\`)=$F/eval_pso-mpc-paper_field_1000ep_seed1000000.json" \
   "PPO, training reward margin 3 m=$L/ppo_field_margin3_s*/eval_ppo_field_margin3.json" \
   "PPO, margin 3 m, 12 M steps, decayed learning rate, selected on validation in two stages=$L/ppo_field_select12_top4_s*/eval_ppo_field_select12_top4.json" \
-  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages (trained on SwarmField-v0)=$L/ppo_field_fast12_top4_s*/eval_ppo_field_fast12_top4_on_v1.json" \
+  "PPO, margin 3 m, 12 M steps, decayed learning rate, ReLU, 2 epochs per update, selected on validation in two stages (trained on SwarmField-v0)=$L/ppo_field_fast12_top4_s*/eval_ppo_field_fast12_top4_s?_field_1000ep_seed1000000.json" \
   --json docs/results/learned/summary_field.json
