@@ -187,6 +187,11 @@ impl RangeBearingConfig {
         Ok(())
     }
 
+    /// True when the field of view is all round in azimuth (the heading then plays no part).
+    pub fn all_round(&self) -> bool {
+        self.fov_deg >= 360.0
+    }
+
     /// Half the azimuth width, rad.
     pub fn half_azimuth_rad(&self) -> f64 {
         0.5 * self.fov_deg.to_radians()

@@ -25,16 +25,18 @@ pub struct Gospa {
 
 /// GOSPA (α = 2) of `truth` against `tracks` with cut-off `c` (m) and order `p` (≥ 1).
 pub fn gospa(truth: &[Vector3<f64>], tracks: &[Vector3<f64>], c: f64, p: f64) -> Gospa {
-    // d^p of a difference (p = 2, the usual order: the squared norm, no root and power).
+    // p = 2, the usual order: squared norms, no root and power.
+    let square = p == 2.0;
+    // d^p of a difference.
     let dist_p = |v: Vector3<f64>| {
-        if p == 2.0 {
+        if square {
             v.norm_squared()
         } else {
             v.norm().powf(p)
         }
     };
     // d ≤ c ⇔ d^p ≤ c^p (p ≥ 1).
-    let cp = if p == 2.0 { c * c } else { c.powf(p) };
+    let cp = if square { c * c } else { c.powf(p) };
     // Each assigned pair changes the total by d^p − c^p (it removes a missed target and a
     // false track), so the optimal γ minimises Σ_rows (d^p if assigned, c^p if not).
     let a = assign(truth.len(), tracks.len(), cp, |i, j| {
@@ -53,7 +55,7 @@ pub fn gospa(truth: &[Vector3<f64>], tracks: &[Vector3<f64>], c: f64, p: f64) ->
     let false_tracks = tracks.len() - n;
     let total = loc + 0.5 * cp * (missed + false_tracks) as f64;
     Gospa {
-        distance: if p == 2.0 {
+        distance: if square {
             total.sqrt()
         } else {
             total.powf(1.0 / p)

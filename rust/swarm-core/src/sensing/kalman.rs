@@ -354,6 +354,12 @@ mod tests {
         ((pe / n as f64).sqrt(), (ve / n as f64).sqrt())
     }
 
+    /// A random measurement covariance L Lᵀ + 0.01·I (L's entries drawn from `n`), m².
+    fn random_cov(n: &mut impl FnMut() -> f64) -> Matrix3<f64> {
+        let l = Matrix3::from_fn(|_, _| n());
+        l * l.transpose() + Matrix3::identity() * 0.01
+    }
+
     /// The structured predict and update against the dense products: equal bit for bit
     /// (up to the sign of zeros) over random states, covariances and measurements.
     #[test]
@@ -362,10 +368,7 @@ mod tests {
         let mut n = || normal(&mut g);
         for case in 0..500 {
             let ts = 0.05 + 0.1 * n().abs();
-            let r_cov = {
-                let l = Matrix3::from_fn(|_, _| n());
-                l * l.transpose() + Matrix3::identity() * 0.01
-            };
+            let r_cov = random_cov(&mut n);
             let z0 = Vector3::new(n(), n(), n()) * 30.0;
             let mut a = CvKalman::with_covariance(z0, &r_cov, ts, 0.5 + n().abs(), 3.0);
             let mut b = a.clone();
@@ -394,8 +397,7 @@ mod tests {
         for case in 0..600 {
             let ts = 0.05 + 0.1 * n().abs();
             let r_cov = {
-                let l = Matrix3::from_fn(|_, _| n());
-                let r = l * l.transpose() + Matrix3::identity() * 0.01;
+                let r = random_cov(&mut n);
                 match case % 3 {
                     0 => r,
                     1 => r * 1e-4,

@@ -139,7 +139,7 @@ fn wrap(a: f64) -> f64 {
 #[inline]
 pub fn in_view(cfg: &RangeBearingConfig, rbe: &[f64; 3], yaw: f64) -> bool {
     rbe[0] <= cfg.max_range_m
-        && (cfg.fov_deg >= 360.0 || wrap(rbe[1] - yaw).abs() <= cfg.half_azimuth_rad())
+        && (cfg.all_round() || wrap(rbe[1] - yaw).abs() <= cfg.half_azimuth_rad())
         && rbe[2].abs() <= cfg.half_elevation_rad()
 }
 

@@ -211,7 +211,7 @@ impl World {
         self.scan.clear();
         let (cfg, filt, ts, k) = (&self.cfg.tracker, &self.cfg.filter, self.cfg.ts, self.k);
         let scanner = sensor::Scanner::new(&self.cfg.sensor.range_bearing);
-        let all_round = self.cfg.sensor.range_bearing.fov_deg >= 360.0;
+        let all_round = self.cfg.sensor.range_bearing.all_round();
         for i in 0..self.n_drones() {
             if !self.alive[i] {
                 continue;
