@@ -372,6 +372,12 @@ class TrackerConfig:
     ``SwarmField-v0``)."""
     max_speed_mps: float = 30.0
     """With ``"two_point"``: the fastest target the velocity gate admits, m/s."""
+    merge_distance_m: float = 0.0
+    """Two tracks whose positions lie closer than this are one target whatever their
+    covariances: the younger is deleted, m (≤ 10; 0, the default, turns the test off). For
+    swarms of a hundred drones or more, where the measurements a target's many observers
+    put outside its gate start second tracks that grow too confident to merge by
+    ``merge_chi2``: 1 m removes them (docs/field.md, "Large swarms")."""
 
     def __post_init__(self) -> None:
         _coerce(self, "tracker.")

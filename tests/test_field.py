@@ -54,6 +54,8 @@ def test_bad_values_name_their_field(make, field):
     [
         (lambda c: dataclasses.replace(c, tracker=TrackerConfig(confirm_hits=5)), "tracker.confirm_hits"),
         (lambda c: dataclasses.replace(c, tracker=TrackerConfig(max_speed_mps=0.0)), "tracker.max_speed_mps"),
+        (lambda c: dataclasses.replace(c, tracker=TrackerConfig(merge_distance_m=11.0)), "tracker.merge_distance_m"),
+        (lambda c: dataclasses.replace(c, tracker=TrackerConfig(merge_distance_m=-1.0)), "tracker.merge_distance_m"),
         (
             lambda c: dataclasses.replace(
                 c, sensor=dataclasses.replace(c.sensor, range_bearing=RangeBearingConfig(fov_deg=400.0))

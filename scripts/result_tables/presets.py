@@ -114,6 +114,26 @@ def field_speed_table() -> list[str]:
     ]
 
 
+def field_large_swarms_table() -> list[str]:
+    ((_command, rows),) = _sections("field/large_swarms.txt")
+    lines = [
+        "| drones | sensing, tracker | obstacles | confirmed tracks | tentative tracks | false tracks "
+        "| missed targets | ID switches per episode | GOSPA (m) | step per drone (µs) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for drones, tracker, obstacles, *figures, us in rows[1:]:
+        if tracker == "position":
+            label = "position fixes"
+        else:
+            opts = dict(kv.split("=") for kv in tracker.split(","))
+            label = (
+                f"range–bearing, `merge_distance_m` {opts['merge_distance_m']}, `clutter_rate` {opts['clutter_rate']}"
+            )
+        lines.append(f"| {int(drones):,} | {label} | {obstacles} | {' | '.join(figures)} | {us} |")
+    lines += ["", "*Rendered from [`docs/results/field/large_swarms.txt`](docs/results/field/large_swarms.txt).*"]
+    return lines
+
+
 # Step responses of the flight controller: (label, the line's words in step_responses.txt, the bound
 # that `flight_controller_step_responses_are_within_documented_bounds` checks).
 STEP_RESPONSES = (
@@ -196,6 +216,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "quadrotor-heldout": quadrotor_table,
     "quadrotor-heldout-no-shield": lambda: quadrotor_table("heldout", 7_000_000),
     "field-speed": field_speed_table,
+    "field-large-swarms": field_large_swarms_table,
     "quadrotor-step-responses": quadrotor_steps_table,
     "quadrotor-speed": quadrotor_speed_table,
 }

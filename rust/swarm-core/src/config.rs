@@ -17,7 +17,9 @@ mod sensing;
 pub use dynamics::{
     ActionLevel, DynamicsConfig, DynamicsModel, QuadrotorParams, MAX_SUBSTEPS, MIN_INNER_RATE_HZ,
 };
-pub use sensing::{Initiation, RangeBearingConfig, SensorConfig, SensorModel, TrackerConfig};
+pub use sensing::{
+    Initiation, RangeBearingConfig, SensorConfig, SensorModel, TrackerConfig, MAX_MERGE_DISTANCE_M,
+};
 
 /// The swarm: G subgroups × M drones, their formation and their actuator limits (eq. 12).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]

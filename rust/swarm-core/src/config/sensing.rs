@@ -3,7 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{at_most, finite, non_negative, pos_int, positive, unit_interval, MAX_DELAY_STEPS};
+use super::{
+    at_most, at_most_f, finite, non_negative, pos_int, positive, unit_interval, MAX_DELAY_STEPS,
+};
 use crate::error::ConfigError;
 
 /// Obstacle sensing (SPEC §1, §3), with optional dropouts and measurement delay of the
@@ -247,6 +249,16 @@ pub struct TrackerConfig {
     /// With [`Initiation::TwoPoint`]: the fastest target the velocity gate admits, m/s
     /// (default 30: twice the fastest obstacle the presets' generators draw, 15 m/s).
     pub max_speed_mps: f64,
+    /// Two tracks whose positions lie closer than this are one target whatever their
+    /// covariances: the younger is deleted (a confirmed track outlives a tentative one), m;
+    /// 0 (the default) turns the test off. A target in view of many drones puts a fraction
+    /// 1 − P_G of their measurements outside its gate every step (1 % at the default gate:
+    /// two a step for 200 drones); paired, they start second tracks, and once each is
+    /// updated by a hundred measurements a step the two are too confident for `merge_chi2`
+    /// to join, so a swarm of a hundred drones or more carries duplicate tracks and ID
+    /// switches. 1 m removes them (docs/field.md, "Large swarms"); two obstacles passing
+    /// within it of each other share one track while they do.
+    pub merge_distance_m: f64,
 }
 
 /// How the tracker starts a track ([`TrackerConfig::initiation`]).
@@ -279,12 +291,15 @@ impl Default for TrackerConfig {
             max_tracks: 128,
             initiation: Initiation::TwoPoint,
             max_speed_mps: 30.0,
+            merge_distance_m: 0.0,
         }
     }
 }
 
 /// The longest M-of-N window (the hit history is a 32-bit mask).
 pub const MAX_CONFIRM_WINDOW: usize = 32;
+/// The largest `merge_distance_m`, m (the tracker looks for merges among tracks this close).
+pub const MAX_MERGE_DISTANCE_M: f64 = 10.0;
 /// The most tracks a tracker may keep.
 pub const MAX_TRACKS: usize = 4096;
 
@@ -307,6 +322,12 @@ impl TrackerConfig {
         non_negative("tracker.merge_chi2", self.merge_chi2)?;
         pos_int("tracker.max_tracks", self.max_tracks)?;
         positive("tracker.max_speed_mps", self.max_speed_mps)?;
+        non_negative("tracker.merge_distance_m", self.merge_distance_m)?;
+        at_most_f(
+            "tracker.merge_distance_m",
+            self.merge_distance_m,
+            MAX_MERGE_DISTANCE_M,
+        )?;
         at_most("tracker.max_tracks", self.max_tracks, MAX_TRACKS)
     }
 }

@@ -14,19 +14,19 @@
 //! step are processed one after another (sequential multi-sensor fusion). [`Tracker::end_step`] books the hits: M-of-N confirmation, deletion of a
 //! tentative track that can no longer reach M hits in its window and of a confirmed one after
 //! `max_coast_steps` steps without a hit, and the deletion of the younger of two tracks whose
-//! states coincide (`merge_chi2`).
+//! states coincide (`merge_chi2`) or whose positions lie within `merge_distance_m`.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{FilterConfig, Initiation, TrackerConfig};
+use crate::config::{FilterConfig, Initiation, TrackerConfig, MAX_MERGE_DISTANCE_M};
 use crate::sensing::assign::{assign_into, Workspace};
 use crate::sensing::kalman::CvKalman;
 use crate::sensing::sensor::Detection;
 
 /// Two tracks whose positions lie farther apart than this (squared, m²) are never merged:
-/// [`Tracker::merge`]'s cheap bound before the Mahalanobis tests.
-const MERGE_DISTANCE_SQ: f64 = 100.0;
+/// [`Tracker::merge`]'s cheap bound before the distance and Mahalanobis tests.
+const MERGE_DISTANCE_SQ: f64 = MAX_MERGE_DISTANCE_M * MAX_MERGE_DISTANCE_M;
 /// Above this many tracks, [`Tracker::merge`] finds the close pairs by a sweep in x
 /// (O(m log m) for spread-out tracks) instead of visiting all m(m − 1)/2.
 const MERGE_SWEEP_ABOVE: usize = 48;
@@ -360,7 +360,8 @@ impl Tracker {
 
     /// Deletes a tentative track whose position lies in a confirmed track's gate (a second
     /// track on one target, started by a measurement that fell just outside the gate), and
-    /// the younger (larger id) of two tracks whose state distance is below `merge_chi2`.
+    /// the younger (larger id; a confirmed track outlives a tentative one) of two tracks whose
+    /// positions lie within `merge_distance_m` or whose state distance is below `merge_chi2`.
     fn merge(&mut self, cfg: &TrackerConfig) {
         let m = self.tracks.len();
         let Scratch {
@@ -382,11 +383,25 @@ impl Tracker {
         }
         dead.clear();
         dead.resize(m, false);
+        let resolution_sq = cfg.merge_distance_m * cfg.merge_distance_m;
         for &(a, b) in close.iter() {
             if dead[a] || dead[b] {
                 continue;
             }
             let (ta, tb) = (&self.tracks[a], &self.tracks[b]);
+            let younger = || {
+                let keep_a = (ta.confirmed, std::cmp::Reverse(ta.id))
+                    >= (tb.confirmed, std::cmp::Reverse(tb.id));
+                if keep_a {
+                    b
+                } else {
+                    a
+                }
+            };
+            if (ta.filter.position() - tb.filter.position()).norm_squared() < resolution_sq {
+                dead[younger()] = true;
+                continue;
+            }
             if ta.confirmed != tb.confirmed {
                 let near = ta.filter.position_distance_sq(&tb.filter);
                 if near.is_some_and(|x| x < cfg.gate_chi2) {
@@ -396,9 +411,7 @@ impl Tracker {
             }
             let same = ta.filter.state_distance_sq(&tb.filter);
             if cfg.merge_chi2 > 0.0 && same.is_some_and(|x| x < cfg.merge_chi2) {
-                let keep_a = (ta.confirmed, std::cmp::Reverse(ta.id))
-                    >= (tb.confirmed, std::cmp::Reverse(tb.id));
-                dead[if keep_a { b } else { a }] = true;
+                dead[younger()] = true;
             }
         }
         let mut i = 0;
@@ -866,6 +879,70 @@ mod tests {
             t[0].filter.velocity()
         );
         assert_eq!(run[1].previous.len(), 0, "the unpaired candidate lapses");
+    }
+
+    /// The confirmed tracks' ids after each step of one target (constant velocity) seen by
+    /// `n_drones` drones on rings about its path, no clutter.
+    fn one_target_many_drones(cfg: &TrackerConfig, n_drones: usize, seed: u64) -> Vec<Vec<u64>> {
+        let sensor = RangeBearingConfig {
+            clutter_rate: 0.0,
+            ..Default::default()
+        };
+        let filt = FilterConfig::default();
+        let (mut tr, mut rng) = (Tracker::default(), stream_rng(seed, Stream::Sensor));
+        let drones: Vec<Vector3<f64>> = (0..n_drones)
+            .map(|i| {
+                let (a, r) = (i as f64 * 2.4, 15.0 + (i % 7) as f64 * 5.0);
+                Vector3::new(r * a.cos(), r * a.sin(), 10.0 + (i % 3) as f64)
+            })
+            .collect();
+        let (mut p, v, ts) = (
+            Vector3::new(-8.0, 0.0, 10.0),
+            Vector3::new(4.0, 1.0, 0.0),
+            0.1,
+        );
+        let mut out = Vec::new();
+        for k in 0..40 {
+            if k > 0 {
+                p += v * ts;
+                tr.begin_step();
+            }
+            for (i, d) in drones.iter().enumerate() {
+                let mut dets = Vec::new();
+                scan(&sensor, i as u32, d, 0.0, &[p], &mut rng, &mut dets);
+                tr.process_scan(cfg, &filt, ts, k, &dets);
+            }
+            tr.end_step(cfg, k);
+            out.push(tr.confirmed().map(|t| t.id).collect());
+        }
+        out
+    }
+
+    #[test]
+    fn the_merge_distance_keeps_one_track_on_a_target_many_drones_see() {
+        let merging = TrackerConfig {
+            merge_distance_m: 1.0,
+            ..Default::default()
+        };
+        let mut duplicated = 0;
+        for seed in 0..5 {
+            // Without it the tracks the 200 drones' measurements start on the one target
+            // stay (the case the test is for)...
+            let plain = one_target_many_drones(&TrackerConfig::default(), 200, seed);
+            duplicated += plain.iter().filter(|c| c.len() > 1).count();
+            // ... with it the target has one track, confirmed at step 2 (two-point start,
+            // third hit), and one id throughout.
+            let tracks = one_target_many_drones(&merging, 200, seed);
+            assert!(tracks[..2].iter().all(|c| c.is_empty()), "seed {seed}");
+            for (k, c) in tracks.iter().enumerate().skip(2) {
+                assert_eq!(c.len(), 1, "seed {seed} step {k}");
+                assert_eq!(c, &tracks[2], "seed {seed} step {k}");
+            }
+        }
+        assert!(
+            duplicated > 100,
+            "{duplicated} of 190 steps with duplicates"
+        );
     }
 
     #[test]

@@ -1,0 +1,103 @@
+//! Tracking quality and step cost of `range_bearing` sensing as the swarm grows: the `large`
+//! family (`groups` diamonds of 4 drones) with the field sensors and the tracker at their
+//! defaults, for `merge_distance_m` 0 (the default) and 1 m, and with 1 m and no clutter
+//! (`clutter_rate` 0: the false tracks left are clutter's). The drones hold the formation at
+//! cruise (zero actions, no avoidance), so every drone scans in every step of every episode;
+//! the figures are per step, averaged over the episodes. A `position` row per swarm size
+//! (labelled fixes, no tracker) gives the step's cost without the tracker. The time column is
+//! the median over 3 rounds of the same episodes (one thread, wall time of the steps).
+//! `cargo run --release --example field_scale -- [episodes=5] [steps=150] [first seed=2810000]`
+use swarm_core::config::SensorModel;
+use swarm_core::env::Status;
+use swarm_core::{ScenarioConfig, SwarmEnv};
+
+/// Sums over the steps of a run.
+#[derive(Default)]
+struct Sums {
+    steps: usize,
+    obstacles: usize,
+    confirmed: usize,
+    tentative: usize,
+    false_tracks: f64,
+    missed: f64,
+    gospa: f64,
+    id_switches: usize,
+}
+
+/// `episodes` episodes of `steps` steps from seed `first` on: the sums and the seconds taken.
+fn run(cfg: &ScenarioConfig, episodes: u64, steps: usize, first: u64) -> (Sums, f64) {
+    let zero = vec![0.0f32; 3 * cfg.n_drones()];
+    let mut env = SwarmEnv::new(cfg.clone(), first).expect("a valid config");
+    let (mut s, mut seconds) = (Sums::default(), 0.0);
+    for e in 0..episodes {
+        env.reset(Some(first + e));
+        let t0 = std::time::Instant::now();
+        let mut k = 0;
+        while k < steps && env.status() != Status::Done {
+            env.step(&zero).expect("valid actions");
+            let t = &env.world.tracker;
+            let c = t.confirmed().count();
+            s.confirmed += c;
+            s.tentative += t.tracks.len() - c;
+            s.obstacles += env.world.obstacles.len();
+            k += 1;
+        }
+        seconds += t0.elapsed().as_secs_f64();
+        s.steps += k;
+        if let Some(m) = env.metrics().tracking {
+            s.false_tracks += m.false_tracks_per_step * k as f64;
+            s.missed += m.missed_targets_per_step * k as f64;
+            s.gospa += m.gospa_m * k as f64;
+            s.id_switches += m.id_switches;
+        }
+    }
+    (s, seconds)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |i: usize, d: u64| args.get(i).and_then(|s| s.parse().ok()).unwrap_or(d);
+    let (episodes, steps, first) = (arg(1, 5), arg(2, 150) as usize, arg(3, 2_810_000));
+    println!(
+        "# cargo run --release --example field_scale -- {episodes} {steps} {first}  \
+         (seeds {first}+, zero actions, one thread, median wall time of 3 rounds)"
+    );
+    println!(
+        "drones tracker obstacles confirmed_tracks tentative_tracks false_tracks \
+         missed_targets id_switches_per_episode gospa_m us_per_drone_step"
+    );
+    for groups in [3, 30, 300] {
+        for tracker in [None, Some((0.0, 1.0)), Some((1.0, 1.0)), Some((1.0, 0.0))] {
+            let mut cfg = ScenarioConfig::large_with(groups);
+            if let Some((d, clutter)) = tracker {
+                cfg.sensor.model = SensorModel::RangeBearing;
+                cfg.sensor.range_bearing.clutter_rate = clutter;
+                cfg.tracker.merge_distance_m = d;
+            }
+            let n = cfg.n_drones();
+            let mut times = Vec::new();
+            let mut sums = Sums::default();
+            for _ in 0..3 {
+                let (s, t) = run(&cfg, episodes, steps, first);
+                times.push(t);
+                sums = s;
+            }
+            times.sort_by(f64::total_cmp);
+            let us = times[1] / (sums.steps * n) as f64 * 1e6;
+            let per = |x: f64| x / sums.steps as f64;
+            let obstacles = per(sums.obstacles as f64);
+            match tracker {
+                None => println!("{n} position {obstacles:.1} – – – – – – {us:.3}"),
+                Some((d, c)) => println!(
+                    "{n} merge_distance_m={d},clutter_rate={c} {obstacles:.1} {:.1} {:.1} {:.2} {:.2} {:.1} {:.2} {us:.3}",
+                    per(sums.confirmed as f64),
+                    per(sums.tentative as f64),
+                    per(sums.false_tracks),
+                    per(sums.missed),
+                    sums.id_switches as f64 / episodes as f64,
+                    per(sums.gospa),
+                ),
+            }
+        }
+    }
+}
