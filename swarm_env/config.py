@@ -373,11 +373,13 @@ class TrackerConfig:
     max_speed_mps: float = 30.0
     """With ``"two_point"``: the fastest target the velocity gate admits, m/s."""
     merge_distance_m: float = 0.0
-    """Two tracks whose positions lie closer than this are one target whatever their
-    covariances: the younger is deleted, m (≤ 10; 0, the default, turns the test off). For
-    swarms of a hundred drones or more, where the measurements a target's many observers
-    put outside its gate start second tracks that grow too confident to merge by
-    ``merge_chi2``: 1 m removes them (docs/field.md, "Large swarms")."""
+    """Two tracks whose estimated positions (world frame) are closer than this, m (≤ 10), are
+    one target whatever their covariances and velocities: a tentative one is deleted before a
+    confirmed one, and of two of a kind the younger. 0, the default, turns the test off. For
+    large swarms (measured at 120 and 1,200 drones), where the measurements a target's many
+    observers put outside its gate start second tracks that grow too confident to merge by
+    ``merge_chi2``: 1 m removes nearly all (docs/field.md, "Large swarms"). Two obstacles
+    passing closer than it lose one of their tracks until they separate."""
 
     def __post_init__(self) -> None:
         _coerce(self, "tracker.")

@@ -117,11 +117,12 @@ def field_speed_table() -> list[str]:
 def field_large_swarms_table() -> list[str]:
     ((_command, rows),) = _sections("field/large_swarms.txt")
     lines = [
-        "| drones | sensing, tracker | obstacles | confirmed tracks | tentative tracks | false tracks "
-        "| missed targets | ID switches per episode | GOSPA (m) | step per drone (µs) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| drones | sensing, tracker | drones flying | obstacles | confirmed tracks | tentative tracks "
+        "| share of steps at `max_tracks` | false tracks | missed targets | ID switches per episode | GOSPA (m) "
+        "| step per drone (µs) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for drones, tracker, obstacles, *figures, us in rows[1:]:
+    for drones, tracker, *figures, us in rows[1:]:
         if tracker == "position":
             label = "position fixes"
         else:
@@ -129,7 +130,7 @@ def field_large_swarms_table() -> list[str]:
             label = (
                 f"range–bearing, `merge_distance_m` {opts['merge_distance_m']}, `clutter_rate` {opts['clutter_rate']}"
             )
-        lines.append(f"| {int(drones):,} | {label} | {obstacles} | {' | '.join(figures)} | {us} |")
+        lines.append(f"| {int(drones):,} | {label} | {' | '.join(figures)} | {us} |")
     lines += ["", "*Rendered from [`docs/results/field/large_swarms.txt`](docs/results/field/large_swarms.txt).*"]
     return lines
 

@@ -1,11 +1,14 @@
 //! Tracking quality and step cost of `range_bearing` sensing as the swarm grows: the `large`
 //! family (`groups` diamonds of 4 drones) with the field sensors and the tracker at their
 //! defaults, for `merge_distance_m` 0 (the default) and 1 m, and with 1 m and no clutter
-//! (`clutter_rate` 0: the false tracks left are clutter's). The drones hold the formation at
-//! cruise (zero actions, no avoidance), so every drone scans in every step of every episode;
-//! the figures are per step, averaged over the episodes. A `position` row per swarm size
-//! (labelled fixes, no tracker) gives the step's cost without the tracker. The time column is
-//! the median over 3 rounds of the same episodes (one thread, wall time of the steps).
+//! (`clutter_rate` 0: what is left without clutter). The drones hold the formation at cruise
+//! (zero actions, no avoidance; `live_drones` is the mean number still flying, and scanning,
+//! per step). Per step, averaged over all steps of the episodes: the scenario's obstacles,
+//! the tracker's confirmed and tentative tracks and the share of steps it holds `max_tracks`;
+//! the tracking figures are the episodes' own (`metrics().tracking`, whose means include the
+//! reset step), weighted by their records. A `position` row per swarm size (labelled fixes,
+//! no tracker) gives the step's cost without the tracker. The time column is the median over
+//! 3 rounds of the same episodes (one thread, wall time of the steps, per drone of the swarm).
 //! `cargo run --release --example field_scale -- [episodes=5] [steps=150] [first seed=2810000]`
 use swarm_core::config::SensorModel;
 use swarm_core::env::Status;
@@ -15,6 +18,10 @@ use swarm_core::{ScenarioConfig, SwarmEnv};
 #[derive(Default)]
 struct Sums {
     steps: usize,
+    live: usize,
+    at_cap: usize,
+    /// The tracking figures' records (steps and reset steps).
+    records: usize,
     obstacles: usize,
     confirmed: usize,
     tentative: usize,
@@ -26,7 +33,7 @@ struct Sums {
 
 /// `episodes` episodes of `steps` steps from seed `first` on: the sums and the seconds taken.
 fn run(cfg: &ScenarioConfig, episodes: u64, steps: usize, first: u64) -> (Sums, f64) {
-    let zero = vec![0.0f32; 3 * cfg.n_drones()];
+    let zero = vec![0.0f32; cfg.action_dim() * cfg.n_drones()];
     let mut env = SwarmEnv::new(cfg.clone(), first).expect("a valid config");
     let (mut s, mut seconds) = (Sums::default(), 0.0);
     for e in 0..episodes {
@@ -39,16 +46,20 @@ fn run(cfg: &ScenarioConfig, episodes: u64, steps: usize, first: u64) -> (Sums, 
             let c = t.confirmed().count();
             s.confirmed += c;
             s.tentative += t.tracks.len() - c;
+            s.at_cap += usize::from(t.tracks.len() >= cfg.tracker.max_tracks);
             s.obstacles += env.world.obstacles.len();
+            s.live += env.world.alive.iter().filter(|&&a| a).count();
             k += 1;
         }
         seconds += t0.elapsed().as_secs_f64();
         s.steps += k;
         if let Some(m) = env.metrics().tracking {
-            s.false_tracks += m.false_tracks_per_step * k as f64;
-            s.missed += m.missed_targets_per_step * k as f64;
-            s.gospa += m.gospa_m * k as f64;
+            let records = (k + 1) as f64;
+            s.false_tracks += m.false_tracks_per_step * records;
+            s.missed += m.missed_targets_per_step * records;
+            s.gospa += m.gospa_m * records;
             s.id_switches += m.id_switches;
+            s.records += k + 1;
         }
     }
     (s, seconds)
@@ -63,8 +74,8 @@ fn main() {
          (seeds {first}+, zero actions, one thread, median wall time of 3 rounds)"
     );
     println!(
-        "drones tracker obstacles confirmed_tracks tentative_tracks false_tracks \
-         missed_targets id_switches_per_episode gospa_m us_per_drone_step"
+        "drones tracker live_drones obstacles confirmed_tracks tentative_tracks at_max_tracks \
+         false_tracks missed_targets id_switches_per_episode gospa_m us_per_drone_step"
     );
     for groups in [3, 30, 300] {
         for tracker in [None, Some((0.0, 1.0)), Some((1.0, 1.0)), Some((1.0, 0.0))] {
@@ -84,18 +95,20 @@ fn main() {
             }
             times.sort_by(f64::total_cmp);
             let us = times[1] / (sums.steps * n) as f64 * 1e6;
-            let per = |x: f64| x / sums.steps as f64;
-            let obstacles = per(sums.obstacles as f64);
+            let per = |x: usize| x as f64 / sums.steps as f64;
+            let per_record = |x: f64| x / sums.records.max(1) as f64;
+            let (live, obstacles) = (per(sums.live), per(sums.obstacles));
             match tracker {
-                None => println!("{n} position {obstacles:.1} – – – – – – {us:.3}"),
+                None => println!("{n} position {live:.1} {obstacles:.1} – – – – – – – {us:.3}"),
                 Some((d, c)) => println!(
-                    "{n} merge_distance_m={d},clutter_rate={c} {obstacles:.1} {:.1} {:.1} {:.2} {:.2} {:.1} {:.2} {us:.3}",
-                    per(sums.confirmed as f64),
-                    per(sums.tentative as f64),
-                    per(sums.false_tracks),
-                    per(sums.missed),
+                    "{n} merge_distance_m={d},clutter_rate={c} {live:.1} {obstacles:.1} {:.1} {:.1} {:.2} {:.2} {:.2} {:.1} {:.2} {us:.3}",
+                    per(sums.confirmed),
+                    per(sums.tentative),
+                    per(sums.at_cap),
+                    per_record(sums.false_tracks),
+                    per_record(sums.missed),
                     sums.id_switches as f64 / episodes as f64,
-                    per(sums.gospa),
+                    per_record(sums.gospa),
                 ),
             }
         }

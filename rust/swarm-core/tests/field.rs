@@ -117,6 +117,11 @@ fn bad_tracker_and_sensor_settings_name_their_field() {
         c.validate().unwrap_err().field,
         "sensor.range_bearing.p_detect"
     );
+    for d in [-1.0, 10.5, f64::NAN] {
+        let mut c = ScenarioConfig::field();
+        c.tracker.merge_distance_m = d;
+        assert_eq!(c.validate().unwrap_err().field, "tracker.merge_distance_m");
+    }
 }
 
 #[test]

@@ -249,15 +249,17 @@ pub struct TrackerConfig {
     /// With [`Initiation::TwoPoint`]: the fastest target the velocity gate admits, m/s
     /// (default 30: twice the fastest obstacle the presets' generators draw, 15 m/s).
     pub max_speed_mps: f64,
-    /// Two tracks whose positions lie closer than this are one target whatever their
-    /// covariances: the younger is deleted (a confirmed track outlives a tentative one), m;
-    /// 0 (the default) turns the test off. A target in view of many drones puts a fraction
-    /// 1 − P_G of their measurements outside its gate every step (1 % at the default gate:
-    /// two a step for 200 drones); paired, they start second tracks, and once each is
-    /// updated by a hundred measurements a step the two are too confident for `merge_chi2`
-    /// to join, so a swarm of a hundred drones or more carries duplicate tracks and ID
-    /// switches. 1 m removes them (docs/field.md, "Large swarms"); two obstacles passing
-    /// within it of each other share one track while they do.
+    /// Two tracks whose estimated positions (world frame) are closer than this, m, are one
+    /// target whatever their covariances and velocities: of the two, a tentative one is
+    /// deleted before a confirmed one, and of two of a kind the younger (larger id). 0 (the
+    /// default) turns the test off. A target in view of many drones puts a fraction 1 − P_G
+    /// of their measurements outside its gate every step (1 % at the default gate: ≈ 2 a
+    /// step for 200 drones); paired, they start second tracks, and once each is updated by
+    /// dozens of measurements a step the two are too confident for `merge_chi2` to join, so
+    /// swarms of 120 and 1,200 drones carry duplicate tracks and ID switches; 1 m removes
+    /// nearly all (docs/field.md, "Large swarms"). Two obstacles that pass closer than it
+    /// lose one of their tracks: the obstacle left without one is tracked again, under a new
+    /// id, once they separate.
     pub merge_distance_m: f64,
 }
 

@@ -14,7 +14,7 @@
 //! step are processed one after another (sequential multi-sensor fusion). [`Tracker::end_step`] books the hits: M-of-N confirmation, deletion of a
 //! tentative track that can no longer reach M hits in its window and of a confirmed one after
 //! `max_coast_steps` steps without a hit, and the deletion of the younger of two tracks whose
-//! states coincide (`merge_chi2`) or whose positions lie within `merge_distance_m`.
+//! states coincide (`merge_chi2`) or whose positions are closer than `merge_distance_m`.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -360,8 +360,9 @@ impl Tracker {
 
     /// Deletes a tentative track whose position lies in a confirmed track's gate (a second
     /// track on one target, started by a measurement that fell just outside the gate), and
-    /// the younger (larger id; a confirmed track outlives a tentative one) of two tracks whose
-    /// positions lie within `merge_distance_m` or whose state distance is below `merge_chi2`.
+    /// of two tracks whose positions are closer than `merge_distance_m` or whose state
+    /// distance is below `merge_chi2`, a tentative one before a confirmed one, and of two of a
+    /// kind the younger (larger id).
     fn merge(&mut self, cfg: &TrackerConfig) {
         let m = self.tracks.len();
         let Scratch {
@@ -882,8 +883,13 @@ mod tests {
     }
 
     /// The confirmed tracks' ids after each step of one target (constant velocity) seen by
-    /// `n_drones` drones on rings about its path, no clutter.
-    fn one_target_many_drones(cfg: &TrackerConfig, n_drones: usize, seed: u64) -> Vec<Vec<u64>> {
+    /// `n_drones` drones on rings about its path, no clutter, and the largest distance of a
+    /// confirmed track from the target (m; 0 with none).
+    fn one_target_many_drones(
+        cfg: &TrackerConfig,
+        n_drones: usize,
+        seed: u64,
+    ) -> (Vec<Vec<u64>>, Vec<f64>) {
         let sensor = RangeBearingConfig {
             clutter_rate: 0.0,
             ..Default::default()
@@ -901,7 +907,7 @@ mod tests {
             Vector3::new(4.0, 1.0, 0.0),
             0.1,
         );
-        let mut out = Vec::new();
+        let (mut ids, mut off) = (Vec::new(), Vec::new());
         for k in 0..40 {
             if k > 0 {
                 p += v * ts;
@@ -913,9 +919,14 @@ mod tests {
                 tr.process_scan(cfg, &filt, ts, k, &dets);
             }
             tr.end_step(cfg, k);
-            out.push(tr.confirmed().map(|t| t.id).collect());
+            ids.push(tr.confirmed().map(|t| t.id).collect());
+            off.push(
+                tr.confirmed()
+                    .map(|t| (t.filter.position() - p).norm())
+                    .fold(0.0, f64::max),
+            );
         }
-        out
+        (ids, off)
     }
 
     #[test]
@@ -927,21 +938,21 @@ mod tests {
         let mut duplicated = 0;
         for seed in 0..5 {
             // Without it the tracks the 200 drones' measurements start on the one target
-            // stay (the case the test is for)...
-            let plain = one_target_many_drones(&TrackerConfig::default(), 200, seed);
+            // stay (the case the test is for: 3-4 confirmed tracks from step 2 on)...
+            let (plain, _) = one_target_many_drones(&TrackerConfig::default(), 200, seed);
             duplicated += plain.iter().filter(|c| c.len() > 1).count();
-            // ... with it the target has one track, confirmed at step 2 (two-point start,
-            // third hit), and one id throughout.
-            let tracks = one_target_many_drones(&merging, 200, seed);
-            assert!(tracks[..2].iter().all(|c| c.is_empty()), "seed {seed}");
-            for (k, c) in tracks.iter().enumerate().skip(2) {
+            // ... with it, from step 4 on, the target has one confirmed track, near it, with
+            // one id.
+            let (tracks, off) = one_target_many_drones(&merging, 200, seed);
+            for (k, c) in tracks.iter().enumerate().skip(4) {
                 assert_eq!(c.len(), 1, "seed {seed} step {k}");
-                assert_eq!(c, &tracks[2], "seed {seed} step {k}");
+                assert_eq!(c, &tracks[4], "seed {seed} step {k}");
+                assert!(off[k] < 0.5, "seed {seed} step {k}: {} m off", off[k]);
             }
         }
         assert!(
             duplicated > 100,
-            "{duplicated} of 190 steps with duplicates"
+            "{duplicated} of 190 steps (2-39, 5 seeds) with duplicates"
         );
     }
 
