@@ -331,6 +331,7 @@ class SensorConfig:
 
 
 TRACK_INITIATIONS = ("single_point", "two_point")
+TRACK_CONFIRMATIONS = ("m_of_n", "score")
 
 
 @dataclass(frozen=True)
@@ -342,9 +343,11 @@ class TrackerConfig:
     world position with its linearised covariance); per drone's scan, gating on the squared
     Mahalanobis distance of the innovation and global-nearest-neighbour association by an
     optimal assignment (Kuhn–Munkres), confirmed tracks first; a tentative track from two
-    measurements of consecutive steps in no gate (``initiation``); M-of-N confirmation;
+    measurements of consecutive steps in no gate (``initiation``); M-of-N confirmation (or a
+    track score, ``confirmation``);
     deletion of a confirmed track after
-    ``max_coast_steps`` steps without a hit and of a tentative one that can no longer reach M.
+    ``max_coast_steps`` steps without a hit and of a tentative one that can no longer reach M
+    (under ``"score"``: whose score falls to ``score_delete``).
 
     Defaults: the 99 % gate of a 3-D innovation (χ²₃ = 11.34), 3 hits in 4 steps, 1 s (10 steps)
     of coasting.
@@ -380,11 +383,29 @@ class TrackerConfig:
     observers put outside its gate start second tracks that grow too confident to merge by
     ``merge_chi2``: 1 m removes nearly all (docs/field.md, "Large swarms"). Two obstacles
     passing closer than it lose one of their tracks until they separate."""
+    confirmation: str = "m_of_n"
+    """How a tentative track is confirmed and deleted: ``"m_of_n"``, the default
+    (``confirm_hits`` of the last ``confirm_window`` steps with a hit; it counts steps, not
+    observers, so where hundreds of drones' views overlap their clutter confirms tracks), or
+    ``"score"``: a sequential track score (log-likelihood ratio of target against clutter),
+    to which every drone whose view holds the track's estimated position adds, per scan,
+    ln P_D − ln λ − ½ ln|2πS| − ½ νᵀS⁻¹ν for a hit and ln(1 − P_D) for a miss (λ: one scan's
+    clutter density, ``clutter_rate`` — at least 0.01 — over the sensed volume). Confirmed at
+    ``score_confirm``, deleted at ``score_delete`` or after ``max_coast_steps`` steps without
+    a hit (docs/field.md, "Large swarms")."""
+    score_confirm: float = 9.2
+    """With ``"score"``: the score (nats) that confirms a track (> 0; ln((1 − β)/α) for α = 10⁻⁴,
+    β = 0.01)."""
+    score_delete: float = -4.6
+    """With ``"score"``: the score (nats) at which a tentative track is deleted (< 0;
+    ln(β/(1 − α)))."""
 
     def __post_init__(self) -> None:
         _coerce(self, "tracker.")
         if self.initiation not in TRACK_INITIATIONS:
             raise ValueError(f"tracker.initiation must be one of {TRACK_INITIATIONS}, got {self.initiation!r}")
+        if self.confirmation not in TRACK_CONFIRMATIONS:
+            raise ValueError(f"tracker.confirmation must be one of {TRACK_CONFIRMATIONS}, got {self.confirmation!r}")
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,7 @@ def test_the_field_preset_and_its_id():
         (lambda: RangeBearingConfig(p_detect="high"), "sensor.range_bearing.p_detect"),
         (lambda: TrackerConfig(confirm_window=2.5), "tracker.confirm_window"),
         (lambda: TrackerConfig(initiation="three_point"), "tracker.initiation"),
+        (lambda: TrackerConfig(confirmation="sprt"), "tracker.confirmation"),
         (lambda: SensorConfig(range_bearing=3), "sensor.range_bearing"),
     ],
 )
@@ -56,6 +57,9 @@ def test_bad_values_name_their_field(make, field):
         (lambda c: dataclasses.replace(c, tracker=TrackerConfig(max_speed_mps=0.0)), "tracker.max_speed_mps"),
         (lambda c: dataclasses.replace(c, tracker=TrackerConfig(merge_distance_m=11.0)), "tracker.merge_distance_m"),
         (lambda c: dataclasses.replace(c, tracker=TrackerConfig(merge_distance_m=-1.0)), "tracker.merge_distance_m"),
+        (lambda c: dataclasses.replace(c, tracker=TrackerConfig(score_confirm=0.0)), "tracker.score_confirm"),
+        (lambda c: dataclasses.replace(c, tracker=TrackerConfig(score_delete=0.0)), "tracker.score_delete"),
+        (lambda c: dataclasses.replace(c, tracker=TrackerConfig(score_delete=float("-inf"))), "tracker.score_delete"),
         (
             lambda c: dataclasses.replace(
                 c, sensor=dataclasses.replace(c.sensor, range_bearing=RangeBearingConfig(fov_deg=400.0))
@@ -75,10 +79,13 @@ def test_values_the_core_refuses_name_their_field(change, field):
         change(ScenarioConfig.field())
 
 
-@pytest.mark.parametrize("initiation", ["single_point", "two_point"])
-def test_pickling_mid_episode_keeps_the_tracker(initiation):
+@pytest.mark.parametrize(
+    ("initiation", "confirmation"), [("single_point", "m_of_n"), ("two_point", "m_of_n"), ("two_point", "score")]
+)
+def test_pickling_mid_episode_keeps_the_tracker(initiation, confirmation):
     cfg = make_config("field")
-    cfg = dataclasses.replace(cfg, tracker=dataclasses.replace(cfg.tracker, initiation=initiation))
+    tracker = dataclasses.replace(cfg.tracker, initiation=initiation, confirmation=confirmation)
+    cfg = dataclasses.replace(cfg, tracker=tracker)
     env = swarm_env.parallel_env(cfg, seed=11)
     env.reset(seed=11)
     rng = np.random.default_rng(0)

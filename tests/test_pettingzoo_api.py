@@ -30,6 +30,15 @@ QUADROTOR_LEVELS = [
     )
     for level in ("attitude_thrust", "body_rates_thrust", "motor_speeds")
 ]
+# Range–bearing sensing with the track score and the 1 m merge (docs/field.md, "Large swarms"):
+# on the field preset and on the 120-drone grid.
+SCORE_TRACKER = swarm_env.TrackerConfig(confirmation="score", merge_distance_m=1.0)
+FIELD_SCORE = dataclasses.replace(swarm_env.make_config("field"), tracker=SCORE_TRACKER)
+LARGE_120_FIELD_SCORE = dataclasses.replace(
+    LARGE_120,
+    sensor=dataclasses.replace(LARGE_120.sensor, model="range_bearing"),
+    tracker=SCORE_TRACKER,
+)
 SCENARIOS = [
     "paper",
     "random",
@@ -38,6 +47,8 @@ SCENARIOS = [
     "quadrotor",
     *QUADROTOR_LEVELS,
     "field",
+    pytest.param(FIELD_SCORE, id="field-score"),
+    pytest.param(LARGE_120_FIELD_SCORE, id="large-120-field-score"),
 ]
 
 

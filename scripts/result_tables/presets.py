@@ -119,18 +119,20 @@ def field_large_swarms_table() -> list[str]:
     lines = [
         "| drones | sensing, tracker | drones flying | obstacles | confirmed tracks | tentative tracks "
         "| share of steps at `max_tracks` | false tracks | missed targets | ID switches per episode | GOSPA (m) "
-        "| step per drone (µs) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| measurements per drone | step per drone (µs) | step per measurement (µs) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for drones, tracker, *figures, us in rows[1:]:
+    for drones, tracker, *figures, us, us_per_measurement in rows[1:]:
         if tracker == "position":
             label = "position fixes"
         else:
             opts = dict(kv.split("=") for kv in tracker.split(","))
+            confirmation = {"m_of_n": "M-of-N", "score": "score"}[opts["confirmation"]]
             label = (
-                f"range–bearing, `merge_distance_m` {opts['merge_distance_m']}, `clutter_rate` {opts['clutter_rate']}"
+                f"range–bearing, {confirmation}, `merge_distance_m` {opts['merge_distance_m']}, "
+                f"`clutter_rate` {opts['clutter_rate']}"
             )
-        lines.append(f"| {int(drones):,} | {label} | {' | '.join(figures)} | {us} |")
+        lines.append(f"| {int(drones):,} | {label} | {' | '.join(figures)} | {us} | {us_per_measurement} |")
     lines += ["", "*Rendered from [`docs/results/field/large_swarms.txt`](docs/results/field/large_swarms.txt).*"]
     return lines
 

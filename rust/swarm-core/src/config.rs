@@ -18,7 +18,8 @@ pub use dynamics::{
     ActionLevel, DynamicsConfig, DynamicsModel, QuadrotorParams, MAX_SUBSTEPS, MIN_INNER_RATE_HZ,
 };
 pub use sensing::{
-    Initiation, RangeBearingConfig, SensorConfig, SensorModel, TrackerConfig, MAX_MERGE_DISTANCE_M,
+    Confirmation, Initiation, RangeBearingConfig, SensorConfig, SensorModel, TrackerConfig,
+    MAX_MERGE_DISTANCE_M, SCORE_MIN_CLUTTER_RATE,
 };
 
 /// The swarm: G subgroups × M drones, their formation and their actuator limits (eq. 12).

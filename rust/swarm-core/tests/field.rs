@@ -122,6 +122,16 @@ fn bad_tracker_and_sensor_settings_name_their_field() {
         c.tracker.merge_distance_m = d;
         assert_eq!(c.validate().unwrap_err().field, "tracker.merge_distance_m");
     }
+    for v in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let mut c = ScenarioConfig::field();
+        c.tracker.score_confirm = v;
+        assert_eq!(c.validate().unwrap_err().field, "tracker.score_confirm");
+    }
+    for v in [0.0, 1.0, f64::NAN, f64::NEG_INFINITY] {
+        let mut c = ScenarioConfig::field();
+        c.tracker.score_delete = v;
+        assert_eq!(c.validate().unwrap_err().field, "tracker.score_delete");
+    }
 }
 
 #[test]

@@ -218,8 +218,8 @@ impl RangeBearingConfig {
 /// filter per track (the [`super::FilterConfig`] process noise and initial velocity σ), fed
 /// with converted measurements (each scan's range–bearing measurement turned into a world
 /// position with its linearised covariance), global-nearest-neighbour association per scan
-/// by an optimal assignment, two-point track initiation, M-of-N confirmation and deletion
-/// after a run of misses.
+/// by an optimal assignment, two-point track initiation, M-of-N confirmation (or a track
+/// score, [`Confirmation`]) and deletion after a run of misses.
 ///
 /// Defaults: the 99 % gate of a 3-D innovation (χ²₃ = 11.34); confirmation on 3 hits in the
 /// last 4 steps (a clutter-born track needs a clutter pair within the velocity gate and then
@@ -261,7 +261,44 @@ pub struct TrackerConfig {
     /// lose one of their tracks: the obstacle left without one is tracked again, under a new
     /// id, once they separate.
     pub merge_distance_m: f64,
+    /// How a tentative track is confirmed and deleted.
+    pub confirmation: Confirmation,
+    /// With [`Confirmation::Score`]: the score (nats) that confirms a tentative track (Wald's upper
+    /// threshold ln((1 − β)/α); the default 9.2 is α = 10⁻⁴ false tracks confirmed, β = 1 %
+    /// real ones lost).
+    pub score_confirm: f64,
+    /// With [`Confirmation::Score`]: the score (nats) at which a tentative track is deleted (Wald's
+    /// lower threshold ln(β/(1 − α)); the default −4.6 is the same α and β).
+    pub score_delete: f64,
 }
+
+/// How the tracker confirms and deletes a tentative track ([`TrackerConfig::confirmation`]).
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Confirmation {
+    /// Confirmed once `confirm_hits` of the last `confirm_window` steps had a hit, deleted
+    /// once it no longer can. Counts steps, not observers: where hundreds of drones overlap,
+    /// their clutter in a tentative track's gate confirms it as readily as a target. The
+    /// default.
+    #[default]
+    MOfN,
+    /// A sequential track score, the log-likelihood ratio of target against clutter
+    /// (Blackman & Popoli, *Design and Analysis of Modern Tracking Systems*, 1999, §6.2),
+    /// summed over the scans of every drone whose field of view holds the track's estimated
+    /// position: a hit adds ln P_D − ln λ − ½ ln|2πS| − ½ νᵀS⁻¹ν, a miss ln(1 − P_D), with
+    /// P_D = `p_detect` and λ the clutter density of one scan (`clutter_rate`, at least
+    /// [`SCORE_MIN_CLUTTER_RATE`], over the sensed volume). The track starts at score 0, is
+    /// confirmed once its score reaches `score_confirm` and deleted once it falls to
+    /// `score_delete` (a sequential probability ratio test), or after `max_coast_steps`
+    /// steps without a hit; a confirmed track is deleted as under M-of-N. A clutter track
+    /// in view of many drones collects a miss from nearly every one and dies in its first
+    /// step, while a target collects hits from nearly every one.
+    Score,
+}
+
+/// The least clutter rate (per drone and scan) [`Confirmation::Score`] assumes, so that a hit
+/// without clutter (`clutter_rate` 0) adds a finite score.
+pub const SCORE_MIN_CLUTTER_RATE: f64 = 0.01;
 
 /// How the tracker starts a track ([`TrackerConfig::initiation`]).
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
@@ -294,6 +331,9 @@ impl Default for TrackerConfig {
             initiation: Initiation::TwoPoint,
             max_speed_mps: 30.0,
             merge_distance_m: 0.0,
+            confirmation: Confirmation::MOfN,
+            score_confirm: 9.2,
+            score_delete: -4.6,
         }
     }
 }
@@ -330,6 +370,13 @@ impl TrackerConfig {
             self.merge_distance_m,
             MAX_MERGE_DISTANCE_M,
         )?;
+        positive("tracker.score_confirm", self.score_confirm)?;
+        if !(self.score_delete < 0.0 && self.score_delete.is_finite()) {
+            return Err(ConfigError::new(
+                "tracker.score_delete",
+                format!("must be finite and negative, got {}", self.score_delete),
+            ));
+        }
         at_most("tracker.max_tracks", self.max_tracks, MAX_TRACKS)
     }
 }

@@ -11,18 +11,24 @@
 //! Kuhn–Munkres), an update per assigned pair (the standard form, [`CvKalman::update_standard`]),
 //! and, from the measurements in no track's gate, tentative tracks ([`Initiation`]: by default
 //! a pair of such measurements of consecutive steps within a velocity gate); the scans of the
-//! step are processed one after another (sequential multi-sensor fusion). [`Tracker::end_step`] books the hits: M-of-N confirmation, deletion of a
-//! tentative track that can no longer reach M hits in its window and of a confirmed one after
-//! `max_coast_steps` steps without a hit, and the deletion of the younger of two tracks whose
-//! states coincide (`merge_chi2`) or whose positions are closer than `merge_distance_m`.
+//! step are processed one after another (sequential multi-sensor fusion). [`Tracker::end_step`]
+//! books the hits: M-of-N confirmation, deletion of a tentative track that can no longer reach
+//! M hits in its window and of a confirmed one after `max_coast_steps` steps without a hit,
+//! and the deletion of the younger of two tracks whose states coincide (`merge_chi2`) or whose
+//! positions are closer than `merge_distance_m`. With [`Confirmation::Score`] every scan
+//! instead adds to each tentative track's score, a hit or a miss for each drone whose view
+//! holds it ([`ScanOrigin`]), and the score decides.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{FilterConfig, Initiation, TrackerConfig, MAX_MERGE_DISTANCE_M};
+use crate::config::{
+    Confirmation, FilterConfig, Initiation, RangeBearingConfig, TrackerConfig,
+    MAX_MERGE_DISTANCE_M, SCORE_MIN_CLUTTER_RATE,
+};
 use crate::sensing::assign::{assign_into, Workspace};
 use crate::sensing::kalman::CvKalman;
-use crate::sensing::sensor::Detection;
+use crate::sensing::sensor::{in_view, spherical, Detection};
 
 /// Two tracks whose positions lie farther apart than this (squared, m²) are never merged:
 /// [`Tracker::merge`]'s cheap bound before the distance and Mahalanobis tests.
@@ -82,6 +88,51 @@ pub struct Track {
     pub hit_now: bool,
     /// The step it was created at.
     pub born_k: usize,
+    /// With [`Confirmation::Score`]: the track score (log-likelihood ratio, nats), frozen once
+    /// the track is confirmed; 0 under M-of-N.
+    #[serde(default)]
+    pub score: f64,
+}
+
+/// Where a scan was made from: the scanning drone's sensor, position (world frame, m) and
+/// the heading its view is centred on (rad; any value for an all-round sensor), for
+/// [`Confirmation::Score`]'s misses.
+#[derive(Clone, Copy, Debug)]
+pub struct ScanOrigin<'a> {
+    pub sensor: &'a RangeBearingConfig,
+    pub pos: Vector3<f64>,
+    pub yaw: f64,
+}
+
+/// The per-scan terms of [`Confirmation::Score`] for one sensor.
+#[derive(Clone, Copy, Debug)]
+struct ScoreTerms {
+    /// ln P_D − ln λ − (3/2) ln 2π: a hit's score before −½ ln|S| − ½ d².
+    hit: f64,
+    /// ln(1 − P_D): a miss's (the gate's 1 % of missed associations left out: ln(1 − P_D·P_G)
+    /// would be −2.22 at the defaults instead of −2.30).
+    miss: f64,
+}
+
+impl ScoreTerms {
+    fn of(sensor: &RangeBearingConfig) -> Self {
+        // The sensed volume: ∫ r² dr dα cos ε dε over the sector, m³.
+        let volume = sensor.max_range_m.powi(3) / 3.0
+            * (2.0 * sensor.half_azimuth_rad().min(std::f64::consts::PI))
+            * (2.0
+                * sensor
+                    .half_elevation_rad()
+                    .min(std::f64::consts::FRAC_PI_2)
+                    .sin());
+        let lambda = sensor.clutter_rate.max(SCORE_MIN_CLUTTER_RATE) / volume;
+        // P_D is kept within [10⁻⁶, 1 − 10⁻⁶] so that both terms stay finite (with
+        // `p_detect` 1 one miss adds −13.8 and so deletes).
+        let pd = sensor.p_detect.clamp(1e-6, 1.0 - 1e-6);
+        Self {
+            hit: pd.ln() - lambda.ln() - 1.5 * std::f64::consts::TAU.ln(),
+            miss: (1.0 - pd).ln(),
+        }
+    }
 }
 
 /// The extent of one scan's measurements: their bounding box (world frame, m) and the largest
@@ -168,6 +219,8 @@ struct Scratch {
     chosen: Vec<Option<usize>>,
     /// The measurements of the scan in no track's gate.
     fresh: Vec<usize>,
+    /// With [`Confirmation::Score`]: the tracks a measurement of the current scan updated.
+    updated: Vec<bool>,
     /// [`Tracker::merge`]'s: the tracks' positions and indices sorted by x, the pairs within
     /// [`MERGE_DISTANCE_SQ`] and the deleted tracks.
     order: Vec<(Vector3<f64>, usize)>,
@@ -200,19 +253,58 @@ impl Tracker {
         }
     }
 
-    /// Associates and applies one drone's scan `dets` (see the module doc), creating
-    /// tentative tracks at step `k`.
+    /// Associates and applies the scan `dets` made from `origin` (see the module doc),
+    /// creating tentative tracks at step `k`.
     pub fn process_scan(
         &mut self,
         cfg: &TrackerConfig,
         filter: &FilterConfig,
         ts: f64,
         k: usize,
+        origin: &ScanOrigin,
         dets: &[Detection],
     ) {
-        if dets.is_empty() {
-            return;
+        let score =
+            (cfg.confirmation == Confirmation::Score).then(|| ScoreTerms::of(origin.sensor));
+        let before = self.tracks.len();
+        if let Some(terms) = score {
+            self.scratch.updated.clear();
+            self.scratch.updated.resize(before, false);
+            if !dets.is_empty() {
+                self.associate_scan(cfg, Some(terms), dets);
+            }
+            self.book_misses(cfg, terms, origin);
+        } else if !dets.is_empty() {
+            self.associate_scan(cfg, None, dets);
         }
+        if !dets.is_empty() {
+            self.initiate(cfg, filter, ts, k, dets);
+        }
+    }
+
+    /// With [`Confirmation::Score`]: a miss for every tentative track, undecided and not
+    /// updated by this scan, whose estimated position (predicted over the step, then updated
+    /// by the step's earlier scans) lies in the view of `origin`.
+    fn book_misses(&mut self, cfg: &TrackerConfig, terms: ScoreTerms, origin: &ScanOrigin) {
+        let sensor = origin.sensor;
+        for (t, &updated) in self.tracks.iter_mut().zip(&self.scratch.updated) {
+            if t.confirmed || updated || t.score <= cfg.score_delete {
+                continue;
+            }
+            let d = t.filter.position() - origin.pos;
+            if d.norm() <= sensor.max_range_m && in_view(sensor, &spherical(&d), origin.yaw) {
+                t.score += terms.miss;
+            }
+        }
+    }
+
+    /// Gating, assignment and updates of one scan (the tracks already held).
+    fn associate_scan(
+        &mut self,
+        cfg: &TrackerConfig,
+        terms: Option<ScoreTerms>,
+        dets: &[Detection],
+    ) {
         let scratch = &mut self.scratch;
         scratch.in_gate.clear();
         scratch.in_gate.resize(dets.len(), false);
@@ -226,6 +318,12 @@ impl Tracker {
         // moves the other's tracks, so one list serves both.
         scratch.reachable.clear();
         for (ti, t) in self.tracks.iter().enumerate() {
+            // A tentative track whose score fell to the deletion threshold is decided: it
+            // takes no measurement (one that would have gone to it may start a candidate)
+            // and goes at the end of the step, holding its `max_tracks` slot until then.
+            if terms.is_some() && !t.confirmed && t.score <= cfg.score_delete {
+                continue;
+            }
             let p = t.filter.position();
             let c = t.filter.covariance();
             let trace_p = c[(0, 0)] + c[(1, 1)] + c[(2, 2)];
@@ -236,10 +334,22 @@ impl Tracker {
         scratch.det_trace.clear();
         scratch.det_trace.extend(dets.iter().map(|d| d.cov.trace()));
         for confirmed in [true, false] {
-            associate(&mut self.tracks, cfg.gate_chi2, confirmed, dets, scratch);
+            associate(&mut self.tracks, cfg, terms, confirmed, dets, scratch);
         }
-        // The measurements in no gate start tracks (a buffer of its own, as starting one
-        // needs the whole tracker).
+    }
+
+    /// Tentative tracks from the measurements of the scan in no track's gate
+    /// ([`Initiation`]).
+    fn initiate(
+        &mut self,
+        cfg: &TrackerConfig,
+        filter: &FilterConfig,
+        ts: f64,
+        k: usize,
+        dets: &[Detection],
+    ) {
+        let scratch = &mut self.scratch;
+        // A buffer of its own, as starting a track needs the whole tracker.
         let mut fresh = std::mem::take(&mut scratch.fresh);
         fresh.clear();
         fresh.extend((0..dets.len()).filter(|&i| !scratch.in_gate[i]));
@@ -296,6 +406,7 @@ impl Tracker {
             misses: 0,
             hit_now: true,
             born_k: k,
+            score: 0.0,
         });
         self.next_id += 1;
     }
@@ -338,17 +449,20 @@ impl Tracker {
             .fold(0.0, f64::max);
         let n = cfg.confirm_window;
         let mask = if n >= 32 { u32::MAX } else { (1u32 << n) - 1 };
+        let m_of_n = cfg.confirmation == Confirmation::MOfN;
         for t in &mut self.tracks {
             t.hits = ((t.hits << 1) | u32::from(t.hit_now)) & mask;
             t.age += 1;
             t.misses = if t.hit_now { 0 } else { t.misses + 1 };
-            if !t.confirmed && t.hits.count_ones() as usize >= cfg.confirm_hits {
+            if m_of_n && !t.confirmed && t.hits.count_ones() as usize >= cfg.confirm_hits {
                 t.confirmed = true;
             }
         }
         self.tracks.retain(|t| {
             if t.confirmed {
                 t.misses < cfg.max_coast_steps
+            } else if !m_of_n {
+                t.score > cfg.score_delete && t.misses < cfg.max_coast_steps
             } else {
                 let seen = t.age.min(n);
                 let missed = seen - t.hits.count_ones() as usize;
@@ -458,11 +572,13 @@ impl Tracker {
 /// `confirmed`, and the updates; marks the measurements in some gate and those taken.
 fn associate(
     tracks: &mut [Track],
-    gate: f64,
+    cfg: &TrackerConfig,
+    terms: Option<ScoreTerms>,
     confirmed: bool,
     dets: &[Detection],
     scratch: &mut Scratch,
 ) {
+    let gate = cfg.gate_chi2;
     // The gated distances, track-major: only tracks with a measurement in their gate
     // take part in the assignment.
     let Scratch {
@@ -474,6 +590,7 @@ fn associate(
         det_trace,
         assignment,
         chosen,
+        updated,
         ..
     } = scratch;
     rows.clear();
@@ -525,6 +642,17 @@ fn associate(
     for (r, &c) in chosen.iter().enumerate() {
         if let Some(c) = c {
             let t = &mut tracks[rows[r]];
+            if let (Some(terms), false) = (terms, t.confirmed) {
+                // The hit's score, before the update: −½ ln|S| − ½ d² on top of the terms.
+                let s = t.filter.covariance().fixed_view::<3, 3>(0, 0) + dets[c].cov;
+                // (Always Some: an assigned pair is gated.)
+                let d2 = d2[r * nz + c].unwrap_or(gate);
+                t.score += terms.hit - 0.5 * (s.determinant().max(f64::MIN_POSITIVE).ln() + d2);
+                updated[rows[r]] = true;
+                if t.score >= cfg.score_confirm {
+                    t.confirmed = true;
+                }
+            }
             t.filter.update_standard(&dets[c].z, &dets[c].cov);
             t.hit_now = true;
             taken[c] = true;
@@ -645,6 +773,15 @@ mod tests {
         );
     }
 
+    /// A scan's origin at `pos`, heading 0.
+    fn origin<'a>(sensor: &'a RangeBearingConfig, pos: &Vector3<f64>) -> ScanOrigin<'a> {
+        ScanOrigin {
+            sensor,
+            pos: *pos,
+            yaw: 0.0,
+        }
+    }
+
     fn run(
         targets: &mut [(Vector3<f64>, Vector3<f64>)],
         sensor: &RangeBearingConfig,
@@ -701,7 +838,7 @@ mod tests {
             for (i, d) in drones.iter().enumerate() {
                 let mut dets = Vec::new();
                 scan(sensor, i as u32, d, 0.0, &pos, &mut rng, &mut dets);
-                tr.process_scan(&cfg, &filt, ts, k, &dets);
+                tr.process_scan(&cfg, &filt, ts, k, &origin(sensor, d), &dets);
             }
             tr.end_step(&cfg, k);
             each(k, &tr, targets);
@@ -846,7 +983,15 @@ mod tests {
                         source: None,
                     })
                     .collect();
-                tr.process_scan(&cfg, &filt, 0.1, k, &dets);
+                let sensor = RangeBearingConfig::default();
+                tr.process_scan(
+                    &cfg,
+                    &filt,
+                    0.1,
+                    k,
+                    &origin(&sensor, &Vector3::zeros()),
+                    &dets,
+                );
                 tr.end_step(&cfg, k);
                 tr.clone()
             })
@@ -916,7 +1061,7 @@ mod tests {
             for (i, d) in drones.iter().enumerate() {
                 let mut dets = Vec::new();
                 scan(&sensor, i as u32, d, 0.0, &[p], &mut rng, &mut dets);
-                tr.process_scan(cfg, &filt, ts, k, &dets);
+                tr.process_scan(cfg, &filt, ts, k, &origin(&sensor, d), &dets);
             }
             tr.end_step(cfg, k);
             ids.push(tr.confirmed().map(|t| t.id).collect());
@@ -988,5 +1133,255 @@ mod tests {
             far[0].x += 1.0;
         }
         assert_eq!(tr2.tracks.len(), 0);
+    }
+
+    fn score_cfg() -> TrackerConfig {
+        TrackerConfig {
+            confirmation: Confirmation::Score,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_hit_adds_the_log_likelihood_ratio_and_a_miss_ln_of_one_minus_p_d() {
+        // (A confirmation threshold above one hit's score, to see a miss book on a tentative
+        // track.)
+        // A ball-shaped view (all round, ±90° elevation): V = 4/3 π R³.
+        let sensor = RangeBearingConfig {
+            fov_elevation_deg: 180.0,
+            clutter_rate: 2.0,
+            p_detect: 0.8,
+            ..Default::default()
+        };
+        let cfg = TrackerConfig {
+            score_confirm: 30.0,
+            ..score_cfg()
+        };
+        let filt = FilterConfig::default();
+        let mut tr = Tracker::default();
+        let p0 = Vector3::new(10.0, 4.0, 9.0);
+        let r0 = Matrix3::new(0.5, 0.1, 0.0, 0.1, 0.4, 0.05, 0.0, 0.05, 0.3);
+        tr.start_track(
+            CvKalman::with_covariance(p0, &r0, 0.1, filt.process_noise, 3.0),
+            0,
+            0,
+        );
+        tr.end_step(&cfg, 0);
+        tr.begin_step();
+        let before = tr.tracks[0].clone();
+        // One measurement, 0.4 m off the prediction, from a drone 20 m away.
+        let z = before.filter.position() + Vector3::new(0.3, -0.2, 0.15);
+        let r = Matrix3::new(0.2, 0.0, 0.02, 0.0, 0.25, 0.0, 0.02, 0.0, 0.3);
+        let det = Detection {
+            z,
+            cov: r,
+            rbe: [0.0; 3],
+            drone: 0,
+            source: None,
+        };
+        let drone = Vector3::new(-10.0, 4.0, 9.0);
+        tr.process_scan(
+            &cfg,
+            &filt,
+            0.1,
+            1,
+            &origin(&sensor, &drone),
+            std::slice::from_ref(&det),
+        );
+        let volume = 4.0 / 3.0 * std::f64::consts::PI * sensor.max_range_m.powi(3);
+        let want = closed_form_hit(&sensor, volume, &before, &z, &r);
+        let t = &tr.tracks[0];
+        assert!((t.score - want).abs() < 1e-9, "{} vs {want}", t.score);
+        assert!(!t.confirmed, "{want}");
+        // An empty scan from a drone whose view holds the track: a miss; from one out of
+        // range of it: nothing.
+        let hit = t.score;
+        tr.process_scan(&cfg, &filt, 0.1, 1, &origin(&sensor, &drone), &[]);
+        let miss = (1.0 - sensor.p_detect).ln();
+        assert!((tr.tracks[0].score - (hit + miss)).abs() < 1e-12);
+        let far = drone + Vector3::new(-100.0, 0.0, 0.0);
+        tr.process_scan(&cfg, &filt, 0.1, 1, &origin(&sensor, &far), &[]);
+        assert_eq!(tr.tracks[0].score, hit + miss);
+        // Hits confirm it once the score reaches the threshold; it then stays.
+        for _ in 0..6 {
+            let det = Detection {
+                z: tr.tracks[0].filter.position(),
+                ..det.clone()
+            };
+            tr.process_scan(&cfg, &filt, 0.1, 1, &origin(&sensor, &drone), &[det]);
+            let t = &tr.tracks[0];
+            assert_eq!(t.confirmed, t.score >= cfg.score_confirm, "{}", t.score);
+        }
+        assert!(tr.tracks[0].confirmed, "score {}", tr.tracks[0].score);
+    }
+
+    /// ln P_D − ln λ + ln N(z; p̂, S) for a track `t` and a measurement (z, R), by a Cholesky
+    /// factor of S, with the sensed volume `volume` (m³).
+    fn closed_form_hit(
+        sensor: &RangeBearingConfig,
+        volume: f64,
+        t: &Track,
+        z: &Vector3<f64>,
+        r: &Matrix3<f64>,
+    ) -> f64 {
+        let s = t.filter.covariance().fixed_view::<3, 3>(0, 0) + r;
+        let chol = s.cholesky().expect("S is positive definite");
+        let nu = z - t.filter.position();
+        let d2 = nu.dot(&chol.solve(&nu));
+        let ln_det = 2.0 * (0..3).map(|i| chol.l()[(i, i)].ln()).sum::<f64>();
+        let ln_pdf = -0.5 * (3.0 * (2.0 * std::f64::consts::PI).ln() + ln_det + d2);
+        sensor.p_detect.ln() - (sensor.clutter_rate / volume).ln() + ln_pdf
+    }
+
+    #[test]
+    fn each_assigned_track_scores_its_own_measurement_in_a_sector_view() {
+        // A 90° × 60° sector looking along +y: V = (90/360)·(4/3)πR³·sin 30°.
+        let sensor = RangeBearingConfig {
+            fov_deg: 90.0,
+            clutter_rate: 1.5,
+            ..Default::default()
+        };
+        let volume = 0.25 * 4.0 / 3.0 * std::f64::consts::PI * sensor.max_range_m.powi(3) * 0.5;
+        let cfg = TrackerConfig {
+            score_confirm: 50.0,
+            ..score_cfg()
+        };
+        let filt = FilterConfig::default();
+        let mut tr = Tracker::default();
+        let cov = Matrix3::identity() * 0.3;
+        // Two tracks ahead of the drone (in view), one behind it (out of view).
+        for p in [
+            Vector3::new(-3.0, 20.0, 10.0),
+            Vector3::new(4.0, 25.0, 11.0),
+            Vector3::new(0.0, -20.0, 10.0),
+        ] {
+            let f = CvKalman::with_covariance(p, &cov, 0.1, filt.process_noise, 3.0);
+            tr.start_track(f, 0, 0);
+        }
+        tr.end_step(&cfg, 0);
+        tr.begin_step();
+        let before = tr.tracks.clone();
+        // The measurements in the opposite order of the tracks, with different covariances.
+        let r = [
+            Matrix3::new(0.2, 0.0, 0.02, 0.0, 0.25, 0.0, 0.02, 0.0, 0.3),
+            Matrix3::new(0.4, 0.05, 0.0, 0.05, 0.3, 0.0, 0.0, 0.0, 0.2),
+        ];
+        let z = [
+            before[1].filter.position() + Vector3::new(-0.2, 0.3, 0.1),
+            before[0].filter.position() + Vector3::new(0.4, 0.1, -0.2),
+        ];
+        let dets: Vec<Detection> = (0..2)
+            .map(|i| Detection {
+                z: z[i],
+                cov: r[i],
+                rbe: [0.0; 3],
+                drone: 0,
+                source: None,
+            })
+            .collect();
+        let drone = Vector3::new(0.0, 0.0, 10.0);
+        let o = ScanOrigin {
+            sensor: &sensor,
+            pos: drone,
+            yaw: std::f64::consts::FRAC_PI_2,
+        };
+        tr.process_scan(&cfg, &filt, 0.1, 1, &o, &dets);
+        for (ti, di) in [(0, 1), (1, 0)] {
+            let want = closed_form_hit(&sensor, volume, &before[ti], &z[di], &r[di]);
+            let got = tr.tracks[ti].score;
+            assert!((got - want).abs() < 1e-9, "track {ti}: {got} vs {want}");
+        }
+        // Behind the drone: no miss.
+        assert_eq!(tr.tracks[2].score, 0.0);
+        // An empty scan looking along −y: a miss for the track behind only.
+        let back = ScanOrigin {
+            yaw: -std::f64::consts::FRAC_PI_2,
+            ..o
+        };
+        let scores: Vec<f64> = tr.tracks.iter().map(|t| t.score).collect();
+        tr.process_scan(&cfg, &filt, 0.1, 1, &back, &[]);
+        let miss = (1.0 - sensor.p_detect).ln();
+        assert_eq!(tr.tracks[0].score, scores[0]);
+        assert_eq!(tr.tracks[1].score, scores[1]);
+        assert!((tr.tracks[2].score - miss).abs() < 1e-12);
+    }
+
+    #[test]
+    fn score_confirmation_keeps_crossing_identities_and_confirms_no_clutter() {
+        crossing_targets_keep_their_identities_with(&score_cfg());
+        let sensor = RangeBearingConfig::default();
+        let mut none: [(Vector3<f64>, Vector3<f64>); 0] = [];
+        run_with(&score_cfg(), &mut none, &sensor, 600, 3, |k, tr, _| {
+            assert_eq!(
+                tr.confirmed().count(),
+                0,
+                "a clutter track confirmed at step {k}"
+            );
+        });
+    }
+
+    /// Steps with a confirmed clutter track, of 60, where `n_drones` drones on rings of 15-45 m
+    /// see only clutter (one per scan) — and the most tracks held at once.
+    fn overlapping_clutter(cfg: &TrackerConfig, n_drones: usize, seed: u64) -> (usize, usize) {
+        let sensor = RangeBearingConfig::default();
+        let filt = FilterConfig::default();
+        let (mut tr, mut rng) = (Tracker::default(), stream_rng(seed, Stream::Sensor));
+        let drones: Vec<Vector3<f64>> = (0..n_drones)
+            .map(|i| {
+                let (a, r) = (i as f64 * 2.4, 15.0 + (i % 7) as f64 * 5.0);
+                Vector3::new(r * a.cos(), r * a.sin(), 10.0 + (i % 3) as f64)
+            })
+            .collect();
+        let (mut confirmed_steps, mut most) = (0, 0);
+        for k in 0..60 {
+            if k > 0 {
+                tr.begin_step();
+            }
+            for (i, d) in drones.iter().enumerate() {
+                let mut dets = Vec::new();
+                scan(&sensor, i as u32, d, 0.0, &[], &mut rng, &mut dets);
+                tr.process_scan(cfg, &filt, 0.1, k, &origin(&sensor, d), &dets);
+            }
+            tr.end_step(cfg, k);
+            confirmed_steps += usize::from(tr.confirmed().count() > 0);
+            most = most.max(tr.tracks.len());
+        }
+        (confirmed_steps, most)
+    }
+
+    #[test]
+    fn the_score_confirms_no_clutter_where_hundreds_of_views_overlap() {
+        let (mut m_of_n, mut score) = (0, 0);
+        for seed in 0..3 {
+            let (c, _) = overlapping_clutter(&TrackerConfig::default(), 300, seed);
+            m_of_n += c;
+            let (c, most) = overlapping_clutter(&score_cfg(), 300, seed);
+            score += c;
+            assert!(most <= 16, "seed {seed}: {most} tracks at once");
+        }
+        // M-of-N counts steps, not observers: 300 drones' clutter confirms tracks.
+        assert!(
+            m_of_n > 60,
+            "M-of-N: {m_of_n} of 180 steps with a clutter track"
+        );
+        assert_eq!(score, 0, "score: {score} steps with a clutter track");
+    }
+
+    #[test]
+    fn the_score_and_the_merge_keep_one_track_on_a_target_many_drones_see() {
+        let cfg = TrackerConfig {
+            merge_distance_m: 1.0,
+            ..score_cfg()
+        };
+        for seed in 0..5 {
+            let (tracks, off) = one_target_many_drones(&cfg, 200, seed);
+            // Born in step 1 from its two-point pair's second measurement, and confirmed in
+            // that step by the later drones' hits.
+            for (k, c) in tracks.iter().enumerate().skip(1) {
+                assert_eq!(c.len(), 1, "seed {seed} step {k}: {c:?}");
+                assert_eq!(c, &tracks[1], "seed {seed} step {k}");
+                assert!(off[k] < 0.5, "seed {seed} step {k}: {} m off", off[k]);
+            }
+        }
     }
 }

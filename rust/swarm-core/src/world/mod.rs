@@ -23,7 +23,7 @@ use crate::config::{DynamicsModel, ScenarioConfig};
 use crate::rng::{normal, EpisodeRngs};
 use crate::sensing::kalman::CvKalman;
 use crate::sensing::sensor::{self, Detection};
-use crate::sensing::tracker::Tracker;
+use crate::sensing::tracker::{ScanOrigin, Tracker};
 use formation::Formation;
 use obstacles::Obstacle;
 use quadrotor::{Attitude, InnerCommand, QuadModel};
@@ -233,8 +233,13 @@ impl World {
                 &mut self.rngs.sensor,
                 &mut self.scan,
             );
+            let origin = ScanOrigin {
+                sensor: &self.cfg.sensor.range_bearing,
+                pos: self.pos[i],
+                yaw,
+            };
             self.tracker
-                .process_scan(cfg, filt, ts, k, &self.scan[from..]);
+                .process_scan(cfg, filt, ts, k, &origin, &self.scan[from..]);
         }
         self.tracker.end_step(cfg, k);
         self.filters.clear();
