@@ -1,5 +1,6 @@
-"""``scripts/initiation_study.py``: single- against two-point track initiation — the cost rows
-and the expert's tracking figures, checked against a direct evaluation; held-out seeds refused."""
+"""``scripts/tracker_study.py`` (and ``scripts/initiation_study.py``, its initiation comparison):
+tracker variants under field sensing — the cost rows and the expert's tracking figures, checked
+against a direct evaluation; held-out seeds refused."""
 
 import dataclasses
 import json
@@ -15,6 +16,7 @@ from swarm_env.expert import expert_config
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 import initiation_study
+import tracker_study
 
 
 def test_the_study_reports_both_initiations_on_its_seeds(tmp_path):
@@ -47,3 +49,25 @@ def test_held_out_seeds_and_empty_ranges_are_refused(seed, episodes, tmp_path):
     with pytest.raises(SystemExit) as e:
         initiation_study.main(["--seed", seed, "--episodes", episodes, "--out", str(tmp_path / "x.json")])
     assert e.value.code == 2
+
+
+def test_the_confirmation_study_reports_each_variant_as_a_direct_evaluation(tmp_path):
+    out = tmp_path / "confirmation.json"
+    args = ["--compare", "confirmation", "--seed", "2990000", "--episodes", "3", "--rounds", "1", "--steps", "3"]
+    assert tracker_study.main([*args, "--out", str(out)]) == 0
+    s = json.loads(out.read_text())
+    assert s["command"].startswith("python scripts/tracker_study.py --compare confirmation")
+    names = tracker_study.VARIANTS["confirmation"]
+    (row,) = s["cost_cpu_us_per_agent_step"]
+    assert {f"ratio {n}" for n in names} <= set(row)
+    got = {r["confirmation"]: r for r in s["expert_on_field"]}
+    assert set(got) == set(names)
+    field = swarm_env.make_config("field")
+    seeds = [2_990_000, 2_990_001, 2_990_002]
+    for name, r in got.items():
+        cfg = dataclasses.replace(field, tracker=dataclasses.replace(field.tracker, **names[name]))
+        ms = _core.evaluate_expert(cfg.to_json(), expert_config("pso-mpc").to_json(), seeds)
+        assert r["gospa_m"] == pytest.approx(np.mean([m["gospa_m"] for m in ms]))
+        assert r["false_tracks_per_step"] == pytest.approx(np.mean([m["false_tracks_per_step"] for m in ms]))
+    # The score is another tracker: its tracks differ from M-of-N's on these seeds.
+    assert got["m_of_n"]["gospa_m"] != got["score"]["gospa_m"]
