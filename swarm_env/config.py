@@ -390,9 +390,10 @@ class TrackerConfig:
     ``"score"``: a sequential track score (log-likelihood ratio of target against clutter),
     to which every drone whose view holds the track's estimated position adds, per scan,
     ln P_D − ln λ − ½ ln|2πS| − ½ νᵀS⁻¹ν for a hit and ln(1 − P_D) for a miss (λ: one scan's
-    clutter density, ``clutter_rate`` — at least 0.01 — over the sensed volume). Confirmed at
-    ``score_confirm``, deleted at ``score_delete`` or after ``max_coast_steps`` steps without
-    a hit (docs/field.md, "Large swarms")."""
+    clutter density, ``clutter_rate`` — at least 0.01 — over the sensed volume). Deleted at
+    ``score_delete`` or after ``max_coast_steps`` steps without a hit; confirmed once the score
+    has reached ``score_confirm`` and the M-of-N hits are there too (docs/field.md, "Large
+    swarms")."""
     score_confirm: float = 9.2
     """With ``"score"``: the score (nats) that confirms a track (> 0; ln((1 − β)/α) for α = 10⁻⁴,
     β = 0.01)."""

@@ -288,9 +288,11 @@ pub enum Confirmation {
     /// position: a hit adds ln P_D − ln λ − ½ ln|2πS| − ½ νᵀS⁻¹ν, a miss ln(1 − P_D), with
     /// P_D = `p_detect` and λ the clutter density of one scan (`clutter_rate`, at least
     /// [`SCORE_MIN_CLUTTER_RATE`], over the sensed volume). The track starts at score 0, is
-    /// confirmed once its score reaches `score_confirm` and deleted once it falls to
-    /// `score_delete` (a sequential probability ratio test), or after `max_coast_steps`
-    /// steps without a hit; a confirmed track is deleted as under M-of-N. A clutter track
+    /// deleted once its score falls to `score_delete` (a sequential probability ratio test)
+    /// or after `max_coast_steps` steps without a hit, and confirmed at the end of a step
+    /// once its score has reached `score_confirm` and it has the M-of-N hits as well (so that
+    /// a confirmed track's velocity rests on M steps of measurements); a confirmed track is
+    /// deleted as under M-of-N. A clutter track
     /// in view of many drones collects a miss from nearly every one and dies in its first
     /// step, while a target collects hits from nearly every one.
     Score,

@@ -454,7 +454,9 @@ impl Tracker {
             t.hits = ((t.hits << 1) | u32::from(t.hit_now)) & mask;
             t.age += 1;
             t.misses = if t.hit_now { 0 } else { t.misses + 1 };
-            if m_of_n && !t.confirmed && t.hits.count_ones() as usize >= cfg.confirm_hits {
+            // Under the score, the M hits too: a confirmed track's velocity rests on M steps.
+            let evidence = m_of_n || t.score >= cfg.score_confirm;
+            if evidence && !t.confirmed && t.hits.count_ones() as usize >= cfg.confirm_hits {
                 t.confirmed = true;
             }
         }
@@ -649,9 +651,6 @@ fn associate(
                 let d2 = d2[r * nz + c].unwrap_or(gate);
                 t.score += terms.hit - 0.5 * (s.determinant().max(f64::MIN_POSITIVE).ln() + d2);
                 updated[rows[r]] = true;
-                if t.score >= cfg.score_confirm {
-                    t.confirmed = true;
-                }
             }
             t.filter.update_standard(&dets[c].z, &dets[c].cov);
             t.hit_now = true;
@@ -1202,17 +1201,31 @@ mod tests {
         let far = drone + Vector3::new(-100.0, 0.0, 0.0);
         tr.process_scan(&cfg, &filt, 0.1, 1, &origin(&sensor, &far), &[]);
         assert_eq!(tr.tracks[0].score, hit + miss);
-        // Hits confirm it once the score reaches the threshold; it then stays.
-        for _ in 0..6 {
-            let det = Detection {
-                z: tr.tracks[0].filter.position(),
-                ..det.clone()
-            };
-            tr.process_scan(&cfg, &filt, 0.1, 1, &origin(&sensor, &drone), &[det]);
-            let t = &tr.tracks[0];
-            assert_eq!(t.confirmed, t.score >= cfg.score_confirm, "{}", t.score);
+        // More hits raise the score past the threshold, but the track is confirmed only at
+        // the end of a step with M of its last N steps hit (here the third step).
+        for k in 1..4 {
+            for _ in 0..3 {
+                let det = Detection {
+                    z: tr.tracks[0].filter.position(),
+                    ..det.clone()
+                };
+                tr.process_scan(&cfg, &filt, 0.1, k, &origin(&sensor, &drone), &[det]);
+            }
+            assert_eq!(tr.tracks[0].confirmed, k > 2, "mid-step {k}");
+            let score = tr.tracks[0].score;
+            tr.end_step(&cfg, k);
+            assert_eq!(tr.tracks[0].confirmed, k >= 2, "step {k}, score {score}");
+            assert!(score >= cfg.score_confirm || k < 2, "{score}");
+            tr.begin_step();
         }
-        assert!(tr.tracks[0].confirmed, "score {}", tr.tracks[0].score);
+        // Once confirmed, hits leave its score as it was.
+        let frozen = tr.tracks[0].score;
+        let det = Detection {
+            z: tr.tracks[0].filter.position(),
+            ..det
+        };
+        tr.process_scan(&cfg, &filt, 0.1, 4, &origin(&sensor, &drone), &[det]);
+        assert_eq!(tr.tracks[0].score, frozen);
     }
 
     /// ln P_D − ln λ + ln N(z; p̂, S) for a track `t` and a measurement (z, R), by a Cholesky
@@ -1375,11 +1388,11 @@ mod tests {
         };
         for seed in 0..5 {
             let (tracks, off) = one_target_many_drones(&cfg, 200, seed);
-            // Born in step 1 from its two-point pair's second measurement, and confirmed in
-            // that step by the later drones' hits.
-            for (k, c) in tracks.iter().enumerate().skip(1) {
+            // Born in step 1 from its two-point pair's second measurement, confirmed in step
+            // 2 (its third step with a hit).
+            for (k, c) in tracks.iter().enumerate().skip(2) {
                 assert_eq!(c.len(), 1, "seed {seed} step {k}: {c:?}");
-                assert_eq!(c, &tracks[1], "seed {seed} step {k}");
+                assert_eq!(c, &tracks[2], "seed {seed} step {k}");
                 assert!(off[k] < 0.5, "seed {seed} step {k}: {} m off", off[k]);
             }
         }
