@@ -105,6 +105,23 @@ def test_pickling_mid_episode_keeps_the_tracker(initiation, confirmation):
     assert env.core.metrics() == clone.core.metrics()
 
 
+def test_the_score_keeps_the_clutter_tracks_of_overlapping_views_out():
+    # 120 drones (the large family's grid) with range–bearing sensing and the 1 m merge, zero
+    # actions: M-of-N confirms clutter where the drones' views overlap, the score hardly any.
+    base = ScenarioConfig.large(30)
+    base = dataclasses.replace(base, sensor=dataclasses.replace(base.sensor, model="range_bearing"))
+    false_tracks = {}
+    for confirmation in ("m_of_n", "score"):
+        tracker = TrackerConfig(confirmation=confirmation, merge_distance_m=1.0)
+        env = swarm_env.parallel_env(dataclasses.replace(base, tracker=tracker), seed=2_990_100)
+        env.reset(seed=2_990_100)
+        for _ in range(40):
+            env.step({a: np.zeros(3, np.float32) for a in env.agents})
+        false_tracks[confirmation] = env.core.metrics()["false_tracks_per_step"]
+    assert false_tracks["m_of_n"] > 1.0, false_tracks
+    assert false_tracks["score"] < 0.25 * false_tracks["m_of_n"], false_tracks
+
+
 # --- the tracker against Stone Soup ------------------------------------------------------------
 
 N_EPISODES = 50

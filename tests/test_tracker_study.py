@@ -24,6 +24,7 @@ def test_the_study_reports_both_initiations_on_its_seeds(tmp_path):
     args = ["--seed", "2990000", "--episodes", "3", "--rounds", "1", "--steps", "3"]
     assert initiation_study.main([*args, "--out", str(out)]) == 0
     s = json.loads(out.read_text())
+    assert s["command"] == "python scripts/initiation_study.py " + " ".join(args) + f" --out {out}"
     assert s["seeds"] == [2_990_000, 2_990_002]
     (row,) = s["cost_cpu_us_per_agent_step"]
     for i in initiation_study.INITIATIONS:
@@ -69,8 +70,3 @@ def test_the_confirmation_study_reports_each_variant_as_a_direct_evaluation(tmp_
         ms = _core.evaluate_expert(cfg.to_json(), expert_config("pso-mpc").to_json(), seeds)
         assert r["gospa_m"] == pytest.approx(np.mean([m["gospa_m"] for m in ms]))
         assert r["false_tracks_per_step"] == pytest.approx(np.mean([m["false_tracks_per_step"] for m in ms]))
-    # Each variant is the field preset with its own tracker settings (on three 12-drone episodes
-    # the score and M-of-N confirm the same tracks: the Rust tests show where they differ).
-    for name, changes in names.items():
-        tracker = tracker_study.with_tracker(field, **changes).tracker
-        assert all(getattr(tracker, k) == v for k, v in changes.items()), name

@@ -1215,7 +1215,7 @@ mod tests {
             let score = tr.tracks[0].score;
             tr.end_step(&cfg, k);
             assert_eq!(tr.tracks[0].confirmed, k >= 2, "step {k}, score {score}");
-            assert!(score >= cfg.score_confirm || k < 2, "{score}");
+            assert!(score >= cfg.score_confirm, "step {k}: {score}");
             tr.begin_step();
         }
         // Once confirmed, hits leave its score as it was.
@@ -1317,6 +1317,29 @@ mod tests {
         assert_eq!(tr.tracks[0].score, scores[0]);
         assert_eq!(tr.tracks[1].score, scores[1]);
         assert!((tr.tracks[2].score - miss).abs() < 1e-12);
+    }
+
+    #[test]
+    fn an_unseen_tentative_track_goes_after_max_coast_steps_under_the_score() {
+        // No drone's view holds it (no scan at all): no score, deleted by the coast rule.
+        let cfg = score_cfg();
+        let filt = FilterConfig::default();
+        let mut tr = Tracker::default();
+        let f = CvKalman::with_covariance(
+            Vector3::new(0.0, 0.0, 10.0),
+            &(Matrix3::identity() * 0.3),
+            0.1,
+            filt.process_noise,
+            3.0,
+        );
+        tr.start_track(f, 0, 0);
+        tr.end_step(&cfg, 0);
+        for k in 1..=cfg.max_coast_steps {
+            assert_eq!(tr.tracks.len(), 1, "deleted early, step {k}");
+            tr.begin_step();
+            tr.end_step(&cfg, k);
+        }
+        assert!(tr.tracks.is_empty());
     }
 
     #[test]
