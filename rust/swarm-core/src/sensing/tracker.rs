@@ -99,9 +99,27 @@ pub struct Track {
 /// [`Confirmation::Score`]'s misses.
 #[derive(Clone, Copy, Debug)]
 pub struct ScanOrigin<'a> {
-    pub sensor: &'a RangeBearingConfig,
+    pub sensor: TrackedSensor<'a>,
     pub pos: Vector3<f64>,
     pub yaw: f64,
+}
+
+/// A sensor as the tracker sees it: its configuration and the [`Confirmation::Score`] terms
+/// every scan of it shares, worked out once (build it once per step, as the
+/// [`crate::sensing::sensor::Scanner`]).
+#[derive(Clone, Copy, Debug)]
+pub struct TrackedSensor<'a> {
+    pub cfg: &'a RangeBearingConfig,
+    terms: ScoreTerms,
+}
+
+impl<'a> TrackedSensor<'a> {
+    pub fn new(cfg: &'a RangeBearingConfig) -> Self {
+        Self {
+            cfg,
+            terms: ScoreTerms::of(cfg),
+        }
+    }
 }
 
 /// The per-scan terms of [`Confirmation::Score`] for one sensor.
@@ -264,8 +282,7 @@ impl Tracker {
         origin: &ScanOrigin,
         dets: &[Detection],
     ) {
-        let score =
-            (cfg.confirmation == Confirmation::Score).then(|| ScoreTerms::of(origin.sensor));
+        let score = (cfg.confirmation == Confirmation::Score).then_some(origin.sensor.terms);
         let before = self.tracks.len();
         if let Some(terms) = score {
             self.scratch.updated.clear();
@@ -286,7 +303,7 @@ impl Tracker {
     /// updated by this scan, whose estimated position (predicted over the step, then updated
     /// by the step's earlier scans) lies in the view of `origin`.
     fn book_misses(&mut self, cfg: &TrackerConfig, terms: ScoreTerms, origin: &ScanOrigin) {
-        let sensor = origin.sensor;
+        let sensor = origin.sensor.cfg;
         for (t, &updated) in self.tracks.iter_mut().zip(&self.scratch.updated) {
             if t.confirmed || updated || t.score <= cfg.score_delete {
                 continue;
@@ -775,7 +792,7 @@ mod tests {
     /// A scan's origin at `pos`, heading 0.
     fn origin<'a>(sensor: &'a RangeBearingConfig, pos: &Vector3<f64>) -> ScanOrigin<'a> {
         ScanOrigin {
-            sensor,
+            sensor: TrackedSensor::new(sensor),
             pos: *pos,
             yaw: 0.0,
         }
@@ -1026,6 +1043,16 @@ mod tests {
         assert_eq!(run[1].previous.len(), 0, "the unpaired candidate lapses");
     }
 
+    /// `n` drone positions on rings of 15–45 m about the origin, at 10–12 m altitude.
+    fn ring_drones(n: usize) -> Vec<Vector3<f64>> {
+        (0..n)
+            .map(|i| {
+                let (a, r) = (i as f64 * 2.4, 15.0 + (i % 7) as f64 * 5.0);
+                Vector3::new(r * a.cos(), r * a.sin(), 10.0 + (i % 3) as f64)
+            })
+            .collect()
+    }
+
     /// The confirmed tracks' ids after each step of one target (constant velocity) seen by
     /// `n_drones` drones on rings about its path, no clutter, and the largest distance of a
     /// confirmed track from the target (m; 0 with none).
@@ -1040,12 +1067,7 @@ mod tests {
         };
         let filt = FilterConfig::default();
         let (mut tr, mut rng) = (Tracker::default(), stream_rng(seed, Stream::Sensor));
-        let drones: Vec<Vector3<f64>> = (0..n_drones)
-            .map(|i| {
-                let (a, r) = (i as f64 * 2.4, 15.0 + (i % 7) as f64 * 5.0);
-                Vector3::new(r * a.cos(), r * a.sin(), 10.0 + (i % 3) as f64)
-            })
-            .collect();
+        let drones = ring_drones(n_drones);
         let (mut p, v, ts) = (
             Vector3::new(-8.0, 0.0, 10.0),
             Vector3::new(4.0, 1.0, 0.0),
@@ -1294,7 +1316,7 @@ mod tests {
             .collect();
         let drone = Vector3::new(0.0, 0.0, 10.0);
         let o = ScanOrigin {
-            sensor: &sensor,
+            sensor: TrackedSensor::new(&sensor),
             pos: drone,
             yaw: std::f64::consts::FRAC_PI_2,
         };
@@ -1362,12 +1384,7 @@ mod tests {
         let sensor = RangeBearingConfig::default();
         let filt = FilterConfig::default();
         let (mut tr, mut rng) = (Tracker::default(), stream_rng(seed, Stream::Sensor));
-        let drones: Vec<Vector3<f64>> = (0..n_drones)
-            .map(|i| {
-                let (a, r) = (i as f64 * 2.4, 15.0 + (i % 7) as f64 * 5.0);
-                Vector3::new(r * a.cos(), r * a.sin(), 10.0 + (i % 3) as f64)
-            })
-            .collect();
+        let drones = ring_drones(n_drones);
         let (mut confirmed_steps, mut most) = (0, 0);
         for k in 0..60 {
             if k > 0 {

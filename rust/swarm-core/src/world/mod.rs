@@ -23,7 +23,7 @@ use crate::config::{DynamicsModel, ScenarioConfig};
 use crate::rng::{normal, EpisodeRngs};
 use crate::sensing::kalman::CvKalman;
 use crate::sensing::sensor::{self, Detection};
-use crate::sensing::tracker::{ScanOrigin, Tracker};
+use crate::sensing::tracker::{ScanOrigin, TrackedSensor, Tracker};
 use formation::Formation;
 use obstacles::Obstacle;
 use quadrotor::{Attitude, InnerCommand, QuadModel};
@@ -211,6 +211,7 @@ impl World {
         self.scan.clear();
         let (cfg, filt, ts, k) = (&self.cfg.tracker, &self.cfg.filter, self.cfg.ts, self.k);
         let scanner = sensor::Scanner::new(&self.cfg.sensor.range_bearing);
+        let tracked = TrackedSensor::new(&self.cfg.sensor.range_bearing);
         let all_round = self.cfg.sensor.range_bearing.all_round();
         for i in 0..self.n_drones() {
             if !self.alive[i] {
@@ -234,7 +235,7 @@ impl World {
                 &mut self.scan,
             );
             let origin = ScanOrigin {
-                sensor: &self.cfg.sensor.range_bearing,
+                sensor: tracked,
                 pos: self.pos[i],
                 yaw,
             };
